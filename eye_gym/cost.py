@@ -1,0 +1,227 @@
+"""The paper's saccade cost (Section VI), the saccade-end rule and nothing else.
+
+One source of truth: the env's reward, every controller and the evaluation call the functions
+here. The per-sample primitives are compiled so that the env's step kernel uses the very same
+code as :func:`episode_cost`.
+
+Sample convention (a control period ``dt_ms``): command ``u_k`` (k = 0, 1, ...) is applied from
+state ``x_k`` and yields state ``x_{k+1}``; sample n = k + 1 is the state after command k.
+``u_{-1}`` is the command held before the saccade (the pretension).
+
+* Saccade end ``T`` (samples): the first sample n at which the eye speed |omega| falls below
+  ``end_fraction`` (10%) of the peak speed so far, counted only once that peak exceeds
+  ``min_peak_speed`` (a guard against fixational jitter and slow drifts); ``T = T_max`` (210 ms)
+  if that never happens first. This is the paper's 10%-of-peak rule (Section VI), made causal.
+* ``J_D(T) = 1 - 1 / (1 + beta T)``, T in ms, beta in 1/ms.
+* ``J_A = sum_{n=T+1..T+W} |x_G - x_n|^2`` with ``x = (r, omega_scale * omega)``, r the rotation
+  vector (rad/2) and ``x_G = (0, G_y, G_z, 0, 0, 0)``. The paper adds rad/2 and rad/s
+  unweighted; ``omega_scale`` (s) makes that relative weight explicit.
+* ``J_E = sum_{k=0..T+W-1} |u_k - u_{k-1}|^2`` (rad^2). The paper writes the sum to T; the W
+  window commands are counted too, so that nothing the controller does goes unpriced and the
+  env's per-step energy reward sums to exactly this.
+* ``J = lambda_A J_A + lambda_D J_D + lambda_E J_E``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+
+@dataclass(frozen=True)
+class CostParams:
+    """Weights and constants of the saccade cost.
+
+    | field | default | unit | meaning |
+    |---|---|---|---|
+    | ``lambda_accuracy`` | 30.0 | 1/(rad/2)^2 | weight of J_A |
+    | ``lambda_duration`` | 1.0 | | weight of J_D |
+    | ``lambda_energy`` | 0.1 | 1/rad^2 | weight of J_E |
+    | ``beta`` | 0.004 | 1/ms | hyperbolic discount rate of J_D |
+    | ``omega_scale`` | 0.02 | s | weight of omega inside the accuracy error |
+    | ``window`` | 5 | samples | W, accuracy window after T (paper: 5) |
+    | ``t_max_ms`` | 210 | ms | T_max (paper: 210 ms) |
+    | ``end_fraction`` | 0.1 | | saccade ends below this fraction of the peak speed |
+    | ``min_peak_speed`` | 0.5 | rad/s | peak speed below which no saccade end is declared |
+
+    The defaults are the calibration described in the README ("Cost calibration"): on our plant
+    the linear-QP controller's 22 deg rightward saccade has a convex total cost over T with its
+    minimum near the paper's 147 ms. The paper's own weight rows are the presets
+    ``"paper-linear"`` and ``"paper-nonlinear"`` (Table II), with this beta and omega_scale.
+    """
+
+    lambda_accuracy: float = 30.0
+    lambda_duration: float = 1.0
+    lambda_energy: float = 0.1
+    beta: float = 0.004
+    omega_scale: float = 0.02
+    window: int = 5
+    t_max_ms: float = 210.0
+    end_fraction: float = 0.1
+    min_peak_speed: float = 0.5
+
+    def __post_init__(self) -> None:
+        for f in ("lambda_accuracy", "lambda_duration", "lambda_energy", "beta", "omega_scale",
+                  "t_max_ms", "end_fraction", "min_peak_speed"):
+            v = float(getattr(self, f))
+            if not np.isfinite(v) or v < 0:
+                raise ValueError(f"CostParams.{f} must be finite and >= 0, got {v}")
+            object.__setattr__(self, f, v)
+        if int(self.window) < 1:
+            raise ValueError(f"CostParams.window must be >= 1, got {self.window}")
+        object.__setattr__(self, "window", int(self.window))
+        if not 0.0 < self.end_fraction < 1.0:
+            raise ValueError("CostParams.end_fraction must be in (0, 1)")
+        if self.t_max_ms <= 0:
+            raise ValueError("CostParams.t_max_ms must be positive")
+
+    def replace(self, **changes) -> CostParams:
+        return dataclasses.replace(self, **changes)
+
+    def t_max_steps(self, dt_ms: float) -> int:
+        """T_max in samples of ``dt_ms`` (rounded down, at least 1)."""
+        return max(1, int(np.floor(self.t_max_ms / dt_ms + 1e-9)))
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+PRESETS: dict[str, CostParams] = {
+    "default": CostParams(),
+    # Table II of the paper (lambda_A / lambda_D / lambda_E)
+    "paper-linear": CostParams(lambda_accuracy=0.33, lambda_duration=1.00, lambda_energy=0.67),
+    "paper-nonlinear": CostParams(lambda_accuracy=1.00, lambda_duration=0.04, lambda_energy=0.002),
+}
+
+
+def get_cost(cost: CostParams | str | dict | None) -> CostParams:
+    """A :class:`CostParams` from an instance, a preset name, a dict of fields, or None."""
+    if cost is None:
+        return PRESETS["default"]
+    if isinstance(cost, CostParams):
+        return cost
+    if isinstance(cost, str):
+        if cost not in PRESETS:
+            raise ValueError(f"unknown cost preset {cost!r}; choose from {sorted(PRESETS)}")
+        return PRESETS[cost]
+    if isinstance(cost, dict):
+        return CostParams(**cost)
+    raise TypeError(f"cost must be CostParams, a preset name or a dict, got {type(cost).__name__}")
+
+
+# --- compiled per-sample primitives (used by the env kernel too) ---------------------------
+
+@njit(cache=True, inline="always")
+def duration_cost(t_ms, beta):
+    """J_D(t) = 1 - 1 / (1 + beta t)."""
+    return 1.0 - 1.0 / (1.0 + beta * t_ms)
+
+
+@njit(cache=True, inline="always")
+def accuracy_sample(rx, ry, rz, wx, wy, wz, gy, gz, omega_scale):
+    """|x_G - x|^2 for one sample, x = (r, omega_scale * omega)."""
+    s2 = omega_scale * omega_scale
+    return (rx * rx + (ry - gy) * (ry - gy) + (rz - gz) * (rz - gz)
+            + s2 * (wx * wx + wy * wy + wz * wz))
+
+
+@njit(cache=True, inline="always")
+def energy_sample(u, u_prev):
+    """|u_k - u_{k-1}|^2 (rad^2)."""
+    e = 0.0
+    for m in range(u.shape[0]):
+        d = u[m] - u_prev[m]
+        e += d * d
+    return e
+
+
+@njit(cache=True, inline="always")
+def end_update(speed, peak, min_peak, fraction):
+    """One sample of the causal saccade-end rule: returns (new peak so far, ended now)."""
+    if speed > peak:
+        peak = speed
+    ended = peak >= min_peak and speed < fraction * peak
+    return peak, ended
+
+
+# --- whole trajectories -----------------------------------------------------------------------
+
+def saccade_end(speed: np.ndarray, dt_ms: float, cost: CostParams | None = None) -> int:
+    """Saccade end T in samples (1-based: sample n is ``speed[n-1]``), capped at T_max.
+
+    Args:
+        speed: eye speed |omega| (rad/s) after each command, (n,).
+        dt_ms: sample period (ms).
+    """
+    cost = get_cost(cost)
+    t_max = cost.t_max_steps(dt_ms)
+    peak = 0.0
+    for n in range(1, min(len(speed), t_max) + 1):
+        peak, ended = end_update(float(speed[n - 1]), peak, cost.min_peak_speed,
+                                 cost.end_fraction)
+        if ended:
+            return n
+    return t_max
+
+
+@dataclass(frozen=True)
+class CostTerms:
+    """The cost of one saccade: raw terms J_*, the weighted total J and the end sample T."""
+
+    J_duration: float
+    J_accuracy: float
+    J_energy: float
+    J: float
+    T: int
+    T_ms: float
+
+    def weighted(self, cost: CostParams) -> dict[str, float]:
+        return {"duration": cost.lambda_duration * self.J_duration,
+                "accuracy": cost.lambda_accuracy * self.J_accuracy,
+                "energy": cost.lambda_energy * self.J_energy}
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def episode_cost(rotvec: np.ndarray, omega: np.ndarray, commands: np.ndarray,
+                 u_prev: np.ndarray, goal: np.ndarray, dt_ms: float,
+                 cost: CostParams | str | None = None, T: int | None = None) -> CostTerms:
+    """Paper cost of a sampled trajectory.
+
+    Args:
+        rotvec: (n, 3) rotation vectors (rad/2) after each command.
+        omega: (n, 3) angular velocities (rad/s, eye frame) after each command.
+        commands: (n, 6) motor angles (rad), row k = u_k.
+        u_prev: (6,) command held before the saccade (u_{-1}).
+        goal: (2,) goal (G_y, G_z) or (3,) goal rotation vector whose x part is ignored
+            (the paper's goal has zero torsion).
+        dt_ms: sample period (ms).
+        T: saccade end in samples; ``None`` applies the saccade-end rule.
+    """
+    cost = get_cost(cost)
+    rotvec = np.asarray(rotvec, float)
+    omega = np.asarray(omega, float)
+    commands = np.asarray(commands, float)
+    g = np.asarray(goal, float).ravel()
+    gy, gz = (g[0], g[1]) if g.size == 2 else (g[1], g[2])
+    if T is None:
+        T = saccade_end(np.linalg.norm(omega, axis=1), dt_ms, cost)
+    W = cost.window
+    if len(rotvec) < T + W or len(commands) < T + W:
+        raise ValueError(f"trajectory has {len(rotvec)} samples; the cost needs T + W = {T + W}")
+    J_D = float(duration_cost(T * dt_ms, cost.beta))
+    J_A = 0.0
+    for n in range(T + 1, T + W + 1):
+        r, w = rotvec[n - 1], omega[n - 1]
+        J_A += accuracy_sample(r[0], r[1], r[2], w[0], w[1], w[2], gy, gz, cost.omega_scale)
+    J_E = 0.0
+    prev = np.asarray(u_prev, float)
+    for k in range(T + W):
+        J_E += energy_sample(commands[k], prev)
+        prev = commands[k]
+    J = cost.lambda_accuracy * J_A + cost.lambda_duration * J_D + cost.lambda_energy * J_E
+    return CostTerms(J_D, float(J_A), float(J_E), float(J), int(T), float(T * dt_ms))
