@@ -1,0 +1,99 @@
+"""Episode set-up shared by the single and the batched env: starts, goals, pretension."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from eye_gym import rotations as rot
+from eye_gym.plant import EyePlant
+
+START_MODES = ("zero", "random", "continuous")
+
+
+class PretensionCache:
+    """Pretension (Eq. 22) per start orientation; primary position is solved once."""
+
+    def __init__(self, plant: EyePlant, theta: float) -> None:
+        self.plant = plant
+        self.theta = theta
+        self._primary = plant.pretension((1.0, 0.0, 0.0, 0.0), theta=theta)
+
+    def __call__(self, quat: np.ndarray) -> np.ndarray:
+        q = rot.quat_canonical(np.asarray(quat, float))
+        if np.allclose(q, (1.0, 0.0, 0.0, 0.0), atol=1e-12, rtol=0):
+            return self._primary.copy()
+        return self.plant.pretension(q, theta=self.theta)
+
+
+def eccentricity_deg(gaze: np.ndarray) -> float:
+    """Angle (deg) between a gaze direction and primary gaze (+x)."""
+    return float(rot.angle_between_deg(np.asarray(gaze, float), np.array([1.0, 0.0, 0.0])))
+
+
+def check_in_range(az_el, range_deg: float, what: str) -> np.ndarray:
+    az_el = np.asarray(az_el, float).ravel()
+    if az_el.shape != (2,) or not np.all(np.isfinite(az_el)):
+        raise ValueError(f"{what} must be (azimuth_deg, elevation_deg), got {az_el.tolist()}")
+    ecc = eccentricity_deg(rot.azel_to_gaze(*az_el))
+    if ecc > range_deg + 1e-9:
+        raise ValueError(
+            f"{what} (azimuth {az_el[0]:.2f}, elevation {az_el[1]:.2f}) deg is {ecc:.1f} deg from "
+            f"primary position, outside the oculomotor range of {range_deg:g} deg")
+    return az_el
+
+
+def offset_gaze(gaze: np.ndarray, amplitude_deg: float, direction_deg: float) -> np.ndarray:
+    """Gaze ``amplitude_deg`` away from ``gaze`` in ``direction_deg`` (0 = rightward, 90 = up),
+    exactly: along the great circle leaving ``gaze`` in that direction of its tangent plane."""
+    g = np.asarray(gaze, float)
+    e_h = np.cross(g, [0.0, 0.0, 1.0])  # rightward tangent (x cross z = -y)
+    n = np.linalg.norm(e_h)
+    e_h = e_h / n if n > 1e-9 else np.array([0.0, -1.0, 0.0])
+    e_v = np.cross(e_h, g)
+    A = np.radians(amplitude_deg)
+    ph = np.radians(direction_deg)
+    out = np.cos(A) * g + np.sin(A) * (np.cos(ph) * e_h + np.sin(ph) * e_v)
+    return out / np.linalg.norm(out)
+
+
+def sample_goal(rng: np.random.Generator, start_quat: np.ndarray, amp_range: tuple[float, float],
+                range_deg: float, max_tries: int = 1000) -> np.ndarray:
+    """Goal (azimuth, elevation) deg: amplitude uniform in ``amp_range`` deg from the start gaze,
+    direction uniform; redrawn until it lies inside the oculomotor range."""
+    g0 = rot.gaze_direction(start_quat)
+    for _ in range(max_tries):
+        amp = rng.uniform(*amp_range)
+        direction = rng.uniform(0.0, 360.0)
+        g = offset_gaze(g0, amp, direction)
+        if eccentricity_deg(g) <= range_deg:
+            az, el = rot.gaze_to_azel(g)
+            return np.array([float(az), float(el)])
+    raise RuntimeError("could not draw a goal inside the oculomotor range")
+
+
+def sample_start(rng: np.random.Generator, max_deg: float) -> np.ndarray:
+    """A resting eccentric orientation in Listing's plane, uniform over the disc of gaze
+    eccentricities up to ``max_deg``."""
+    ecc = max_deg * np.sqrt(rng.uniform())
+    direction = rng.uniform(0.0, 360.0)
+    g = offset_gaze(np.array([1.0, 0.0, 0.0]), ecc, direction)
+    az, el = rot.gaze_to_azel(g)
+    return rot.listing_quat(az, el)
+
+
+def resolve_start(start, rng, last_quat, max_deg: float) -> np.ndarray:
+    """Start quaternion from a mode name, an (azimuth, elevation) pair or a quaternion."""
+    if isinstance(start, str):
+        if start == "zero":
+            return np.array([1.0, 0.0, 0.0, 0.0])
+        if start == "random":
+            return sample_start(rng, max_deg)
+        if start == "continuous":
+            return np.array([1.0, 0.0, 0.0, 0.0]) if last_quat is None else last_quat.copy()
+        raise ValueError(f"start must be one of {START_MODES}, (az, el) or a quaternion; got {start!r}")
+    a = np.asarray(start, float).ravel()
+    if a.shape == (2,):
+        return rot.listing_quat(a[0], a[1])
+    if a.shape == (4,) and np.all(np.isfinite(a)) and np.linalg.norm(a) > 0:
+        return rot.quat_canonical(a)
+    raise ValueError(f"start must be one of {START_MODES}, (az, el) or a quaternion; got {start!r}")
