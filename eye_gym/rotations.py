@@ -14,6 +14,8 @@ All functions accept arrays with the component axis last and broadcast over lead
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = [
@@ -50,6 +52,10 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
 
 def quat_canonical(q: np.ndarray) -> np.ndarray:
     """Unit quaternion with ``w >= 0`` (the reference simulator's sign convention)."""
+    q = np.asarray(q, float)
+    if q.ndim == 1:  # fast path for the env's reset
+        n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        return q / (n if q[0] >= 0 else -n)
     q = quat_normalize(q)
     return np.where(q[..., :1] < 0, -q, q)
 
@@ -122,6 +128,10 @@ def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def gaze_direction(q: np.ndarray) -> np.ndarray:
     """Unit gaze vector (the eye's x axis) in the head frame."""
+    q = np.asarray(q, float)
+    if q.ndim == 1:  # fast path: first column of R(q)
+        w, x, y, z = (float(v) for v in q / math.sqrt(float(q @ q)))
+        return np.array([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)])
     return quat_to_matrix(q)[..., :, 0]
 
 
@@ -145,6 +155,14 @@ def listing_rotvec(az_deg, el_deg) -> np.ndarray:
     This is the paper's goal ``x_G = (0, G_y, G_z)``: the single rotation from primary position
     about an axis in the y-z plane (Listing's plane of the laboratory frame).
     """
+    if np.ndim(az_deg) == 0 and np.ndim(el_deg) == 0:  # fast path for the env's reset
+        az, el = math.radians(float(az_deg)), math.radians(float(el_deg))
+        gx, gy, gz = math.cos(el) * math.cos(az), -math.cos(el) * math.sin(az), math.sin(el)
+        s = math.hypot(gy, gz)
+        if s < 1e-300:
+            return np.zeros(3)
+        t = math.tan(0.5 * math.atan2(s, gx)) / s
+        return np.array([0.0, -gz * t, gy * t])
     g = azel_to_gaze(az_deg, el_deg)
     rho = np.arccos(np.clip(g[..., 0], -1.0, 1.0))
     axis = np.stack([np.zeros_like(rho), -g[..., 2], g[..., 1]], axis=-1)
@@ -166,6 +184,11 @@ def angle_between_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angle (deg) between unit vectors, accurate for small angles."""
     a = np.asarray(a, float)
     b = np.asarray(b, float)
+    if a.ndim == 1 and b.ndim == 1:  # fast path
+        cx = a[1] * b[2] - a[2] * b[1]
+        cy = a[2] * b[0] - a[0] * b[2]
+        cz = a[0] * b[1] - a[1] * b[0]
+        return math.degrees(math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz), float(a @ b)))
     return np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1), np.sum(a * b, axis=-1)))
 
 

@@ -179,19 +179,10 @@ class BioEyeEnv(gym.Env, EzPickle):
         lo_obs[14:18] = 0.0
         self.observation_space = spaces.Box(lo_obs, hi_obs, dtype=np.float32)
 
-        # per-episode buffers, shaped (1, .) for the shared kernel
-        self._S = np.zeros((1, 10))
+        # one workspace row and observation row for the shared (batched) kernel
+        self._WS = np.zeros((1, EK.W_SIZE))
         self._A = np.zeros((1, 6))
-        self._UH = np.zeros((1, 6))
-        self._UPREV = np.zeros((1, 6))
-        self._APREV = np.zeros((1, 6))
-        self._GOAL = np.zeros((1, 2))
-        self._START_R = np.zeros((1, 3))
-        self._STATUS = np.zeros((1, EK.N_STATUS))
-        self._OBS = np.zeros((1, EK.OBS_SIZE))
-        self._REW = np.zeros((1, 3))
-        self._TEN = np.zeros((1, 6))
-        self._U = np.zeros((1, 6))
+        self._OBS = np.zeros((1, EK.OBS_SIZE), np.float32)
         self._DONE = np.zeros(1, np.bool_)
         self._last_quat: np.ndarray | None = None
         self._needs_reset = True
@@ -204,23 +195,24 @@ class BioEyeEnv(gym.Env, EzPickle):
     @property
     def u_hold(self) -> np.ndarray:
         """Pretension (rad) of the current episode's start: the command of action 0."""
-        return self._UH[0].copy()
+        return self._WS[0, EK.W_UH:EK.W_UH + 6].copy()
 
     def action_to_command(self, action) -> np.ndarray:
         out = np.empty(6)
-        EK.action_to_command(np.asarray(action, float), self._UH[0], self.u_max, out)
+        EK.action_to_command(np.asarray(action, float), self._WS[0, EK.W_UH:EK.W_UH + 6],
+                             self.u_max, out)
         return out
 
     def command_to_action(self, command) -> np.ndarray:
         """Inverse of :meth:`action_to_command` for commands in [0, u_max] (clipped)."""
         u = np.clip(np.asarray(command, float), 0.0, self.u_max)
-        uh = self._UH[0]
+        uh = self._WS[0, EK.W_UH:EK.W_UH + 6]
         scale = np.where(u >= uh, self.u_max - uh, uh)
         return np.clip((u - uh) / scale, -1.0, 1.0).astype(np.float32)
 
     @property
     def state_vector(self) -> np.ndarray:
-        return self._S[0].copy()
+        return self._WS[0, EK.W_S:EK.W_S + 10].copy()
 
     # -- Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -242,65 +234,54 @@ class BioEyeEnv(gym.Env, EzPickle):
         self.goal_azel = goal
         self.goal_rotvec = rot.listing_rotvec(goal[0], goal[1])
         u_hold = self._pretension(q0)
-        self._S[0] = self.start_state.to_vector()
-        self._UH[0] = u_hold
-        self._UPREV[0] = u_hold
-        self._APREV[0] = 0.0
-        self._GOAL[0] = self.goal_rotvec[1:]
-        self._START_R[0] = rot.quat_to_rotvec(q0)
-        self._STATUS[0] = 0.0
-        self._TEN[0] = self.plant.tension(q0, u_hold)
-        self._U[0] = u_hold
-        EK.write_obs(self._S[0], self._GOAL[0], self._APREV[0], self._STATUS[0],
-                     self._START_R[0], self._C, self._OBS[0])
+        EK.reset_row(self.plant.P, self._WS[0], self.start_state.quat, u_hold,
+                     self.goal_rotvec[1:].copy(), rot.quat_to_rotvec(q0), self._C, self._OBS[0])
         self._needs_reset = False
         if self.render_mode == "human":
             self.render()
-        return self._OBS[0].astype(np.float32), self._info(0.0, 0.0, 0.0)
+        return self._OBS[0].copy(), self._info(0.0, 0.0, 0.0)
 
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError("call reset() before step() (the episode has terminated)")
-        a = np.asarray(action, dtype=np.float64)
-        if a.shape != (6,):
-            raise ValueError(f"action must have shape (6,), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action contains NaN or inf: {a.tolist()}")
-        self._A[0] = a
-        EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps, self.n_ms,
-                           self.u_max, self._C, self._S, self._A, self._UH, self._UPREV,
-                           self._APREV, self._GOAL, self._START_R, self._STATUS, self._OBS,
-                           self._REW, self._TEN, self._U, self._DONE)
-        r_d, r_a, r_e = self._REW[0]
+        if np.shape(action) != (6,):
+            raise ValueError(f"action must have shape (6,), got {np.shape(action)}")
+        self._A[0] = action
+        bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
+                                 self.n_ms, self.u_max, self._C, self._A, self._WS, self._OBS,
+                                 self._DONE)
+        if bad >= 0:
+            raise ValueError(f"action contains NaN or inf: {np.asarray(action).tolist()}")
+        r_d, r_a, r_e = self._WS[0, EK.W_REW:EK.W_REW + 3]
         reward = float(r_d + r_a + r_e)
         terminated = bool(self._DONE[0])
         if terminated:
             self._needs_reset = True
-            self._last_quat = self._S[0, :4].copy()
+            self._last_quat = self._WS[0, EK.W_S:EK.W_S + 4].copy()
         if self.render_mode == "human":
             self.render()
-        return self._OBS[0].astype(np.float32), reward, terminated, False, \
+        return self._OBS[0].copy(), reward, terminated, False, \
             self._info(float(r_d), float(r_a), float(r_e), terminated)
 
     def _info(self, r_d: float, r_a: float, r_e: float, terminated: bool = False) -> dict:
-        s = self._S[0]
-        st = self._STATUS[0]
-        ended = bool(st[EK.ST_ENDED])
+        w = self._WS[0]
+        ended = bool(w[EK.W_ENDED])
+        buf = w[EK.W_INFO:].copy()  # one copy; the arrays below are views of it
         info = {
             "reward_duration": r_d,
             "reward_accuracy": r_a,
             "reward_energy": r_e,
-            "rotvec": s[1:4] / s[0],
-            "quat": s[0:4].copy(),
-            "omega": s[4:7].copy(),
-            "motor_angles": self._U[0].copy(),
-            "tension": self._TEN[0].copy(),
-            "slack": self._TEN[0] <= 0.0,
+            "rotvec": buf[0:3],
+            "quat": buf[3:7],
+            "omega": buf[7:10],
+            "motor_angles": buf[10:16],
+            "tension": buf[16:22],
+            "slack": buf[16:22] <= 0.0,
             "saccade_ended": ended,
-            "saccade_end_ms": float(st[EK.ST_T] * self.control_dt_ms) if ended else None,
+            "saccade_end_ms": float(w[EK.W_T] * self.control_dt_ms) if ended else None,
         }
         if terminated:
-            err = float(rot.angle_between_deg(rot.gaze_direction(s[0:4]),
+            err = float(rot.angle_between_deg(rot.gaze_direction(buf[3:7]),
                                               rot.azel_to_gaze(*self.goal_azel)))
             amp = float(rot.angle_between_deg(rot.gaze_direction(self.start_state.quat),
                                               rot.azel_to_gaze(*self.goal_azel)))
@@ -317,7 +298,8 @@ class BioEyeEnv(gym.Env, EzPickle):
 
         if self._renderer is None:
             self._renderer = EyeRenderer(self.plant, human=self.render_mode == "human")
-        frame = self._renderer.draw(self._S[0, :4], self._TEN[0], self.goal_azel)
+        buf = self._WS[0, EK.W_INFO:]
+        frame = self._renderer.draw(buf[3:7], buf[16:22], self.goal_azel)
         return frame if self.render_mode == "rgb_array" else None
 
     def close(self):

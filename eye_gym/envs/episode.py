@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from eye_gym import rotations as rot
@@ -20,14 +22,17 @@ class PretensionCache:
 
     def __call__(self, quat: np.ndarray) -> np.ndarray:
         q = rot.quat_canonical(np.asarray(quat, float))
-        if np.allclose(q, (1.0, 0.0, 0.0, 0.0), atol=1e-12, rtol=0):
+        if q[0] == 1.0 and not q[1:].any():
             return self._primary.copy()
         return self.plant.pretension(q, theta=self.theta)
 
 
+_PRIMARY_GAZE = np.array([1.0, 0.0, 0.0])
+
+
 def eccentricity_deg(gaze: np.ndarray) -> float:
     """Angle (deg) between a gaze direction and primary gaze (+x)."""
-    return float(rot.angle_between_deg(np.asarray(gaze, float), np.array([1.0, 0.0, 0.0])))
+    return float(rot.angle_between_deg(np.asarray(gaze, float), _PRIMARY_GAZE))
 
 
 def check_in_range(az_el, range_deg: float, what: str) -> np.ndarray:
@@ -45,15 +50,18 @@ def check_in_range(az_el, range_deg: float, what: str) -> np.ndarray:
 def offset_gaze(gaze: np.ndarray, amplitude_deg: float, direction_deg: float) -> np.ndarray:
     """Gaze ``amplitude_deg`` away from ``gaze`` in ``direction_deg`` (0 = rightward, 90 = up),
     exactly: along the great circle leaving ``gaze`` in that direction of its tangent plane."""
-    g = np.asarray(gaze, float)
-    e_h = np.cross(g, [0.0, 0.0, 1.0])  # rightward tangent (x cross z = -y)
-    n = np.linalg.norm(e_h)
-    e_h = e_h / n if n > 1e-9 else np.array([0.0, -1.0, 0.0])
-    e_v = np.cross(e_h, g)
-    A = np.radians(amplitude_deg)
-    ph = np.radians(direction_deg)
-    out = np.cos(A) * g + np.sin(A) * (np.cos(ph) * e_h + np.sin(ph) * e_v)
-    return out / np.linalg.norm(out)
+    gx, gy, gz = (float(v) for v in gaze)
+    # rightward tangent e_h = g x z, upward e_v = e_h x g
+    hx, hy = gy, -gx
+    n = math.hypot(hx, hy)
+    hx, hy = (hx / n, hy / n) if n > 1e-9 else (0.0, -1.0)
+    vx, vy, vz = hy * gz, -hx * gz, hx * gy - hy * gx
+    A = math.radians(amplitude_deg)
+    ph = math.radians(direction_deg)
+    ca, sa, cp, sp = math.cos(A), math.sin(A), math.cos(ph), math.sin(ph)
+    out = np.array([ca * gx + sa * (cp * hx + sp * vx), ca * gy + sa * (cp * hy + sp * vy),
+                    ca * gz + sa * sp * vz])
+    return out / math.sqrt(float(out @ out))
 
 
 def sample_goal(rng: np.random.Generator, start_quat: np.ndarray, amp_range: tuple[float, float],
@@ -66,8 +74,8 @@ def sample_goal(rng: np.random.Generator, start_quat: np.ndarray, amp_range: tup
         direction = rng.uniform(0.0, 360.0)
         g = offset_gaze(g0, amp, direction)
         if eccentricity_deg(g) <= range_deg:
-            az, el = rot.gaze_to_azel(g)
-            return np.array([float(az), float(el)])
+            return np.array([math.degrees(math.atan2(-g[1], g[0])),
+                             math.degrees(math.atan2(g[2], math.hypot(g[0], g[1])))])
     raise RuntimeError("could not draw a goal inside the oculomotor range")
 
 

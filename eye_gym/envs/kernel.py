@@ -1,8 +1,9 @@
 """The compiled env step shared by :class:`BioEyeEnv` (N = 1) and :class:`BioEyeVectorEnv`.
 
 It maps actions to motor angles, advances the plant (:func:`eye_gym.plant.kernels.step`), applies
-the saccade-end rule and the reward terms of :mod:`eye_gym.cost`, and writes the observation, all
-in one call so that the Python overhead of a step stays small.
+the saccade-end rule and the reward terms of :mod:`eye_gym.cost`, and writes the observation and
+the info values, all in one call. Every per-eye quantity lives in one row of a workspace array
+``WS`` (columns below) because numba's per-argument dispatch cost dominates a 1-eye step.
 """
 
 from __future__ import annotations
@@ -20,9 +21,17 @@ OBS_SIZE = 21
 OMEGA_OBS_SCALE = 0.05  # s: 20 rad/s -> 1
 ROTVEC_BOUND = 1.5
 OMEGA_BOUND = 3.0
-# status columns
-ST_PEAK, ST_ENDED, ST_WLEFT, ST_N, ST_T = 0, 1, 2, 3, 4
-N_STATUS = 5
+
+# workspace columns: plant state, pretension, previous command/action, goal, start, status,
+# reward terms, and the info block (rotvec, quat, omega, motor angles, tension)
+W_S, W_UH, W_UPREV, W_APREV, W_GOAL, W_START = 0, 10, 16, 22, 28, 30
+W_PEAK, W_ENDED, W_WLEFT, W_N, W_T = 33, 34, 35, 36, 37
+W_REW = 38  # duration, accuracy, energy
+W_INFO = 41  # rotvec 3, quat 4, omega 3, motor angles 6, tension 6
+INFO_SIZE = 22
+W_SIZE = W_INFO + INFO_SIZE
+I_ROTVEC, I_QUAT, I_OMEGA, I_U, I_TEN = 0, 3, 7, 10, 16
+
 # cost vector entries
 C_LA, C_LD, C_LE, C_BETA, C_OS, C_W, C_TMAX, C_FRAC, C_MINPK, C_DT = range(10)
 
@@ -50,63 +59,99 @@ def action_to_command(a, u_hold, u_max, out):
 
 
 @njit(cache=True)
-def write_obs(s, goal, a_prev, status, start_r, C, out):
-    qw = s[0] if s[0] != 0.0 else 1e-12  # r = q_vec / q_w does not depend on the sign of q
+def write_outputs(w, u, C, obs):
+    """Observation (float32 row) and info block of one eye from its workspace row ``w``."""
+    qw = w[W_S] if w[W_S] != 0.0 else 1e-12  # r = q_vec / q_w does not depend on q's sign
+    inf = W_INFO
     for j in range(3):
-        out[j] = _clip(s[1 + j] / qw, -ROTVEC_BOUND, ROTVEC_BOUND)
-        out[3 + j] = _clip(OMEGA_OBS_SCALE * s[4 + j], -OMEGA_BOUND, OMEGA_BOUND)
-        out[18 + j] = start_r[j]
-    out[6] = goal[0]
-    out[7] = goal[1]
+        r = w[W_S + 1 + j] / qw
+        obs[j] = _clip(r, -ROTVEC_BOUND, ROTVEC_BOUND)
+        obs[3 + j] = _clip(OMEGA_OBS_SCALE * w[W_S + 4 + j], -OMEGA_BOUND, OMEGA_BOUND)
+        obs[18 + j] = w[W_START + j]
+        w[inf + I_ROTVEC + j] = r
+        w[inf + I_OMEGA + j] = w[W_S + 4 + j]
+    for j in range(4):
+        w[inf + I_QUAT + j] = w[W_S + j]
+    obs[6] = w[W_GOAL]
+    obs[7] = w[W_GOAL + 1]
     for m in range(6):
-        out[8 + m] = a_prev[m]
-    out[14] = status[ST_ENDED]
-    out[15] = status[ST_WLEFT] / C[C_W]
-    out[16] = _clip(OMEGA_OBS_SCALE * status[ST_PEAK], 0.0, OMEGA_BOUND)
-    out[17] = _clip(status[ST_N] / C[C_TMAX], 0.0, 2.0)
+        obs[8 + m] = w[W_APREV + m]
+        w[inf + I_U + m] = u[m]
+    obs[14] = w[W_ENDED]
+    obs[15] = w[W_WLEFT] / C[C_W]
+    obs[16] = _clip(OMEGA_OBS_SCALE * w[W_PEAK], 0.0, OMEGA_BOUND)
+    obs[17] = _clip(w[W_N] / C[C_TMAX], 0.0, 2.0)
 
 
 @njit(cache=True)
-def env_step_kernel(P, integ, nsub, n_ms, u_max, C, S, A, UH, UPREV, APREV, GOAL, START_R,
-                    STATUS, OBS, REW, TEN, U_OUT, DONE):
-    """Step N eyes. REW[i] = (duration, accuracy, energy) terms, each with its sign."""
-    for i in range(S.shape[0]):
-        s = S[i]
-        u = U_OUT[i]
-        action_to_command(A[i], UH[i], u_max, u)
+def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE):
+    """Step N eyes (rows of WS) with actions A (N, 6).
+
+    Returns the index of the first eye whose action is not finite (then nothing is stepped),
+    or -1."""
+    for i in range(A.shape[0]):
+        for m in range(6):
+            if not math.isfinite(A[i, m]):
+                return i
+    for i in range(WS.shape[0]):
+        w = WS[i]
+        s = w[W_S:W_S + 10]
+        u = w[W_INFO + I_U:W_INFO + I_U + 6]
+        action_to_command(A[i], w[W_UH:W_UH + 6], u_max, u)
         for _ in range(n_ms):
             step(P, integ, nsub, s, u)
-        tensions(P, s, u, TEN[i])
-        st = STATUS[i]
-        n = st[ST_N] + 1.0
-        st[ST_N] = n
-        r_e = -C[C_LE] * energy_sample(u, UPREV[i])
+        tensions(P, s, u, w[W_INFO + I_TEN:W_INFO + I_TEN + 6])
+        n = w[W_N] + 1.0
+        w[W_N] = n
+        r_e = -C[C_LE] * energy_sample(u, w[W_UPREV:W_UPREV + 6])
         r_d = 0.0
         r_a = 0.0
         done = False
-        if st[ST_ENDED] == 0.0:
+        if w[W_ENDED] == 0.0:
             speed = math.sqrt(s[4] * s[4] + s[5] * s[5] + s[6] * s[6])
-            peak, ended = end_update(speed, st[ST_PEAK], C[C_MINPK], C[C_FRAC])
-            st[ST_PEAK] = peak
+            peak, ended = end_update(speed, w[W_PEAK], C[C_MINPK], C[C_FRAC])
+            w[W_PEAK] = peak
             dt = C[C_DT]
-            r_d = -C[C_LD] * (duration_cost(n * dt, C[C_BETA]) - duration_cost((n - 1.0) * dt,
-                                                                               C[C_BETA]))
+            r_d = -C[C_LD] * (duration_cost(n * dt, C[C_BETA])
+                              - duration_cost((n - 1.0) * dt, C[C_BETA]))
             if ended or n >= C[C_TMAX]:
-                st[ST_ENDED] = 1.0
-                st[ST_T] = n
-                st[ST_WLEFT] = C[C_W]
+                w[W_ENDED] = 1.0
+                w[W_T] = n
+                w[W_WLEFT] = C[C_W]
         else:
             qw = s[0]
             r_a = -C[C_LA] * accuracy_sample(s[1] / qw, s[2] / qw, s[3] / qw, s[4], s[5], s[6],
-                                             GOAL[i, 0], GOAL[i, 1], C[C_OS])
-            st[ST_WLEFT] -= 1.0
-            if st[ST_WLEFT] <= 0.0:
+                                             w[W_GOAL], w[W_GOAL + 1], C[C_OS])
+            w[W_WLEFT] -= 1.0
+            if w[W_WLEFT] <= 0.0:
                 done = True
-        REW[i, 0] = r_d
-        REW[i, 1] = r_a
-        REW[i, 2] = r_e
+        w[W_REW] = r_d
+        w[W_REW + 1] = r_a
+        w[W_REW + 2] = r_e
         DONE[i] = done
         for m in range(6):
-            UPREV[i, m] = u[m]
-            APREV[i, m] = _clip(A[i, m], -1.0, 1.0)
-        write_obs(s, GOAL[i], APREV[i], st, START_R[i], C, OBS[i])
+            w[W_UPREV + m] = u[m]
+            w[W_APREV + m] = _clip(A[i, m], -1.0, 1.0)
+        write_outputs(w, u, C, OBS[i])
+    return -1
+
+
+@njit(cache=True)
+def reset_row(P, w, quat, u_hold, goal_yz, start_r, C, obs):
+    """Put one eye at rest at ``quat`` holding ``u_hold``; fills its observation and info."""
+    for j in range(W_SIZE):
+        w[j] = 0.0
+    for j in range(4):
+        w[W_S + j] = quat[j]
+    for m in range(6):
+        w[W_UH + m] = u_hold[m]
+        w[W_UPREV + m] = u_hold[m]
+    w[W_GOAL] = goal_yz[0]
+    w[W_GOAL + 1] = goal_yz[1]
+    for j in range(3):
+        w[W_START + j] = start_r[j]
+    u = w[W_INFO + I_U:W_INFO + I_U + 6]
+    for m in range(6):
+        u[m] = u_hold[m]
+    tensions(P, w[W_S:W_S + 10], u, w[W_INFO + I_TEN:W_INFO + I_TEN + 6])
+    write_outputs(w, u, C, obs)
