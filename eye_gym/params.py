@@ -156,4 +156,10 @@ DEFAULT_PARAMS = PlantParams()
 """The reference simulator's parameters."""
 
 U_MAX: float = 3.0
-"""Upper motor-angle bound (rad): the range [0, 3] rad of the paper's training data (Fig. 9)."""
+"""Upper motor angle (rad) of the paper's NARX training data, range [0, 3] rad (Fig. 9)."""
+
+MOTOR_MAX: float = 4.0
+"""Upper motor angle (rad) of the env and the pretension solver. [0, 3] rad lies inside; the
+headroom is needed because with theta = 2 rad the Eq. (22) pretension needs SR above 3 rad beyond
+about 29 deg upward gaze (and IR beyond 28 deg downward); with 4 rad it exists to >= 52 deg
+eccentricity in every direction."""

@@ -20,7 +20,7 @@ from eye_gym.envs.episode import (
     resolve_start,
     sample_goal,
 )
-from eye_gym.params import U_MAX, PlantParams
+from eye_gym.params import MOTOR_MAX, PlantParams
 from eye_gym.plant import EyePlant, PlantState
 from eye_gym.plant.plant import DEFAULT_INTEGRATOR
 
@@ -44,7 +44,9 @@ class BioEyeEnv(gym.Env, EzPickle):
     ## Action Space
     ``Box(-1, 1, (6,), float32)``, one entry per motor (IR, MR, SR, LR, IO, SO), mapped piecewise
     linearly to a motor angle: ``a = 0`` holds the episode's pretension ``u_hold`` (the eye stays
-    still at its start), ``a = -1`` is 0 rad, ``a = +1`` is ``u_max`` (3 rad). Out-of-range
+    still at its start), ``a = -1`` is 0 rad, ``a = +1`` is ``u_max`` (4 rad; the paper's data
+range [0, 3] rad lies inside, and the headroom keeps Eq. (22)'s pretension feasible across the
+oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     actions are clipped; NaN/inf or a wrong shape raise ``ValueError``. Planners use
     ``env.unwrapped.command_to_action`` / ``action_to_command``.
 
@@ -113,7 +115,7 @@ class BioEyeEnv(gym.Env, EzPickle):
     | ``goal_amplitude_deg`` | (5, 33) | amplitude range of random goals (deg) |
     | ``oculomotor_range_deg`` | 40 | largest allowed gaze eccentricity (deg) |
     | ``pretension_theta`` | 2 | theta of Eq. (22) (rad) |
-    | ``u_max`` | 3 | largest motor angle (rad) |
+    | ``u_max`` | 4 | largest motor angle (rad) |
     | ``render_mode`` | None | "rgb_array" or "human" |
 
     ## Version History
@@ -138,7 +140,7 @@ class BioEyeEnv(gym.Env, EzPickle):
         goal_amplitude_deg: tuple[float, float] = (5.0, 33.0),
         oculomotor_range_deg: float = 40.0,
         pretension_theta: float = 2.0,
-        u_max: float = U_MAX,
+        u_max: float = MOTOR_MAX,
         render_mode: str | None = None,
     ) -> None:
         EzPickle.__init__(self, control_dt_ms, integrator, plant_params, cost, lambda_accuracy,
@@ -169,7 +171,7 @@ class BioEyeEnv(gym.Env, EzPickle):
         self.u_max = float(u_max)
         self.render_mode = render_mode
         self.metadata = dict(self.metadata, render_fps=int(round(1000.0 / self.control_dt_ms)))
-        self._pretension = PretensionCache(self.plant, float(pretension_theta))
+        self._pretension = PretensionCache(self.plant, float(pretension_theta), self.u_max)
         self._C = EK.cost_vector(self.cost, self.control_dt_ms)
 
         self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)

@@ -15,16 +15,17 @@ START_MODES = ("zero", "random", "continuous")
 class PretensionCache:
     """Pretension (Eq. 22) per start orientation; primary position is solved once."""
 
-    def __init__(self, plant: EyePlant, theta: float) -> None:
+    def __init__(self, plant: EyePlant, theta: float, u_max: float) -> None:
         self.plant = plant
         self.theta = theta
-        self._primary = plant.pretension((1.0, 0.0, 0.0, 0.0), theta=theta)
+        self.u_max = u_max
+        self._primary = plant.pretension((1.0, 0.0, 0.0, 0.0), theta=theta, u_max=u_max)
 
     def __call__(self, quat: np.ndarray) -> np.ndarray:
         q = rot.quat_canonical(np.asarray(quat, float))
         if q[0] == 1.0 and not q[1:].any():
             return self._primary.copy()
-        return self.plant.pretension(q, theta=self.theta)
+        return self.plant.pretension(q, theta=self.theta, u_max=self.u_max)
 
 
 _PRIMARY_GAZE = np.array([1.0, 0.0, 0.0])

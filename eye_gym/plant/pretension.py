@@ -16,7 +16,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from eye_gym import rotations as rot
-from eye_gym.params import ANTAGONIST_PAIRS, U_MAX
+from eye_gym.params import ANTAGONIST_PAIRS, MOTOR_MAX
 
 
 class NoEquilibriumError(ValueError):
@@ -35,7 +35,7 @@ def _affine_tension(plant, quat):
 
 
 def pretension(plant, quat=(1.0, 0.0, 0.0, 0.0), theta: float = 2.0, margin: float = 0.1,
-               u_max: float = U_MAX) -> np.ndarray:
+               u_max: float = MOTOR_MAX) -> np.ndarray:
     """Motor angles (rad, IR..SO) that hold the eye still at ``quat`` with all cables taut.
 
     Args:
@@ -43,7 +43,7 @@ def pretension(plant, quat=(1.0, 0.0, 0.0, 0.0), theta: float = 2.0, margin: flo
         quat: orientation (w, x, y, z).
         theta: minimum mean motor angle of each antagonist pair (rad); the paper: about 2.
         margin: minimum tension of every cable (N).
-        u_max: upper motor bound (rad).
+        u_max: upper motor bound (rad); the paper's Eq. (22) has none, we keep the env's range.
 
     Raises:
         NoEquilibriumError: if no command in [0, u_max] satisfies the constraints there.

@@ -1,0 +1,312 @@
+"""The paper's linear optimal controller (Section VI-A, Alg. 1): linear model + QP per duration.
+
+For a fixed planning horizon T (samples of the control period) the inner problem is
+
+    min_u  lambda_A J_A + lambda_E J_E     s.t.  xi_{k+1} = Ad xi_k + Bd (u_k - u_bar) + cd,
+                                                0 <= u_k <= u_max,   k = 0 .. T+W-1,
+
+with exactly :mod:`eye_gym.cost`'s definitions: J_A sums |x_G - x_n|^2 over samples
+n = T+1 .. T+W (x = (r, omega_scale * omega), sample n = state after command n-1) and J_E sums
+|u_k - u_{k-1}|^2 over k = 0 .. T+W-1 with u_{-1} = u_hold. The linear model
+(:mod:`eye_gym.models.linear`) lives in local coordinates xi = (eta, delta omega) about the start
+orientation; the accuracy term needs the rotation vector r, mapped linearly,
+r ~ r_bar + dr/deta eta (at primary position r ~ eta / 2). lambda_D J_D(T) is a constant of the
+inner problem.
+
+The dynamics are condensed (xi_n = Phi_n du + const_n, du = u - u_bar), which leaves a dense QP in
+6 (T + W) variables (at most 450 at 3 ms). It is solved exactly: first the unconstrained optimum
+by a cached Cholesky factorisation (the Hessian does not depend on the goal); if that violates a
+motor bound, Clarabel solves the bounded problem (interior point, with the 6W accuracy outputs
+lifted into extra variables so that its matrices stay sparse).
+
+Outer loop (Alg. 1): d = 10 horizons T_i = i T_max / d (i = 1..d), pick the smallest predicted
+total J; with ``refine=True`` (default) an integer golden-section search then refines T between
+the grid neighbours of that minimum (unimodality assumed there). The plan u_{0:T+W-1} is played
+open loop; the env then holds its last command. Every new start (continuous sequences) is
+re-linearised at ``env.start_state`` with the env's re-solved pretension ``env.u_hold``;
+linearisations are cached by orientation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+from scipy.linalg import cho_factor, cho_solve
+
+from agents.base import OpenLoopPolicy
+from eye_gym.cost import CostParams, duration_cost, episode_cost
+from eye_gym.models.linear import LinearModel, linearize
+
+_BOUND_TOL = 1e-10
+
+
+@dataclass(frozen=True)
+class QPSolution:
+    """Solution of the fixed-horizon QP. ``commands`` (T+W, 6) rad; predicted (linear-model)
+    raw terms ``J_A``, ``J_E``, ``J_D`` and weighted total ``J``; ``xi`` (T+W, 6) predicted local
+    states; ``solver`` "cholesky" (bounds inactive) or "clarabel"."""
+
+    T: int
+    commands: np.ndarray
+    xi: np.ndarray
+    J_A: float
+    J_E: float
+    J_D: float
+    J: float
+    solver: str
+
+
+class CondensedQP:
+    """Goal-independent matrices of the QP for one linear model, horizon T and cost weights."""
+
+    def __init__(self, model: LinearModel, T: int, cost: CostParams) -> None:
+        if T < 1:
+            raise ValueError(f"horizon T must be >= 1 sample, got {T}")
+        W = cost.window
+        N = T + W
+        self.T, self.W, self.N = T, W, N
+        self.lam_A, self.lam_E = cost.lambda_accuracy, cost.lambda_energy
+        Ad, Bd = model.Ad, model.Bd
+        # powers: AB[j] = Ad^j Bd, Apow[j] = Ad^j, csum[j] = sum_{i<j} Ad^i cd
+        AB = np.empty((N, 6, 6))
+        Apow = np.empty((N + 1, 6, 6))
+        csum = np.zeros((N + 1, 6))
+        Apow[0] = np.eye(6)
+        for j in range(N):
+            AB[j] = Apow[j] @ Bd
+            Apow[j + 1] = Ad @ Apow[j]
+            csum[j + 1] = csum[j] + Apow[j] @ model.cd
+        # output y = M xi + m0, M = blockdiag(dr/deta, omega_scale I)
+        M = np.zeros((6, 6))
+        M[:3, :3] = model.dr_deta
+        M[3:, 3:] = cost.omega_scale * np.eye(3)
+        Phi = np.zeros((W, 6, 6 * N))  # xi_n = Phi[n - T - 1] du + Apow[n] xi0 + csum[n]
+        for i, n in enumerate(range(T + 1, N + 1)):
+            for k in range(n):
+                Phi[i, :, 6 * k:6 * k + 6] = AB[n - 1 - k]
+        self.Phi = Phi
+        self.G = np.einsum("ab,wbj->waj", M, Phi).reshape(6 * W, 6 * N)
+        self.M = M
+        self.Apow_out = Apow[T + 1:N + 1]
+        self.csum_out = csum[T + 1:N + 1]
+        self.AB, self.Apow, self.csum = AB, Apow, csum
+        # energy: (Dm du)_k = du_k - du_{k-1}
+        Dm = sp.eye(6 * N, format="csc") - sp.eye(6 * N, k=-6, format="csc")
+        self.Dm = Dm
+        DtD = (Dm.T @ Dm).toarray()
+        self.H = 2.0 * (self.lam_A * self.G.T @ self.G + self.lam_E * DtD)
+        self.cho = cho_factor(self.H + 1e-14 * np.eye(6 * N))
+        # lifted sparse form for Clarabel: variables (du, y), y = G du + g
+        m = 6 * W
+        P = sp.block_diag([2.0 * self.lam_E * (Dm.T @ Dm), 2.0 * self.lam_A * sp.eye(m)])
+        self.P_lift = sp.triu(P, format="csc")
+        nb = 6 * N
+        A_eq = sp.hstack([sp.csc_matrix(self.G), -sp.eye(m)])
+        A_bd = sp.hstack([sp.vstack([sp.eye(nb), -sp.eye(nb)]), sp.csc_matrix((2 * nb, m))])
+        self.A_lift = sp.vstack([A_eq, A_bd], format="csc")
+
+    def offsets(self, model: LinearModel, goal_rotvec: np.ndarray, xi0: np.ndarray) -> np.ndarray:
+        """g (6W,): the outputs' value at du = 0."""
+        m0 = np.zeros(6)
+        m0[:3] = model.r_bar - np.array([0.0, goal_rotvec[1], goal_rotvec[2]])
+        free = np.einsum("wij,j->wi", self.Apow_out, xi0) + self.csum_out
+        return (free @ self.M.T + m0).ravel()
+
+    def predict(self, du: np.ndarray, xi0: np.ndarray) -> np.ndarray:
+        """Predicted local states (N, 6) after each command."""
+        D = du.reshape(self.N, 6)
+        out = np.empty((self.N, 6))
+        xi = xi0.copy()
+        for k in range(self.N):
+            xi = self.Apow[1] @ xi + self.AB[0] @ D[k] + self.csum[1]
+            out[k] = xi
+        return out
+
+
+def solve_fixed_horizon(model: LinearModel, qp: CondensedQP, goal_rotvec, u_hold, cost: CostParams,
+                        dt_ms: float, u_max: float, xi0: np.ndarray | None = None,
+                        settings: clarabel.DefaultSettings | None = None) -> QPSolution:
+    """Solve the QP of horizon ``qp.T`` for one goal (rotation vector, its x part ignored)."""
+    xi0 = np.zeros(6) if xi0 is None else np.asarray(xi0, float)
+    N = qp.N
+    g = qp.offsets(model, np.asarray(goal_rotvec, float), xi0)
+    e = np.zeros(6 * N)
+    e[:6] = np.asarray(u_hold, float) - model.u_bar  # du_{-1}
+    f = 2.0 * (qp.lam_A * qp.G.T @ g - qp.lam_E * (qp.Dm.T @ e))
+    lb = np.tile(-model.u_bar, N)
+    ub = np.tile(u_max - model.u_bar, N)
+    du = cho_solve(qp.cho, -f)
+    solver = "cholesky"
+    if np.any(du < lb - _BOUND_TOL) or np.any(du > ub + _BOUND_TOL):
+        if settings is None:
+            settings = clarabel.DefaultSettings()
+            settings.verbose = False
+            settings.tol_gap_abs = settings.tol_gap_rel = 1e-10
+            settings.tol_feas = 1e-10
+        m = 6 * qp.W
+        # lifted: lam_A |y|^2 with y = G du + g (equality rows), energy on du as before
+        q = np.concatenate([-2.0 * qp.lam_E * (qp.Dm.T @ e), np.zeros(m)])
+        b = np.concatenate([-g, ub, -lb])
+        cones = [clarabel.ZeroConeT(m), clarabel.NonnegativeConeT(12 * N)]
+        sol = clarabel.DefaultSolver(qp.P_lift, q, qp.A_lift, b, cones, settings).solve()
+        if str(sol.status) not in ("Solved", "AlmostSolved", "SolverStatus.Solved",
+                                   "SolverStatus.AlmostSolved"):
+            raise RuntimeError(f"QP solver failed for T={qp.T}: {sol.status}")
+        du = np.clip(np.asarray(sol.x)[:6 * N], lb, ub)
+        solver = "clarabel"
+    y = qp.G @ du + g
+    J_A = float(y @ y)
+    de = qp.Dm @ du - e
+    J_E = float(de @ de)
+    J_D = float(duration_cost(qp.T * dt_ms, cost.beta))
+    J = cost.lambda_accuracy * J_A + cost.lambda_energy * J_E + cost.lambda_duration * J_D
+    U = (du.reshape(N, 6) + model.u_bar)
+    return QPSolution(qp.T, U, qp.predict(du, xi0), J_A, J_E, J_D, float(J), solver)
+
+
+def _golden_integer(f, lo: int, hi: int, known: dict[int, float]) -> int:
+    """Integer golden-section search for the minimum of a unimodal f on [lo, hi]."""
+    phi = (np.sqrt(5.0) - 1.0) / 2.0
+
+    def val(t: int) -> float:
+        if t not in known:
+            known[t] = f(t)
+        return known[t]
+
+    a, b = lo, hi
+    while b - a > 2:
+        c = int(round(b - phi * (b - a)))
+        d = int(round(a + phi * (b - a)))
+        if c == d:
+            d = c + 1
+        if val(c) <= val(d):
+            b = d
+        else:
+            a = c
+    return min(range(a, b + 1), key=val)
+
+
+class LinearQPPolicy(OpenLoopPolicy):
+    """The linear-QP reference controller (module docstring).
+
+    Args:
+        n_durations: d, the number of horizons of the outer grid (paper: 10).
+        refine: integer golden-section refinement of T around the grid minimum.
+        method: Jacobian method of the linearisation ("analytic" or "fd").
+        evaluate_on_plant: also play every candidate plan on the env's true plant and store its
+            cost (for Fig. 7 bottom); it never influences the choice of T.
+        cost: cost weights for planning; ``None`` uses ``env.cost``.
+
+    After ``reset``, ``plan_info`` holds ``T`` (chosen horizon, samples), ``T_ms``,
+    ``per_T`` (list of dicts: T, T_ms, grid, predicted J and partials, and with
+    ``evaluate_on_plant`` the true-plant partials at that horizon and with the 10% rule), and
+    the chosen plan's predicted states.
+    """
+
+    name = "linear-qp"
+
+    def __init__(self, n_durations: int = 10, refine: bool = True, method: str = "analytic",
+                 evaluate_on_plant: bool = False, cost: CostParams | None = None) -> None:
+        super().__init__()
+        if int(n_durations) < 1:
+            raise ValueError(f"n_durations must be >= 1, got {n_durations}")
+        self.n_durations = int(n_durations)
+        self.refine = bool(refine)
+        self.method = method
+        self.evaluate_on_plant = bool(evaluate_on_plant)
+        self.cost = cost
+        self._models: dict = {}
+        self._qps: dict = {}
+        self._settings = clarabel.DefaultSettings()
+        self._settings.verbose = False
+
+    # -- caches -------------------------------------------------------------------------------
+    def model_for(self, env) -> LinearModel:
+        """The linearisation at the env's start (cached by orientation, pretension, period)."""
+        q = np.asarray(env.start_state.quat, float)
+        u_hold = np.asarray(env.u_hold, float)
+        key = (np.round(q, 12).tobytes(), np.round(u_hold, 12).tobytes(),
+               float(env.control_dt_ms), env.plant.params.digest())
+        if key not in self._models:
+            if len(self._models) > 256:
+                self._models.clear()
+                self._qps.clear()
+            self._models[key] = linearize(env.plant, q, u_bar=u_hold, dt_ms=env.control_dt_ms,
+                                          method=self.method)
+        return self._models[key]
+
+    def qp_for(self, model: LinearModel, T: int, cost: CostParams) -> CondensedQP:
+        key = (id(model), T, cost.lambda_accuracy, cost.lambda_energy, cost.omega_scale,
+               cost.window)
+        if key not in self._qps:
+            self._qps[key] = CondensedQP(model, T, cost)
+        return self._qps[key]
+
+    # -- planning -----------------------------------------------------------------------------
+    def grid(self, cost: CostParams, dt_ms: float) -> list[int]:
+        """The outer grid T_i = i T_max / d, i = 1..d, in samples (rounded, distinct)."""
+        t_max = cost.t_max_steps(dt_ms)
+        g = sorted({max(1, int(round(t_max * (i + 1) / self.n_durations)))
+                    for i in range(self.n_durations)})
+        return g
+
+    def _play(self, env, U: np.ndarray, cost: CostParams, T: int) -> dict:
+        """Cost of plan U on the true plant: at horizon T and by the env's 10% rule."""
+        t_max = cost.t_max_steps(env.control_dt_ms)
+        n = max(len(U), t_max + cost.window)
+        Ufull = np.vstack([U, np.tile(U[-1], (n - len(U), 1))])
+        traj = env.plant.rollout(np.repeat(Ufull, env.n_ms, axis=0),
+                                 env.start_state.to_vector())
+        idx = np.arange(env.n_ms - 1, n * env.n_ms, env.n_ms)
+        r, w = traj.rotvec[idx], traj.omega[idx]
+        at_T = episode_cost(r, w, Ufull, env.u_hold, env.goal_rotvec, env.control_dt_ms, cost,
+                            T=T)
+        rule = episode_cost(r, w, Ufull, env.u_hold, env.goal_rotvec, env.control_dt_ms, cost)
+        return {"plant_J": at_T.J, "plant_J_A": at_T.J_accuracy, "plant_J_E": at_T.J_energy,
+                "plant_J_D": at_T.J_duration, "rule_J": rule.J, "rule_T": rule.T,
+                "rule_T_ms": rule.T_ms}
+
+    def plan(self, env) -> np.ndarray:
+        cost = env.cost if self.cost is None else self.cost
+        dt_ms = float(env.control_dt_ms)
+        model = self.model_for(env)
+        xi0 = model.local_state(env.start_state.quat, env.start_state.omega)
+        sols: dict[int, QPSolution] = {}
+
+        def total(T: int) -> float:
+            if T not in sols:
+                sols[T] = solve_fixed_horizon(model, self.qp_for(model, T, cost),
+                                              env.goal_rotvec, env.u_hold, cost, dt_ms,
+                                              env.u_max, xi0, self._settings)
+            return sols[T].J
+
+        grid = self.grid(cost, dt_ms)
+        vals = [total(T) for T in grid]
+        i = int(np.argmin(vals))
+        best = grid[i]
+        if self.refine and len(grid) > 1:
+            lo = grid[i - 1] + 1 if i > 0 else 1
+            hi = grid[i + 1] - 1 if i + 1 < len(grid) else grid[i]
+            known = {T: sols[T].J for T in sols}
+            best = _golden_integer(total, lo, hi, known)
+            if total(best) > sols[grid[i]].J:
+                best = grid[i]
+        per_T = []
+        gset = set(grid)
+        for T in sorted(sols):
+            s = sols[T]
+            row = {"T": T, "T_ms": T * dt_ms, "grid": T in gset, "J": s.J,
+                   "J_A": s.J_A, "J_E": s.J_E, "J_D": s.J_D,
+                   "wJ_A": cost.lambda_accuracy * s.J_A, "wJ_E": cost.lambda_energy * s.J_E,
+                   "wJ_D": cost.lambda_duration * s.J_D, "solver": s.solver}
+            if self.evaluate_on_plant:
+                row.update(self._play(env, s.commands, cost, T))
+            per_T.append(row)
+        chosen = sols[best]
+        self.plan_info = {"T": best, "T_ms": best * dt_ms, "J_pred": chosen.J, "per_T": per_T,
+                          "xi_pred": chosen.xi, "rotvec_pred": model.rotvec_linear(chosen.xi[:, :3]),
+                          "n_qp": len(sols), "solvers": sorted({s.solver for s in sols.values()})}
+        return chosen.commands

@@ -1,0 +1,25 @@
+"""The analysis suite: every policy's saccades are scored by the same functions.
+
+Modules (each works on plain arrays, so it can score any trajectory, recorded or synthetic):
+
+* :mod:`~eye_gym.analysis.metrics`: per-saccade measures (end time by the 10% rule, duration,
+  amplitude, peak velocity, errors, straightness, skewness, torsion);
+* :mod:`~eye_gym.analysis.listing`: Listing's-plane fit, the rotation into Listing's
+  coordinates and torsion statistics per amplitude bin (Table III);
+* :mod:`~eye_gym.analysis.main_sequence`: D = a A + b and Vpk = eta (1 - exp(-A / c)) fits;
+* :mod:`~eye_gym.analysis.pairing`: agonist/antagonist pairing and pulse-step shape of the
+  motor commands, single-muscle pulling directions (Fig. 16);
+* :mod:`~eye_gym.analysis.tables`: the paper's numbers with their source, and table assembly;
+* :mod:`~eye_gym.analysis.figures`: the paper's figures as PNG (matplotlib, Agg).
+
+Sample convention (as :mod:`eye_gym.cost`): trajectories are given as the state after each
+control command (row k = sample k + 1, at time (k + 1) dt), with the start state separately.
+"""
+
+from eye_gym.analysis.listing import ListingFit, fit_listing_plane, torsion_table
+from eye_gym.analysis.main_sequence import fit_duration, fit_peak_velocity
+from eye_gym.analysis.metrics import saccade_metrics
+from eye_gym.analysis.pairing import pulse_step
+
+__all__ = ["ListingFit", "fit_listing_plane", "torsion_table", "fit_duration",
+           "fit_peak_velocity", "saccade_metrics", "pulse_step"]

@@ -1,0 +1,186 @@
+"""The plant against the authors' simulator, conservation laws, equilibria, slack, time constant."""
+
+import numpy as np
+import pytest
+from conftest import load_case
+from scipy.optimize import curve_fit
+
+from eye_gym import rotations as rot
+from eye_gym.params import DEFAULT_PARAMS, PlantParams
+from eye_gym.plant import EyePlant, NoEquilibriumError, PlantState
+
+AUTHORS_PRETENSION = np.array([2.01893712481317, 1.96299387485996, 1.98106292418320,
+                               2.03700617391867, 1.97146423659847, 2.02853581254045])
+
+
+@pytest.mark.parametrize("case", [1, 2])
+def test_reference_integrator_reproduces_authors_simulator(case):
+    U, ref, _ = load_case(case)
+    traj = EyePlant(integrator="reference").rollout(U)
+    assert np.abs(traj.quat - ref[:, :4]).max() < 1e-9
+    assert np.abs(traj.omega - ref[:, 4:]).max() < 1e-9
+
+
+@pytest.mark.parametrize("case", [1, 2])
+def test_default_integrator_tracks_converged_solution(case):
+    U, _, conv = load_case(case)
+    traj = EyePlant().rollout(U)
+    assert rot.quat_angle_deg(traj.quat, conv[:, :4]).max() < 0.01
+    # the reference Euler is off by ~0.05 deg on case 2: the default is the better integrator
+    if case == 2:
+        ref_traj = EyePlant(integrator="reference").rollout(U)
+        assert rot.quat_angle_deg(ref_traj.quat, conv[:, :4]).max() > 0.02
+
+
+def test_case2_ends_about_30_deg_right():
+    U, _, conv = load_case(2)
+    az, el = rot.gaze_to_azel(EyePlant().rollout(U).gaze[-1])
+    assert 25 < az < 35 and abs(el) < 2
+
+
+def test_pretension_at_primary_matches_authors():
+    u = EyePlant().pretension()
+    assert np.abs(u - AUTHORS_PRETENSION).max() < 1e-3
+    assert np.abs(u - AUTHORS_PRETENSION).max() < 1e-6  # in fact to solver tolerance
+    f = EyePlant().tension([1, 0, 0, 0], u)
+    np.testing.assert_allclose(f, [6.40, 6.34, 6.39, 5.82, 6.89, 7.07], atol=0.01)
+
+
+def _undamped(**kw):
+    return PlantParams(damping=(0.0, 0.0, 0.0), deadzone=False, **kw)
+
+
+def test_energy_conserved_without_damping():
+    plant = EyePlant(_undamped())
+    u = plant.pretension() + np.array([0.0, -0.2, 0.05, 0.2, 0.0, -0.05])
+    traj = plant.rollout(np.tile(u, (1000, 1)))
+    E = np.array([plant.energy(q, w, u) for q, w in zip(traj.quat, traj.omega, strict=True)])
+    E0 = plant.energy([1, 0, 0, 0], [0, 0, 0], u)
+    assert traj.speed.max() > 1.0  # it really moves
+    assert np.abs(E - E0).max() / E0 < 1e-6
+
+
+def test_angular_momentum_conserved_without_cables():
+    plant = EyePlant(_undamped())
+    u = np.full(6, -10.0)  # every cable slack: a free rigid body
+    state = PlantState(np.array([1.0, 0, 0, 0]), np.array([3.0, -2.0, 5.0]), np.zeros(3))
+    traj = plant.rollout(np.tile(u, (1000, 1)), state)
+    assert traj.slack.all()
+    I = DEFAULT_PARAMS.inertia
+    L = np.einsum("tij,tj->ti", rot.quat_to_matrix(traj.quat), I * traj.omega)
+    L0 = I * state.omega
+    assert np.abs(L - L0).max() / np.linalg.norm(L0) < 1e-8
+
+
+@pytest.mark.parametrize("azel", [(0.0, 0.0), (20.0, 0.0), (14.0, 14.0), (0.0, -20.0)])
+@pytest.mark.parametrize("deadzone", [True, False])
+def test_pretension_holds_eye_still(azel, deadzone):
+    plant = EyePlant(PlantParams(deadzone=deadzone))
+    q = rot.listing_quat(*azel)
+    u = plant.pretension(q)
+    assert np.abs(plant.elastic_torque(q, u)).max() < 1e-10
+    assert (plant.tension(q, u) > 0).all()
+    assert plant.tension(q, u).min() >= 0.1 - 1e-9
+    for a, b in ((1, 3), (0, 2), (4, 5)):
+        assert u[a] + u[b] >= 4.0 - 1e-9
+    traj = plant.rollout(np.tile(u, (1000, 1)), PlantState.at_rest(q))
+    assert rot.quat_angle_deg(traj.quat, q).max() < 1e-6
+
+
+def test_no_equilibrium_is_a_clear_error():
+    plant = EyePlant()
+    with pytest.raises(NoEquilibriumError, match="no tensioned equilibrium"):
+        plant.pretension(rot.listing_quat(0.0, 60.0))  # feasible only to ~52 deg upward
+    with pytest.raises(NoEquilibriumError):
+        plant.pretension(rot.listing_quat(0.0, 35.0), u_max=3.0)  # SR would need > 3 rad
+
+
+def test_slack_cable_exerts_no_force():
+    plant = EyePlant()
+    u = plant.pretension().copy()
+    q = rot.listing_quat(10.0, 5.0)
+    u[1] = -0.5  # MR unwound far below its pretension: slack
+    f = plant.tension(q, u)
+    assert f[1] == 0.0 and (np.delete(f, 1) > 0).all()
+    tau = plant.elastic_torque(q, u)
+    u2 = u.copy()
+    u2[1] = -1.0  # slacker still: nothing changes
+    np.testing.assert_array_equal(plant.elastic_torque(q, u2), tau)
+    expected = plant.moment_arms(q) @ f
+    np.testing.assert_allclose(tau, expected, atol=1e-15)
+
+
+def test_slow_horizontal_time_constant_matches_linearisation():
+    params = PlantParams(deadzone=False)
+    plant = EyePlant(params)
+    u0 = plant.pretension()
+    # horizontal stiffness K_zz by central differences of the elastic torque about z
+    h = 1e-6
+    tz = [plant.elastic_torque(rot.axis_angle_to_quat([0, 0, 1], s * h), u0)[2] for s in (1, -1)]
+    K_zz = -(tz[0] - tz[1]) / (2 * h)
+    tau_lin = params.damping[2] / K_zz
+    assert 0.4 < tau_lin < 0.55  # ~0.47 s (eye-plant.md)
+    u = u0 + np.array([0, -0.01, 0, 0.01, 0, 0])
+    traj = plant.rollout(np.tile(u, (3000, 1)))
+    t = traj.time
+    y = np.degrees(2 * np.arctan(-traj.rotvec[:, 2]))
+    sel = t > 0.05  # past the fast (I/D ~ 10 ms) phase
+    (A, tau, c), _ = curve_fit(lambda t, A, tau, c: A * (1 - np.exp(-t / tau)) + c, t[sel], y[sel],
+                               p0=(1.0, 0.5, 0.0))
+    assert abs(tau - tau_lin) / tau_lin < 0.10
+
+
+def test_rollout_api_shapes_and_state_convention():
+    plant = EyePlant()
+    u0 = plant.pretension()
+    U = np.tile(u0, (50, 1))
+    U[:10, 3] += 0.5
+    U[:10, 1] -= 0.5
+    tr = plant.rollout(U)
+    assert tr.quat.shape == (50, 4) and tr.rotvec.shape == (50, 3) and tr.omega.shape == (50, 3)
+    assert tr.tension.shape == (50, 6) and tr.slack.shape == (50, 6) and tr.slack.dtype == bool
+    assert (tr.quat[:, 0] >= 0).all()
+    np.testing.assert_allclose(tr.rotvec, tr.quat[:, 1:] / tr.quat[:, :1])
+    # continuing from final_state equals one long rollout
+    a = plant.rollout(U[:20])
+    b = plant.rollout(U[20:], a.final_state)
+    np.testing.assert_array_equal(np.vstack([a.quat, b.quat]), tr.quat)
+    # the single-step call uses the same kernel
+    s = plant._state_vector(None)
+    for row in U[:5]:
+        plant.step(s, row)
+    np.testing.assert_array_equal(s[4:7], tr.omega[4])
+
+
+def test_bad_input_is_rejected():
+    plant = EyePlant()
+    with pytest.raises(ValueError, match="shape"):
+        plant.rollout(np.zeros((10, 5)))
+    with pytest.raises(ValueError, match="NaN"):
+        plant.rollout(np.full((3, 6), np.nan))
+    with pytest.raises(ValueError, match="integrator"):
+        EyePlant(integrator="euler")
+
+
+@pytest.mark.parametrize("bad, msg", [
+    (dict(inertia=(0.0, 1e-4, 1e-4)), "inertia"),
+    (dict(cable_k=-1.0), "stiffness"),
+    (dict(eye_points=np.full((6, 3), np.nan)), "eye_points"),
+    (dict(head_points=np.zeros((5, 3))), "head_points"),
+    (dict(damping=(-0.1, 0.0, 0.0)), "damping"),
+])
+def test_invalid_parameters_fail_at_construction(bad, msg):
+    with pytest.raises(ValueError, match=msg):
+        PlantParams(**bad)
+
+
+def test_params_are_immutable_and_hashable():
+    p = PlantParams()
+    with pytest.raises(Exception):  # noqa: B017  frozen dataclass
+        p.cable_k = 1.0
+    with pytest.raises(ValueError):
+        p.inertia[0] = 1.0
+    assert p == PlantParams() and p.digest() == PlantParams().digest()
+    assert p.replace(cable_k=21.0).digest() != p.digest()
+    np.testing.assert_allclose(p.rest_length, [0.1515, 0.1486, 0.1488, 0.1680, 0.1373, 0.1378],
+                               atol=1e-4)
