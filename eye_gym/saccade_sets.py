@@ -133,7 +133,7 @@ def oculomotor_set(seed: int = 0, n: int = 48, max_ecc_deg: float = 30.0,
         for d in DIRECTIONS_DEG:
             g = offset_gaze(np.array([1.0, 0.0, 0.0]), ecc, d)
             az, el = rot.gaze_to_azel(g)
-            starts.append((round(float(az), 3), round(float(el), 3)))
+            starts.append((round(float(az), 3) + 0.0, round(float(el), 3) + 0.0))
     out = []
     golden = 137.50776405
     for i in range(n):
@@ -152,7 +152,8 @@ def oculomotor_set(seed: int = 0, n: int = 48, max_ecc_deg: float = 30.0,
         out.append(Saccade((round(float(az), 3), round(float(el), 3)), start, f"grid{i:02d}"))
     return SaccadeSet("oculomotor", tuple(out), ("given",),
                       f"{n} saccades from 17 starts (0, 10, 20 deg eccentric), amplitudes "
-                      f"{amplitude_deg[0]:g}-{amplitude_deg[1]:g} deg, goals <= {max_ecc_deg:g} deg")
+                      f"{amplitude_deg[0]:g}-{amplitude_deg[1]:g} deg, goals <= {max_ecc_deg:g} "
+                      "deg from primary")
 
 
 def heldout_set(seed: int = 2024, n: int = 24, amplitude_deg: tuple[float, float] = (6.0, 30.0),

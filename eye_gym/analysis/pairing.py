@@ -86,7 +86,8 @@ def reciprocal_pairs(roles: Sequence[str]) -> dict[str, bool]:
     return out
 
 
-def pairing_by_direction(directions_deg: Sequence[float], pulses: Sequence[list[dict]]) -> list[dict]:
+def pairing_by_direction(directions_deg: Sequence[float],
+                         pulses: Sequence[list[dict]]) -> list[dict]:
     """One row per direction label: majority role per motor, the agonists / antagonists,
     reciprocity of each pair, and the mean pulse-step shape of the active motors."""
     if len(directions_deg) != len(pulses):

@@ -186,6 +186,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self._A = np.zeros((1, 6))
         self._OBS = np.zeros((1, EK.OBS_SIZE), np.float32)
         self._DONE = np.zeros(1, np.bool_)
+        self._SKIP = np.zeros(1, np.bool_)
         self._last_quat: np.ndarray | None = None
         self._needs_reset = True
         self.goal_azel = np.zeros(2)
@@ -251,7 +252,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self._A[0] = action
         bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
                                  self.n_ms, self.u_max, self._C, self._A, self._WS, self._OBS,
-                                 self._DONE)
+                                 self._DONE, self._SKIP)
         if bad >= 0:
             raise ValueError(f"action contains NaN or inf: {np.asarray(action).tolist()}")
         r_d, r_a, r_e = self._WS[0, EK.W_REW:EK.W_REW + 3]

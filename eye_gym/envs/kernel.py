@@ -84,16 +84,21 @@ def write_outputs(w, u, C, obs):
 
 
 @njit(cache=True)
-def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE):
-    """Step N eyes (rows of WS) with actions A (N, 6).
+def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
+    """Step N eyes (rows of WS) with actions A (N, 6); rows with SKIP[i] are left untouched
+    (the batched env resets them instead).
 
     Returns the index of the first eye whose action is not finite (then nothing is stepped),
     or -1."""
     for i in range(A.shape[0]):
+        if SKIP[i]:
+            continue
         for m in range(6):
             if not math.isfinite(A[i, m]):
                 return i
     for i in range(WS.shape[0]):
+        if SKIP[i]:
+            continue
         w = WS[i]
         s = w[W_S:W_S + 10]
         u = w[W_INFO + I_U:W_INFO + I_U + 6]

@@ -95,7 +95,7 @@ class BioEyeVectorEnv(VectorEnv):
         # eyes that terminated last step are reset now (next-step autoreset); step the others
         bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
                                  self.n_ms, self.u_max, self._C, self._A, self._WS, self._OBS,
-                                 self._DONE) if not resetting.any() else self._step_subset(~resetting)
+                                 self._DONE, resetting)
         if bad >= 0:
             raise ValueError(f"actions of eye {bad} contain NaN or inf: {a[bad].tolist()}")
         rew = self._WS[:, EK.W_REW:EK.W_REW + 3].copy()
@@ -109,19 +109,6 @@ class BioEyeVectorEnv(VectorEnv):
         rewards = rew[:, 0] + rew[:, 1] + rew[:, 2]
         return (self._OBS.copy(), rewards, terminated, np.zeros(self.num_envs, np.bool_),
                 self._infos(rew))
-
-    def _step_subset(self, mask: np.ndarray) -> int:
-        idx = np.flatnonzero(mask)
-        if idx.size == 0:
-            return -1
-        WS, OBS, A = self._WS[idx], self._OBS[idx], self._A[idx]
-        DONE = np.zeros(idx.size, np.bool_)
-        bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
-                                 self.n_ms, self.u_max, self._C, A, WS, OBS, DONE)
-        if bad >= 0:
-            return int(idx[bad])
-        self._WS[idx], self._OBS[idx], self._DONE[idx] = WS, OBS, DONE
-        return -1
 
     def _infos(self, rew: np.ndarray) -> dict:
         buf = self._WS[:, EK.W_INFO:].copy()

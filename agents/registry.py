@@ -1,0 +1,112 @@
+"""Policies by name, with lazy imports (torch and the solvers load only when needed).
+
+======================  ==========================================  ===================
+name                    object                                      kind
+======================  ==========================================  ===================
+``zero``                :class:`agents.base.ZeroPolicy`             floor baseline
+``random``              :class:`agents.base.RandomPolicy`           floor baseline
+``linear-qp``           ``agents.linear_qp:LinearQPPolicy``         optimal control
+``narx-sqp``            ``agents.narx_sqp:NarxSQPPolicy``           optimal control
+``plant-sqp``           ``agents.plant_sqp:PlantSQPPolicy``         optimal control
+``ppo`` / ``sac``       ``agents.rl.load_policy(algo, ...)``        RL (trained agent)
+======================  ==========================================  ===================
+
+:func:`make_policy` raises :class:`PolicyUnavailable` (with the list of what is available) when a
+policy's module is not installed or its trained agent cannot be found.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from agents.base import SaccadePolicy
+
+
+class PolicyUnavailable(RuntimeError):
+    """A known policy that cannot be built here (module missing, no trained agent)."""
+
+
+@dataclass(frozen=True)
+class PolicySpec:
+    name: str
+    module: str
+    attr: str
+    kind: str
+    description: str
+
+
+POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
+    PolicySpec("linear-qp", "agents.linear_qp", "LinearQPPolicy", "optimal-control",
+               "the paper's linearised model + QP over durations (Section V-A, Alg. 1)"),
+    PolicySpec("narx-sqp", "agents.narx_sqp", "NarxSQPPolicy", "optimal-control",
+               "the paper's NARX network model + SQP (Section V-B)"),
+    PolicySpec("plant-sqp", "agents.plant_sqp", "PlantSQPPolicy", "optimal-control",
+               "SQP on the true nonlinear plant (the optimality reference)"),
+    PolicySpec("ppo", "agents.rl", "load_policy", "rl", "trained PPO agent (Stable-Baselines3)"),
+    PolicySpec("sac", "agents.rl", "load_policy", "rl", "trained SAC agent (Stable-Baselines3)"),
+    PolicySpec("zero", "agents.base", "ZeroPolicy", "baseline", "holds the pretension"),
+    PolicySpec("random", "agents.base", "RandomPolicy", "baseline", "uniform random actions"),
+)}
+
+DEFAULT_POLICIES: tuple[str, ...] = tuple(POLICIES)
+"""What ``evaluate.py`` runs without ``--policies`` (unavailable ones are skipped)."""
+
+
+def module_available(name: str) -> bool:
+    """True when the policy's module can be imported (without importing it)."""
+    spec = _spec(name)
+    try:
+        return importlib.util.find_spec(spec.module) is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def _spec(name: str) -> PolicySpec:
+    if name not in POLICIES:
+        raise ValueError(f"unknown policy {name!r}; known policies: {', '.join(POLICIES)}")
+    return POLICIES[name]
+
+
+def available_policies() -> list[str]:
+    """Policies whose module is importable (an RL one may still lack a trained agent)."""
+    return [n for n in POLICIES if module_available(n)]
+
+
+def _load(spec: PolicySpec) -> Callable:
+    if not module_available(spec.name):
+        raise PolicyUnavailable(
+            f"policy {spec.name!r} needs module {spec.module}, which is not available here; "
+            f"available policies: {', '.join(available_policies())}")
+    return getattr(importlib.import_module(spec.module), spec.attr)
+
+
+def make_policy(name: str, seed: int = 0, rl: dict | None = None, **kwargs) -> SaccadePolicy:
+    """Build a policy by name.
+
+    Args:
+        name: a key of :data:`POLICIES`.
+        seed: seed of the ``random`` policy.
+        rl: keyword arguments for :func:`agents.rl.load_policy` (``path``, ``deterministic``,
+            ``which``, ...) for ``ppo`` / ``sac``.
+        kwargs: constructor arguments of the optimal-control policies.
+
+    Raises:
+        ValueError: unknown name.
+        PolicyUnavailable: module missing, or no trained RL agent where asked.
+    """
+    spec = _spec(name)
+    obj = _load(spec)
+    if name == "zero":
+        return obj()
+    if name == "random":
+        return obj(seed=seed)
+    if spec.kind == "rl":
+        try:
+            policy = obj(name, **(rl or {}))
+        except (FileNotFoundError, ValueError) as e:
+            raise PolicyUnavailable(f"policy {name!r}: {e}") from e
+        return policy
+    return obj(**kwargs)

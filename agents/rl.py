@@ -1,0 +1,374 @@
+"""PPO and SAC agents (Stable-Baselines3) on BioEye-v0: env wrappers for training and
+evaluation, the optional potential-based shaping, and the loader of trained agents.
+
+Layouts a policy can be loaded from (:func:`load_policy`):
+
+* the shipped agents, ``eye_gym/data/agents/<algo>/`` with ``model.zip``,
+  ``vecnormalize.pkl`` (optional) and ``metadata.json``;
+* a zoo run folder ``logs/<algo>/BioEye-v0_<N>/`` written by ``train.py`` (``best_model.zip`` +
+  ``best_vecnormalize.pkl``, the final ``BioEye-v0.zip`` + ``vecnormalize.pkl``, checkpoints
+  ``rl_model_<steps>_steps.zip`` + ``rl_model_vecnormalize_<steps>_steps.pkl``, and
+  ``metadata.json``);
+* a model ``.zip`` file; its normalisation statistics and metadata are looked up beside it.
+
+The observation normalisation of ``VecNormalize`` is applied by :class:`SB3Policy` itself
+(frozen statistics, the equivalent of ``training=False, norm_reward=False``), so a policy acts on
+the raw observations of a plain ``BioEyeEnv`` like every other :class:`SaccadePolicy`.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import shutil
+import warnings
+import zipfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.base import SaccadePolicy
+
+ENV_ID = "BioEye-v0"
+ALGO_NAMES: tuple[str, ...] = ("ppo", "sac")
+SHIPPED_DIR = Path(__file__).resolve().parent.parent / "eye_gym" / "data" / "agents"
+METADATA_FILE = "metadata.json"
+
+
+def algo_class(algo: str):
+    """The SB3 class of ``algo`` ("ppo" or "sac"); imported lazily (torch is slow to import)."""
+    algo = str(algo).lower()
+    if algo not in ALGO_NAMES:
+        raise ValueError(f"unknown algo {algo!r}; choose from {ALGO_NAMES}")
+    from stable_baselines3 import PPO, SAC
+
+    return {"ppo": PPO, "sac": SAC}[algo]
+
+
+def paper_goals() -> list[tuple[float, float]]:
+    """Goals (azimuth, elevation) deg of the fixed 24-target zero-initial evaluation set."""
+    from eye_gym.saccade_sets import paper_set
+
+    return [tuple(float(x) for x in s.goal_azel) for s in paper_set()]
+
+
+# --- wrappers ---------------------------------------------------------------------------------
+
+class GoalCycleWrapper(gym.Wrapper):
+    """Cycles deterministically through fixed goals: reset ``i`` (without an explicit
+    ``options["goal"]``) uses ``goals[i % len(goals)]`` from ``start``.
+
+    Used for the EvalCallback: any ``len(goals)`` consecutive episodes cover the set exactly
+    once, so the mean return over ``n_eval_episodes = len(goals)`` is the set's mean ``-J``
+    whatever the phase of the cycle (SB3's DummyVecEnv auto-resets once more after each
+    evaluation round).
+    """
+
+    def __init__(self, env: gym.Env, goals: Sequence[Sequence[float]] | None = None,
+                 start: Any = "zero") -> None:
+        super().__init__(env)
+        goals = paper_goals() if goals is None else [tuple(map(float, g)) for g in goals]
+        if len(goals) == 0 or any(len(g) != 2 for g in goals):
+            raise ValueError("goals must be a non-empty list of (azimuth_deg, elevation_deg)")
+        self.goals = goals
+        self.start = start
+        self._i = 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        options = dict(options or {})
+        if options.get("goal") is None:
+            options["goal"] = self.goals[self._i % len(self.goals)]
+            self._i += 1
+        options.setdefault("start", self.start)
+        return self.env.reset(seed=seed, options=options)
+
+
+class FixedGoalWrapper(GoalCycleWrapper):
+    """Every episode has the same goal (and start): the easy task of the tests."""
+
+    def __init__(self, env: gym.Env, goal: Sequence[float] = (15.0, 0.0),
+                 start: Any = "zero") -> None:
+        super().__init__(env, [tuple(goal)], start)
+
+
+class PotentialShaping(gym.Wrapper):
+    """Potential-based reward shaping (Ng, Harada & Russell 1999), a training-only option.
+
+    ``r' = r + gamma * Phi(s') - Phi(s)`` with ``Phi(s) = -scale * |x_G - r(s)|^2``, the squared
+    distance (rad/2)^2 between the eye's rotation vector and the goal (0, G_y, G_z), and
+    ``Phi = 0`` at termination. The shaping terms of an episode then sum (discounted by
+    ``gamma``) to ``-Phi(s_0)``, which no action changes, so the optimal policy of the exact
+    cost is kept. ``info["reward_shaping"]`` holds the added term; the env's own
+    ``reward_*`` terms still sum to the exact ``-J``, which evaluation always scores.
+
+    ``gamma`` must equal the algorithm's discount for the invariance to hold exactly.
+    """
+
+    def __init__(self, env: gym.Env, scale: float = 30.0, gamma: float = 0.99) -> None:
+        super().__init__(env)
+        if not np.isfinite(scale) or scale < 0:
+            raise ValueError(f"scale must be finite and >= 0, got {scale}")
+        if not 0.0 < gamma <= 1.0:
+            raise ValueError(f"gamma must be in (0, 1], got {gamma}")
+        self.scale = float(scale)
+        self.gamma = float(gamma)
+        self._phi = 0.0
+
+    def _potential(self, obs: np.ndarray) -> float:
+        # obs[0:3] rotation vector, obs[6:8] goal (G_y, G_z), both rad/2 (BioEyeEnv layout)
+        o = np.asarray(obs, float)
+        d2 = o[0] ** 2 + (o[1] - o[6]) ** 2 + (o[2] - o[7]) ** 2
+        return -self.scale * float(d2)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._phi = self._potential(obs)
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        # a truncated episode would bootstrap from s', so Phi(s') stays; only termination is 0
+        phi_next = 0.0 if terminated else self._potential(obs)
+        shaping = self.gamma * phi_next - self._phi
+        self._phi = phi_next
+        info = dict(info, reward_shaping=float(shaping))
+        return obs, float(reward + shaping), terminated, truncated, info
+
+
+# --- policy wrapper ---------------------------------------------------------------------------
+
+class SB3Policy(SaccadePolicy):
+    """A trained SB3 model as a :class:`SaccadePolicy` (closed loop: acts on every observation).
+
+    Args:
+        model: a loaded ``PPO`` or ``SAC``.
+        obs_rms: ``(mean, var)`` of ``VecNormalize``'s observation statistics, or None.
+        clip_obs: ``VecNormalize.clip_obs``.
+        epsilon: ``VecNormalize.epsilon``.
+        deterministic: act with the mean action (True) or sample.
+        metadata: the training metadata (command, seed, cost, plant digest, ...).
+    """
+
+    def __init__(self, model, algo: str, obs_rms: tuple[np.ndarray, np.ndarray] | None = None,
+                 clip_obs: float = 10.0, epsilon: float = 1e-8, deterministic: bool = True,
+                 metadata: dict | None = None) -> None:
+        self.model = model
+        self.name = str(algo).lower()
+        self.deterministic = bool(deterministic)
+        self.metadata = dict(metadata or {})
+        self.clip_obs = float(clip_obs)
+        self.epsilon = float(epsilon)
+        if obs_rms is None:
+            self._mean = self._std = None
+        else:
+            mean, var = (np.asarray(x, np.float64) for x in obs_rms)
+            if mean.shape != model.observation_space.shape or var.shape != mean.shape:
+                raise ValueError(f"normalisation statistics have shape {mean.shape}, the model's "
+                                 f"observation space {model.observation_space.shape}")
+            self._mean, self._std = mean, np.sqrt(var + self.epsilon)
+
+    def normalize_obs(self, obs: np.ndarray) -> np.ndarray:
+        """The observation as the network saw it in training (VecNormalize, frozen)."""
+        o = np.asarray(obs, np.float64)
+        if self._mean is None:
+            return o.astype(np.float32)
+        return np.clip((o - self._mean) / self._std, -self.clip_obs, self.clip_obs).astype(
+            np.float32)
+
+    def reset(self, env, obs, info) -> None:
+        digest = self.metadata.get("plant_digest")
+        plant = getattr(getattr(env, "unwrapped", env), "plant", None)
+        if digest and plant is not None and plant.params.digest() != digest:
+            raise ValueError(f"{self.name} policy was trained on plant {digest}, the env's plant "
+                             f"is {plant.params.digest()}")
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        o = np.asarray(obs)
+        if o.shape != self.model.observation_space.shape:
+            raise ValueError(f"observation shape {o.shape}, the policy expects "
+                             f"{self.model.observation_space.shape}")
+        a, _ = self.model.predict(self.normalize_obs(o), deterministic=self.deterministic)
+        return np.clip(np.asarray(a, np.float32), -1.0, 1.0)
+
+
+# --- locating and loading artefacts -----------------------------------------------------------
+
+def _vecnormalize_beside(model_path: Path) -> Path | None:
+    """Normalisation statistics that belong to a model zip, by the naming of ``train.py``."""
+    stem, d = model_path.stem, model_path.parent
+    candidates = []
+    if stem.startswith("rl_model_") and stem.endswith("_steps"):
+        candidates.append(d / stem.replace("rl_model_", "rl_model_vecnormalize_", 1))
+    if stem == "best_model":
+        candidates.append(d / "best_vecnormalize")
+    candidates.append(d / "vecnormalize")
+    for c in candidates:
+        p = c.with_suffix(".pkl")
+        if p.is_file():
+            return p
+    return None
+
+
+def resolve_artifacts(algo: str, path: str | Path | None = None,
+                      which: str = "best") -> tuple[Path, Path | None, Path | None]:
+    """(model zip, VecNormalize pickle or None, metadata JSON or None) for ``path``.
+
+    ``path`` None is the shipped agent of ``algo``; a folder is the shipped layout
+    (``model.zip``) or a ``train.py`` run folder, from which ``which`` picks ``"best"``
+    (``best_model.zip``), ``"final"`` (``BioEye-v0.zip``) or ``"last-checkpoint"``.
+    """
+    algo = str(algo).lower()
+    if algo not in ALGO_NAMES:
+        raise ValueError(f"unknown algo {algo!r}; choose from {ALGO_NAMES}")
+    p = SHIPPED_DIR / algo if path is None else Path(path)
+    if p.is_dir():
+        if (p / "model.zip").is_file():
+            model = p / "model.zip"
+        elif which == "best" and (p / "best_model.zip").is_file():
+            model = p / "best_model.zip"
+        elif which in ("best", "final") and (p / f"{ENV_ID}.zip").is_file():
+            model = p / f"{ENV_ID}.zip"
+        elif which == "last-checkpoint" or which in ("best", "final"):
+            ckpts = sorted(p.glob("rl_model_*_steps.zip"),
+                           key=lambda f: int(f.stem.split("_")[-2]))
+            if not ckpts:
+                raise ValueError(f"no model found in {p} (expected model.zip, best_model.zip, "
+                                 f"{ENV_ID}.zip or rl_model_<N>_steps.zip)")
+            model = ckpts[-1]
+        else:
+            raise ValueError(f"which must be 'best', 'final' or 'last-checkpoint', got {which!r}")
+    elif p.is_file():
+        model = p
+    elif p.with_suffix(".zip").is_file():
+        model = p.with_suffix(".zip")
+    else:
+        hint = " (no shipped agent: train one with train.py and ship it)" if path is None else ""
+        raise ValueError(f"no {algo} model at {p}{hint}")
+    meta = model.parent / METADATA_FILE
+    return model, _vecnormalize_beside(model), meta if meta.is_file() else None
+
+
+def read_obs_rms(path: Path) -> tuple[tuple[np.ndarray, np.ndarray], float, float]:
+    """``((mean, var), clip_obs, epsilon)`` from a pickled ``VecNormalize``."""
+    try:
+        with open(path, "rb") as f:
+            vn = pickle.load(f)
+        rms = vn.obs_rms
+        return (np.asarray(rms.mean), np.asarray(rms.var)), float(vn.clip_obs), float(vn.epsilon)
+    except Exception as e:  # corrupt file or not a VecNormalize pickle
+        raise ValueError(f"could not read VecNormalize statistics from {path}: {e}") from e
+
+
+def _reference_spaces(env_kwargs: dict | None = None):
+    from eye_gym.envs.bioeye import BioEyeEnv
+
+    env = BioEyeEnv(**(env_kwargs or {}))
+    return env.observation_space, env.action_space, env.plant.params.digest()
+
+
+def _same_box(a, b) -> bool:
+    return (isinstance(a, gym.spaces.Box) and isinstance(b, gym.spaces.Box)
+            and a.shape == b.shape and np.allclose(a.low, b.low) and np.allclose(a.high, b.high))
+
+
+def load_policy(algo: str, path: str | Path | None = None, deterministic: bool = True,
+                which: str = "best", plant_params=None, check_plant: bool = True) -> SB3Policy:
+    """Load a trained PPO/SAC agent as an :class:`SB3Policy`.
+
+    Args:
+        algo: "ppo" or "sac".
+        path: None (the agent shipped in ``eye_gym/data/agents/<algo>``), a run folder of
+            ``train.py``, a shipped-layout folder, or a model ``.zip``.
+        deterministic: act with the mean action.
+        which: for a run folder, "best", "final" or "last-checkpoint".
+        plant_params: the :class:`eye_gym.PlantParams` the policy will act on (None: the
+            default plant); its digest must match the one recorded in the metadata.
+        check_plant: set False to skip the plant-digest check (e.g. robustness studies).
+
+    Raises:
+        ValueError: unknown algo, missing/corrupt file, a model of another algorithm, spaces
+            that differ from BioEye-v0's, or a plant digest that differs from the metadata's.
+    """
+    model_path, vn_path, meta_path = resolve_artifacts(algo, path, which)
+    metadata: dict = {}
+    if meta_path is not None:
+        try:
+            metadata = json.loads(meta_path.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise ValueError(f"corrupt metadata {meta_path}: {e}") from e
+    if metadata.get("algo") and metadata["algo"] != algo.lower():
+        raise ValueError(f"{model_path} holds a {metadata['algo']} agent, not {algo}")
+    if not zipfile.is_zipfile(model_path):
+        raise ValueError(f"{model_path} is not a Stable-Baselines3 model (not a zip archive)")
+    cls = algo_class(algo)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model = cls.load(model_path, device="cpu")
+    except Exception as e:
+        raise ValueError(f"could not load a {algo} model from {model_path}: "
+                         f"{type(e).__name__}: {e}") from e
+    obs_space, act_space, digest = _reference_spaces()
+    if plant_params is not None:
+        digest = plant_params.digest()
+    if not _same_box(model.observation_space, obs_space):
+        raise ValueError(f"{model_path}: observation space {model.observation_space} does not "
+                         f"match {ENV_ID}'s {obs_space}")
+    if not _same_box(model.action_space, act_space):
+        raise ValueError(f"{model_path}: action space {model.action_space} does not match "
+                         f"{ENV_ID}'s {act_space}")
+    if check_plant and metadata.get("plant_digest") and metadata["plant_digest"] != digest:
+        raise ValueError(f"{model_path} was trained on plant {metadata['plant_digest']}, "
+                         f"this plant is {digest}")
+    if not check_plant:
+        metadata.pop("plant_digest", None)
+    if vn_path is not None:
+        obs_rms, clip_obs, eps = read_obs_rms(vn_path)
+        return SB3Policy(model, algo, obs_rms, clip_obs, eps, deterministic, metadata)
+    return SB3Policy(model, algo, deterministic=deterministic, metadata=metadata)
+
+
+def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None,
+               which: str = "best") -> Path:
+    """Copy a run's model (best by default), its VecNormalize statistics and its metadata into
+    the shipped layout (default ``eye_gym/data/agents/<algo>/``); returns the folder."""
+    model, vn, meta = resolve_artifacts(algo, run_dir, which)
+    out = SHIPPED_DIR / algo if out_dir is None else Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(model, out / "model.zip")
+    if vn is not None:
+        shutil.copyfile(vn, out / "vecnormalize.pkl")
+    elif (out / "vecnormalize.pkl").exists():
+        (out / "vecnormalize.pkl").unlink()
+    metadata = json.loads(meta.read_text()) if meta is not None else {}
+    metadata["shipped_from"] = {"run_dir": str(run_dir), "model": model.name,
+                                "vecnormalize": vn.name if vn is not None else None}
+    (out / METADATA_FILE).write_text(json.dumps(metadata, indent=2, sort_keys=True) + "\n")
+    return out
+
+
+def rollout(policy: SaccadePolicy, env, goal=None, start="zero", seed: int | None = None
+            ) -> dict[str, float]:
+    """One episode of ``policy`` on the unwrapped BioEye ``env``: exact cost terms and gaze
+    error (used by the tests, the learning curves and quick checks)."""
+    base = getattr(env, "unwrapped", env)
+    opts = {"start": start}
+    if goal is not None:
+        opts["goal"] = tuple(goal)
+    obs, info = base.reset(seed=seed, options=opts)
+    policy.reset(base, obs, info)
+    totals = {"duration": 0.0, "accuracy": 0.0, "energy": 0.0}
+    while True:
+        obs, r, term, trunc, info = base.step(policy.act(obs))
+        for k in totals:
+            totals[k] += info[f"reward_{k}"]
+        if term or trunc:
+            break
+    J = -(totals["duration"] + totals["accuracy"] + totals["energy"])
+    return {"J": J, "J_duration_w": -totals["duration"], "J_accuracy_w": -totals["accuracy"],
+            "J_energy_w": -totals["energy"], "gaze_error_deg": float(info["gaze_error_deg"]),
+            "saccade_end_ms": float(info["saccade_end_ms"] or np.nan),
+            "is_success": float(info["is_success"])}

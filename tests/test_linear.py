@@ -1,0 +1,100 @@
+"""The linearised plant (eye_gym.models.linear): Jacobians, discretisation, prediction."""
+
+import numpy as np
+import pytest
+
+from eye_gym import rotations as rot
+from eye_gym.models import linear as L
+from eye_gym.plant import EyePlant
+
+PLANT = EyePlant()
+SMOOTH = EyePlant(PLANT.params.replace(deadzone=False))
+SITES = [(1.0, 0.0, 0.0, 0.0), rot.listing_quat(30.0, 0.0), rot.listing_quat(-15.0, 12.0)]
+
+
+def _rel(a, b):
+    return np.abs(a - b).max() / np.abs(b).max()
+
+
+@pytest.mark.parametrize("quat", SITES)
+def test_analytic_matches_finite_differences_of_compiled_plant(quat):
+    u = PLANT.pretension(quat)
+    A1, B1, c1 = L.continuous_matrices(PLANT, quat, u, "analytic")
+    A2, B2, c2 = L.continuous_matrices(PLANT, quat, u, "fd")
+    assert _rel(A1, A2) < 1e-6
+    assert _rel(B1, B2) < 1e-6
+    # structure: eta' = delta omega, damping -D/I, equilibrium -> no drift
+    assert np.allclose(A2[:3, 3:], np.eye(3), atol=1e-8)
+    assert np.allclose(A2[:3, :3], 0, atol=1e-8)
+    assert np.allclose(np.diag(A2[3:, 3:]), -PLANT.params.damping / PLANT.params.inertia,
+                       rtol=1e-6)
+    assert np.abs(c1).max() < 1e-8
+
+
+def test_stiffness_at_primary_matches_reference():
+    u = PLANT.pretension()
+    K_eta, K_u = L.torque_jacobians(PLANT, (1, 0, 0, 0), u)
+    ref = np.array([[0.639, 0.070, 0.007], [0.070, 0.659, -0.010], [0.007, -0.010, 0.084]])
+    assert np.allclose(-K_eta, ref, atol=1e-3)  # eye-plant.md: passive stiffness, N m/rad
+    # rightward gaze = negative z rotation: pulling LR (index 3) turns the eye towards -z
+    assert K_u[2, 3] < 0 < K_u[2, 1]
+
+
+def test_zoh_matches_fine_euler_of_continuous_model():
+    m = L.linearize(PLANT, SITES[1], dt_ms=3.0)
+    n = 2 ** 16
+    M = np.zeros((13, 13))
+    M[:6, :6], M[:6, 6:12], M[:6, 12] = m.A, m.B, m.c
+    E = np.linalg.matrix_power(np.eye(13) + M * (m.dt_s / n), n)
+    assert _rel(E[:6, :6], m.Ad) < 1e-4
+    assert _rel(E[:6, 6:12], m.Bd) < 1e-4
+
+
+def test_linear_prediction_close_to_plant_for_small_perturbation():
+    m1 = L.linearize(PLANT, (1, 0, 0, 0), dt_ms=1.0)
+    eta0 = np.radians(0.3) * np.array([0.2, -0.6, 0.77]) / np.linalg.norm([0.2, -0.6, 0.77])
+    assert L.free_response_error(SMOOTH, m1, eta0=eta0, horizon_ms=200) < 0.01
+    # small pulse-step of the horizontal pair, command held 3 ms per row on both models
+    m3 = L.linearize(PLANT, (1, 0, 0, 0), dt_ms=3.0)
+    du = np.zeros((40, 6))
+    du[:8, 3], du[:8, 1] = 0.02, -0.02
+    du[8:, 3], du[8:, 1] = 0.008, -0.008
+    U = m3.u_bar + du
+    xi = m3.simulate(U)
+    traj = SMOOTH.rollout(np.repeat(U, 3, axis=0))
+    r_nl = traj.rotvec[2::3]
+    r_lin = m3.to_rotvec(xi[:, :3])
+    assert np.abs(r_lin - r_nl).max() < 0.02 * np.abs(r_nl).max()
+    assert np.abs(xi[:, 3:] - traj.omega[2::3]).max() < 0.02 * np.abs(traj.omega).max()
+
+
+def test_local_global_round_trip_and_rotvec_jacobian():
+    m = L.linearize(PLANT, SITES[2], dt_ms=3.0)
+    rng = np.random.default_rng(1)
+    eta = rng.normal(scale=0.2, size=(5, 3))
+    back = m.local_state(m.to_quat(eta))[:, :3]
+    assert np.allclose(back, eta, atol=1e-12)
+    eps = 1e-6
+    J = np.stack([(m.to_rotvec(eps * e) - m.to_rotvec(-eps * e)) / (2 * eps) for e in np.eye(3)],
+                 axis=1)
+    assert np.allclose(J, m.dr_deta, atol=1e-8)
+    m0 = L.linearize(PLANT, dt_ms=3.0)
+    assert np.allclose(m0.dr_deta, 0.5 * np.eye(3))  # at primary r ~ eta / 2
+
+
+def test_table1_search_gives_finite_orientation_limit():
+    m1 = L.linearize(PLANT, (1, 0, 0, 0), dt_ms=1.0)
+    lim = L.max_perturbation(SMOOTH, m1, np.array([0.0, 0.0, 1.0]), "orientation",
+                             coarse_step=2.0, tol=0.05)
+    assert 2.0 < lim < 60.0
+    eta_lim = np.radians(lim) * np.array([0.0, 0.0, 1.0])
+    assert L.free_response_error(SMOOTH, m1, eta0=0.9 * eta_lim) <= 0.05
+
+
+def test_bad_input_raises():
+    with pytest.raises(ValueError):
+        L.linearize(PLANT, method="spline")
+    with pytest.raises(ValueError):
+        L.continuous_matrices(PLANT, (1, 0, 0, 0), np.zeros(5))
+    with pytest.raises(ValueError):
+        L.discretise(np.eye(6), np.eye(6), np.zeros(6), 0.0)

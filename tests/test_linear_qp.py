@@ -1,0 +1,100 @@
+"""The linear-QP reference controller (agents.linear_qp)."""
+
+import numpy as np
+import pytest
+
+from agents.linear_qp import CondensedQP, LinearQPPolicy, solve_fixed_horizon
+from eye_gym import rotations as rot
+from eye_gym.cost import CostParams, episode_cost
+from eye_gym.envs import BioEyeEnv
+from eye_gym.models.linear import linearize
+from eye_gym.params import U_MAX
+from eye_gym.plant import EyePlant
+
+COST = CostParams()
+DT = 3.0
+PLANT = EyePlant()
+MODEL = linearize(PLANT, dt_ms=DT)
+
+
+def qp_objective(U, goal, u_hold, cost=COST, model=MODEL):
+    """Independent evaluation of the QP objective: simulate the linear model, map r linearly,
+    score with eye_gym.cost.episode_cost at the planning horizon."""
+    T = len(U) - cost.window
+    xi = model.simulate(U)
+    r = model.rotvec_linear(xi[:, :3])
+    terms = episode_cost(r, xi[:, 3:], U, u_hold, goal, DT, cost, T=T)
+    return cost.lambda_accuracy * terms.J_accuracy + cost.lambda_energy * terms.J_energy, terms
+
+
+@pytest.mark.parametrize("T, goal_azel", [(7, (22.0, 0.0)), (31, (15.0, -10.0))])
+def test_qp_bounds_and_optimality(T, goal_azel):
+    goal = rot.listing_rotvec(*goal_azel)
+    qp = CondensedQP(MODEL, T, COST)
+    sol = solve_fixed_horizon(MODEL, qp, goal, MODEL.u_bar, COST, DT, U_MAX)
+    U = sol.commands
+    assert U.shape == (T + COST.window, 6)
+    assert U.min() >= -1e-9 and U.max() <= U_MAX + 1e-9
+    f_star, terms = qp_objective(U, goal, MODEL.u_bar)
+    # the QP's own partials are exactly the cost module's terms on the predicted trajectory
+    assert terms.J_accuracy == pytest.approx(sol.J_A, rel=1e-8, abs=1e-12)
+    assert terms.J_energy == pytest.approx(sol.J_E, rel=1e-8)
+    assert terms.J_duration == pytest.approx(sol.J_D, rel=1e-12)
+    rng = np.random.default_rng(0)
+    for scale in (1e-3, 1e-2, 1e-1):
+        for _ in range(5):
+            Up = np.clip(U + scale * rng.normal(size=U.shape), 0.0, U_MAX)
+            assert qp_objective(Up, goal, MODEL.u_bar)[0] >= f_star - 1e-9 * max(1.0, f_star)
+
+
+def test_short_horizon_needs_the_bounded_solver():
+    goal = rot.listing_rotvec(22.0, 0.0)
+    sol = solve_fixed_horizon(MODEL, CondensedQP(MODEL, 7, COST), goal, MODEL.u_bar, COST, DT,
+                              U_MAX)
+    assert sol.solver == "clarabel"
+    assert np.isclose(sol.commands.min(), 0.0, atol=1e-6) or np.isclose(
+        sol.commands.max(), U_MAX, atol=1e-6)
+
+
+def _play(env, policy, goal, start="zero"):
+    obs, info = env.reset(options={"goal": goal, "start": start})
+    policy.reset(env, obs, info)
+    done = False
+    cmds, ret = [], 0.0
+    while not done:
+        obs, r, done, _, info = env.step(policy.act(obs))
+        cmds.append(info["motor_angles"])
+        ret += r
+    return info, np.array(cmds), ret
+
+
+def test_rightward_saccade_lands_with_pulse_step_pairing():
+    env = BioEyeEnv()
+    pol = LinearQPPolicy(evaluate_on_plant=True)
+    info, cmds, ret = _play(env, pol, (15.0, 0.0))
+    assert info["gaze_error_deg"] < 0.2 * 15.0
+    du = cmds - env.u_hold
+    LR, MR = 3, 1
+    assert du[:, LR].max() > 0.05 and du[:, MR].min() < -0.05  # agonist up, antagonist down
+    assert du[-1, LR] > 0 > du[-1, MR]  # the step holds the eye to the right
+    assert du[:, LR].max() > 1.5 * du[-1, LR]  # pulse above step
+    # the horizontal pair dominates a horizontal saccade
+    assert np.abs(du[:, [LR, MR]]).max() > 3 * np.abs(du[:, [0, 2, 4, 5]]).max()
+    per_T = pol.plan_info["per_T"]
+    assert sum(r["grid"] for r in per_T) == 10
+    best = min(per_T, key=lambda r: r["J"])
+    assert best["T"] == pol.plan_info["T"]
+    # the env's return is the plant cost of the played plan by the 10% rule
+    assert -ret == pytest.approx(best["rule_J"], rel=1e-4)
+
+
+def test_eccentric_and_continuous_starts():
+    env = BioEyeEnv()
+    pol = LinearQPPolicy(refine=False)
+    info, _, _ = _play(env, pol, (5.0, 8.0), start=(-15.0, -5.0))
+    amp = rot.angle_between_deg(rot.azel_to_gaze(-15.0, -5.0), rot.azel_to_gaze(5.0, 8.0))
+    assert info["gaze_error_deg"] < 0.2 * amp
+    # a continuous sequence re-linearises at each new start
+    info2, _, _ = _play(env, pol, (-5.0, -5.0), start="continuous")
+    assert len(pol._models) == 2
+    assert info2["gaze_error_deg"] < 0.2 * 14.0
