@@ -77,7 +77,8 @@ def main() -> None:
     for _ in range(steps):
         K.batch_hold_kernel(plant.P, plant.integ_id, 1, S, U, 3)
     bare = steps * N / (time.perf_counter() - t)
-    print(f"batched env {batched:10,.0f} env-steps/s (N={N}, autoresets included)  target >= 500,000")
+    print(f"batched env {batched:10,.0f} env-steps/s (N={N}, autoresets included)  "
+          "target >= 500,000")
     print(f"bare plant  {bare:10,.0f} control steps/s (anchor: 3 RK4 steps, no reward/obs)  "
           f"ratio {batched / bare:.2f}")
 
@@ -104,10 +105,13 @@ def main() -> None:
         conv = np.loadtxt(cases / "case2_states_sub100.csv", delimiter=",")
         tr_ref = ref.rollout(U2)
         tr_rk4 = plant.rollout(U2)
-        print(f"reference vs authors' simulator: max |dq| {np.abs(tr_ref.quat - sub1[:, :4]).max():.1e},"
-              f" max |domega| {np.abs(tr_ref.omega - sub1[:, 4:]).max():.1e} rad/s")
-        print(f"reference vs converged: {rot.quat_angle_deg(tr_ref.quat, conv[:, :4]).max():.4f} deg")
-        print(f"rk4       vs converged: {rot.quat_angle_deg(tr_rk4.quat, conv[:, :4]).max():.5f} deg")
+        dq = np.abs(tr_ref.quat - sub1[:, :4]).max()
+        dw = np.abs(tr_ref.omega - sub1[:, 4:]).max()
+        print(f"reference vs authors' simulator: max |dq| {dq:.1e}, max |domega| {dw:.1e} rad/s")
+        e_ref = rot.quat_angle_deg(tr_ref.quat, conv[:, :4]).max()
+        e_rk4 = rot.quat_angle_deg(tr_rk4.quat, conv[:, :4]).max()
+        print(f"reference vs converged: {e_ref:.4f} deg")
+        print(f"rk4       vs converged: {e_rk4:.5f} deg")
 
 
 if __name__ == "__main__":

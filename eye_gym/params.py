@@ -62,7 +62,7 @@ class PlantParams:
     | ``damping`` | (0.04, 0.04, 0.04) | N m s/rad | viscous damping D (diagonal) |
     | ``cable_k`` | 20 | N | cable constant: tension = k * stretch / rest length |
     | ``spindle_radius`` | 0.024 | m | motor spindle radius r |
-    | ``extra_length`` | 0.04 (recti), 0.065 (obliques) | m | cable length d from spindle to routing point |
+    | ``extra_length`` | 0.04 recti, 0.065 obliques | m | cable length d, spindle to routing point |
     | ``eye_points`` | see eye-plant.md | m | insertion points E (6, 3), eye frame |
     | ``head_points`` | see eye-plant.md | m | routing points H (6, 3), head frame |
     | ``eye_radius`` | 0.0395 | m | globe radius (drawing only: straight cables, no wrapping) |
@@ -106,7 +106,8 @@ class PlantParams:
         if np.any(self.damping < 0):
             raise ValueError(f"PlantParams.damping must be >= 0, got {self.damping.tolist()}")
         if self.cable_k <= 0:
-            raise ValueError(f"PlantParams.cable_k (stiffness) must be positive, got {self.cable_k}")
+            raise ValueError(
+                f"PlantParams.cable_k (stiffness) must be positive, got {self.cable_k}")
         if self.spindle_radius <= 0 or self.eye_radius <= 0:
             raise ValueError("PlantParams.spindle_radius and eye_radius must be positive")
         if np.any(self.extra_length < 0):

@@ -59,7 +59,8 @@ def test_checkers_pass_without_warnings():
 def test_reward_sum_equals_minus_cost(policy, start):
     env = BioEyeEnv(start_mode=start)
     rng = np.random.default_rng(1)
-    fn = pulse_step if policy == "pulse" else (lambda k, o: rng.uniform(-1, 1, 6).astype(np.float32))
+    def fn(k, o):
+        return pulse_step(k, o) if policy == "pulse" else rng.uniform(-1, 1, 6).astype(np.float32)
     total, rows, info = run_episode(env, fn, options={"goal": (15.0, 0.0)}, seed=3)
     terms = episode_cost(rows["rotvec"], rows["omega"], rows["motor_angles"], env.u_hold,
                          env.goal_rotvec, env.control_dt_ms, env.cost)

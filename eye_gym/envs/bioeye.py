@@ -149,14 +149,16 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
                           pretension_theta, u_max, render_mode)
         n_ms = int(round(float(control_dt_ms)))
         if n_ms < 1 or abs(n_ms - float(control_dt_ms)) > 1e-9:
-            raise ValueError(f"control_dt_ms must be a positive whole number of ms, got {control_dt_ms}")
+            raise ValueError(
+                f"control_dt_ms must be a positive whole number of ms, got {control_dt_ms}")
         if start_mode not in START_MODES:
             raise ValueError(f"start_mode must be one of {START_MODES}, got {start_mode!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         lo, hi = (float(x) for x in goal_amplitude_deg)
         if not 0 < lo <= hi:
-            raise ValueError(f"goal_amplitude_deg must satisfy 0 < low <= high, got {goal_amplitude_deg}")
+            raise ValueError(
+                f"goal_amplitude_deg must satisfy 0 < low <= high, got {goal_amplitude_deg}")
         self.plant = EyePlant(plant_params, integrator=integrator)
         self.n_ms = n_ms
         self.control_dt_ms = float(n_ms * self.plant.dt * 1000.0)

@@ -99,7 +99,8 @@ def resolve_start(start, rng, last_quat, max_deg: float) -> np.ndarray:
             return sample_start(rng, max_deg)
         if start == "continuous":
             return np.array([1.0, 0.0, 0.0, 0.0]) if last_quat is None else last_quat.copy()
-        raise ValueError(f"start must be one of {START_MODES}, (az, el) or a quaternion; got {start!r}")
+        raise ValueError(
+            f"start must be one of {START_MODES}, (az, el) or a quaternion; got {start!r}")
     a = np.asarray(start, float).ravel()
     if a.shape == (2,):
         return rot.listing_quat(a[0], a[1])

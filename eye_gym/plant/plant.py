@@ -124,7 +124,8 @@ class EyePlant:
         if not isinstance(self.params, PlantParams):
             raise TypeError(f"params must be a PlantParams, got {type(self.params).__name__}")
         if integrator not in K.INTEGRATORS:
-            raise ValueError(f"integrator must be one of {sorted(K.INTEGRATORS)}, got {integrator!r}")
+            raise ValueError(
+                f"integrator must be one of {sorted(K.INTEGRATORS)}, got {integrator!r}")
         if int(substeps) < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
         self.integrator = integrator
@@ -146,7 +147,8 @@ class EyePlant:
         if s.shape == (4,):
             return K.initial_state(s)
         if s.shape != (K.STATE_SIZE,):
-            raise ValueError("state must be a PlantState, a quaternion (4,) or a state vector (10,)")
+            raise ValueError(
+                "state must be a PlantState, a quaternion (4,) or a state vector (10,)")
         if not np.all(np.isfinite(s)):
             raise ValueError("state contains NaN or inf")
         return s.copy()
