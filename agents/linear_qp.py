@@ -15,9 +15,10 @@ inner problem.
 
 The dynamics are condensed (xi_n = Phi_n du + const_n, du = u - u_bar), which leaves a dense QP in
 6 (T + W) variables (at most 450 at 3 ms). It is solved exactly: first the unconstrained optimum
-by a cached Cholesky factorisation (the Hessian does not depend on the goal); if that violates a
-motor bound, Clarabel solves the bounded problem (interior point, with the 6W accuracy outputs
-lifted into extra variables so that its matrices stay sparse).
+by a cached Woodbury factorisation (the Hessian does not depend on the goal:
+:class:`CondensedQP`); if that violates a motor bound, Clarabel solves the bounded problem
+(interior point, with the 6W accuracy outputs lifted into extra variables so that its matrices
+stay sparse).
 
 Outer loop (Alg. 1): d = 10 horizons T_i = i T_max / d (i = 1..d), pick the smallest predicted
 total J; with ``refine=True`` (default) an integer golden-section search then refines T between
@@ -37,17 +38,28 @@ import scipy.sparse as sp
 from scipy.linalg import cho_factor, cho_solve
 
 from agents.base import OpenLoopPolicy
+from eye_gym import rotations as rot
 from eye_gym.cost import CostParams, duration_cost, episode_cost
 from eye_gym.models.linear import LinearModel, linearize
 
 _BOUND_TOL = 1e-10
+_MAX_MODELS = 64
+_MAX_QPS = 128
+
+
+def qp_settings() -> clarabel.DefaultSettings:
+    """Clarabel settings: quiet, tolerances tightened to 1e-10 (a small, well-scaled QP)."""
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    st.tol_gap_abs = st.tol_gap_rel = st.tol_feas = 1e-10
+    return st
 
 
 @dataclass(frozen=True)
 class QPSolution:
     """Solution of the fixed-horizon QP. ``commands`` (T+W, 6) rad; predicted (linear-model)
     raw terms ``J_A``, ``J_E``, ``J_D`` and weighted total ``J``; ``xi`` (T+W, 6) predicted local
-    states; ``solver`` "cholesky" (bounds inactive) or "clarabel"."""
+    states; ``solver`` "woodbury" (bounds inactive: exact unconstrained optimum) or "clarabel"."""
 
     T: int
     commands: np.ndarray
@@ -60,7 +72,11 @@ class QPSolution:
 
 
 class CondensedQP:
-    """Goal-independent matrices of the QP for one linear model, horizon T and cost weights."""
+    """Goal-independent matrices of the QP for one linear model, horizon T and cost weights.
+
+    Objective (du = u - u_bar stacked, 6N): lam_A |G du + g|^2 + lam_E |Dm du - e|^2, with G
+    the 6W accuracy outputs, g their value at du = 0 (goal, free response) and e = (u_hold -
+    u_bar, 0, ...) the held command before the saccade."""
 
     def __init__(self, model: LinearModel, T: int, cost: CostParams) -> None:
         if T < 1:
@@ -87,31 +103,66 @@ class CondensedQP:
         for i, n in enumerate(range(T + 1, N + 1)):
             for k in range(n):
                 Phi[i, :, 6 * k:6 * k + 6] = AB[n - 1 - k]
-        self.Phi = Phi
         self.G = np.einsum("ab,wbj->waj", M, Phi).reshape(6 * W, 6 * N)
         self.M = M
         self.Apow_out = Apow[T + 1:N + 1]
         self.csum_out = csum[T + 1:N + 1]
         self.AB, self.Apow, self.csum = AB, Apow, csum
         # energy: (Dm du)_k = du_k - du_{k-1}
-        Dm = sp.eye(6 * N, format="csc") - sp.eye(6 * N, k=-6, format="csc")
-        self.Dm = Dm
-        DtD = (Dm.T @ Dm).toarray()
-        self.H = 2.0 * (self.lam_A * self.G.T @ self.G + self.lam_E * DtD)
-        self.cho = cho_factor(self.H + 1e-14 * np.eye(6 * N))
-        # lifted sparse form for Clarabel: variables (du, y), y = G du + g
-        m = 6 * W
-        P = sp.block_diag([2.0 * self.lam_E * (Dm.T @ Dm), 2.0 * self.lam_A * sp.eye(m)])
-        self.P_lift = sp.triu(P, format="csc")
-        nb = 6 * N
-        A_eq = sp.hstack([sp.csc_matrix(self.G), -sp.eye(m)])
-        A_bd = sp.hstack([sp.vstack([sp.eye(nb), -sp.eye(nb)]), sp.csc_matrix((2 * nb, m))])
-        self.A_lift = sp.vstack([A_eq, A_bd], format="csc")
+        self.Dm = sp.eye(6 * N, format="csc") - sp.eye(6 * N, k=-6, format="csc")
+        # Hessian H = 2 lam_E Dm^T Dm + U U^T, U = sqrt(2 lam_A) G^T (rank 6W). Dm is unit
+        # lower bidiagonal, so (Dm^T Dm)^-1 is two cumulative sums; Woodbury then needs only a
+        # 6W x 6W factorisation: no dense 6N x 6N algebra (fast and BLAS-thread free).
+        self._U = np.sqrt(2.0 * self.lam_A) * self.G.T
+        self._Z = None
+        if self.lam_E > 0:
+            self._Z = self._h0_solve(self._U)
+            self._cho_C = cho_factor(np.eye(6 * W) + self._U.T @ self._Z)
+        self._lift = None
 
-    def offsets(self, model: LinearModel, goal_rotvec: np.ndarray, xi0: np.ndarray) -> np.ndarray:
-        """g (6W,): the outputs' value at du = 0."""
+    def _h0_solve(self, b: np.ndarray) -> np.ndarray:
+        """(2 lam_E Dm^T Dm)^-1 b for b (6N,) or (6N, k)."""
+        X = b.reshape(self.N, 6, -1)
+        X = np.cumsum(X[::-1], axis=0)[::-1]  # Dm^T y = b: suffix sums
+        X = np.cumsum(X, axis=0)  # Dm x = y: prefix sums
+        return (X / (2.0 * self.lam_E)).reshape(b.shape)
+
+    def solve_unconstrained(self, f: np.ndarray) -> np.ndarray | None:
+        """argmin of 1/2 du^T H du + f^T du (None when lam_E = 0: H may be singular)."""
+        if self._Z is None:
+            return None
+        y = self._h0_solve(-f)
+        return y - self._Z @ cho_solve(self._cho_C, self._U.T @ y)
+
+    def lifted(self):
+        """Sparse (P, A) of the bounded QP for Clarabel, variables (du, y), y = G du + g."""
+        if self._lift is None:
+            m = 6 * self.W
+            nb = 6 * self.N
+            P = sp.block_diag([2.0 * self.lam_E * (self.Dm.T @ self.Dm),
+                               2.0 * self.lam_A * sp.eye(m)])
+            A_eq = sp.hstack([sp.csc_matrix(self.G), -sp.eye(m)])
+            A_bd = sp.hstack([sp.vstack([sp.eye(nb), -sp.eye(nb)]), sp.csc_matrix((2 * nb, m))])
+            self._lift = (sp.triu(P, format="csc"), sp.vstack([A_eq, A_bd], format="csc"))
+        return self._lift
+
+    def offsets(self, model: LinearModel, goal_rotvec: np.ndarray, xi0: np.ndarray,
+                goal_mapping: str = "linear") -> np.ndarray:
+        """g (6W,): the outputs' value at du = 0.
+
+        ``"linear"``: r ~ r_bar + dr/deta eta against the goal's r (the cost's J_A under the
+        linear r map). ``"local"``: the goal is first mapped exactly into local coordinates,
+        eta_G = log(R_bar^T R_G), and the error is dr/deta (eta - eta_G): the same near R_bar,
+        but free of the map's curvature error (tan(rho/2) vs rho/2: 0.9 deg at 33 deg)."""
+        r_goal = np.array([0.0, goal_rotvec[1], goal_rotvec[2]])
         m0 = np.zeros(6)
-        m0[:3] = model.r_bar - np.array([0.0, goal_rotvec[1], goal_rotvec[2]])
+        if goal_mapping == "linear":
+            m0[:3] = model.r_bar - r_goal
+        elif goal_mapping == "local":
+            eta_goal = model.local_state(rot.rotvec_to_quat(r_goal))[:3]
+            m0[:3] = -model.dr_deta @ eta_goal
+        else:
+            raise ValueError(f"goal_mapping must be 'linear' or 'local', got {goal_mapping!r}")
         free = np.einsum("wij,j->wi", self.Apow_out, xi0) + self.csum_out
         return (free @ self.M.T + m0).ravel()
 
@@ -128,30 +179,28 @@ class CondensedQP:
 
 def solve_fixed_horizon(model: LinearModel, qp: CondensedQP, goal_rotvec, u_hold, cost: CostParams,
                         dt_ms: float, u_max: float, xi0: np.ndarray | None = None,
-                        settings: clarabel.DefaultSettings | None = None) -> QPSolution:
+                        settings: clarabel.DefaultSettings | None = None,
+                        goal_mapping: str = "linear") -> QPSolution:
     """Solve the QP of horizon ``qp.T`` for one goal (rotation vector, its x part ignored)."""
     xi0 = np.zeros(6) if xi0 is None else np.asarray(xi0, float)
     N = qp.N
-    g = qp.offsets(model, np.asarray(goal_rotvec, float), xi0)
+    g = qp.offsets(model, np.asarray(goal_rotvec, float), xi0, goal_mapping)
     e = np.zeros(6 * N)
     e[:6] = np.asarray(u_hold, float) - model.u_bar  # du_{-1}
     f = 2.0 * (qp.lam_A * qp.G.T @ g - qp.lam_E * (qp.Dm.T @ e))
     lb = np.tile(-model.u_bar, N)
     ub = np.tile(u_max - model.u_bar, N)
-    du = cho_solve(qp.cho, -f)
-    solver = "cholesky"
-    if np.any(du < lb - _BOUND_TOL) or np.any(du > ub + _BOUND_TOL):
-        if settings is None:
-            settings = clarabel.DefaultSettings()
-            settings.verbose = False
-            settings.tol_gap_abs = settings.tol_gap_rel = 1e-10
-            settings.tol_feas = 1e-10
+    du = qp.solve_unconstrained(f)
+    solver = "woodbury"
+    if du is None or np.any(du < lb - _BOUND_TOL) or np.any(du > ub + _BOUND_TOL):
+        settings = qp_settings() if settings is None else settings
         m = 6 * qp.W
+        P, A = qp.lifted()
         # lifted: lam_A |y|^2 with y = G du + g (equality rows), energy on du as before
         q = np.concatenate([-2.0 * qp.lam_E * (qp.Dm.T @ e), np.zeros(m)])
         b = np.concatenate([-g, ub, -lb])
         cones = [clarabel.ZeroConeT(m), clarabel.NonnegativeConeT(12 * N)]
-        sol = clarabel.DefaultSolver(qp.P_lift, q, qp.A_lift, b, cones, settings).solve()
+        sol = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
         if str(sol.status) not in ("Solved", "AlmostSolved", "SolverStatus.Solved",
                                    "SolverStatus.AlmostSolved"):
             raise RuntimeError(f"QP solver failed for T={qp.T}: {sol.status}")
@@ -199,6 +248,8 @@ class LinearQPPolicy(OpenLoopPolicy):
         evaluate_on_plant: also play every candidate plan on the env's true plant and store its
             cost (for Fig. 7 bottom); it never influences the choice of T.
         cost: cost weights for planning; ``None`` uses ``env.cost``.
+        goal_mapping: how the accuracy error is linearised (:meth:`CondensedQP.offsets`):
+            ``"linear"`` (default, r ~ r_bar + dr/deta eta) or ``"local"``.
 
     After ``reset``, ``plan_info`` holds ``T`` (chosen horizon, samples), ``T_ms``,
     ``per_T`` (list of dicts: T, T_ms, grid, predicted J and partials, and with
@@ -209,7 +260,8 @@ class LinearQPPolicy(OpenLoopPolicy):
     name = "linear-qp"
 
     def __init__(self, n_durations: int = 10, refine: bool = True, method: str = "analytic",
-                 evaluate_on_plant: bool = False, cost: CostParams | None = None) -> None:
+                 evaluate_on_plant: bool = False, cost: CostParams | None = None,
+                 goal_mapping: str = "linear") -> None:
         super().__init__()
         if int(n_durations) < 1:
             raise ValueError(f"n_durations must be >= 1, got {n_durations}")
@@ -218,10 +270,12 @@ class LinearQPPolicy(OpenLoopPolicy):
         self.method = method
         self.evaluate_on_plant = bool(evaluate_on_plant)
         self.cost = cost
+        if goal_mapping not in ("linear", "local"):
+            raise ValueError(f"goal_mapping must be 'linear' or 'local', got {goal_mapping!r}")
+        self.goal_mapping = goal_mapping
         self._models: dict = {}
         self._qps: dict = {}
-        self._settings = clarabel.DefaultSettings()
-        self._settings.verbose = False
+        self._settings = qp_settings()
 
     # -- caches -------------------------------------------------------------------------------
     def model_for(self, env) -> LinearModel:
@@ -231,17 +285,19 @@ class LinearQPPolicy(OpenLoopPolicy):
         key = (np.round(q, 12).tobytes(), np.round(u_hold, 12).tobytes(),
                float(env.control_dt_ms), env.plant.params.digest())
         if key not in self._models:
-            if len(self._models) > 256:
-                self._models.clear()
-                self._qps.clear()
+            if len(self._models) >= _MAX_MODELS:  # continuous sequences: every start is new
+                self._models.pop(next(iter(self._models)))
             self._models[key] = linearize(env.plant, q, u_bar=u_hold, dt_ms=env.control_dt_ms,
                                           method=self.method)
         return self._models[key]
 
     def qp_for(self, model: LinearModel, T: int, cost: CostParams) -> CondensedQP:
-        key = (id(model), T, cost.lambda_accuracy, cost.lambda_energy, cost.omega_scale,
+        key = (model.A.tobytes(), model.B.tobytes(), model.cd.tobytes(), model.dr_deta.tobytes(),
+               model.dt_s, T, cost.lambda_accuracy, cost.lambda_energy, cost.omega_scale,
                cost.window)
         if key not in self._qps:
+            if len(self._qps) >= _MAX_QPS:  # about 0.4 MB each at T = T_max
+                self._qps.pop(next(iter(self._qps)))
             self._qps[key] = CondensedQP(model, T, cost)
         return self._qps[key]
 
@@ -280,7 +336,8 @@ class LinearQPPolicy(OpenLoopPolicy):
             if T not in sols:
                 sols[T] = solve_fixed_horizon(model, self.qp_for(model, T, cost),
                                               env.goal_rotvec, env.u_hold, cost, dt_ms,
-                                              env.u_max, xi0, self._settings)
+                                              env.u_max, xi0, self._settings,
+                                              self.goal_mapping)
             return sols[T].J
 
         grid = self.grid(cost, dt_ms)
@@ -306,7 +363,8 @@ class LinearQPPolicy(OpenLoopPolicy):
                 row.update(self._play(env, s.commands, cost, T))
             per_T.append(row)
         chosen = sols[best]
-        self.plan_info = {"T": best, "T_ms": best * dt_ms, "J_pred": chosen.J, "per_T": per_T,
-                          "xi_pred": chosen.xi, "rotvec_pred": model.rotvec_linear(chosen.xi[:, :3]),
-                          "n_qp": len(sols), "solvers": sorted({s.solver for s in sols.values()})}
+        self.plan_info = {
+            "T": best, "T_ms": best * dt_ms, "J_pred": chosen.J, "per_T": per_T,
+            "xi_pred": chosen.xi, "rotvec_pred": model.rotvec_linear(chosen.xi[:, :3]),
+            "n_qp": len(sols), "solvers": sorted({s.solver for s in sols.values()})}
         return chosen.commands

@@ -37,26 +37,30 @@ class CostParams:
 
     | field | default | unit | meaning |
     |---|---|---|---|
-    | ``lambda_accuracy`` | 30.0 | 1/(rad/2)^2 | weight of J_A |
+    | ``lambda_accuracy`` | 100.0 | 1/(rad/2)^2 | weight of J_A |
     | ``lambda_duration`` | 1.0 | | weight of J_D |
-    | ``lambda_energy`` | 0.1 | 1/rad^2 | weight of J_E |
-    | ``beta`` | 0.004 | 1/ms | hyperbolic discount rate of J_D |
+    | ``lambda_energy`` | 0.04 | 1/rad^2 | weight of J_E |
+    | ``beta`` | 0.06 | 1/ms | hyperbolic discount rate of J_D |
     | ``omega_scale`` | 0.02 | s | weight of omega inside the accuracy error |
     | ``window`` | 5 | samples | W, accuracy window after T (paper: 5) |
     | ``t_max_ms`` | 210 | ms | T_max (paper: 210 ms) |
     | ``end_fraction`` | 0.1 | | saccade ends below this fraction of the peak speed |
     | ``min_peak_speed`` | 0.5 | rad/s | peak speed below which no saccade end is declared |
 
-    The defaults are the calibration described in the README ("Cost calibration"): on our plant
-    the linear-QP controller's 22 deg rightward saccade has a convex total cost over T with its
-    minimum near the paper's 147 ms. The paper's own weight rows are the presets
-    ``"paper-linear"`` and ``"paper-nonlinear"`` (Table II), with this beta and omega_scale.
+    The defaults are the calibration of ``docs/calibration.md``: with them the linear-QP
+    controller played on our plant gives a human main sequence (D = 2.28 A + 23 ms, peak
+    velocities saturating near 500-650 deg/s); its 22 deg rightward saccade has its cost minimum
+    at T = 81 ms. The paper's Fig. 7 minimum at 147 ms is reproduced by the preset
+    ``"paper-fig7"`` instead, at the price of a slow main sequence (D = 3.8 A + 50 ms): on this
+    plant the two targets exclude each other. The paper's own weight rows are the presets
+    ``"paper-linear"`` and ``"paper-nonlinear"`` (Table II; with this beta and omega_scale, since
+    the paper gives neither).
     """
 
-    lambda_accuracy: float = 30.0
+    lambda_accuracy: float = 100.0
     lambda_duration: float = 1.0
-    lambda_energy: float = 0.1
-    beta: float = 0.004
+    lambda_energy: float = 0.04
+    beta: float = 0.06
     omega_scale: float = 0.02
     window: int = 5
     t_max_ms: float = 210.0
@@ -94,6 +98,8 @@ PRESETS: dict[str, CostParams] = {
     # Table II of the paper (lambda_A / lambda_D / lambda_E)
     "paper-linear": CostParams(lambda_accuracy=0.33, lambda_duration=1.00, lambda_energy=0.67),
     "paper-nonlinear": CostParams(lambda_accuracy=1.00, lambda_duration=0.04, lambda_energy=0.002),
+    # reproduces the 147 ms cost minimum of the 22 deg saccade (Fig. 7 bottom), docs/calibration.md
+    "paper-fig7": CostParams(lambda_energy=0.55, beta=0.004),
 }
 
 

@@ -98,3 +98,15 @@ def test_eccentric_and_continuous_starts():
     info2, _, _ = _play(env, pol, (-5.0, -5.0), start="continuous")
     assert len(pol._models) == 2
     assert info2["gaze_error_deg"] < 0.2 * 14.0
+
+
+def test_local_goal_mapping_removes_the_r_map_overshoot():
+    with pytest.raises(ValueError):
+        LinearQPPolicy(goal_mapping="exact")
+    env = BioEyeEnv()
+    gains = {}
+    for gm in ("linear", "local"):
+        info, _, _ = _play(env, LinearQPPolicy(goal_mapping=gm, refine=False), (33.0, 0.0))
+        reached = rot.angle_between_deg(rot.gaze_direction(info["quat"]), [1.0, 0.0, 0.0])
+        gains[gm] = reached / 33.0
+    assert abs(gains["local"] - 1.0) < abs(gains["linear"] - 1.0)

@@ -376,7 +376,8 @@ def table1(plant: EyePlant | None = None, eccentric_azel=(30.0, 0.0), horizon_ms
     hold; for each of 26 directions (cube faces, edges and corners) find the largest orientation
     perturbation |eta0| (deg) whose free response over ``horizon_ms`` with u held at u_bar stays
     within ``threshold`` (:func:`free_response_error`); report the worst direction (the table
-    value), the mean over directions and the per-axis values. Velocity perturbations (from
+    value), the median over directions, how many never exceed it up to 60 deg, and the per-axis
+    values (worse sign of each axis). Velocity perturbations (from
     R_bar at rest position, omega0 along the same directions) are searched up to
     ``max_velocity_dps``; ``inf`` means no maximum. ``deadzone=False`` compares with the smooth
     plant (the dead zone is not part of what is linearised).
@@ -400,8 +401,8 @@ def table1(plant: EyePlant | None = None, eccentric_azel=(30.0, 0.0), horizon_ms
                                          max_value=max_velocity_dps, coarse_step=50.0,
                                          horizon_ms=horizon_ms) for d in dirs])
         out[name] = {"orientation_worst_deg": float(ori.min()),
-                     "orientation_mean_deg": float(ori.mean()),
-                     "orientation_best_deg": float(ori.max()),
+                     "orientation_median_deg": float(np.median(ori)),
+                     "orientation_n_no_max": int(np.sum(~np.isfinite(ori))),
                      "orientation_per_axis_deg": {k: float(v) for k, v in axes.items()},
                      "velocity_worst_dps": float(vel.min())}
     return out
