@@ -36,23 +36,29 @@ class PolicySpec:
     attr: str
     kind: str
     description: str
+    default: bool = True
+    """In ``evaluate.py``'s default list (False for policies too slow for its 2-minute run)."""
 
 
 POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
     PolicySpec("linear-qp", "agents.linear_qp", "LinearQPPolicy", "optimal-control",
                "the paper's linearised model + QP over durations (Section V-A, Alg. 1)"),
     PolicySpec("narx-sqp", "agents.narx_sqp", "NarxSQPPolicy", "optimal-control",
-               "the paper's NARX network model + SQP (Section V-B)"),
+               "the paper's NARX network model + SQP (Section V-B; ~2 s per saccade on one "
+               "core, so not in the default list)", default=False),
     PolicySpec("plant-sqp", "agents.plant_sqp", "PlantSQPPolicy", "optimal-control",
-               "SQP on the true nonlinear plant (the optimality reference)"),
+               "SQP on the true nonlinear plant (the optimality reference; ~0.5 min per "
+               "saccade, so not in the default list)", default=False),
     PolicySpec("ppo", "agents.rl", "load_policy", "rl", "trained PPO agent (Stable-Baselines3)"),
     PolicySpec("sac", "agents.rl", "load_policy", "rl", "trained SAC agent (Stable-Baselines3)"),
     PolicySpec("zero", "agents.base", "ZeroPolicy", "baseline", "holds the pretension"),
     PolicySpec("random", "agents.base", "RandomPolicy", "baseline", "uniform random actions"),
 )}
 
-DEFAULT_POLICIES: tuple[str, ...] = tuple(POLICIES)
-"""What ``evaluate.py`` runs without ``--policies`` (unavailable ones are skipped)."""
+DEFAULT_POLICIES: tuple[str, ...] = tuple(n for n, s in POLICIES.items() if s.default)
+"""What ``evaluate.py`` runs without ``--policies`` (unavailable ones are skipped); ``plant-sqp``
+and ``narx-sqp`` are left out because they take about 30 s and 2 s of CPU per saccade, which
+breaks the 2-minute default run (ask for them by name)."""
 
 
 def module_available(name: str) -> bool:

@@ -301,9 +301,17 @@ def format_group(g: dict) -> str:
                f"{p['nonlinear'][1]}" if p else "- | -"
         lines.append(f"    {rl['bin']:>7} {rl['n_saccades']:3d}  {rl['std_deg']:.3f}, "
                      f"{rl['max_deg']:.3f} [{rb['std_deg']:.3f}, {rb['max_deg']:.3f}] | {ptxt}")
-    pair = "; ".join(f"{r['direction']}: +{r['agonists'] or '-'} / -{r['antagonists'] or '-'}"
-                     for r in g["pairing"])
+    pair = "; ".join(f"{r['direction']}: {r['agonists'] or 'none'} / "
+                     f"{r['antagonists'] or 'none'}" for r in g["pairing"])
     lines.append(f"  pairing (agonists / antagonists): {pair}")
+    ratio = [r["mean_pulse_over_saccade_duration"] for r in g["pairing"]]
+    pos = [r["median_pulse_over_step"] for r in g["pairing"]]
+    ratio = [x for x in ratio if np.isfinite(x)]
+    pos = [x for x in pos if np.isfinite(x)]
+    if ratio:
+        lines.append(f"  pulse-step: pulse duration / saccade duration {np.mean(ratio):.2f} "
+                     f"(mean over directions, active motors); pulse / step "
+                     f"{np.median(pos) if pos else float('nan'):.2f} (median)")
     return "\n".join(lines)
 
 

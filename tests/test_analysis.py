@@ -1,0 +1,218 @@
+"""The analysis suite on synthetic trajectories with known answers, and the saccade sets."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from eye_gym import rotations as rot
+from eye_gym.analysis.listing import fit_listing_plane, torsion_table
+from eye_gym.analysis.main_sequence import fit_duration, fit_peak_velocity, fit_vpk_d
+from eye_gym.analysis.metrics import saccade_metrics
+from eye_gym.analysis.pairing import pairing_by_direction, pulling_directions, pulse_step
+from eye_gym.cost import CostParams, saccade_end
+from eye_gym.saccade_sets import (
+    DIRECTIONS_DEG,
+    get_set,
+    heldout_set,
+    oculomotor_set,
+    paper_set,
+)
+
+DT = 3.0
+
+
+def fixed_axis_saccade(goal_azel, duration_ms=60.0, n_after=20, dt=DT):
+    """A single-axis rotation from primary to the Listing goal with a minimum-jerk angle
+    profile: its rotation vector moves on a straight line."""
+    r_goal = rot.listing_rotvec(*goal_azel)
+    axis = r_goal / np.linalg.norm(r_goal)
+    theta_goal = 2 * np.arctan(np.linalg.norm(r_goal))
+    n = int(duration_ms / dt) + n_after
+    t = np.arange(1, n + 1) * dt
+    s = np.clip(t / duration_ms, 0, 1)
+    theta = theta_goal * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    theta_dot = theta_goal * (30 * s**2 - 60 * s**3 + 30 * s**4) / (duration_ms * 1e-3)
+    quat = rot.axis_angle_to_quat(np.tile(axis, (n, 1)), theta)
+    omega = theta_dot[:, None] * axis[None]  # fixed axis: the same in eye and head frame
+    return quat, omega
+
+
+def test_straight_oblique_saccade_known_answers():
+    goal = (15.0, 10.0)
+    quat, omega = fixed_axis_saccade(goal)
+    m = saccade_metrics((1, 0, 0, 0), quat, omega, goal, DT, CostParams())
+    assert m["oblique"]
+    assert m["straightness"] == pytest.approx(1.0, abs=1e-9)
+    amp = float(rot.angle_between_deg(np.array([1.0, 0, 0]), rot.azel_to_gaze(*goal)))
+    assert m["target_amplitude_deg"] == pytest.approx(amp, abs=1e-9)
+    assert m["final_error_deg"] == pytest.approx(0.0, abs=1e-6)
+    # the end sample is the cost module's rule
+    T = saccade_end(np.linalg.norm(omega, axis=1), DT, CostParams())
+    assert m["T"] == T and m["duration_ms"] == T * DT
+    assert m["ended"]
+    # symmetric profile: peak at mid-saccade
+    assert m["accel_time_ms"] == pytest.approx(30.0, abs=DT)
+    assert m["peak_velocity_deg_s"] == pytest.approx(
+        np.degrees(np.max(np.linalg.norm(omega[:T], axis=1))))
+    assert m["torsion_max_deg"] == pytest.approx(0.0, abs=1e-9)
+    # the 10% rule ends before the goal is reached: error small, amplitude slightly less
+    assert 0 < m["abs_error_deg"] < 0.05 * amp
+    assert m["rel_error"] == pytest.approx(m["abs_error_deg"] / amp)
+
+
+def test_straightness_sign_and_cardinal():
+    # down-left: both components negative, still a straight saccade
+    quat, omega = fixed_axis_saccade((-12.0, -12.0))
+    m = saccade_metrics((1, 0, 0, 0), quat, omega, (-12.0, -12.0), DT)
+    assert m["straightness"] == pytest.approx(1.0, abs=1e-9)
+    quat, omega = fixed_axis_saccade((20.0, 0.0))
+    m = saccade_metrics((1, 0, 0, 0), quat, omega, (20.0, 0.0), DT)
+    assert not m["oblique"] and np.isnan(m["straightness"])
+
+
+def test_curved_saccade_has_low_straightness():
+    # horizontal first, then vertical: component velocities do not overlap
+    qa, wa = fixed_axis_saccade((15.0, 0.0), n_after=0)
+    r1 = rot.listing_rotvec(15.0, 0.0)
+    # second leg: rotate on from the first leg's end about the head-fixed y axis
+    qb_rel, wb = fixed_axis_saccade((0.0, 15.0), n_after=20)
+    qb = rot.quat_mul(qb_rel, rot.rotvec_to_quat(r1))
+    quat = np.vstack([qa, qb])
+    omega = np.vstack([wa, wb])
+    goal = rot.gaze_to_azel(rot.gaze_direction(quat[-1]))
+    m = saccade_metrics((1, 0, 0, 0), quat, omega, (float(goal[0]), float(goal[1])), DT,
+                        CostParams(min_peak_speed=100.0))  # one end at the very end
+    assert m["oblique"]
+    assert m["straightness"] < 0.3
+
+
+def test_listing_plane_fit_recovers_tilt_and_rotation():
+    rng = np.random.default_rng(0)
+    a, b, c = np.tan(np.radians(2.0)), -0.05, 0.001
+    ry, rz = rng.uniform(-0.25, 0.25, (2, 500))
+    r = np.column_stack([a * ry + b * rz + c, ry, rz])
+    fit = fit_listing_plane(r)
+    assert fit.a == pytest.approx(a, abs=1e-12)
+    assert fit.b == pytest.approx(b, abs=1e-12)
+    assert fit.c == pytest.approx(c, abs=1e-12)
+    assert fit.rotation_z_deg == pytest.approx(2.0, abs=1e-9)
+    assert fit.rms_deg == pytest.approx(0.0, abs=1e-9)
+    # the rotation maps the plane normal onto x and the data onto r_x = 0
+    np.testing.assert_allclose(fit.rotation_matrix() @ fit.normal, [1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(fit.to_listing(r)[:, 0], 0.0, atol=1e-12)
+    np.testing.assert_allclose(fit.torsion_deg(r), 0.0, atol=1e-9)
+    # pure z rotation: the y angle is zero
+    fz = fit_listing_plane(np.column_stack([a * ry, ry, rz]))
+    assert fz.rotation_y_deg == pytest.approx(0.0, abs=1e-9)
+    assert fz.rotation_z_deg == pytest.approx(2.0, abs=1e-9)
+
+
+def test_planar_set_has_zero_torsion_std_and_noise_is_measured():
+    sacc = [fixed_axis_saccade(g)[0] for g in ((5, 0), (0, 12), (15, 15), (-20, 10))]
+    amps = [5.0, 12.0, 21.0, 22.0]
+    r_all = [rot.quat_to_rotvec(q) for q in sacc]
+    fit = fit_listing_plane(np.concatenate(r_all))
+    assert abs(fit.a) < 1e-12 and abs(fit.b) < 1e-12
+    rows = torsion_table([fit.torsion_deg(r) for r in r_all], amps)
+    assert [r["n_saccades"] for r in rows] == [1, 1, 2, 0]
+    for row in rows[:3]:
+        assert row["std_deg"] == pytest.approx(0.0, abs=1e-9)
+        assert row["max_deg"] == pytest.approx(0.0, abs=1e-9)
+    # add a known torsion of +/- 1 deg to one saccade: its bin shows it, the others do not
+    r_noisy = [r.copy() for r in r_all]
+    tor = np.tan(np.radians(1.0) / 2) * np.where(np.arange(len(r_noisy[0])) % 2, 1, -1)
+    r_noisy[0][:, 0] = tor
+    rows = torsion_table([rot.rotvec_to_deg(r[:, 0]) for r in r_noisy], amps)
+    assert rows[0]["std_deg"] == pytest.approx(1.0, abs=0.02)
+    assert rows[0]["max_deg"] == pytest.approx(1.0, abs=1e-9)
+    assert rows[1]["std_deg"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_main_sequence_fits_recover_known_parameters():
+    A = np.linspace(3, 32, 15)
+    d = fit_duration(A, 2.5 * A + 20.0)
+    assert d["a_ms_per_deg"] == pytest.approx(2.5) and d["b_ms"] == pytest.approx(20.0)
+    assert d["r2"] == pytest.approx(1.0)
+    V = 550.0 * (1 - np.exp(-A / 8.0))
+    v = fit_peak_velocity(A, V)
+    assert v["eta_deg_s"] == pytest.approx(550.0, rel=1e-5)
+    assert v["c_deg"] == pytest.approx(8.0, rel=1e-5)
+    assert v["r2"] == pytest.approx(1.0)
+    few = fit_peak_velocity([5.0, 10.0], [100.0, 200.0])
+    assert np.isnan(few["eta_deg_s"]) and "error" in few
+
+
+def test_vpk_d_slope():
+    A = np.linspace(5, 30, 8)
+    D = 2.2 * A + 21
+    V = 2 * A / (D * 1e-3)  # triangular profile: Vpk D = 2 A
+    vd = fit_vpk_d(A, V, D)
+    assert vd["slope"] == pytest.approx(2.0) and vd["offset_deg"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_pulse_step_pairing_on_synthetic_command():
+    u_hold = np.array([2.0, 1.96, 1.98, 2.04, 1.97, 2.03])
+    n, Tp = 40, 12
+    U = np.tile(u_hold, (n, 1))
+    U[:Tp, 3] += 0.8   # LR pulse
+    U[Tp:, 3] += 0.2   # LR step
+    U[:Tp, 1] -= 0.8   # MR anti-pulse
+    U[Tp:, 1] -= 0.2   # MR anti-step
+    U[:, 0] += 0.001   # IR: negligible
+    p = pulse_step(U, u_hold, T=15, dt_ms=DT)
+    roles = {x["motor"]: x["role"] for x in p}
+    assert roles == {"IR": "held", "MR": "antagonist", "SR": "held", "LR": "agonist",
+                     "IO": "held", "SO": "held"}
+    lr = p[3]
+    assert lr["pulse_rad"] == pytest.approx(0.8) and lr["step_rad"] == pytest.approx(0.2)
+    assert lr["pulse_duration_ms"] == pytest.approx(Tp * DT)
+    assert lr["pulse_over_saccade_duration"] == pytest.approx(Tp / 15)
+    assert lr["pulse_over_step"] == pytest.approx(4.0)
+    rows = pairing_by_direction([0.0, 2.0], [p, p])
+    assert len(rows) == 1 and rows[0]["direction"] == "R"
+    assert rows[0]["agonists"] == "LR" and rows[0]["antagonists"] == "MR"
+    assert rows[0]["reciprocal_MR-LR"] and not rows[0]["reciprocal_IR-SR"]
+    assert rows[0]["role_consistency"] == 1.0
+
+
+def test_pulling_directions_horizontal_recti():
+    pd = pulling_directions()
+    d = pd["directions"]
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0)
+    # LR turns the eye rightward (negative z), MR leftward (positive z): mostly horizontal
+    assert d[3, 2] < -0.9 and d[1, 2] > 0.9
+
+
+def test_paper_set_matches_description():
+    s = paper_set()
+    assert len(s) == 24 and len({x.goal_azel for x in s}) == 24
+    amps = np.array([x.amplitude_deg for x in s])
+    assert amps.min() == pytest.approx(5.0) and 31 < amps.max() <= 33
+    # 8 in each of Table III's bins; 8 directions x 3 rings
+    assert [int(np.sum((amps >= lo) & (amps < hi))) for lo, hi in ((0, 10), (10, 20),
+                                                                   (20, 35))] == [8, 8, 8]
+    dirs = {round(np.degrees(np.arctan2(x.goal_azel[1], x.goal_azel[0]))) % 360 for x in s}
+    assert dirs == set(DIRECTIONS_DEG)
+    labels = {x.label for x in s}
+    assert {"R22.6", "U22.6", "RU22.6"} <= labels
+    assert all(x.start == "zero" for x in s)
+    assert s.sequences == ("zero", "continuous")
+
+
+def test_oculomotor_and_heldout_sets():
+    o1, o2 = oculomotor_set(seed=3), oculomotor_set(seed=3)
+    assert o1 == o2 and oculomotor_set(seed=4) != o1
+    assert 40 <= len(o1) <= 60
+    assert all(x.eccentricity_deg <= 30.0 + 1e-6 for x in o1)
+    assert len({x.start for x in o1}) == 17
+    h = heldout_set()
+    assert h == heldout_set() and len(h) == 24
+    paper_goals = {x.goal_azel for x in paper_set()}
+    for x in h:
+        assert x.goal_azel not in paper_goals
+        d = np.degrees(np.arctan2(x.goal_azel[1], x.goal_azel[0]))
+        assert abs((d + 22.5) % 45 - 22.5) >= 5.0  # direction away from the paper set's
+    assert get_set("heldout") == h
+    with pytest.raises(ValueError, match="unknown saccade set"):
+        get_set("nope")
