@@ -143,8 +143,8 @@ def _run(plant: EyePlant, s: np.ndarray, U: np.ndarray, m: int):
     return s_new, q[:, 1:] / q[:, :1], w
 
 
-def _simulate_sequence(plant: EyePlant, cfg: DataConfig, u0: np.ndarray,
-                       rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, int, int, list[int]]:
+def _simulate_sequence(plant: EyePlant, cfg: DataConfig, u0: np.ndarray, rng: np.random.Generator
+                       ) -> tuple[np.ndarray, np.ndarray, int, int, list[int]]:
     """One sequence: states (n + 1, 6), commands (n, 6) at the sampling period, the number of
     redrawn events and of restarts, and the samples where a (re)start at rest begins."""
     n, m = cfg.n_samples, cfg.dt_ms

@@ -83,8 +83,8 @@ def _free_run_loss(model: NarxNet, xh, up, U, Y, batch: int = 4096) -> float:
     return tot / Y.numel()
 
 
-def train(data: NarxData, seed: int = 0, n_hidden: int = 55, adam_epochs: int = 40,
-          lbfgs_iters: int = 200, multistep_epochs: int = 6, multistep_horizon: int = 20,
+def train(data: NarxData, seed: int = 0, n_hidden: int = 55, adam_epochs: int = 60,
+          lbfgs_iters: int = 300, multistep_epochs: int = 15, multistep_horizon: int = 33,
           batch: int = 2048, lr: float = 3e-3, patience: int = 6, progress: bool = True,
           time_budget_s: float = 800.0, log=print) -> tuple[NarxNet, dict]:
     """Train a NARX on ``data``; returns the model (best validation state) and a history."""
@@ -127,7 +127,7 @@ def train(data: NarxData, seed: int = 0, n_hidden: int = 55, adam_epochs: int = 
             opt.zero_grad()
             loss.backward()
             opt.step()
-            tot += float(loss) * len(idx)
+            tot += loss.item() * len(idx)
         va = _batched_loss(model, xh_va, uh_va, y_va)
         sched.step(va)
         hist["adam"].append({"epoch": ep + 1, "train": tot / len(perm), "val": va,
@@ -155,7 +155,7 @@ def train(data: NarxData, seed: int = 0, n_hidden: int = 55, adam_epochs: int = 
 
         bad = 0
         for chunk in range(max(1, lbfgs_iters // 20)):
-            tr = float(lb.step(closure))
+            tr = float(lb.step(closure).detach())
             va = _batched_loss(model, xh_va, uh_va, y_va)
             hist["lbfgs"].append({"iters": 20 * (chunk + 1), "train": tr, "val": va})
             if va < best[0]:
@@ -198,7 +198,7 @@ def train(data: NarxData, seed: int = 0, n_hidden: int = 55, adam_epochs: int = 
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
                 opt.step()
-                tot += float(loss) * len(idx)
+                tot += loss.item() * len(idx)
             va = _free_run_loss(model, *ms_va)
             hist["multistep"].append({"epoch": ep + 1, "train": tot / len(perm), "val": va})
             if va < best_fr[0]:
@@ -330,10 +330,10 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--data-seed", type=int, default=0)
     ap.add_argument("--seed", type=int, default=0, help="torch seed of the training")
     ap.add_argument("--hidden", type=int, default=55)
-    ap.add_argument("--adam-epochs", type=int, default=40)
-    ap.add_argument("--lbfgs-iters", type=int, default=200)
-    ap.add_argument("--multistep-epochs", type=int, default=6)
-    ap.add_argument("--multistep-horizon", type=int, default=20, help="samples (3 ms each)")
+    ap.add_argument("--adam-epochs", type=int, default=60)
+    ap.add_argument("--lbfgs-iters", type=int, default=300)
+    ap.add_argument("--multistep-epochs", type=int, default=15)
+    ap.add_argument("--multistep-horizon", type=int, default=33, help="samples (3 ms each)")
     ap.add_argument("--time-budget-s", type=float, default=800.0)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", default=str(DEFAULT_WEIGHTS), help="weights .npz")
