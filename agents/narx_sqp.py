@@ -319,6 +319,9 @@ class NarxSQPPolicy(OpenLoopPolicy):
     """
 
     name = "narx-sqp"
+    # continuous sequences as in the paper: pretension only at the first start; the plant state
+    # and the last command carry over to the next saccade (BioEyeEnv start "chain")
+    continuous_start = "chain"
 
     def __init__(self, weights=None, d: int = 10, c_basis: float = C_BASIS, maxiter: int = 15,
                  ftol: float = 1e-7, m_init: float | str = 2.0, warm_start: bool = False,

@@ -220,8 +220,9 @@ def run_set(env, policy, saccades: SaccadeSet | Sequence[Saccade], sequence: str
 
     Args:
         sequence: ``"zero"`` (each from primary), ``"continuous"`` (the first from its own
-            start, each later one from where the previous ended) or ``"given"`` (each from its
-            own start).
+            start, each later one from where the previous ended: env start ``"continuous"``,
+            or the policy's ``continuous_start``, e.g. ``"chain"`` for NARX-SQP) or ``"given"``
+            (each from its own start).
         seed: passed to the first ``env.reset`` of the set (None: leave the env's generator).
     """
     if sequence not in SEQUENCES:
@@ -238,7 +239,8 @@ def run_set(env, policy, saccades: SaccadeSet | Sequence[Saccade], sequence: str
         if sequence == "zero":
             start = "zero"
         elif sequence == "continuous":
-            start = s.start if i == 0 else "continuous"
+            # a policy may ask for the paper's NARX chaining (state and command carried over)
+            start = s.start if i == 0 else getattr(policy, "continuous_start", "continuous")
         else:
             start = s.start
         out.append(run_saccade(env, policy, s.goal_azel, start, policy_name=name,

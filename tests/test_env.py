@@ -227,3 +227,18 @@ def test_pickle_and_render():
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
     assert frame.std() > 0
     env.close()
+
+
+def test_chain_start_carries_state_and_command():
+    env = BioEyeEnv(start_mode="chain")
+    _, rows, info = run_episode(env, pulse_step, options={"goal": (15.0, 0.0)}, seed=0)
+    last_state = env.state_vector
+    last_u = info["motor_angles"].copy()
+    obs, _ = env.reset(options={"goal": (0.0, 10.0)})
+    np.testing.assert_array_equal(env.state_vector, last_state)  # velocity and torque included
+    np.testing.assert_array_equal(env.u_hold, last_u)  # no pretension re-solved
+    np.testing.assert_allclose(obs[3:6], np.clip(0.05 * last_state[4:7], -3, 3), rtol=1e-6)
+    total, rows, _ = run_episode(env, pulse_step, options={"goal": (0.0, 10.0)})
+    terms = episode_cost(rows["rotvec"], rows["omega"], rows["motor_angles"], last_u,
+                         env.goal_rotvec, env.control_dt_ms, env.cost)
+    assert total == pytest.approx(-terms.J, rel=1e-12)

@@ -88,7 +88,9 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     At rest at the start orientation with the pretension of Eq. (22) solved there:
     ``"zero"`` primary position; ``"random"`` a resting orientation in Listing's plane up to
     ``random_start_max_deg`` from primary; ``"continuous"`` where the last episode ended (at rest,
-    pretension re-solved there). ``options={"start": ...}`` overrides ``start_mode`` and also
+    pretension re-solved there); ``"chain"`` the paper's NARX sequence: the whole plant state
+    (velocity included) and the last command carry over, no pretension is re-solved (action 0
+    then holds the last command). ``options={"start": ...}`` overrides ``start_mode`` and also
     takes ``(azimuth_deg, elevation_deg)`` or a quaternion. The goal is drawn from
     ``self.np_random``: amplitude uniform in ``goal_amplitude_deg`` from the start gaze, direction
     uniform; ``options={"goal": (azimuth_deg, elevation_deg)}`` fixes it. A goal or start beyond
@@ -110,7 +112,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     | ``lambda_energy`` | None | override of the cost weight |
     | ``beta`` | None | override of J_D's rate (1/ms) |
     | ``omega_scale`` | None | override of the velocity weight in J_A (s) |
-    | ``start_mode`` | "zero" | "zero", "random" or "continuous" |
+    | ``start_mode`` | "zero" | "zero", "random", "continuous" or "chain" |
     | ``random_start_max_deg`` | 20 | eccentricity limit of random starts (deg) |
     | ``goal_amplitude_deg`` | (5, 33) | amplitude range of random goals (deg) |
     | ``oculomotor_range_deg`` | 40 | largest allowed gaze eccentricity (deg) |
@@ -190,6 +192,8 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self._DONE = np.zeros(1, np.bool_)
         self._SKIP = np.zeros(1, np.bool_)
         self._last_quat: np.ndarray | None = None
+        self._last_state: np.ndarray | None = None
+        self._last_command: np.ndarray | None = None
         self._needs_reset = True
         self.goal_azel = np.zeros(2)
         self.goal_rotvec = np.zeros(3)
@@ -226,8 +230,13 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         unknown = set(options) - {"goal", "start"}
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}; use 'goal' and 'start'")
-        q0 = resolve_start(options.get("start", self.start_mode), self.np_random,
-                           self._last_quat, self.random_start_max_deg)
+        start = options.get("start", self.start_mode)
+        chain = isinstance(start, str) and start == "chain" and self._last_state is not None
+        if chain:  # the full plant state and the last command carry over: no new pretension
+            q0 = rot.quat_canonical(self._last_state[:4])
+        else:
+            q0 = resolve_start("zero" if isinstance(start, str) and start == "chain" else start,
+                               self.np_random, self._last_quat, self.random_start_max_deg)
         if eccentricity_deg(rot.gaze_direction(q0)) > self.oculomotor_range_deg + 1e-9:
             raise ValueError("start orientation lies outside the oculomotor range")
         if "goal" in options and options["goal"] is not None:
@@ -235,12 +244,22 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         else:
             goal = sample_goal(self.np_random, q0, self.goal_amplitude_deg,
                                self.oculomotor_range_deg)
-        self.start_state = PlantState.at_rest(q0)
         self.goal_azel = goal
         self.goal_rotvec = rot.listing_rotvec(goal[0], goal[1])
-        u_hold = self._pretension(q0)
+        if chain:
+            self.start_state = PlantState(q0, self._last_state[4:7].copy(),
+                                          self._last_state[7:10].copy())
+            u_hold = self._last_command.copy()
+        else:
+            self.start_state = PlantState.at_rest(q0)
+            u_hold = self._pretension(q0)
         EK.reset_row(self.plant.P, self._WS[0], self.start_state.quat, u_hold,
                      self.goal_rotvec[1:].copy(), rot.quat_to_rotvec(q0), self._C, self._OBS[0])
+        if chain:
+            w = self._WS[0]
+            w[EK.W_S + 4:EK.W_S + 10] = self._last_state[4:10]
+            EK.write_outputs(w, w[EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6], self._C,
+                             self._OBS[0])
         self._needs_reset = False
         if self.render_mode == "human":
             self.render()
@@ -263,6 +282,8 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         if terminated:
             self._needs_reset = True
             self._last_quat = self._WS[0, EK.W_S:EK.W_S + 4].copy()
+            self._last_state = self._WS[0, EK.W_S:EK.W_S + 10].copy()
+            self._last_command = self._WS[0, EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6].copy()
         if self.render_mode == "human":
             self.render()
         return self._OBS[0].copy(), reward, terminated, False, \

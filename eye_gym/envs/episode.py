@@ -9,7 +9,7 @@ import numpy as np
 from eye_gym import rotations as rot
 from eye_gym.plant import EyePlant
 
-START_MODES = ("zero", "random", "continuous")
+START_MODES = ("zero", "random", "continuous", "chain")
 
 
 class PretensionCache:
@@ -99,6 +99,8 @@ def resolve_start(start, rng, last_quat, max_deg: float) -> np.ndarray:
             return sample_start(rng, max_deg)
         if start == "continuous":
             return np.array([1.0, 0.0, 0.0, 0.0]) if last_quat is None else last_quat.copy()
+        if start == "chain":
+            raise ValueError("start 'chain' is supported by the single env only")
         raise ValueError(
             f"start must be one of {START_MODES}, (az, el) or a quaternion; got {start!r}")
     a = np.asarray(start, float).ravel()
