@@ -277,6 +277,34 @@ def fig7(out: Path, env_kwargs: dict, records: list) -> Path | None:
                        PAPER["fig7"]["optimal_T_ms"])
 
 
+def table_one(plant, say) -> list[dict]:
+    """The paper's Table I (validity of the linearisation) on our plant, beside the paper's."""
+    from eye_gym.models.linear import table1
+
+    t0 = time.perf_counter()
+    t1 = table1(plant)
+    say("")
+    say("== Table I: largest perturbation with linear-model error < 5% "
+        "(definition: docs/calibration.md) ==")
+    say(f"  {'perturbation':14s} {'site':14s} {'ours (worst dir.)':>18s} {'median':>8s} "
+        f"{'paper':>8s}")
+    rows = []
+    paper = PAPER["table_I"]
+    for site, label in (("primary", "origin"), ("ecc30", "ecc30")):
+        r = t1[site]
+        ours_v = r["velocity_worst_dps"]
+        for kind, ours, med, pap in (
+                ("delta R (deg)", r["orientation_worst_deg"], r["orientation_median_deg"],
+                 paper["orientation_deg"][label]),
+                ("delta w (deg/s)", ours_v, float("nan"), paper["velocity"][label])):
+            ours_s = "no max" if not np.isfinite(ours) else f"{ours:.2f}"
+            say(f"  {kind:14s} {label:14s} {ours_s:>18s} {med:8.2f} {pap!s:>8s}")
+            rows.append({"perturbation": kind, "site": label, "ours_worst": ours_s,
+                         "ours_median": med, "paper": pap})
+    say(f"  ({time.perf_counter() - t0:.1f} s)")
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     t_start = time.perf_counter()
@@ -321,6 +349,9 @@ def main(argv: list[str] | None = None) -> int:
         say("")
         say(format_policy_report(analyses[name], name))
         say(f"  ({len(recs)} saccades in {timings[name]:.1f} s)")
+    table1_rows: list[dict] = []
+    if "linear-qp" in analyses and not args.quick:
+        table1_rows = table_one(make_env(env_kwargs).unwrapped.plant, say)
     say("")
     say(format_overview(analyses))
     if "plant-sqp" not in analyses:
@@ -333,6 +364,8 @@ def main(argv: list[str] | None = None) -> int:
     write_csv(out / "saccades.csv", saccade_rows)
     write_json(out / "saccades.json", saccade_rows)
     tables = flat_tables(analyses)
+    if table1_rows:
+        tables["table1"] = table1_rows
     for tname, rows in tables.items():
         if rows:
             write_csv(out / "tables" / f"{tname}.csv", rows)
