@@ -48,7 +48,7 @@ from eye_gym.analysis.tables import (  # noqa: E402
     format_overview,
     format_policy_report,
 )
-from eye_gym.evaluation import run_saccade, run_set, to_jsonable  # noqa: E402
+from eye_gym.evaluation import SaccadeRecord, run_saccade, run_set, to_jsonable  # noqa: E402
 from eye_gym.saccade_sets import SETS, SaccadeSet, get_set  # noqa: E402
 
 QUICK_LABELS = ("R5", "U11.3", "RU11.3", "R22.6", "U22.6", "RU22.6")
@@ -111,7 +111,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true",
                    help=f"6 saccades per set ({', '.join(QUICK_LABELS)} of the paper set)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--reuse", type=Path, default=None, metavar="DIR",
+                   help="load the records of every policy found in DIR/records (an earlier run "
+                        "with the same sets, e.g. the slow plant-sqp) instead of re-running it")
     return p
+
+
+def load_records(folder: Path, name: str, sets, sequences) -> list | None:
+    """Records of ``name`` saved by an earlier run in ``folder``; None if any group is missing."""
+    recs = []
+    for s in sets:
+        for seq in sequences_for(s, sequences):
+            path = folder / "records" / f"{name}_{s.name}_{seq}.json"
+            if not path.is_file():
+                return None
+            rows = json.loads(path.read_text())
+            if len(rows) != len(s):
+                return None
+            recs += [SaccadeRecord.from_dict(r) for r in rows]
+    return recs
 
 
 # --- RL loading flags -------------------------------------------------------------------------
@@ -326,6 +344,15 @@ def main(argv: list[str] | None = None) -> int:
     timings: dict[str, float] = {}
     requested = set(args.policies or []) | ({args.algo} if args.algo else set())
     for name, policy in policies:
+        if args.reuse is not None:
+            reused = load_records(args.reuse, name, sets, args.sequences)
+            if reused is not None:
+                all_records[name] = reused
+                analyses[name] = analyse_records(reused)
+                say("")
+                say(format_policy_report(analyses[name], name))
+                say(f"  ({len(reused)} saccades reused from {args.reuse})")
+                continue
         env = make_env(env_kwargs)
         t0 = time.perf_counter()
         recs = []

@@ -155,6 +155,19 @@ def test_evaluate_quick_writes_outputs(tmp_path, capsys):
     assert (out / "report.txt").read_text().count("==") > 4
 
 
+def test_evaluate_reuses_saved_records(tmp_path, capsys):
+    ev = _load_evaluate()
+    first, second = tmp_path / "a", tmp_path / "b"
+    args = ["--quick", "--policies", "zero", "--no-progress", "--no-figures", "--sequences", "zero"]
+    assert ev.main([*args, "-f", str(first)]) == 0
+    capsys.readouterr()
+    assert ev.main([*args, "-f", str(second), "--reuse", str(first)]) == 0
+    assert "reused from" in capsys.readouterr().out
+    a = list(csv.DictReader(open(first / "saccades.csv")))
+    b = list(csv.DictReader(open(second / "saccades.csv")))
+    assert [r["J"] for r in a] == [r["J"] for r in b]
+
+
 def test_evaluate_explicit_unavailable_policy_is_an_error(tmp_path, monkeypatch):
     ev = _load_evaluate()
     spec = registry.PolicySpec("ghost", "agents.no_such_module", "X", "optimal-control", "")
