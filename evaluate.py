@@ -117,19 +117,18 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def load_records(folder: Path, name: str, sets, sequences) -> list | None:
-    """Records of ``name`` saved by an earlier run in ``folder``; None if any group is missing."""
-    recs = []
-    for s in sets:
-        for seq in sequences_for(s, sequences):
-            path = folder / "records" / f"{name}_{s.name}_{seq}.json"
-            if not path.is_file():
-                return None
-            rows = json.loads(path.read_text())
-            if len(rows) != len(s):
-                return None
-            recs += [SaccadeRecord.from_dict(r) for r in rows]
-    return recs
+def load_group(folder: Path | None, name: str, s: SaccadeSet, seq: str) -> list | None:
+    """Records of ``name`` on set ``s`` / sequence ``seq`` saved by an earlier run in
+    ``folder`` (None if absent or of another length)."""
+    if folder is None:
+        return None
+    path = folder / "records" / f"{name}_{s.name}_{seq}.json"
+    if not path.is_file():
+        return None
+    rows = json.loads(path.read_text())
+    if len(rows) != len(s):
+        return None
+    return [SaccadeRecord.from_dict(r) for r in rows]
 
 
 # --- RL loading flags -------------------------------------------------------------------------
@@ -344,21 +343,18 @@ def main(argv: list[str] | None = None) -> int:
     timings: dict[str, float] = {}
     requested = set(args.policies or []) | ({args.algo} if args.algo else set())
     for name, policy in policies:
-        if args.reuse is not None:
-            reused = load_records(args.reuse, name, sets, args.sequences)
-            if reused is not None:
-                all_records[name] = reused
-                analyses[name] = analyse_records(reused)
-                say("")
-                say(format_policy_report(analyses[name], name))
-                say(f"  ({len(reused)} saccades reused from {args.reuse})")
-                continue
         env = make_env(env_kwargs)
         t0 = time.perf_counter()
         recs = []
+        n_reused = 0
         try:
             for s in sets:
                 for seq in sequences_for(s, args.sequences):
+                    reused = load_group(args.reuse, name, s, seq)
+                    if reused is not None:
+                        recs += reused
+                        n_reused += len(reused)
+                        continue
                     recs += run_set(env, policy, s, seq, progress=not args.no_progress,
                                     policy_name=name, seed=args.seed)
         except (ValueError, OSError, registry.PolicyUnavailable) as e:
@@ -375,7 +371,8 @@ def main(argv: list[str] | None = None) -> int:
         analyses[name] = analyse_records(recs)
         say("")
         say(format_policy_report(analyses[name], name))
-        say(f"  ({len(recs)} saccades in {timings[name]:.1f} s)")
+        say(f"  ({len(recs)} saccades in {timings[name]:.1f} s"
+            + (f"; {n_reused} reused from {args.reuse})" if n_reused else ")"))
     table1_rows: list[dict] = []
     if "linear-qp" in analyses and not args.quick:
         table1_rows = table_one(make_env(env_kwargs).unwrapped.plant, say)
