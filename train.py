@@ -9,6 +9,7 @@ Zoo-style CLI (rl-baselines3-zoo's flags and ``logs/<algo>/<env>_<N>/`` layout):
     python train.py --algo ppo -params n_steps:128 learning_rate:1e-4 --env-kwargs beta:0.005
     python train.py ship --algo ppo logs/ppo/BioEye-v0_1              # -> eye_gym/data/agents
     python train.py narx [narx_train options]                         # NARX data + weights
+    python train.py curves logs/ppo/BioEye-v0_{1,2,3} logs/sac/BioEye-v0_{1,2,3}  # figure
 
 A run folder holds ``BioEye-v0.zip`` (final), ``best_model.zip`` + ``best_vecnormalize.pkl``,
 checkpoints ``rl_model_<steps>_steps.zip`` with their ``rl_model_vecnormalize_*`` (and, for SAC,
@@ -100,7 +101,8 @@ def load_hyperparams(algo: str, env_id: str, overrides: dict | None = None,
 def split_hyperparams(hp: dict) -> tuple[dict, dict]:
     """(run settings: n_envs, n_timesteps, policy, normalize, env_wrapper; algo kwargs)."""
     hp = dict(hp)
-    run = {"n_envs": int(hp.pop("n_envs", 1)), "n_timesteps": int(float(hp.pop("n_timesteps", 1e5))),
+    run = {"n_envs": int(hp.pop("n_envs", 1)),
+           "n_timesteps": int(float(hp.pop("n_timesteps", 1e5))),
            "policy": hp.pop("policy", "MlpPolicy"), "normalize": hp.pop("normalize", False),
            "normalize_kwargs": hp.pop("normalize_kwargs", {}),
            "env_wrapper": hp.pop("env_wrapper", None)}
@@ -123,9 +125,14 @@ def split_hyperparams(hp: dict) -> tuple[dict, dict]:
     return run, hp
 
 
-def wrapper_from_spec(spec: Any, gamma: float):
+TRAINING_ONLY_WRAPPERS = ("PotentialShaping",)  # reward shaping: never in evaluation
+
+
+def wrapper_from_spec(spec: Any, gamma: float, evaluation: bool = False):
     """The zoo's ``env_wrapper`` (a dotted name, or ``{name: kwargs}``, or a list of them) as a
-    single callable; ``agents.rl.PotentialShaping`` gets the algorithm's gamma by default."""
+    single callable; ``agents.rl.PotentialShaping`` gets the algorithm's gamma by default and
+    is left out when ``evaluation`` (the evaluation scores the exact cost), while action
+    re-parametrisations (``agents.rl.DeltaAction``) apply to both."""
     if spec is None:
         return None
     import importlib
@@ -135,11 +142,15 @@ def wrapper_from_spec(spec: Any, gamma: float):
     for s in specs:
         name, kwargs = (next(iter(s.items())) if isinstance(s, dict) else (s, {}))
         mod, _, cls = str(name).rpartition(".")
+        if evaluation and cls in TRAINING_ONLY_WRAPPERS:
+            continue
         wcls = getattr(importlib.import_module(mod), cls)
         kwargs = dict(kwargs or {})
         if cls == "PotentialShaping":
             kwargs.setdefault("gamma", gamma)
         chain.append((wcls, kwargs))
+    if not chain:
+        return None
 
     def wrap(env):
         for wcls, kw in chain:
@@ -147,6 +158,19 @@ def wrapper_from_spec(spec: Any, gamma: float):
         return env
 
     return wrap
+
+
+def wrapper_metadata(spec: Any) -> dict:
+    """What the loader must know of the wrappers: the DeltaAction scale, the shaping used."""
+    out: dict = {"env_wrapper": spec, "delta_action_scale": None, "reward_shaping": None}
+    for s in (spec if isinstance(spec, list) else [spec] if spec else []):
+        name, kwargs = (next(iter(s.items())) if isinstance(s, dict) else (s, {}))
+        cls = str(name).rpartition(".")[2]
+        if cls == "DeltaAction":
+            out["delta_action_scale"] = float((kwargs or {}).get("scale", 1.0))
+        elif cls == "PotentialShaping":
+            out["reward_shaping"] = {"type": "potential", **(kwargs or {})}
+    return out
 
 
 # --- run folder -------------------------------------------------------------------------------
@@ -193,20 +217,27 @@ def _companions(model_path: Path) -> tuple[Path | None, Path | None]:
 # --- training ---------------------------------------------------------------------------------
 
 def make_envs(env_id: str, n_envs: int, seed: int, env_kwargs: dict, run_dir: Path | None,
-              vec_env: str, wrapper, normalize: bool, normalize_kwargs: dict, gamma: float):
-    import eye_gym  # noqa: F401  (registers BioEye-v0)
+              vec_env: str, wrapper_spec, normalize: bool, normalize_kwargs: dict, gamma: float):
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
+    import eye_gym  # noqa: F401  (registers BioEye-v0)
     from agents.rl import GoalCycleWrapper
 
     cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}[vec_env]
+    eval_wrap = wrapper_from_spec(wrapper_spec, gamma, evaluation=True)
+
+    def eval_wrapper(env):
+        env = GoalCycleWrapper(env)
+        return eval_wrap(env) if eval_wrap else env
+
     env = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs,
-                       monitor_dir=str(run_dir) if run_dir else None, wrapper_class=wrapper,
+                       monitor_dir=str(run_dir) if run_dir else None,
+                       wrapper_class=wrapper_from_spec(wrapper_spec, gamma),
                        vec_env_cls=cls, monitor_kwargs={"info_keywords": INFO_KEYWORDS})
     # evaluation: the exact cost (no shaping), the fixed 24-target zero-initial set, in order
     eval_env = make_vec_env(env_id, n_envs=1, seed=seed + 10_000, env_kwargs=env_kwargs,
-                            wrapper_class=GoalCycleWrapper, vec_env_cls=DummyVecEnv)
+                            wrapper_class=eval_wrapper, vec_env_cls=DummyVecEnv)
     if normalize:
         nk = dict(normalize_kwargs)
         nk.setdefault("gamma", gamma)
@@ -227,12 +258,12 @@ def train(args: argparse.Namespace, argv: list[str]) -> Path:
     import torch
 
     torch.set_num_threads(1)
-    import eye_gym
     import stable_baselines3 as sb3
     from stable_baselines3.common.callbacks import CallbackList, EvalCallback
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecNormalize
 
+    import eye_gym
     from agents.callbacks import (
         CostTermsCallback,
         LatestReplayCheckpoint,
@@ -271,7 +302,7 @@ def train(args: argparse.Namespace, argv: list[str]) -> Path:
     set_random_seed(seed)
 
     run_dir = next_run_dir(Path(args.log_folder), algo, args.env)
-    command = "python " + " ".join(shlex.quote(a) for a in [Path(sys.argv[0]).name, *argv])
+    command = "python train.py " + " ".join(shlex.quote(a) for a in argv)
     (run_dir / "command.txt").write_text(command + "\n")
     config = {"algo": algo, "env": args.env, "seed": seed, "n_timesteps": n_timesteps,
               "n_envs": run["n_envs"], "env_kwargs": env_kwargs, "hyperparams": hp,
@@ -282,7 +313,7 @@ def train(args: argparse.Namespace, argv: list[str]) -> Path:
         {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}))
 
     env, eval_env = make_envs(args.env, run["n_envs"], seed, env_kwargs, run_dir, args.vec_env,
-                              wrapper_from_spec(run["env_wrapper"], gamma), run["normalize"],
+                              run["env_wrapper"], run["normalize"],
                               run["normalize_kwargs"], gamma)
     tb = args.tensorboard_log or None
     if trained is not None:
@@ -292,7 +323,12 @@ def train(args: argparse.Namespace, argv: list[str]) -> Path:
                 raise ValueError(f"no VecNormalize statistics saved with {trained}")
             env = VecNormalize.load(str(vn_path), env.venv)
             env.training = True
-        model = cls.load(trained, env=env, tensorboard_log=tb, device="cpu", seed=seed)
+        # -params given now apply to the continued model (the zoo does the same); the network
+        # (policy_kwargs) is fixed by the saved weights
+        new_kwargs = split_hyperparams(args.hyperparams or {})[1]
+        new_kwargs.pop("policy_kwargs", None)
+        model = cls.load(trained, env=env, tensorboard_log=tb, device="cpu", seed=seed,
+                         **new_kwargs)
         if rb_path is not None and hasattr(model, "load_replay_buffer"):
             model.load_replay_buffer(str(rb_path))
         if args.resume:
@@ -313,7 +349,8 @@ def train(args: argparse.Namespace, argv: list[str]) -> Path:
                                                 save_vecnormalize=True))
     if args.eval_freq > 0:
         callbacks.append(EvalCallback(
-            eval_env, n_eval_episodes=args.eval_episodes, eval_freq=max(args.eval_freq // n_envs, 1),
+            eval_env, n_eval_episodes=args.eval_episodes,
+            eval_freq=max(args.eval_freq // n_envs, 1),
             log_path=str(run_dir), best_model_save_path=str(run_dir), deterministic=True,
             callback_on_new_best=SaveVecNormalizeCallback(run_dir), verbose=args.verbose))
     model.learn(n_timesteps, callback=CallbackList(callbacks), progress_bar=args.progress,
@@ -332,7 +369,7 @@ def train(args: argparse.Namespace, argv: list[str]) -> Path:
             "n_envs": n_envs, "hyperparams": {k: str(v) for k, v in hp.items()},
             "env_kwargs": env_kwargs, "eye_gym_version": eye_gym.__version__,
             "stable_baselines3_version": sb3.__version__, "torch_version": torch.__version__,
-            "cost_params": cost, "plant_digest": digest,
+            "cost_params": cost, "plant_digest": digest, **wrapper_metadata(run["env_wrapper"]),
             "best": json.loads(best.read_text()) if best.is_file() else None,
             "continued_from": str(trained) if trained else None,
             "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
@@ -346,7 +383,7 @@ def train(args: argparse.Namespace, argv: list[str]) -> Path:
 # --- CLI --------------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+    p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", choices=["ppo", "sac"], required=True)
     p.add_argument("--env", default=ENV_ID)
@@ -390,6 +427,21 @@ def main(argv: list[str] | None = None) -> Path | None:
                              "training module must be installed to regenerate its weights") from e
         narx_train.main(argv[1:])
         return None
+    if argv and argv[0] == "curves":
+        cp = argparse.ArgumentParser(prog="train.py curves",
+                                     description="learning-curve figure from run folders")
+        cp.add_argument("run_dirs", nargs="+")
+        cp.add_argument("--out", default="docs/figures/learning_curves.png")
+        cp.add_argument("--no-zero-reference", action="store_true",
+                        help="do not draw the hold-still (zero) policy's J")
+        a = cp.parse_args(argv[1:])
+        from agents.base import ZeroPolicy
+        from agents.rl import evaluate_set, plot_learning_curves
+
+        refs = {} if a.no_zero_reference else {
+            "zero policy (hold still)": evaluate_set(ZeroPolicy())["J"]}
+        print(f"wrote {plot_learning_curves(a.run_dirs, a.out, refs)}")
+        return Path(a.out)
     if argv and argv[0] == "ship":
         sp = argparse.ArgumentParser(prog="train.py ship",
                                      description="copy a run's best agent into eye_gym/data/agents")

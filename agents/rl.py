@@ -30,11 +30,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+import eye_gym
 from agents.base import SaccadePolicy
 
 ENV_ID = "BioEye-v0"
 ALGO_NAMES: tuple[str, ...] = ("ppo", "sac")
-SHIPPED_DIR = Path(__file__).resolve().parent.parent / "eye_gym" / "data" / "agents"
+SHIPPED_DIR = Path(eye_gym.__file__).resolve().parent / "data" / "agents"
 METADATA_FILE = "metadata.json"
 
 
@@ -104,11 +105,17 @@ class PotentialShaping(gym.Wrapper):
     cost is kept. ``info["reward_shaping"]`` holds the added term; the env's own
     ``reward_*`` terms still sum to the exact ``-J``, which evaluation always scores.
 
-    ``gamma`` must equal the algorithm's discount for the invariance to hold exactly.
+    ``scale`` None (default) is ``lambda_accuracy * W`` of the env's cost: ``-Phi`` is then the
+    accuracy cost the episode would get if the eye stopped where it is, so the shaped value
+    of a state near the saccade end is close to zero (the potential approximates the value
+    there). ``gamma`` must equal the algorithm's discount for the invariance to hold exactly.
     """
 
-    def __init__(self, env: gym.Env, scale: float = 30.0, gamma: float = 0.99) -> None:
+    def __init__(self, env: gym.Env, scale: float | None = None, gamma: float = 0.99) -> None:
         super().__init__(env)
+        if scale is None:
+            cost = env.unwrapped.cost
+            scale = cost.lambda_accuracy * cost.window
         if not np.isfinite(scale) or scale < 0:
             raise ValueError(f"scale must be finite and >= 0, got {scale}")
         if not 0.0 < gamma <= 1.0:
@@ -138,6 +145,44 @@ class PotentialShaping(gym.Wrapper):
         return obs, float(reward + shaping), terminated, truncated, info
 
 
+PREV_ACTION_SLICE = slice(8, 14)  # BioEyeEnv observation: the previous (held) action
+
+
+class DeltaAction(gym.Wrapper):
+    """Incremental actions: the agent outputs a change ``d`` in [-1, 1]^6 and the env receives
+    ``clip(a_prev + scale * d, -1, 1)``, with ``a_prev`` the held action of the observation
+    (entries 8-13). Reward and cost are untouched (the exact ``-J``); only the action is
+    re-parametrised so that ``d = 0`` means "hold the last command" and costs no energy, the
+    natural default of a pulse-step controller. With ``scale >= 1`` every absolute action
+    sequence stays reachable within two steps of the previous one; :class:`SB3Policy` applies
+    the same map when the metadata records ``delta_action_scale``.
+    """
+
+    def __init__(self, env: gym.Env, scale: float = 1.0) -> None:
+        super().__init__(env)
+        if not np.isfinite(scale) or scale <= 0:
+            raise ValueError(f"scale must be finite and > 0, got {scale}")
+        self.scale = float(scale)
+        self._prev = np.zeros(6, np.float32)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._prev = np.asarray(obs[PREV_ACTION_SLICE], np.float32)
+        return obs, info
+
+    def step(self, action):
+        a = apply_delta(self._prev, action, self.scale)
+        obs, reward, terminated, truncated, info = self.env.step(a)
+        self._prev = np.asarray(obs[PREV_ACTION_SLICE], np.float32)
+        return obs, reward, terminated, truncated, info
+
+
+def apply_delta(prev: np.ndarray, delta: np.ndarray, scale: float) -> np.ndarray:
+    """``clip(prev + scale * clip(delta, -1, 1), -1, 1)`` as float32 (see :class:`DeltaAction`)."""
+    d = np.clip(np.asarray(delta, np.float64), -1.0, 1.0)
+    return np.clip(np.asarray(prev, np.float64) + scale * d, -1.0, 1.0).astype(np.float32)
+
+
 # --- policy wrapper ---------------------------------------------------------------------------
 
 class SB3Policy(SaccadePolicy):
@@ -149,7 +194,9 @@ class SB3Policy(SaccadePolicy):
         clip_obs: ``VecNormalize.clip_obs``.
         epsilon: ``VecNormalize.epsilon``.
         deterministic: act with the mean action (True) or sample.
-        metadata: the training metadata (command, seed, cost, plant digest, ...).
+        metadata: the training metadata (command, seed, cost, plant digest, ...); its
+            ``delta_action_scale`` (set when trained through :class:`DeltaAction`) makes
+            ``act`` map the network's output to an absolute action the same way.
     """
 
     def __init__(self, model, algo: str, obs_rms: tuple[np.ndarray, np.ndarray] | None = None,
@@ -159,6 +206,8 @@ class SB3Policy(SaccadePolicy):
         self.name = str(algo).lower()
         self.deterministic = bool(deterministic)
         self.metadata = dict(metadata or {})
+        scale = self.metadata.get("delta_action_scale")
+        self.delta_scale = None if scale is None else float(scale)
         self.clip_obs = float(clip_obs)
         self.epsilon = float(epsilon)
         if obs_rms is None:
@@ -191,6 +240,8 @@ class SB3Policy(SaccadePolicy):
             raise ValueError(f"observation shape {o.shape}, the policy expects "
                              f"{self.model.observation_space.shape}")
         a, _ = self.model.predict(self.normalize_obs(o), deterministic=self.deterministic)
+        if self.delta_scale is not None:
+            return apply_delta(o[PREV_ACTION_SLICE], a, self.delta_scale)
         return np.clip(np.asarray(a, np.float32), -1.0, 1.0)
 
 
@@ -346,6 +397,13 @@ def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None
     metadata = json.loads(meta.read_text()) if meta is not None else {}
     metadata["shipped_from"] = {"run_dir": str(run_dir), "model": model.name,
                                 "vecnormalize": vn.name if vn is not None else None}
+    # the steps of the shipped weights themselves (num_timesteps is the whole run's)
+    if model.name == "best_model.zip" and metadata.get("best"):
+        metadata["model_num_timesteps"] = metadata["best"]["num_timesteps"]
+    elif model.stem.startswith("rl_model_") and model.stem.endswith("_steps"):
+        metadata["model_num_timesteps"] = int(model.stem.split("_")[-2])
+    else:
+        metadata["model_num_timesteps"] = metadata.get("num_timesteps")
     (out / METADATA_FILE).write_text(json.dumps(metadata, indent=2, sort_keys=True) + "\n")
     return out
 
@@ -372,3 +430,69 @@ def rollout(policy: SaccadePolicy, env, goal=None, start="zero", seed: int | Non
             "J_energy_w": -totals["energy"], "gaze_error_deg": float(info["gaze_error_deg"]),
             "saccade_end_ms": float(info["saccade_end_ms"] or np.nan),
             "is_success": float(info["is_success"])}
+
+
+def evaluate_set(policy: SaccadePolicy, goals: Sequence[Sequence[float]] | None = None,
+                 env_kwargs: dict | None = None) -> dict[str, float]:
+    """Mean (and std of J) of :func:`rollout` over ``goals`` (default: the 24-target set)
+    from primary position."""
+    from eye_gym.envs.bioeye import BioEyeEnv
+
+    env = BioEyeEnv(**(env_kwargs or {}))
+    rows = [rollout(policy, env, goal=g) for g in (paper_goals() if goals is None else goals)]
+    out = {k: float(np.nanmean([r[k] for r in rows])) for k in rows[0]}
+    out["J_std"] = float(np.std([r["J"] for r in rows]))
+    out["n"] = len(rows)
+    return out
+
+
+def learning_curves(run_dirs: Sequence[str | Path]) -> dict[str, dict[str, np.ndarray]]:
+    """Eval return (= -J on the 24-target set) against steps, grouped by algorithm:
+    ``{algo: {"steps": (n,), "returns": (n_seeds, n)}}``, truncated to the shortest run."""
+    groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for d in map(Path, run_dirs):
+        ev = np.load(d / "evaluations.npz")
+        meta_path = d / METADATA_FILE
+        algo = json.loads(meta_path.read_text())["algo"] if meta_path.is_file() else d.parent.name
+        groups.setdefault(algo, []).append((ev["timesteps"], ev["results"].mean(axis=1)))
+    out = {}
+    for algo, runs in groups.items():
+        n = min(len(t) for t, _ in runs)
+        out[algo] = {"steps": runs[0][0][:n], "returns": np.stack([r[:n] for _, r in runs])}
+    return out
+
+
+def plot_learning_curves(run_dirs: Sequence[str | Path], out: str | Path,
+                         references: dict[str, float] | None = None) -> Path:
+    """Mean +/- std over seeds of the eval cost J = -return (24-target zero-initial set,
+    exact cost, deterministic policy) vs env steps, log scale, one panel per algorithm, thin
+    lines for the single seeds; ``references`` draws horizontal lines (label -> J)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curves = learning_curves(run_dirs)
+    fig, axes = plt.subplots(1, len(curves), figsize=(5.2 * len(curves), 3.8), squeeze=False)
+    for ax, (algo, c) in zip(axes[0], sorted(curves.items()), strict=True):
+        J = -c["returns"]
+        m, s = J.mean(0), J.std(0)
+        for run in J:
+            ax.plot(c["steps"], run, lw=0.6, alpha=0.5, color="C0")
+        ax.plot(c["steps"], m, lw=2, color="C0", label=f"mean of {len(J)} seeds")
+        ax.fill_between(c["steps"], np.maximum(m - s, 1e-3), m + s, alpha=0.25, color="C0",
+                        label="+/- 1 std over seeds")
+        for i, (label, value) in enumerate((references or {}).items()):
+            ax.axhline(value, ls="--", lw=1, color=f"C{i + 1}", label=label)
+        ax.set_yscale("log")
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("J = -eval return (24 targets, lower is better)")
+        ax.set_title(f"{algo.upper()} on BioEye-v0")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out

@@ -1,12 +1,22 @@
 # PPO on BioEye-v0 (rl-baselines3-zoo syntax: `python -m rl_zoo3.train --algo ppo
 # --gym-packages eye_gym --env BioEye-v0` reads this file too).
-# Chosen on this 2-core machine (docs/rl.md): 8 envs x 256 steps = 2048 steps per update,
-# log_std_init -1 (std 0.37 in [-1, 1]) because action noise is billed by the energy term,
-# observation + reward normalisation (per-step rewards are 1e-3..1).
+# Chosen on the project's 2-core machine (docs/rl.md has the probes and their numbers):
+# - 8 envs x 256 steps = 2048 steps per update, 10 epochs of batch 256, lr 3e-4;
+# - gSDE exploration (use_sde; noise matrix resampled once per rollout) with log_std_init
+#   -3.5: every change of command is billed by the energy term |u_k - u_{k-1}|^2 each 3 ms,
+#   so SB3's default independent noise (std 1) drowns the return in noise cost, while
+#   state-dependent noise is smooth in time;
+# - target_kl 0.02: with so small a noise a step of the mean is a large KL; without the early
+#   stop approx_kl ran at 0.1-0.36 with 70 % of the samples clipped and the policy oscillated
+#   (24-target J between 3 and 9 over 400k steps). Probes at 120k steps, seed 0: gSDE +
+#   target_kl J = 2.7 and still falling; plain Gaussian noise (log_std_init -2.5) + target_kl
+#   J = 16 (it starts learning only after ~140k steps);
+# - observation + reward normalisation (per-step rewards span 1e-3..10);
+# - no reward shaping (with it: J 7.2 at 140k steps against 1.9 without).
 BioEye-v0:
   n_envs: 8
   policy: 'MlpPolicy'
-  n_timesteps: !!float 3e5
+  n_timesteps: !!float 5e5
   normalize: "{'norm_obs': True, 'norm_reward': True}"
   n_steps: 256
   batch_size: 256
@@ -17,4 +27,7 @@ BioEye-v0:
   learning_rate: !!float 3e-4
   clip_range: 0.2
   max_grad_norm: 0.5
-  policy_kwargs: "dict(log_std_init=-1.0, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  target_kl: 0.02
+  use_sde: True
+  sde_sample_freq: -1
+  policy_kwargs: "dict(log_std_init=-3.5, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"

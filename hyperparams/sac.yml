@@ -1,18 +1,34 @@
 # SAC on BioEye-v0 (rl-baselines3-zoo syntax).
-# Throughput on this 2-core machine (docs/rl.md): 4 envs stepped together, one gradient step
-# of batch 256 per vector step (4 transitions), [128, 128] networks.
+# Chosen on the project's 2-core machine (docs/rl.md has the probes and their numbers):
+# - throughput: 8 envs stepped together and one gradient step (batch 256) per vector step,
+#   i.e. 1 update per 8 transitions, [128, 128] networks: 110-330 env steps/s here (load
+#   dependent) against ~60 with SB3's defaults (1 env, 1 update per transition, [256, 256]);
+# - gSDE exploration (noise resampled every 8 steps), log_std_init -3: smooth, small action
+#   noise, since every change of command is billed by the energy term;
+# - lr 3e-4, tau 0.005 (SB3's defaults): probes at 40k steps, seed 0, 24-target J:
+#   lr 7.3e-4 / tau 0.01 best 4.8 (20k) then 6-8; lr 3e-4 / tau 0.005 2.4 (35k), 2.8 (40k);
+#   lr 7.3e-4 with plain Gaussian noise 3.5 (20k) then 5-10; ent_coef auto_0.01 34 (30k);
+# - potential-based shaping (agents.rl.PotentialShaping, Phi = -lambda_A W |x_G - r|^2 = the
+#   accuracy cost of stopping where the eye is, Phi = 0 at termination), which keeps the
+#   optimal policy (Ng et al. 1999); the EvalCallback and every reported number use the exact
+#   cost. Probe (seed 0, the earlier cost lambda_A 30 / lambda_E 0.1 / beta 0.004): without
+#   it SAC reached J = 4.2 at 30k steps, with it J = 1.7.
 BioEye-v0:
-  n_envs: 4
+  n_envs: 8
   policy: 'MlpPolicy'
   n_timesteps: !!float 6e4
   normalize: "{'norm_obs': True, 'norm_reward': False}"
-  learning_rate: !!float 7.3e-4
+  env_wrapper:
+    - agents.rl.PotentialShaping
+  learning_rate: !!float 3e-4
   buffer_size: 300000
   batch_size: 256
   learning_starts: 2000
   train_freq: 1
   gradient_steps: 1
   gamma: 0.99
-  tau: 0.01
+  tau: 0.005
   ent_coef: 'auto'
-  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-1.0)"
+  use_sde: True
+  sde_sample_freq: 8
+  policy_kwargs: "dict(net_arch=[128, 128], log_std_init=-3.0)"
