@@ -350,13 +350,16 @@ def main(argv: list[str] | None = None) -> int:
         try:
             for s in sets:
                 for seq in sequences_for(s, args.sequences):
-                    reused = load_group(args.reuse, name, s, seq)
-                    if reused is not None:
-                        recs += reused
-                        n_reused += len(reused)
-                        continue
-                    recs += run_set(env, policy, s, seq, progress=not args.no_progress,
-                                    policy_name=name, seed=args.seed)
+                    group = load_group(args.reuse, name, s, seq)
+                    if group is not None:
+                        n_reused += len(group)
+                    else:
+                        group = run_set(env, policy, s, seq, progress=not args.no_progress,
+                                        policy_name=name, seed=args.seed)
+                    # written at once, so that a later failure loses nothing (see --reuse)
+                    write_json(out / "records" / f"{name}_{s.name}_{seq}.json",
+                               [r.to_dict() for r in group])
+                    recs += group
         except (ValueError, OSError, registry.PolicyUnavailable) as e:
             # a default policy whose artefacts (e.g. trained weights) are missing is skipped;
             # one asked for by name is an error
@@ -397,12 +400,6 @@ def main(argv: list[str] | None = None) -> int:
         "paper": PAPER, "tables": tables,
         "policies": {n: {"groups": {k: strip_group(g) for k, g in an["groups"].items()},
                          "pooled": an["pooled"]} for n, an in analyses.items()}})
-    for name, recs in all_records.items():
-        groups: dict[str, list] = {}
-        for r in recs:
-            groups.setdefault(f"{r.set_name}_{r.sequence}", []).append(r.to_dict())
-        for key, rows in groups.items():
-            write_json(out / "records" / f"{name}_{key}.json", rows)
 
     fig_paths: list[Path] = []
     if not args.no_figures:

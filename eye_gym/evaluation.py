@@ -243,7 +243,16 @@ def run_set(env, policy, saccades: SaccadeSet | Sequence[Saccade], sequence: str
             start = s.start if i == 0 else getattr(policy, "continuous_start", "continuous")
         else:
             start = s.start
-        out.append(run_saccade(env, policy, s.goal_azel, start, policy_name=name,
-                               set_name=set_name, sequence=sequence, index=i, label=s.label,
-                               seed=seed if i == 0 else None, check_reward=check_reward))
+        kw = dict(policy_name=name, set_name=set_name, sequence=sequence, index=i,
+                  label=s.label, seed=seed if i == 0 else None, check_reward=check_reward)
+        try:
+            rec = run_saccade(env, policy, s.goal_azel, start, **kw)
+        except ValueError as e:
+            # a continuous sequence whose last saccade ended outside the oculomotor range (a
+            # floor baseline can throw the eye anywhere) restarts from primary position
+            if sequence != "continuous" or i == 0 or "start" not in str(e):
+                raise
+            rec = run_saccade(env, policy, s.goal_azel, "zero", **kw)
+            rec.info["restarted_from_primary"] = str(e)
+        out.append(rec)
     return out

@@ -206,3 +206,26 @@ def test_optimality_gap_and_rl_flags(env, tmp_path):
     assert kw["deterministic"] is False
     assert ev.parse_kwargs(["lambda_energy:0.2", "cost:paper-linear"]) == {
         "lambda_energy": 0.2, "cost": "paper-linear"}
+
+
+def test_continuous_sequence_restarts_when_the_eye_leaves_the_range():
+    from agents.base import SaccadePolicy
+    from eye_gym.envs import BioEyeEnv
+    from eye_gym.evaluation import run_set
+    from eye_gym.saccade_sets import Saccade
+
+    class HardRight(SaccadePolicy):
+        name = "hard-right"
+
+        def reset(self, env, obs, info):
+            pass
+
+        def act(self, obs):
+            return np.array([0, -1, 0, 1, 0, 0], np.float32)
+
+    sacc = [Saccade(goal_azel=(20.0, 0.0), start="zero", label="a"),
+            Saccade(goal_azel=(0.0, 0.0), start="zero", label="b")]
+    recs = run_set(BioEyeEnv(), HardRight(), sacc, "continuous", progress=False)
+    assert "restarted_from_primary" not in recs[0].info
+    assert "oculomotor range" in recs[1].info["restarted_from_primary"]
+    np.testing.assert_allclose(recs[1].start_quat, [1, 0, 0, 0])

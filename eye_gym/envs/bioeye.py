@@ -238,7 +238,9 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
             q0 = resolve_start("zero" if isinstance(start, str) and start == "chain" else start,
                                self.np_random, self._last_quat, self.random_start_max_deg)
         if eccentricity_deg(rot.gaze_direction(q0)) > self.oculomotor_range_deg + 1e-9:
-            raise ValueError("start orientation lies outside the oculomotor range")
+            raise ValueError(
+                f"start orientation is {eccentricity_deg(rot.gaze_direction(q0)):.1f} deg from "
+                f"primary, outside the oculomotor range of {self.oculomotor_range_deg:g} deg")
         if "goal" in options and options["goal"] is not None:
             goal = check_in_range(options["goal"], self.oculomotor_range_deg, "goal")
         else:
