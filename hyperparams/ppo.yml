@@ -12,7 +12,11 @@
 #   target_kl J = 2.7 and still falling; plain Gaussian noise (log_std_init -2.5) + target_kl
 #   J = 16 (it starts learning only after ~140k steps);
 # - observation + reward normalisation (per-step rewards span 1e-3..10);
-# - no reward shaping (with it: J 7.2 at 140k steps against 1.9 without).
+# - no reward shaping (with it: J 7.2 at 140k steps against 1.9 without);
+# - gamma 0.999, gae_lambda 0.98: the objective is the undiscounted episode cost (<= 75 steps)
+#   and gamma 0.99 discounts the accuracy window at the end by ~0.5; seed 0, 500k steps, best
+#   24-target J: 1.246 (gamma 0.999) against 1.330 (0.99) and 1.284 (gamma 1.0). Neither
+#   1.5M steps (1.261), [256, 256] networks (1.415) nor lr 1e-4 (1.336) did better.
 BioEye-v0:
   n_envs: 8
   policy: 'MlpPolicy'
@@ -20,8 +24,8 @@ BioEye-v0:
   normalize: "{'norm_obs': True, 'norm_reward': True}"
   n_steps: 256
   batch_size: 256
-  gae_lambda: 0.95
-  gamma: 0.99
+  gae_lambda: 0.98
+  gamma: 0.999
   n_epochs: 10
   ent_coef: 0.0
   learning_rate: !!float 3e-4

@@ -24,6 +24,8 @@ from eye_gym.params import MOTOR_MAX, PlantParams
 from eye_gym.plant import EyePlant, PlantState
 from eye_gym.plant.plant import DEFAULT_INTEGRATOR
 
+_PRIMARY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
+
 
 def build_cost(cost, overrides: dict[str, float | None]) -> CostParams:
     c = get_cost(cost)
@@ -232,12 +234,15 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
             raise ValueError(f"unknown reset options {sorted(unknown)}; use 'goal' and 'start'")
         start = options.get("start", self.start_mode)
         chain = isinstance(start, str) and start == "chain" and self._last_state is not None
+        primary = isinstance(start, str) and (start == "zero" or (start == "chain" and not chain))
         if chain:  # the full plant state and the last command carry over: no new pretension
             q0 = rot.quat_canonical(self._last_state[:4])
+        elif primary:  # the common case, kept cheap (RL resets every ~20-75 steps)
+            q0 = _PRIMARY_QUAT.copy()
         else:
-            q0 = resolve_start("zero" if isinstance(start, str) and start == "chain" else start,
-                               self.np_random, self._last_quat, self.random_start_max_deg)
-        if eccentricity_deg(rot.gaze_direction(q0)) > self.oculomotor_range_deg + 1e-9:
+            q0 = resolve_start(start, self.np_random, self._last_quat, self.random_start_max_deg)
+        if not primary and \
+                eccentricity_deg(rot.gaze_direction(q0)) > self.oculomotor_range_deg + 1e-9:
             raise ValueError(
                 f"start orientation is {eccentricity_deg(rot.gaze_direction(q0)):.1f} deg from "
                 f"primary, outside the oculomotor range of {self.oculomotor_range_deg:g} deg")
@@ -252,11 +257,14 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
             self.start_state = PlantState(q0, self._last_state[4:7].copy(),
                                           self._last_state[7:10].copy())
             u_hold = self._last_command.copy()
+        elif primary:
+            self.start_state = PlantState(q0, np.zeros(3), np.zeros(3))
+            u_hold = self._pretension.primary
         else:
             self.start_state = PlantState.at_rest(q0)
             u_hold = self._pretension(q0)
         EK.reset_row(self.plant.P, self._WS[0], self.start_state.quat, u_hold,
-                     self.goal_rotvec[1:].copy(), rot.quat_to_rotvec(q0), self._C, self._OBS[0])
+                     self.goal_rotvec[1:].copy(), q0[1:] / q0[0], self._C, self._OBS[0])
         if chain:
             w = self._WS[0]
             w[EK.W_S + 4:EK.W_S + 10] = self._last_state[4:10]
@@ -278,8 +286,8 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
                                  self._DONE, self._SKIP)
         if bad >= 0:
             raise ValueError(f"action contains NaN or inf: {np.asarray(action).tolist()}")
-        r_d, r_a, r_e = self._WS[0, EK.W_REW:EK.W_REW + 3]
-        reward = float(r_d + r_a + r_e)
+        r_d, r_a, r_e = self._WS[0, EK.W_REW:EK.W_REW + 3].tolist()
+        reward = r_d + r_a + r_e
         terminated = bool(self._DONE[0])
         if terminated:
             self._needs_reset = True
@@ -289,7 +297,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         if self.render_mode == "human":
             self.render()
         return self._OBS[0].copy(), reward, terminated, False, \
-            self._info(float(r_d), float(r_a), float(r_e), terminated)
+            self._info(r_d, r_a, r_e, terminated)
 
     def _info(self, r_d: float, r_a: float, r_e: float, terminated: bool = False) -> dict:
         w = self._WS[0]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from eye_gym import rotations as rot
 from eye_gym.plant import EyePlant
@@ -20,6 +21,12 @@ class PretensionCache:
         self.theta = theta
         self.u_max = u_max
         self._primary = plant.pretension((1.0, 0.0, 0.0, 0.0), theta=theta, u_max=u_max)
+        self._primary.setflags(write=False)
+
+    @property
+    def primary(self) -> np.ndarray:
+        """The (read-only) pretension at primary position."""
+        return self._primary
 
     def __call__(self, quat: np.ndarray) -> np.ndarray:
         q = rot.quat_canonical(np.asarray(quat, float))
@@ -48,35 +55,59 @@ def check_in_range(az_el, range_deg: float, what: str) -> np.ndarray:
     return az_el
 
 
-def offset_gaze(gaze: np.ndarray, amplitude_deg: float, direction_deg: float) -> np.ndarray:
-    """Gaze ``amplitude_deg`` away from ``gaze`` in ``direction_deg`` (0 = rightward, 90 = up),
-    exactly: along the great circle leaving ``gaze`` in that direction of its tangent plane."""
-    gx, gy, gz = (float(v) for v in gaze)
+@njit(cache=True)
+def _offset(gx, gy, gz, amplitude_deg, direction_deg):
+    """Unit gaze ``amplitude_deg`` from (gx, gy, gz) along the great circle leaving it in
+    ``direction_deg`` (0 = rightward, 90 = up) of its tangent plane."""
     # rightward tangent e_h = g x z, upward e_v = e_h x g
     hx, hy = gy, -gx
     n = math.hypot(hx, hy)
-    hx, hy = (hx / n, hy / n) if n > 1e-9 else (0.0, -1.0)
+    if n > 1e-9:
+        hx, hy = hx / n, hy / n
+    else:
+        hx, hy = 0.0, -1.0
     vx, vy, vz = hy * gz, -hx * gz, hx * gy - hy * gx
     A = math.radians(amplitude_deg)
     ph = math.radians(direction_deg)
     ca, sa, cp, sp = math.cos(A), math.sin(A), math.cos(ph), math.sin(ph)
-    out = np.array([ca * gx + sa * (cp * hx + sp * vx), ca * gy + sa * (cp * hy + sp * vy),
-                    ca * gz + sa * sp * vz])
-    return out / math.sqrt(float(out @ out))
+    ox = ca * gx + sa * (cp * hx + sp * vx)
+    oy = ca * gy + sa * (cp * hy + sp * vy)
+    oz = ca * gz + sa * sp * vz
+    s = math.sqrt(ox * ox + oy * oy + oz * oz)
+    return ox / s, oy / s, oz / s
+
+
+@njit(cache=True)
+def _goal_draw(gx, gy, gz, amplitude_deg, direction_deg):
+    """(eccentricity, azimuth, elevation) deg of the offset gaze: the hot part of a reset."""
+    ox, oy, oz = _offset(gx, gy, gz, amplitude_deg, direction_deg)
+    return (math.degrees(math.atan2(math.hypot(oy, oz), ox)), math.degrees(math.atan2(-oy, ox)),
+            math.degrees(math.atan2(oz, math.hypot(ox, oy))))
+
+
+def offset_gaze(gaze: np.ndarray, amplitude_deg: float, direction_deg: float) -> np.ndarray:
+    """Gaze ``amplitude_deg`` away from ``gaze`` in ``direction_deg`` (0 = rightward, 90 = up),
+    exactly: along the great circle leaving ``gaze`` in that direction of its tangent plane."""
+    g = np.asarray(gaze, float)
+    return np.array(_offset(g[0], g[1], g[2], float(amplitude_deg), float(direction_deg)))
 
 
 def sample_goal(rng: np.random.Generator, start_quat: np.ndarray, amp_range: tuple[float, float],
                 range_deg: float, max_tries: int = 1000) -> np.ndarray:
     """Goal (azimuth, elevation) deg: amplitude uniform in ``amp_range`` deg from the start gaze,
     direction uniform; redrawn until it lies inside the oculomotor range."""
-    g0 = rot.gaze_direction(start_quat)
+    if start_quat[0] == 1.0:  # primary position (the common case): gaze +x
+        gx, gy, gz = 1.0, 0.0, 0.0
+    else:
+        g0 = rot.gaze_direction(start_quat)
+        gx, gy, gz = float(g0[0]), float(g0[1]), float(g0[2])
+    lo, hi = amp_range
     for _ in range(max_tries):
-        amp = rng.uniform(*amp_range)
+        amp = rng.uniform(lo, hi)
         direction = rng.uniform(0.0, 360.0)
-        g = offset_gaze(g0, amp, direction)
-        if eccentricity_deg(g) <= range_deg:
-            return np.array([math.degrees(math.atan2(-g[1], g[0])),
-                             math.degrees(math.atan2(g[2], math.hypot(g[0], g[1])))])
+        ecc, az, el = _goal_draw(gx, gy, gz, amp, direction)
+        if ecc <= range_deg:
+            return np.array([az, el])
     raise RuntimeError("could not draw a goal inside the oculomotor range")
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 from eye_gym.cost import accuracy_sample, duration_cost, end_update, energy_sample
-from eye_gym.plant.kernels import step, tensions
+from eye_gym.plant.kernels import FASTMATH, step, tensions
 
 # observation layout (see the BioEyeEnv docstring table)
 OBS_SIZE = 21
@@ -42,12 +42,12 @@ def cost_vector(cost, dt_ms: float) -> np.ndarray:
                      cost.min_peak_speed, dt_ms])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FASTMATH)
 def _clip(x, lo, hi):
     return lo if x < lo else (hi if x > hi else x)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def action_to_command(a, u_hold, u_max, out):
     """a in [-1, 1] -> motor angle: 0 -> u_hold, -1 -> 0 rad, +1 -> u_max (piecewise linear)."""
     for m in range(6):
@@ -58,7 +58,7 @@ def action_to_command(a, u_hold, u_max, out):
             out[m] = u_hold[m] + x * u_hold[m]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def write_outputs(w, u, C, obs):
     """Observation (float32 row) and info block of one eye from its workspace row ``w``."""
     qw = w[W_S] if w[W_S] != 0.0 else 1e-12  # r = q_vec / q_w does not depend on q's sign
@@ -83,7 +83,7 @@ def write_outputs(w, u, C, obs):
     obs[17] = _clip(w[W_N] / C[C_TMAX], 0.0, 2.0)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
     """Step N eyes (rows of WS) with actions A (N, 6); rows with SKIP[i] are left untouched
     (the batched env resets them instead).
@@ -141,7 +141,7 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def reset_row(P, w, quat, u_hold, goal_yz, start_r, C, obs):
     """Put one eye at rest at ``quat`` holding ``u_hold``; fills its observation and info."""
     for j in range(W_SIZE):

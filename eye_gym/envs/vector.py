@@ -15,6 +15,9 @@ from eye_gym.envs import kernel as EK
 from eye_gym.envs.bioeye import BioEyeEnv
 from eye_gym.envs.episode import check_in_range, resolve_start, sample_goal
 
+_PRIMARY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
+_ZERO3 = np.zeros(3)
+
 
 class BioEyeVectorEnv(VectorEnv):
     """``num_envs`` independent BioEye-v0 eyes; accepts every :class:`BioEyeEnv` argument.
@@ -54,19 +57,23 @@ class BioEyeVectorEnv(VectorEnv):
 
     def _reset_eye(self, i: int, options: dict, goal=None) -> None:
         t = self._template
-        q0 = resolve_start(options.get("start", t.start_mode), self._rngs[i], self._last_quat[i],
-                           t.random_start_max_deg)
+        start = options.get("start", t.start_mode)
+        primary = isinstance(start, str) and start == "zero"
+        q0 = _PRIMARY_QUAT if primary else resolve_start(
+            start, self._rngs[i], self._last_quat[i], t.random_start_max_deg)
         if goal is None:
             goal = options.get("goal")
         if goal is not None:
             goal = check_in_range(goal, t.oculomotor_range_deg, "goal")
         else:
             goal = sample_goal(self._rngs[i], q0, t.goal_amplitude_deg, t.oculomotor_range_deg)
-        q0 = rot.quat_canonical(q0)
+        if not primary:
+            q0 = rot.quat_canonical(q0)
         self.goal_azel[i] = goal
         g = rot.listing_rotvec(goal[0], goal[1])
-        EK.reset_row(self.plant.P, self._WS[i], q0, t._pretension(q0), g[1:].copy(),
-                     rot.quat_to_rotvec(q0), self._C, self._OBS[i])
+        u_hold = t._pretension.primary if primary else t._pretension(q0)
+        EK.reset_row(self.plant.P, self._WS[i], q0, u_hold, g[1:],
+                     _ZERO3 if primary else q0[1:] / q0[0], self._C, self._OBS[i])
         self._needs_reset[i] = False
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):

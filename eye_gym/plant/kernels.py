@@ -28,6 +28,10 @@ INTEGRATORS = {"reference": 0, "rk4": 1}
 
 STATE_SIZE = 10
 
+# Fused multiply-add and reassociation only: no finite-math assumptions, so NaN/inf checks and
+# slack (max(0, .)) branches keep their meaning. Results stay deterministic run to run.
+FASTMATH = {"contract", "reassoc", "nsz", "arcp"}
+
 
 def pack_params(p: PlantParams) -> np.ndarray:
     """Flatten a :class:`PlantParams` into the kernels' parameter vector."""
@@ -48,7 +52,7 @@ def pack_params(p: PlantParams) -> np.ndarray:
     return P
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FASTMATH)
 def rotation_matrix(qw, qx, qy, qz):
     """Entries of R(q), row major."""
     return (1.0 - 2.0 * (qy * qy + qz * qz), 2.0 * (qx * qy - qw * qz), 2.0 * (qx * qz + qw * qy),
@@ -56,7 +60,7 @@ def rotation_matrix(qw, qx, qy, qz):
             2.0 * (qx * qz - qw * qy), 2.0 * (qy * qz + qw * qx), 1.0 - 2.0 * (qx * qx + qy * qy))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FASTMATH)
 def cable_geometry(P, R, m):
     """Head point of cable m in the eye frame (h = R^T H) minus its insertion point:
     (dx, dy, dz, length)."""
@@ -68,7 +72,7 @@ def cable_geometry(P, R, m):
     return dx, dy, dz, math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FASTMATH)
 def cable_tension(P, length, u, m):
     """Tension (N) of cable m for free length ``length`` (m) and motor angle ``u`` (rad)."""
     l0 = P[_L0 + m]
@@ -78,7 +82,7 @@ def cable_tension(P, length, u, m):
     return P[_K] * stretch / l0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def elastic_torque(P, qw, qx, qy, qz, u):
     """Elastic torque of the six cables, eye frame (N m)."""
     tx = 0.0
@@ -98,7 +102,7 @@ def elastic_torque(P, qw, qx, qy, qz, u):
     return tx, ty, tz
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def total_torque(P, qw, qx, qy, qz, wx, wy, wz, u):
     """Elastic minus viscous torque, then the static-friction dead zone (N m, eye frame)."""
     tx, ty, tz = elastic_torque(P, qw, qx, qy, qz, u)
@@ -117,7 +121,7 @@ def total_torque(P, qw, qx, qy, qz, wx, wy, wz, u):
     return tx, ty, tz
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FASTMATH)
 def _euler_acc(P, wx, wy, wz, tx, ty, tz):
     """Euler's rigid-body equation: I^-1 (tau - omega x I omega), principal axes."""
     Ix, Iy, Iz = P[_I], P[_I + 1], P[_I + 2]
@@ -127,7 +131,7 @@ def _euler_acc(P, wx, wy, wz, tx, ty, tz):
     return (P[_IINV] * (tx - gx), P[_IINV + 1] * (ty - gy), P[_IINV + 2] * (tz - gz))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FASTMATH)
 def _deriv(P, qw, qx, qy, qz, wx, wy, wz, u):
     """Time derivative of (q, omega): dq = q * (0, omega) / 2 (eye-frame omega)."""
     tx, ty, tz = total_torque(P, qw, qx, qy, qz, wx, wy, wz, u)
@@ -139,7 +143,7 @@ def _deriv(P, qw, qx, qy, qz, wx, wy, wz, u):
     return dqw, dqx, dqy, dqz, ax, ay, az
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def step_reference(P, s, u):
     """One 1-ms step of the authors' semi-implicit Euler, in their order of operations.
 
@@ -174,7 +178,7 @@ def step_reference(P, s, u):
     s[7], s[8], s[9] = tx, ty, tz
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def step_rk4(P, s, u, nsub):
     """One physics step (P[dt]) of classical RK4 in ``nsub`` substeps, command held."""
     h = P[_DT] / nsub
@@ -208,7 +212,7 @@ def step_rk4(P, s, u, nsub):
     s[4], s[5], s[6] = wx, wy, wz
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def step(P, integ, nsub, s, u):
     """One physics step with the chosen integrator (see :data:`INTEGRATORS`)."""
     if integ == 0:
@@ -217,7 +221,7 @@ def step(P, integ, nsub, s, u):
         step_rk4(P, s, u, nsub)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def tensions(P, s, u, out):
     """Cable tensions (N) at state ``s`` with commands ``u``, written into ``out`` (6,)."""
     R = rotation_matrix(s[0], s[1], s[2], s[3])
@@ -226,7 +230,7 @@ def tensions(P, s, u, out):
         out[m] = cable_tension(P, ln, u[m], m)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def rollout_kernel(P, integ, nsub, s, U, out_q, out_w, out_f):
     """Integrate ``U`` (T, 6), one row per physics step; row t of the outputs is the state after
     command row t (quaternion canonicalised to w >= 0). ``s`` is updated in place."""
@@ -240,7 +244,7 @@ def rollout_kernel(P, integ, nsub, s, U, out_q, out_w, out_f):
         tensions(P, s, u, out_f[t])
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def batch_hold_kernel(P, integ, nsub, S, U, n_steps):
     """Advance N eyes (S: (N, 10)) by ``n_steps`` physics steps each, command U[i] held."""
     for i in range(S.shape[0]):
