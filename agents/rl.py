@@ -491,8 +491,6 @@ def plot_learning_curves(run_dirs: Sequence[str | Path], out: str | Path,
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    from eye_gym.analysis.figures import save_figure
+
+    return save_figure(fig, out, dpi=120)

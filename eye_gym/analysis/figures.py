@@ -31,11 +31,17 @@ def _new(w: float, h: float, nrows: int = 1, ncols: int = 1, **kw):
     return fig, axes
 
 
-def _save(fig: Figure, path: str | Path) -> Path:
+def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
+    """Write ``fig`` as PNG (folders created); a pyplot figure is closed afterwards."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
+    if fig.canvas.manager is not None:  # made by pyplot: release it
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
     return path
+
 
 
 def _rotvecs(rec) -> np.ndarray:
@@ -73,7 +79,7 @@ def listing_planes(groups: Sequence[tuple[str, Sequence, dict]], path, title: st
         ax_yz.set_title(f"{seq}: yz (Listing's coordinates)")
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def velocity_profiles(records: Sequence, path, title: str = "") -> Path:
@@ -94,7 +100,7 @@ def velocity_profiles(records: Sequence, path, title: str = "") -> Path:
         ax.axhline(0.0, color="0.7", lw=0.5)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def main_sequence_figure(metrics: Sequence[dict], fits: dict, path, title: str = "") -> Path:
@@ -139,7 +145,7 @@ def main_sequence_figure(metrics: Sequence[dict], fits: dict, path, title: str =
         ax.legend(fontsize=7)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def error_figure(metrics: Sequence[dict], path, title: str = "") -> Path:
@@ -159,7 +165,7 @@ def error_figure(metrics: Sequence[dict], path, title: str = "") -> Path:
         ax.legend(fontsize=7)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def motor_commands(records: Sequence, path, title: str = "") -> Path:
@@ -189,7 +195,7 @@ def motor_commands(records: Sequence, path, title: str = "") -> Path:
             ax2.legend(fontsize=7)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def cost_vs_T(per_T: Sequence[dict], path, title: str = "", chosen_T_ms: float | None = None,
@@ -217,7 +223,7 @@ def cost_vs_T(per_T: Sequence[dict], path, title: str = "", chosen_T_ms: float |
     ax.set_ylabel("cost")
     ax.legend(fontsize=7)
     ax.set_title(title or "cost against T")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def pulling_directions_figure(pd: dict, path) -> Path:
@@ -253,4 +259,4 @@ def pulling_directions_figure(pd: dict, path) -> Path:
         ax.axvline(0, color="0.8", lw=0.5)
     fig.suptitle(f"single-motor pulling directions (+{pd['delta_rad']} rad, "
                  f"{pd['duration_ms']} ms, others at pretension, primary position)")
-    return _save(fig, path)
+    return save_figure(fig, path)

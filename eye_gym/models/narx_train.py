@@ -312,11 +312,9 @@ def plot_prediction(model: NarxNet, data: NarxData, path: str | Path, seq: int =
     ax[1].set(xlabel="time (ms)", ylabel="r_y (deg)", title=f"zoom: first {zoom_ms} ms")
     ax[1].legend(loc="upper right")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    from eye_gym.analysis.figures import save_figure
+
+    return save_figure(fig, path, dpi=110)
 
 
 def main(argv: list[str] | None = None) -> dict:
