@@ -13,6 +13,7 @@ from eye_gym import rotations as rot
 from eye_gym.cost import CostParams, get_cost
 from eye_gym.envs import kernel as EK
 from eye_gym.envs.episode import (
+    PRIMARY_QUAT,
     START_MODES,
     PretensionCache,
     check_in_range,
@@ -23,8 +24,6 @@ from eye_gym.envs.episode import (
 from eye_gym.params import MOTOR_MAX, PlantParams
 from eye_gym.plant import EyePlant, PlantState
 from eye_gym.plant.plant import DEFAULT_INTEGRATOR
-
-_PRIMARY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 def build_cost(cost, overrides: dict[str, float | None]) -> CostParams:
@@ -238,7 +237,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         if chain:  # the full plant state and the last command carry over: no new pretension
             q0 = rot.quat_canonical(self._last_state[:4])
         elif primary:  # the common case, kept cheap (RL resets every ~20-75 steps)
-            q0 = _PRIMARY_QUAT.copy()
+            q0 = PRIMARY_QUAT.copy()
         else:
             q0 = resolve_start(start, self.np_random, self._last_quat, self.random_start_max_deg)
         if not primary and \

@@ -35,6 +35,9 @@ class PretensionCache:
         return self.plant.pretension(q, theta=self.theta, u_max=self.u_max)
 
 
+PRIMARY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
+"""Primary position (identity orientation); read-only, copy before writing."""
+PRIMARY_QUAT.setflags(write=False)
 _PRIMARY_GAZE = np.array([1.0, 0.0, 0.0])
 
 

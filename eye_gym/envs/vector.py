@@ -13,9 +13,8 @@ from gymnasium.vector.utils import batch_space
 from eye_gym import rotations as rot
 from eye_gym.envs import kernel as EK
 from eye_gym.envs.bioeye import BioEyeEnv
-from eye_gym.envs.episode import check_in_range, resolve_start, sample_goal
+from eye_gym.envs.episode import PRIMARY_QUAT, check_in_range, resolve_start, sample_goal
 
-_PRIMARY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
 _ZERO3 = np.zeros(3)
 
 
@@ -59,7 +58,7 @@ class BioEyeVectorEnv(VectorEnv):
         t = self._template
         start = options.get("start", t.start_mode)
         primary = isinstance(start, str) and start == "zero"
-        q0 = _PRIMARY_QUAT if primary else resolve_start(
+        q0 = PRIMARY_QUAT if primary else resolve_start(
             start, self._rngs[i], self._last_quat[i], t.random_start_max_deg)
         if goal is None:
             goal = options.get("goal")
