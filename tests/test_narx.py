@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
 
 from eye_gym.models.narx import (
+    _ARRAYS,
     DEFAULT_WEIGHTS,
     NarxNet,
+    _checksum,
     architecture,
     load_narx,
     save_narx,
@@ -140,6 +144,17 @@ def test_weights_refused_for_other_plant_arch_or_corruption(tiny_model, tmp_path
     np.savez(tmp_path / "tampered.npz", **arrays)
     with pytest.raises(ValueError, match="checksum"):
         load_narx(tmp_path / "tampered.npz")
+    # NaN weights with a recomputed checksum (a faulty training run): refused at load
+    for key, bad in (("hidden__weight", np.nan), ("out__bias", np.inf), ("x_std", 0.0)):
+        forged = {k: v.copy() for k, v in arrays.items()}
+        forged[key].flat[3 % forged[key].size] = bad
+        meta = json.loads(str(forged.pop("meta")))
+        meta["checksum"] = _checksum({k: forged[k.replace(".", "__")] for k in _ARRAYS})
+        np.savez(tmp_path / "forged.npz", meta=np.array(json.dumps(meta, sort_keys=True)),
+                 **forged)
+        with pytest.raises(ValueError, match="non-finite|must be > 0") as err:
+            load_narx(tmp_path / "forged.npz")
+        assert key.replace("__", ".") in str(err.value)
     with pytest.raises(ValueError, match="not found"):
         load_narx(tmp_path / "missing.npz")
     with pytest.raises(ValueError, match="plant_digest"):

@@ -163,6 +163,13 @@ def load_narx(path: str | Path | None = None, plant_params: PlantParams | None =
         arch: an expected architecture (:func:`architecture`); default: whatever is stored,
             which must still be the paper's NARX layout.
         check_plant: set False to load weights for another plant deliberately.
+
+    Returns:
+        The :class:`NarxNet` in eval mode, its ``meta`` set.
+
+    Raises:
+        ValueError: for a missing, unreadable or corrupt file (checksum), another format,
+            architecture or plant, or non-finite weights or non-positive scalers.
     """
     path = Path(DEFAULT_WEIGHTS if path is None else path)
     if not path.is_file():
@@ -196,6 +203,19 @@ def load_narx(path: str | Path | None = None, plant_params: PlantParams | None =
         if tuple(arrays[k].shape) != tuple(expected[k].shape):
             raise ValueError(f"NARX weights {path}: array {k} has shape {arrays[k].shape}, the "
                              f"architecture needs {tuple(expected[k].shape)}")
+    f32_max = float(np.finfo(np.float32).max)
+    for k in _ARRAYS:
+        a = arrays[k]
+        # the checksum only proves the file is as written: NaN/inf weights (or values that
+        # overflow float32) would make every prediction NaN and the planners hold still
+        if not np.all(np.isfinite(a)) or np.abs(a).max(initial=0.0) >= f32_max:
+            n_bad = int(np.sum(~np.isfinite(a) | (np.abs(np.nan_to_num(a)) >= f32_max)))
+            raise ValueError(
+                f"NARX weights {path}: array {k} has {n_bad} non-finite value(s) (NaN, inf or "
+                f"beyond float32); every entry must be finite. Retrain with `python -m "
+                f"eye_gym.models.narx_train`")
+        if k.endswith("_std") and np.any(a <= 0):
+            raise ValueError(f"NARX weights {path}: scaler {k} must be > 0, got {a.tolist()}")
     if check_plant:
         params = DEFAULT_PARAMS if plant_params is None else plant_params
         if meta.get("plant_digest") != params.digest():

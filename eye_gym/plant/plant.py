@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,15 +89,121 @@ class Trajectory:
         return len(self.quat)
 
 
-def check_commands(commands, ndim: int = 2) -> np.ndarray:
-    """Validate motor commands (rad): float64, last axis 6, all finite."""
-    u = np.asarray(commands, dtype=np.float64)
+COMMAND_LIMIT_RAD: float = 100.0
+"""Largest motor-angle magnitude (rad) the plant accepts. The motors span [0, 4] rad; negative
+angles (slack cables) and angles to 25x that range are physical enough to simulate, and every
+integrator stays finite there (tests/test_fuzz_plant.py). From about 1e5 rad the tensions
+(~1e7 N) make the 1-ms integration diverge to NaN, so such commands are an error."""
+
+OMEGA_LIMIT_RAD_S: float = 1000.0
+"""Largest angular-velocity component (rad/s) a plant state may carry: 80x the fastest human
+saccade (~12 rad/s). The reference (explicit) integrator's gyroscopic term grows without bound
+from a few thousand rad/s."""
+
+TORQUE_LIMIT_NM: float = 100.0
+"""Largest carried-torque component (N m) of a state vector (the cables give < 15 N m even at
+:data:`COMMAND_LIMIT_RAD`)."""
+
+_QUAT_MIN_NORM = 1e-9  # below this a quaternion has no direction to normalise to
+
+
+def _real_array(x, name: str) -> np.ndarray:
+    """``x`` as a float64 array; complex, string or object input is a TypeError naming it."""
+    try:
+        a = np.asarray(x)
+    except (TypeError, ValueError) as e:  # ragged nested sequences
+        raise ValueError(f"{name} must be an array of real numbers, got {x!r:.80}: {e}") from None
+    if a.dtype.kind not in "biuf":
+        raise TypeError(f"{name} must be real numbers (bool, int or float), got dtype {a.dtype}")
+    return a.astype(np.float64, copy=False)
+
+
+def check_commands(commands, ndim: int = 2, name: str = "commands") -> np.ndarray:
+    """Validate motor commands (rad): real, last axis 6, finite, within +/-COMMAND_LIMIT_RAD.
+
+    Args:
+        commands: motor angles (rad), shape (T, 6) if ``ndim == 2`` else (6,).
+        ndim: 2 for a command sequence, 1 for one command.
+        name: the argument's name in error messages.
+
+    Returns:
+        A C-contiguous float64 copy or view.
+
+    Raises:
+        TypeError: for complex, string or object input.
+        ValueError: for a wrong shape, NaN/inf or an angle beyond the limit.
+    """
+    u = _real_array(commands, name)
     if u.ndim != ndim or u.shape[-1] != 6:
         want = "(T, 6)" if ndim == 2 else "(6,)"
-        raise ValueError(f"motor commands must have shape {want}, got {u.shape}")
+        raise ValueError(f"{name} (motor angles, rad) must have shape {want}, got {u.shape}")
     if not np.all(np.isfinite(u)):
-        raise ValueError("motor commands contain NaN or inf")
+        raise ValueError(f"{name} (motor angles, rad) contain NaN or inf")
+    big = np.abs(u).max(initial=0.0)
+    if big > COMMAND_LIMIT_RAD:
+        raise ValueError(
+            f"{name} (motor angles) must lie within +/-{COMMAND_LIMIT_RAD:g} rad, got "
+            f"{big:.6g} rad (the motors span [0, 4] rad)")
     return np.ascontiguousarray(u)
+
+
+def check_quat(quat, name: str = "quat") -> np.ndarray:
+    """A unit quaternion (w, x, y, z) from any finite, non-zero real 4-vector.
+
+    Raises:
+        TypeError: for complex, string or object input.
+        ValueError: for a wrong shape, NaN/inf or a (near) zero norm.
+    """
+    q = _real_array(quat, name)
+    if q.shape != (4,):
+        raise ValueError(f"{name} must be a quaternion (w, x, y, z) of shape (4,), got {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise ValueError(f"{name} must be finite, got {q.tolist()}")
+    n = float(np.linalg.norm(q))
+    if not (_QUAT_MIN_NORM < n < np.inf):
+        raise ValueError(
+            f"{name} must be a non-zero quaternion (norm > {_QUAT_MIN_NORM:g}), got {q.tolist()}")
+    return q / n
+
+
+def check_vector(x, name: str, limit: float, unit: str) -> np.ndarray:
+    """A finite real 3-vector with every component within +/-``limit``."""
+    v = _real_array(x, name)
+    if v.shape != (3,):
+        raise ValueError(f"{name} must have shape (3,), got {v.shape}")
+    if not np.all(np.isfinite(v)) or np.abs(v).max() > limit:
+        raise ValueError(
+            f"{name} must be finite with components within +/-{limit:g} {unit}, got {v.tolist()}")
+    return v
+
+
+def check_state(state, name: str = "state") -> np.ndarray:
+    """A validated copy of a plant state vector (10,): unit quaternion, omega (rad/s) and tau
+    (N m) within :data:`OMEGA_LIMIT_RAD_S` and :data:`TORQUE_LIMIT_NM`.
+
+    Raises:
+        TypeError: for complex, string or object input.
+        ValueError: for a wrong shape, NaN/inf, a zero quaternion or a component out of range.
+    """
+    s = _real_array(state, name)
+    if s.shape != (K.STATE_SIZE,):
+        raise ValueError(
+            f"{name} must be a plant state vector of shape ({K.STATE_SIZE},) (quat, omega rad/s, "
+            f"tau N m), got {s.shape}")
+    out = np.empty(K.STATE_SIZE)
+    out[0:4] = check_quat(s[0:4], f"{name}[0:4] (quaternion)")
+    out[4:7] = check_vector(s[4:7], f"{name}[4:7] (omega)", OMEGA_LIMIT_RAD_S, "rad/s")
+    out[7:10] = check_vector(s[7:10], f"{name}[7:10] (tau)", TORQUE_LIMIT_NM, "N m")
+    return out
+
+
+def _check_finite_result(arrays, what: str) -> None:
+    """Safety net: a diverged integration is an error, never NaN handed to the caller."""
+    for a in arrays:
+        if not np.all(np.isfinite(a)):
+            raise ValueError(
+                f"{what}: the integration diverged (non-finite state); the state or the plant "
+                f"parameters are too fast or stiff for the physics step")
 
 
 class EyePlant:
@@ -139,23 +246,40 @@ class EyePlant:
 
     # -- simulation ---------------------------------------------------------------------------
     def _state_vector(self, state) -> np.ndarray:
+        """A validated state vector (10,) copy from None, a PlantState, a quaternion or a vector."""
         if state is None:
             return K.initial_state()
         if isinstance(state, PlantState):
-            return state.to_vector()
-        s = np.asarray(state, float)
-        if s.shape == (4,):
-            return K.initial_state(s)
-        if s.shape != (K.STATE_SIZE,):
+            s = np.empty(K.STATE_SIZE)
+            s[0:4] = check_quat(state.quat, "state.quat")
+            s[4:7] = check_vector(state.omega, "state.omega", OMEGA_LIMIT_RAD_S, "rad/s")
+            s[7:10] = check_vector(state.tau, "state.tau", TORQUE_LIMIT_NM, "N m")
+            return s
+        if np.shape(state) == (4,):
+            return K.initial_state(check_quat(state, "state"))
+        if np.shape(state) != (K.STATE_SIZE,):
             raise ValueError(
-                "state must be a PlantState, a quaternion (4,) or a state vector (10,)")
-        if not np.all(np.isfinite(s)):
-            raise ValueError("state contains NaN or inf")
-        return s.copy()
+                "state must be a PlantState, a quaternion (4,) or a state vector (10,), got shape "
+                f"{np.shape(state)}")
+        return check_state(state)
 
     def rollout(self, commands, state: PlantState | np.ndarray | None = None) -> Trajectory:
-        """Simulate motor commands ``(T, 6)`` rad (IR, MR, SR, LR, IO, SO), one row per
-        physics step, from ``state`` (default: at rest at primary position)."""
+        """Simulate motor commands, one row per physics step.
+
+        Args:
+            commands: (T, 6) motor angles (rad; IR, MR, SR, LR, IO, SO), each within
+                +/-:data:`COMMAND_LIMIT_RAD`.
+            state: start; a :class:`PlantState`, a quaternion (4,) at rest, a state vector (10,)
+                or ``None`` (at rest at primary position).
+
+        Returns:
+            The :class:`Trajectory`; the caller's ``state`` is not modified.
+
+        Raises:
+            TypeError: for complex, string or object input.
+            ValueError: for a wrong shape, NaN/inf or out-of-range values (see
+                :func:`check_state`), or if the integration diverges.
+        """
         U = check_commands(commands)
         s = self._state_vector(state)
         T = U.shape[0]
@@ -163,39 +287,89 @@ class EyePlant:
         w = np.empty((T, 3))
         f = np.empty((T, 6))
         K.rollout_kernel(self.P, self.integ_id, self.substeps, s, U, q, w, f)
+        _check_finite_result((s, q, w, f), "rollout")
         return Trajectory(q, w, f, U, self.dt, PlantState.from_vector(s))
 
     def step(self, state: np.ndarray, command, n_steps: int = 1) -> np.ndarray:
-        """Advance a state vector (10,) in place by ``n_steps`` physics steps with ``command``
-        (6,) held; returns it."""
-        u = check_commands(command, ndim=1)
-        K.batch_hold_kernel(self.P, self.integ_id, self.substeps, state.reshape(1, -1),
-                            u.reshape(1, 6), int(n_steps))
+        """Advance a state vector in place by ``n_steps`` physics steps with ``command`` held.
+
+        Args:
+            state: writable float64 state vector (10,) (quat, omega rad/s, tau N m); updated in
+                place (its quaternion is normalised). Validated as in :func:`check_state`.
+            command: (6,) motor angles (rad) within +/-:data:`COMMAND_LIMIT_RAD`.
+            n_steps: number of physics steps, an integer >= 0.
+
+        Returns:
+            ``state``, advanced.
+
+        Raises:
+            TypeError: if ``state`` is not a float64 numpy array or ``n_steps`` not an integer.
+            ValueError: for a wrong shape, NaN/inf, a zero quaternion, out-of-range values or a
+                read-only ``state``; ``state`` is then left unchanged.
+        """
+        if not isinstance(state, np.ndarray) or state.dtype != np.float64:
+            got = state.dtype if isinstance(state, np.ndarray) else type(state).__name__
+            raise TypeError(
+                f"state must be a float64 numpy array of shape ({K.STATE_SIZE},) (it is updated "
+                f"in place), got {got}")
+        if not state.flags.writeable:
+            raise ValueError("state must be writable: step() updates it in place")
+        s = check_state(state)
+        u = check_commands(command, ndim=1, name="command")
+        if isinstance(n_steps, bool):
+            raise TypeError(f"n_steps must be an integer >= 0, got {n_steps!r}")
+        try:
+            n = operator.index(n_steps)
+        except TypeError:
+            raise TypeError(f"n_steps must be an integer >= 0, got {n_steps!r}") from None
+        if n < 0:
+            raise ValueError(f"n_steps must be an integer >= 0, got {n}")
+        # integrate a private contiguous copy: the kernel never sees the caller's memory layout
+        S = s.reshape(1, K.STATE_SIZE)
+        K.batch_hold_kernel(self.P, self.integ_id, self.substeps, S, u.reshape(1, 6), n)
+        _check_finite_result((S,), "step")
+        state[...] = S[0]
         return state
 
     # -- static quantities --------------------------------------------------------------------
     def tension(self, quat, command) -> np.ndarray:
-        """Cable tensions (N) at orientation ``quat`` with motor angles ``command`` (rad)."""
+        """Cable tensions (N) at orientation ``quat`` (w, x, y, z) with motor angles ``command``
+        (6,) rad.
+
+        Raises:
+            TypeError, ValueError: as :func:`check_quat` and :func:`check_commands`.
+        """
         out = np.empty(6)
-        K.tensions(self.P, K.initial_state(quat), check_commands(command, 1), out)
+        K.tensions(self.P, K.initial_state(check_quat(quat)),
+                   check_commands(command, 1, "command"), out)
         return out
 
     def elastic_torque(self, quat, command) -> np.ndarray:
-        """Elastic torque of the cables (N m, eye frame)."""
-        q = rot.quat_normalize(np.asarray(quat, float))
+        """Elastic torque of the cables (N m, eye frame) at ``quat`` with ``command`` (rad).
+
+        Raises:
+            TypeError, ValueError: as :func:`check_quat` and :func:`check_commands`.
+        """
+        q = check_quat(quat)
         return np.array(K.elastic_torque(self.P, q[0], q[1], q[2], q[3],
-                                         check_commands(command, 1)))
+                                         check_commands(command, 1, "command")))
 
     def total_torque(self, quat, omega, command) -> np.ndarray:
-        """Elastic - viscous torque after the dead zone (N m, eye frame)."""
-        q = rot.quat_normalize(np.asarray(quat, float))
-        w = np.asarray(omega, float)
+        """Elastic - viscous torque after the dead zone (N m, eye frame) at ``quat`` and angular
+        velocity ``omega`` (rad/s) with ``command`` (rad).
+
+        Raises:
+            TypeError, ValueError: as :func:`check_quat`, :func:`check_vector` and
+                :func:`check_commands`.
+        """
+        q = check_quat(quat)
+        w = check_vector(omega, "omega", OMEGA_LIMIT_RAD_S, "rad/s")
         return np.array(K.total_torque(self.P, q[0], q[1], q[2], q[3], w[0], w[1], w[2],
-                                       check_commands(command, 1)))
+                                       check_commands(command, 1, "command")))
 
     def cable_directions(self, quat) -> np.ndarray:
         """(6, 3) unit vectors from each insertion point towards its head point, eye frame."""
-        q = rot.quat_normalize(np.asarray(quat, float))
+        q = check_quat(quat)
         R = rot.quat_to_matrix(q)
         d = self.params.head_points @ R - self.params.eye_points
         return d / np.linalg.norm(d, axis=1, keepdims=True)
@@ -207,7 +381,7 @@ class EyePlant:
     def energy(self, quat, omega, command) -> float:
         """Kinetic + elastic energy (J): 1/2 w^T I w + sum_m 1/2 (k / l0_m) stretch_m^2."""
         p = self.params
-        w = np.asarray(omega, float)
+        w = check_vector(omega, "omega", OMEGA_LIMIT_RAD_S, "rad/s")
         f = self.tension(quat, command)
         l0 = p.rest_length
         stretch = f * l0 / p.cable_k

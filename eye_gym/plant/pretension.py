@@ -24,9 +24,9 @@ class NoEquilibriumError(ValueError):
 
 
 def _affine_tension(plant, quat):
-    """Tension f = c + g * u (N) valid while taut, at orientation ``quat``."""
+    """Tension f = c + g * u (N) valid while taut, at the unit quaternion ``quat``."""
     p = plant.params
-    R = rot.quat_to_matrix(rot.quat_normalize(np.asarray(quat, float)))
+    R = rot.quat_to_matrix(quat)
     free = np.linalg.norm(p.head_points @ R - p.eye_points, axis=1)
     l0 = p.rest_length
     c = p.cable_k * (free + p.extra_length - l0) / l0
@@ -46,8 +46,25 @@ def pretension(plant, quat=(1.0, 0.0, 0.0, 0.0), theta: float = 2.0, margin: flo
         u_max: upper motor bound (rad); the paper's Eq. (22) has none, we keep the env's range.
 
     Raises:
+        TypeError: if ``quat`` is complex, a string or an object array.
+        ValueError: if ``quat`` is not a finite non-zero (4,) quaternion, or ``theta``,
+            ``margin`` or ``u_max`` is not finite and positive (``theta`` >= 0).
         NoEquilibriumError: if no command in [0, u_max] satisfies the constraints there.
     """
+    from eye_gym.plant.plant import check_quat
+
+    quat = check_quat(quat)
+    for name, v, lo_ok in (("theta", theta, True), ("margin", margin, False),
+                           ("u_max", u_max, False)):
+        try:
+            fv = float(v)
+        except (TypeError, ValueError):
+            raise TypeError(f"{name} must be a real number, got {v!r}") from None
+        if not np.isfinite(fv) or fv < 0 or (fv == 0 and not lo_ok):
+            raise ValueError(
+                f"{name} must be finite and {'>= 0' if lo_ok else '> 0'} "
+                f"(rad for theta and u_max, N for margin), got {v!r}")
+    theta, margin, u_max = float(theta), float(margin), float(u_max)
     c, g = _affine_tension(plant, quat)
     A = plant.moment_arms(quat)  # (3, 6)
     Aeq = A * g  # torque = A (c + g u) = A c + (A g) u
