@@ -184,3 +184,86 @@ def test_params_are_immutable_and_hashable():
     assert p.replace(cable_k=21.0).digest() != p.digest()
     np.testing.assert_allclose(p.rest_length, [0.1515, 0.1486, 0.1488, 0.1680, 0.1373, 0.1378],
                                atol=1e-4)
+
+
+def test_step_never_writes_past_the_state():
+    """Issue 9 item 1: a short, 2-D, int, strided or zero-quaternion state is rejected before
+    the compiled kernel sees it; the caller's memory is untouched."""
+    plant = EyePlant()
+    u = plant.pretension() + 0.3
+    big = np.full(16, 7.0)
+    big[0] = 1.0
+    with pytest.raises(ValueError, match=r"state must be a plant state vector of shape \(10,\)"):
+        plant.step(big[:4], u, 5)
+    np.testing.assert_array_equal(big[1:], 7.0)  # the repro of the issue wrote big[4:7]
+    with pytest.raises(ValueError, match="shape"):
+        plant.step(np.zeros((4, 11)), u)
+    with pytest.raises(TypeError, match="float64"):
+        plant.step(np.r_[1, np.zeros(9, int)], u)
+    with pytest.raises(TypeError, match="float64"):
+        plant.step([1.0] + [0.0] * 9, u)
+    zero = np.zeros(10)
+    with pytest.raises(ValueError, match="non-zero quaternion"):
+        plant.step(zero, u)
+    np.testing.assert_array_equal(zero, 0.0)
+    for bad, msg in ((np.nan, "finite"), (2e3, "1000 rad/s")):
+        s = np.r_[1.0, np.zeros(9)]
+        s[5] = bad
+        with pytest.raises(ValueError, match=msg):
+            plant.step(s, u)
+    ro = np.r_[1.0, np.zeros(9)]
+    ro.setflags(write=False)
+    with pytest.raises(ValueError, match="writable"):
+        plant.step(ro, u)
+    with pytest.raises(TypeError, match="n_steps"):
+        plant.step(np.r_[1.0, np.zeros(9)], u, 2.5)
+    # a strided view is integrated correctly and written back in place, its gaps untouched
+    buf = np.full(20, -1.0)
+    view = buf[::2]
+    view[:] = np.r_[1.0, np.zeros(9)]
+    plant.step(view, u, 5)
+    ref = plant.step(np.r_[1.0, np.zeros(9)], u, 5)
+    np.testing.assert_array_equal(view, ref)
+    np.testing.assert_array_equal(buf[1::2], -1.0)
+
+
+def test_huge_commands_and_bad_quaternions_are_errors():
+    """Issue 9 item 4: 1e6-rad commands gave a NaN trajectory and a NaN or zero quaternion gave
+    the pretension [2]*6; both are now a ValueError naming the argument and the allowed range."""
+    plant = EyePlant()
+    U = np.tile(plant.pretension(), (300, 1))
+    U[:, 3] = 1e6
+    with pytest.raises(ValueError, match=r"commands .* within \+/-100 rad"):
+        plant.rollout(U)
+    U[:, 3] = 100.0  # the limit itself: finite
+    assert np.isfinite(plant.rollout(U).omega).all()
+    with pytest.raises(ValueError, match="command"):
+        plant.step(np.r_[1.0, np.zeros(9)], np.full(6, -1e6))
+    with pytest.raises(TypeError, match="real numbers"):
+        plant.rollout(np.full((3, 6), 1 + 1j))  # numpy would drop the imaginary part
+    for q, msg in (((np.nan, 0, 0, 0), "finite"), ((0, 0, 0, 0), "non-zero"),
+                   ((1, 0, 0), r"\(4,\)")):
+        with pytest.raises(ValueError, match=msg):
+            plant.pretension(q)
+        with pytest.raises(ValueError, match=msg):
+            plant.rollout(np.zeros((2, 6)), q)
+        with pytest.raises(ValueError, match=msg):
+            plant.tension(q, np.zeros(6))
+    for kw in (dict(theta=np.nan), dict(margin=0.0), dict(u_max=np.inf)):
+        with pytest.raises(ValueError, match=next(iter(kw))):
+            plant.pretension(**kw)
+    with pytest.raises(ValueError, match="omega"):
+        plant.total_torque((1, 0, 0, 0), (np.inf, 0, 0), np.zeros(6))
+    with pytest.raises(ValueError, match="state.quat"):
+        plant.rollout(np.zeros((2, 6)), PlantState(np.zeros(4), np.zeros(3), np.zeros(3)))
+
+
+@pytest.mark.parametrize("field", ["inertia", "damping", "extra_length", "cable_k",
+                                   "spindle_radius", "eye_radius", "deadzone_omega",
+                                   "deadzone_torque", "dt", "eye_points", "head_points"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_every_parameter_rejects_nan_and_inf(field, bad):
+    value = np.array(getattr(DEFAULT_PARAMS, field), dtype=float)
+    value.flat[0] = bad
+    with pytest.raises(ValueError, match=field):
+        PlantParams(**{field: value if value.ndim else float(value)})
