@@ -159,7 +159,8 @@ def check_quat(quat, name: str = "quat") -> np.ndarray:
         raise ValueError(f"{name} must be a quaternion (w, x, y, z) of shape (4,), got {q.shape}")
     if not np.all(np.isfinite(q)):
         raise ValueError(f"{name} must be finite, got {q.tolist()}")
-    n = float(np.linalg.norm(q))
+    m = float(np.abs(q).max())
+    n = m * float(np.linalg.norm(q / m)) if m > 0.0 else 0.0  # scaled: no overflow at 1e300
     if not (_QUAT_MIN_NORM < n < np.inf):
         raise ValueError(
             f"{name} must be a non-zero quaternion (norm > {_QUAT_MIN_NORM:g}), got {q.tolist()}")
@@ -255,13 +256,14 @@ class EyePlant:
             s[4:7] = check_vector(state.omega, "state.omega", OMEGA_LIMIT_RAD_S, "rad/s")
             s[7:10] = check_vector(state.tau, "state.tau", TORQUE_LIMIT_NM, "N m")
             return s
-        if np.shape(state) == (4,):
-            return K.initial_state(check_quat(state, "state"))
-        if np.shape(state) != (K.STATE_SIZE,):
+        s = _real_array(state, "state")
+        if s.shape == (4,):
+            return K.initial_state(check_quat(s, "state"))
+        if s.shape != (K.STATE_SIZE,):
             raise ValueError(
                 "state must be a PlantState, a quaternion (4,) or a state vector (10,), got shape "
-                f"{np.shape(state)}")
-        return check_state(state)
+                f"{s.shape}")
+        return check_state(s)
 
     def rollout(self, commands, state: PlantState | np.ndarray | None = None) -> Trajectory:
         """Simulate motor commands, one row per physics step.
