@@ -34,17 +34,20 @@ def test_qp_bounds_and_optimality(T, goal_azel):
     sol = solve_fixed_horizon(MODEL, qp, goal, MODEL.u_bar, COST, DT, U_MAX)
     U = sol.commands
     assert U.shape == (T + COST.window, 6)
-    assert U.min() >= -1e-9 and U.max() <= U_MAX + 1e-9
+    # inside the bounds exactly (measured: by 8.2e-12 rad at T = 7, 0.29 rad at T = 31)
+    assert U.min() >= 0.0 and U.max() <= U_MAX
     f_star, terms = qp_objective(U, goal, MODEL.u_bar)
     # the QP's own partials are exactly the cost module's terms on the predicted trajectory
-    assert terms.J_accuracy == pytest.approx(sol.J_A, rel=1e-8, abs=1e-12)
-    assert terms.J_energy == pytest.approx(sol.J_E, rel=1e-8)
-    assert terms.J_duration == pytest.approx(sol.J_D, rel=1e-12)
+    # (relative error measured: J_A 5.5e-14, J_E 1.6e-16, J_D 0)
+    assert terms.J_accuracy == pytest.approx(sol.J_A, rel=1.6e-13)
+    assert terms.J_energy == pytest.approx(sol.J_E, rel=4.5e-16)
+    assert terms.J_duration == sol.J_D
     rng = np.random.default_rng(0)
     for scale in (1e-3, 1e-2, 1e-1):
         for _ in range(5):
             Up = np.clip(U + scale * rng.normal(size=U.shape), 0.0, U_MAX)
-            assert qp_objective(Up, goal, MODEL.u_bar)[0] >= f_star - 1e-9 * max(1.0, f_star)
+            # no slack: every perturbation is worse (measured: by >= 1.5e-5 f*)
+            assert qp_objective(Up, goal, MODEL.u_bar)[0] >= f_star
 
 
 def test_short_horizon_needs_the_bounded_solver():
@@ -52,8 +55,9 @@ def test_short_horizon_needs_the_bounded_solver():
     sol = solve_fixed_horizon(MODEL, CondensedQP(MODEL, 7, COST), goal, MODEL.u_bar, COST, DT,
                               U_MAX)
     assert sol.solver == "clarabel"
-    assert np.isclose(sol.commands.min(), 0.0, atol=1e-6) or np.isclose(
-        sol.commands.max(), U_MAX, atol=1e-6)
+    # a bound is active (measured: 8.2e-12 rad from 0)
+    assert np.isclose(sol.commands.min(), 0.0, atol=2.5e-11) or np.isclose(
+        sol.commands.max(), U_MAX, atol=2.5e-11)
 
 
 def _play(env, policy, goal, start="zero"):
@@ -72,20 +76,21 @@ def test_rightward_saccade_lands_with_pulse_step_pairing():
     env = BioEyeEnv()
     pol = LinearQPPolicy(evaluate_on_plant=True)
     info, cmds, ret = _play(env, pol, (15.0, 0.0))
-    assert info["gaze_error_deg"] < 0.2 * 15.0
+    assert info["gaze_error_deg"] < 0.19  # measured 0.064 deg
     du = cmds - env.u_hold
     LR, MR = 3, 1
-    assert du[:, LR].max() > 0.05 and du[:, MR].min() < -0.05  # agonist up, antagonist down
+    # agonist up, antagonist down (measured +1.05 rad, -1.64 rad)
+    assert du[:, LR].max() > 0.35 and du[:, MR].min() < -0.55
     assert du[-1, LR] > 0 > du[-1, MR]  # the step holds the eye to the right
-    assert du[:, LR].max() > 1.5 * du[-1, LR]  # pulse above step
-    # the horizontal pair dominates a horizontal saccade
+    assert du[:, LR].max() > 4.3 * du[-1, LR]  # pulse above step (measured 12.8x)
+    # the horizontal pair dominates a horizontal saccade (measured 6.2x)
     assert np.abs(du[:, [LR, MR]]).max() > 3 * np.abs(du[:, [0, 2, 4, 5]]).max()
     per_T = pol.plan_info["per_T"]
     assert sum(r["grid"] for r in per_T) == 10
     best = min(per_T, key=lambda r: r["J"])
     assert best["T"] == pol.plan_info["T"]
     # the env's return is the plant cost of the played plan by the 10% rule
-    assert -ret == pytest.approx(best["rule_J"], rel=1e-4)
+    assert -ret == pytest.approx(best["rule_J"], rel=2.6e-9)  # measured 8.8e-10
 
 
 def test_eccentric_and_continuous_starts():
@@ -93,11 +98,12 @@ def test_eccentric_and_continuous_starts():
     pol = LinearQPPolicy(refine=False)
     info, _, _ = _play(env, pol, (5.0, 8.0), start=(-15.0, -5.0))
     amp = rot.angle_between_deg(rot.azel_to_gaze(-15.0, -5.0), rot.azel_to_gaze(5.0, 8.0))
-    assert info["gaze_error_deg"] < 0.2 * amp
+    assert amp == pytest.approx(23.81, abs=0.01)
+    assert info["gaze_error_deg"] < 0.84  # deg, measured 0.28 (1.2% of the amplitude)
     # a continuous sequence re-linearises at each new start
     info2, _, _ = _play(env, pol, (-5.0, -5.0), start="continuous")
     assert len(pol._models) == 2
-    assert info2["gaze_error_deg"] < 0.2 * 14.0
+    assert info2["gaze_error_deg"] < 0.62  # deg, measured 0.21
 
 
 def test_local_goal_mapping_removes_the_r_map_overshoot():
@@ -109,4 +115,6 @@ def test_local_goal_mapping_removes_the_r_map_overshoot():
         info, _, _ = _play(env, LinearQPPolicy(goal_mapping=gm, refine=False), (33.0, 0.0))
         reached = rot.angle_between_deg(rot.gaze_direction(info["quat"]), [1.0, 0.0, 0.0])
         gains[gm] = reached / 33.0
+    # measured gains: local 1.0083, linear 1.0443
     assert abs(gains["local"] - 1.0) < abs(gains["linear"] - 1.0)
+    assert abs(gains["local"] - 1.0) < 0.025
