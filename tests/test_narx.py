@@ -61,19 +61,21 @@ def test_data_matches_the_plant(small_data):
     d = small_data
     k = 300
     traj = EyePlant().rollout(np.repeat(d.u[0, :k].astype(np.float64), 3, axis=0))
-    np.testing.assert_allclose(d.x[0, 1:k + 1, :3], traj.rotvec[2::3], atol=2e-6)
-    np.testing.assert_allclose(d.x[0, 1:k + 1, 3:], traj.omega[2::3], atol=2e-4, rtol=1e-5)
+    # float32 storage: measured max error 5.5e-8 (rotvec) and 9.1e-7 rad/s (omega, |omega| <= 6.8)
+    np.testing.assert_allclose(d.x[0, 1:k + 1, :3], traj.rotvec[2::3], atol=1.6e-7, rtol=0)
+    np.testing.assert_allclose(d.x[0, 1:k + 1, 3:], traj.omega[2::3], atol=2.7e-6, rtol=0)
 
 
 def test_data_covers_the_workspace(small_data):
     deg = np.degrees(2 * np.arctan(small_data.x[..., :3].reshape(-1, 3)))
     span = deg.max(0) - deg.min(0)
-    assert span[2] > 40.0  # horizontal
-    assert span[1] > 20.0  # vertical
-    assert span[0] > 8.0  # torsion
-    assert np.abs(deg).max() < 75.0 + 1e-3  # events past the limit were redrawn
+    # measured spans: 124 deg horizontal, 66 vertical, 42 torsion
+    assert span[2] > 41.0  # horizontal
+    assert span[1] > 22.0  # vertical
+    assert span[0] > 14.0  # torsion
+    assert np.abs(deg).max() < 75.0 + 1e-3  # the generator's limit: events past it were redrawn
     speed = np.linalg.norm(small_data.x[..., 3:], axis=-1)
-    assert speed.max() > 5.0  # real saccades, not only drifts
+    assert speed.max() > 5.6  # real saccades, not only drifts (measured 16.7 rad/s)
 
 
 def test_data_save_load_roundtrip(small_data, tmp_path):
@@ -95,8 +97,10 @@ def test_split_by_time_is_disjoint(small_data):
 
 def test_tiny_model_beats_persistence(tiny_model, small_data):
     ev = evaluate(tiny_model, small_data, "val")["onestep"]
-    for c in ("r_y", "r_z", "w_y", "w_z"):
-        assert ev["rmse"][c] < 0.7 * ev["rmse_persistence"][c], c
+    # RMSE / persistence RMSE, measured: r_y 0.19, r_z 0.33, w_y 0.31, w_z 0.53
+    bound = {"r_y": 0.56, "r_z": 0.7, "w_y": 0.7, "w_z": 0.7}
+    for c, b in bound.items():
+        assert ev["rmse"][c] < b * ev["rmse_persistence"][c], c
 
 
 def test_rollout_matches_one_step(tiny_model):
@@ -167,12 +171,17 @@ def test_shipped_weights_predict_unseen_data(unseen_data):
     assert model.meta["architecture"] == architecture(55, 3, 1)
     assert model.meta["plant_digest"] == DEFAULT_PARAMS.digest()
     ev = evaluate(model, unseen_data, "test")
-    # measured on the shipped test split: one-step R^2 > 0.9998 (levels), > 0.99 (increments);
-    # free-running 300 ms R^2 > 0.99
-    for c, r2 in ev["onestep"]["r2"].items():
-        assert r2 > 0.99, c
-    for c, r2 in ev["onestep"]["r2_increment"].items():
-        assert r2 > 0.9, c
-    for c, r2 in ev["free_run"]["300ms"]["r2"].items():
-        assert r2 > 0.9, c
-    assert ev["free_run"]["300ms"]["final_abs_err_deg_median"] < 3.0
+    # 1 - R^2 must stay within 3x of its measured value, component by component
+    for key, measured in UNEXPLAINED.items():
+        got = ev["free_run"]["300ms"]["r2"] if key == "free_run" else ev["onestep"][key]
+        for c, m in measured.items():
+            assert 1.0 - got[c] < 3.0 * m, (key, c, got[c])
+    assert ev["free_run"]["300ms"]["final_abs_err_deg_median"] < 2.7  # measured 0.92 deg
+
+
+UNEXPLAINED = {  # 1 - R^2 of the shipped weights on the unseen data set, measured (rounded up)
+    "r2": dict(r_x=1.9e-6, r_y=1.3e-6, r_z=2.9e-6, w_x=2.6e-4, w_y=1.7e-4, w_z=9.9e-5),
+    "r2_increment": dict(r_x=3.1e-3, r_y=2.7e-3, r_z=1.1e-2, w_x=1.2e-2, w_y=7.9e-3,
+                         w_z=6.0e-3),
+    "free_run": dict(r_x=1.2e-3, r_y=1.2e-3, r_z=5.6e-3, w_x=5.8e-3, w_y=4.8e-3, w_z=3.5e-3),
+}
