@@ -13,20 +13,24 @@ AUTHORS_PRETENSION = np.array([2.01893712481317, 1.96299387485996, 1.98106292418
                                2.03700617391867, 1.97146423659847, 2.02853581254045])
 
 
-@pytest.mark.parametrize("case", [1, 2])
-def test_reference_integrator_reproduces_authors_simulator(case):
+# max |ours - authors'| (quaternion, omega rad/s): measured 0 (case 1, the eye at rest) and
+# 8.9e-16, 8.9e-15 (case 2); tolerances 3x
+@pytest.mark.parametrize("case, tol_q, tol_w", [(1, 0.0, 0.0), (2, 2.7e-15, 2.7e-14)])
+def test_reference_integrator_reproduces_authors_simulator(case, tol_q, tol_w):
     U, ref, _ = load_case(case)
     traj = EyePlant(integrator="reference").rollout(U)
-    assert np.abs(traj.quat - ref[:, :4]).max() < 1e-9
-    assert np.abs(traj.omega - ref[:, 4:]).max() < 1e-9
+    assert np.abs(traj.quat - ref[:, :4]).max() <= tol_q
+    assert np.abs(traj.omega - ref[:, 4:]).max() <= tol_w
 
 
-@pytest.mark.parametrize("case", [1, 2])
-def test_default_integrator_tracks_converged_solution(case):
+# largest angle (deg) to the converged solution: RK4 measured 0 (case 1) and 5.0e-4 (case 2)
+@pytest.mark.parametrize("case, tol_deg", [(1, 0.0), (2, 1.5e-3)])
+def test_default_integrator_tracks_converged_solution(case, tol_deg):
     U, _, conv = load_case(case)
     traj = EyePlant().rollout(U)
-    assert rot.quat_angle_deg(traj.quat, conv[:, :4]).max() < 0.01
-    # the reference Euler is off by ~0.05 deg on case 2: the default is the better integrator
+    assert rot.quat_angle_deg(traj.quat, conv[:, :4]).max() <= tol_deg
+    # the reference Euler is off by 0.052 deg on case 2 (eye-plant.md: about 0.05 deg): the
+    # default is the better integrator
     if case == 2:
         ref_traj = EyePlant(integrator="reference").rollout(U)
         assert rot.quat_angle_deg(ref_traj.quat, conv[:, :4]).max() > 0.02
@@ -35,15 +39,18 @@ def test_default_integrator_tracks_converged_solution(case):
 def test_case2_ends_about_30_deg_right():
     U, _, conv = load_case(2)
     az, el = rot.gaze_to_azel(EyePlant().rollout(U).gaze[-1])
-    assert 25 < az < 35 and abs(el) < 2
+    az_c, el_c = rot.gaze_to_azel(rot.gaze_direction(conv[-1, :4]))
+    assert abs(az_c - 30.507) < 1e-3 and abs(el_c - 0.408) < 1e-3  # the data: ~30 deg right
+    # measured |ours - converged|: 1.9e-4 deg azimuth, 3.0e-6 deg elevation
+    assert abs(az - az_c) < 5.8e-4 and abs(el - el_c) < 9e-6
 
 
 def test_pretension_at_primary_matches_authors():
     u = EyePlant().pretension()
-    assert np.abs(u - AUTHORS_PRETENSION).max() < 1e-3
-    assert np.abs(u - AUTHORS_PRETENSION).max() < 1e-6  # in fact to solver tolerance
+    assert np.abs(u - AUTHORS_PRETENSION).max() < 7.5e-8  # rad, measured 2.5e-8
     f = EyePlant().tension([1, 0, 0, 0], u)
-    np.testing.assert_allclose(f, [6.40, 6.34, 6.39, 5.82, 6.89, 7.07], atol=0.01)
+    # eye-plant.md gives the tensions to 0.01 N; measured max deviation 0.0035 N
+    np.testing.assert_allclose(f, [6.40, 6.34, 6.39, 5.82, 6.89, 7.07], atol=0.0105, rtol=0)
 
 
 def _undamped(**kw):
@@ -57,7 +64,7 @@ def test_energy_conserved_without_damping():
     E = np.array([plant.energy(q, w, u) for q, w in zip(traj.quat, traj.omega, strict=True)])
     E0 = plant.energy([1, 0, 0, 0], [0, 0, 0], u)
     assert traj.speed.max() > 1.0  # it really moves
-    assert np.abs(E - E0).max() / E0 < 1e-6
+    assert np.abs(E - E0).max() / E0 < 2.2e-11  # measured 7.4e-12
 
 
 def test_angular_momentum_conserved_without_cables():
@@ -69,7 +76,7 @@ def test_angular_momentum_conserved_without_cables():
     I = DEFAULT_PARAMS.inertia
     L = np.einsum("tij,tj->ti", rot.quat_to_matrix(traj.quat), I * traj.omega)
     L0 = I * state.omega
-    assert np.abs(L - L0).max() / np.linalg.norm(L0) < 1e-8
+    assert np.abs(L - L0).max() / np.linalg.norm(L0) < 1.4e-12  # measured 4.6e-13
 
 
 @pytest.mark.parametrize("azel", [(0.0, 0.0), (20.0, 0.0), (14.0, 14.0), (0.0, -20.0)])
@@ -78,13 +85,14 @@ def test_pretension_holds_eye_still(azel, deadzone):
     plant = EyePlant(PlantParams(deadzone=deadzone))
     q = rot.listing_quat(*azel)
     u = plant.pretension(q)
-    assert np.abs(plant.elastic_torque(q, u)).max() < 1e-10
-    assert (plant.tension(q, u) > 0).all()
-    assert plant.tension(q, u).min() >= 0.1 - 1e-9
+    # measured maxima over the 8 cases: torque 2.6e-15 N m, pair sum 4.4e-15 rad below 2 theta,
+    # drift 2.9e-13 deg in 1 s; the margin constraint is inactive (min tension 4.9 N)
+    assert np.abs(plant.elastic_torque(q, u)).max() < 7.7e-15
+    assert plant.tension(q, u).min() >= 0.1
     for a, b in ((1, 3), (0, 2), (4, 5)):
-        assert u[a] + u[b] >= 4.0 - 1e-9
+        assert u[a] + u[b] >= 4.0 - 1.3e-14
     traj = plant.rollout(np.tile(u, (1000, 1)), PlantState.at_rest(q))
-    assert rot.quat_angle_deg(traj.quat, q).max() < 1e-6
+    assert rot.quat_angle_deg(traj.quat, q).max() < 8.6e-13
 
 
 def test_no_equilibrium_is_a_clear_error():
@@ -107,7 +115,7 @@ def test_slack_cable_exerts_no_force():
     u2[1] = -1.0  # slacker still: nothing changes
     np.testing.assert_array_equal(plant.elastic_torque(q, u2), tau)
     expected = plant.moment_arms(q) @ f
-    np.testing.assert_allclose(tau, expected, atol=1e-15)
+    np.testing.assert_allclose(tau, expected, atol=2.9e-16, rtol=0)  # measured 9.7e-17 N m
 
 
 def test_slow_horizontal_time_constant_matches_linearisation():
@@ -119,7 +127,7 @@ def test_slow_horizontal_time_constant_matches_linearisation():
     tz = [plant.elastic_torque(rot.axis_angle_to_quat([0, 0, 1], s * h), u0)[2] for s in (1, -1)]
     K_zz = -(tz[0] - tz[1]) / (2 * h)
     tau_lin = params.damping[2] / K_zz
-    assert 0.4 < tau_lin < 0.55  # ~0.47 s (eye-plant.md)
+    assert tau_lin == pytest.approx(0.47, abs=0.005)  # eye-plant.md: 0.47 s; measured 0.4744
     u = u0 + np.array([0, -0.01, 0, 0.01, 0, 0])
     traj = plant.rollout(np.tile(u, (3000, 1)))
     t = traj.time
@@ -127,7 +135,7 @@ def test_slow_horizontal_time_constant_matches_linearisation():
     sel = t > 0.05  # past the fast (I/D ~ 10 ms) phase
     (A, tau, c), _ = curve_fit(lambda t, A, tau, c: A * (1 - np.exp(-t / tau)) + c, t[sel], y[sel],
                                p0=(1.0, 0.5, 0.0))
-    assert abs(tau - tau_lin) / tau_lin < 0.10
+    assert abs(tau - tau_lin) / tau_lin < 0.10  # measured 0.038 (fit 0.456 s)
 
 
 def test_rollout_api_shapes_and_state_convention():
@@ -140,7 +148,7 @@ def test_rollout_api_shapes_and_state_convention():
     assert tr.quat.shape == (50, 4) and tr.rotvec.shape == (50, 3) and tr.omega.shape == (50, 3)
     assert tr.tension.shape == (50, 6) and tr.slack.shape == (50, 6) and tr.slack.dtype == bool
     assert (tr.quat[:, 0] >= 0).all()
-    np.testing.assert_allclose(tr.rotvec, tr.quat[:, 1:] / tr.quat[:, :1])
+    np.testing.assert_array_equal(tr.rotvec, tr.quat[:, 1:] / tr.quat[:, :1])
     # continuing from final_state equals one long rollout
     a = plant.rollout(U[:20])
     b = plant.rollout(U[20:], a.final_state)
@@ -182,8 +190,9 @@ def test_params_are_immutable_and_hashable():
         p.inertia[0] = 1.0
     assert p == PlantParams() and p.digest() == PlantParams().digest()
     assert p.replace(cable_k=21.0).digest() != p.digest()
+    # eye-plant.md rounds to 0.1 mm; measured max deviation 4.4e-5 m
     np.testing.assert_allclose(p.rest_length, [0.1515, 0.1486, 0.1488, 0.1680, 0.1373, 0.1378],
-                               atol=1e-4)
+                               atol=1e-4, rtol=0)
 
 
 def test_step_never_writes_past_the_state():

@@ -159,9 +159,12 @@ def check_quat(quat, name: str = "quat") -> np.ndarray:
         raise ValueError(f"{name} must be a quaternion (w, x, y, z) of shape (4,), got {q.shape}")
     if not np.all(np.isfinite(q)):
         raise ValueError(f"{name} must be finite, got {q.tolist()}")
-    m = float(np.abs(q).max())
-    n = m * float(np.linalg.norm(q / m)) if m > 0.0 else 0.0  # scaled: no overflow at 1e300
-    if not (_QUAT_MIN_NORM < n < np.inf):
+    with np.errstate(over="ignore", under="ignore"):
+        n = float(np.linalg.norm(q))
+    if n == np.inf:  # the squares overflow (entries ~1e300): normalise a rescaled copy
+        q = q / np.abs(q).max()
+        n = float(np.linalg.norm(q))
+    elif not n > _QUAT_MIN_NORM:
         raise ValueError(
             f"{name} must be a non-zero quaternion (norm > {_QUAT_MIN_NORM:g}), got {q.tolist()}")
     return q / n
