@@ -21,21 +21,24 @@ def test_analytic_matches_finite_differences_of_compiled_plant(quat):
     u = PLANT.pretension(quat)
     A1, B1, c1 = L.continuous_matrices(PLANT, quat, u, "analytic")
     A2, B2, c2 = L.continuous_matrices(PLANT, quat, u, "fd")
-    assert _rel(A1, A2) < 1e-6
-    assert _rel(B1, B2) < 1e-6
-    # structure: eta' = delta omega, damping -D/I, equilibrium -> no drift
-    assert np.allclose(A2[:3, 3:], np.eye(3), atol=1e-8)
-    assert np.allclose(A2[:3, :3], 0, atol=1e-8)
-    assert np.allclose(np.diag(A2[3:, 3:]), -PLANT.params.damping / PLANT.params.inertia,
-                       rtol=1e-6)
-    assert np.abs(c1).max() < 1e-8
+    # measured maxima over the 3 sites: A 1.9e-10, B 3.4e-10 (relative), c 5.6e-12
+    assert _rel(A1, A2) < 5.6e-10
+    assert _rel(B1, B2) < 1.0e-9
+    # structure: eta' = delta omega (exact), damping -D/I (measured 1.7e-16 relative),
+    # equilibrium -> no drift
+    np.testing.assert_array_equal(A2[:3, 3:], np.eye(3))
+    np.testing.assert_array_equal(A2[:3, :3], 0.0)
+    np.testing.assert_allclose(np.diag(A2[3:, 3:]), -PLANT.params.damping / PLANT.params.inertia,
+                               rtol=5e-16, atol=0)
+    assert np.abs(c1).max() < 1.7e-11
 
 
 def test_stiffness_at_primary_matches_reference():
     u = PLANT.pretension()
     K_eta, K_u = L.torque_jacobians(PLANT, (1, 0, 0, 0), u)
     ref = np.array([[0.639, 0.070, 0.007], [0.070, 0.659, -0.010], [0.007, -0.010, 0.084]])
-    assert np.allclose(-K_eta, ref, atol=1e-3)  # eye-plant.md: passive stiffness, N m/rad
+    # eye-plant.md: passive stiffness to 0.001 N m/rad; measured max deviation 3.2e-4
+    np.testing.assert_allclose(-K_eta, ref, atol=9.5e-4, rtol=0)
     # rightward gaze = negative z rotation: pulling LR (index 3) turns the eye towards -z
     assert K_u[2, 3] < 0 < K_u[2, 1]
 
@@ -46,14 +49,14 @@ def test_zoh_matches_fine_euler_of_continuous_model():
     M = np.zeros((13, 13))
     M[:6, :6], M[:6, 6:12], M[:6, 12] = m.A, m.B, m.c
     E = np.linalg.matrix_power(np.eye(13) + M * (m.dt_s / n), n)
-    assert _rel(E[:6, :6], m.Ad) < 1e-4
-    assert _rel(E[:6, 6:12], m.Bd) < 1e-4
+    assert _rel(E[:6, :6], m.Ad) < 5.8e-6  # measured 1.94e-6 (the Euler product's own error)
+    assert _rel(E[:6, 6:12], m.Bd) < 5.8e-6  # measured 1.94e-6
 
 
 def test_linear_prediction_close_to_plant_for_small_perturbation():
     m1 = L.linearize(PLANT, (1, 0, 0, 0), dt_ms=1.0)
     eta0 = np.radians(0.3) * np.array([0.2, -0.6, 0.77]) / np.linalg.norm([0.2, -0.6, 0.77])
-    assert L.free_response_error(SMOOTH, m1, eta0=eta0, horizon_ms=200) < 0.01
+    assert L.free_response_error(SMOOTH, m1, eta0=eta0, horizon_ms=200) < 1.7e-3  # meas. 5.7e-4
     # small pulse-step of the horizontal pair, command held 3 ms per row on both models
     m3 = L.linearize(PLANT, (1, 0, 0, 0), dt_ms=3.0)
     du = np.zeros((40, 6))
@@ -64,8 +67,9 @@ def test_linear_prediction_close_to_plant_for_small_perturbation():
     traj = SMOOTH.rollout(np.repeat(U, 3, axis=0))
     r_nl = traj.rotvec[2::3]
     r_lin = m3.to_rotvec(xi[:, :3])
-    assert np.abs(r_lin - r_nl).max() < 0.02 * np.abs(r_nl).max()
-    assert np.abs(xi[:, 3:] - traj.omega[2::3]).max() < 0.02 * np.abs(traj.omega).max()
+    # relative to the peak, measured 2.9e-4 (rotvec) and 2.2e-4 (omega)
+    assert np.abs(r_lin - r_nl).max() < 8.6e-4 * np.abs(r_nl).max()
+    assert np.abs(xi[:, 3:] - traj.omega[2::3]).max() < 6.5e-4 * np.abs(traj.omega).max()
 
 
 def test_local_global_round_trip_and_rotvec_jacobian():
@@ -73,21 +77,22 @@ def test_local_global_round_trip_and_rotvec_jacobian():
     rng = np.random.default_rng(1)
     eta = rng.normal(scale=0.2, size=(5, 3))
     back = m.local_state(m.to_quat(eta))[:, :3]
-    assert np.allclose(back, eta, atol=1e-12)
+    np.testing.assert_allclose(back, eta, atol=3.3e-16, rtol=0)  # measured 1.1e-16
     eps = 1e-6
     J = np.stack([(m.to_rotvec(eps * e) - m.to_rotvec(-eps * e)) / (2 * eps) for e in np.eye(3)],
                  axis=1)
-    assert np.allclose(J, m.dr_deta, atol=1e-8)
+    np.testing.assert_allclose(J, m.dr_deta, atol=3.3e-11, rtol=0)  # measured 1.1e-11
     m0 = L.linearize(PLANT, dt_ms=3.0)
-    assert np.allclose(m0.dr_deta, 0.5 * np.eye(3))  # at primary r ~ eta / 2
+    np.testing.assert_array_equal(m0.dr_deta, 0.5 * np.eye(3))  # at primary r = eta / 2
 
 
 def test_table1_search_gives_finite_orientation_limit():
     m1 = L.linearize(PLANT, (1, 0, 0, 0), dt_ms=1.0)
     lim = L.max_perturbation(SMOOTH, m1, np.array([0.0, 0.0, 1.0]), "orientation",
                              coarse_step=2.0, tol=0.05)
-    assert 2.0 < lim < 60.0
+    assert 4.4 < lim < 40.0  # measured 13.33 deg
     eta_lim = np.radians(lim) * np.array([0.0, 0.0, 1.0])
+    # the search's own threshold (tol): measured 0.044 at 0.9 lim
     assert L.free_response_error(SMOOTH, m1, eta0=0.9 * eta_lim) <= 0.05
 
 
