@@ -43,29 +43,29 @@ def test_straight_oblique_saccade_known_answers():
     quat, omega = fixed_axis_saccade(goal)
     m = saccade_metrics((1, 0, 0, 0), quat, omega, goal, DT, CostParams())
     assert m["oblique"]
-    assert m["straightness"] == pytest.approx(1.0, abs=1e-9)
+    # measured values in the comments; "exact" = measured 0
+    assert m["straightness"] == 1.0  # exact
     amp = float(rot.angle_between_deg(np.array([1.0, 0, 0]), rot.azel_to_gaze(*goal)))
-    assert m["target_amplitude_deg"] == pytest.approx(amp, abs=1e-9)
-    assert m["final_error_deg"] == pytest.approx(0.0, abs=1e-6)
+    assert m["target_amplitude_deg"] == amp  # exact
+    assert m["final_error_deg"] == pytest.approx(0.0, abs=1.1e-14)  # measured 3.6e-15 deg
     # the end sample is the cost module's rule
     T = saccade_end(np.linalg.norm(omega, axis=1), DT, CostParams())
     assert m["T"] == T and m["duration_ms"] == T * DT
     assert m["ended"]
     # symmetric profile: peak at mid-saccade
-    assert m["accel_time_ms"] == pytest.approx(30.0, abs=DT)
-    assert m["peak_velocity_deg_s"] == pytest.approx(
-        np.degrees(np.max(np.linalg.norm(omega[:T], axis=1))))
-    assert m["torsion_max_deg"] == pytest.approx(0.0, abs=1e-9)
-    # the 10% rule ends before the goal is reached: error small, amplitude slightly less
-    assert 0 < m["abs_error_deg"] < 0.05 * amp
-    assert m["rel_error"] == pytest.approx(m["abs_error_deg"] / amp)
+    assert m["accel_time_ms"] == 30.0  # exact
+    assert m["peak_velocity_deg_s"] == np.degrees(np.max(np.linalg.norm(omega[:T], axis=1)))
+    assert m["torsion_max_deg"] == 0.0  # exact
+    # the 10% rule ends before the goal is reached: error small (measured 0.0208 deg)
+    assert 0 < m["abs_error_deg"] < 0.062
+    assert m["rel_error"] == m["abs_error_deg"] / amp  # exact
 
 
 def test_straightness_sign_and_cardinal():
     # down-left: both components negative, still a straight saccade
     quat, omega = fixed_axis_saccade((-12.0, -12.0))
     m = saccade_metrics((1, 0, 0, 0), quat, omega, (-12.0, -12.0), DT)
-    assert m["straightness"] == pytest.approx(1.0, abs=1e-9)
+    assert m["straightness"] == 1.0  # exact
     quat, omega = fixed_axis_saccade((20.0, 0.0))
     m = saccade_metrics((1, 0, 0, 0), quat, omega, (20.0, 0.0), DT)
     assert not m["oblique"] and np.isnan(m["straightness"])
@@ -84,7 +84,7 @@ def test_curved_saccade_has_low_straightness():
     m = saccade_metrics((1, 0, 0, 0), quat, omega, (float(goal[0]), float(goal[1])), DT,
                         CostParams(min_peak_speed=100.0))  # one end at the very end
     assert m["oblique"]
-    assert m["straightness"] < 0.3
+    assert m["straightness"] < -0.1  # measured -0.31
 
 
 def test_listing_plane_fit_recovers_tilt_and_rotation():
@@ -93,19 +93,21 @@ def test_listing_plane_fit_recovers_tilt_and_rotation():
     ry, rz = rng.uniform(-0.25, 0.25, (2, 500))
     r = np.column_stack([a * ry + b * rz + c, ry, rz])
     fit = fit_listing_plane(r)
-    assert fit.a == pytest.approx(a, abs=1e-12)
-    assert fit.b == pytest.approx(b, abs=1e-12)
-    assert fit.c == pytest.approx(c, abs=1e-12)
-    assert fit.rotation_z_deg == pytest.approx(2.0, abs=1e-9)
-    assert fit.rms_deg == pytest.approx(0.0, abs=1e-9)
+    # tolerances 3x the measured rounding errors in the comments (exact = measured 0)
+    assert fit.a == a  # exact
+    assert fit.b == pytest.approx(b, abs=4.2e-17)  # 1.4e-17
+    assert fit.c == pytest.approx(c, abs=1.9e-17)  # 6.3e-18
+    assert fit.rotation_z_deg == 2.0  # exact
+    assert fit.rms_deg == pytest.approx(0.0, abs=2.3e-15)  # 7.5e-16 deg
     # the rotation maps the plane normal onto x and the data onto r_x = 0
-    np.testing.assert_allclose(fit.rotation_matrix() @ fit.normal, [1, 0, 0], atol=1e-12)
-    np.testing.assert_allclose(fit.to_listing(r)[:, 0], 0.0, atol=1e-12)
-    np.testing.assert_allclose(fit.torsion_deg(r), 0.0, atol=1e-9)
+    np.testing.assert_allclose(fit.rotation_matrix() @ fit.normal, [1, 0, 0], atol=6.7e-16,
+                               rtol=0)  # 2.2e-16
+    np.testing.assert_allclose(fit.to_listing(r)[:, 0], 0.0, atol=4.2e-17)  # 1.4e-17
+    np.testing.assert_allclose(fit.torsion_deg(r), 0.0, atol=3.7e-15)  # 1.2e-15 deg
     # pure z rotation: the y angle is zero
     fz = fit_listing_plane(np.column_stack([a * ry, ry, rz]))
-    assert fz.rotation_y_deg == pytest.approx(0.0, abs=1e-9)
-    assert fz.rotation_z_deg == pytest.approx(2.0, abs=1e-9)
+    assert fz.rotation_y_deg == pytest.approx(0.0, abs=2e-15)  # 6.6e-16 deg
+    assert fz.rotation_z_deg == pytest.approx(2.0, abs=2.7e-15)  # 8.9e-16 deg
 
 
 def test_planar_set_has_zero_torsion_std_and_noise_is_measured():
@@ -113,32 +115,31 @@ def test_planar_set_has_zero_torsion_std_and_noise_is_measured():
     amps = [5.0, 12.0, 21.0, 22.0]
     r_all = [rot.quat_to_rotvec(q) for q in sacc]
     fit = fit_listing_plane(np.concatenate(r_all))
-    assert abs(fit.a) < 1e-12 and abs(fit.b) < 1e-12
+    assert fit.a == 0.0 and fit.b == 0.0  # exact
     rows = torsion_table([fit.torsion_deg(r) for r in r_all], amps)
     assert [r["n_saccades"] for r in rows] == [1, 1, 2, 0]
     for row in rows[:3]:
-        assert row["std_deg"] == pytest.approx(0.0, abs=1e-9)
-        assert row["max_deg"] == pytest.approx(0.0, abs=1e-9)
+        assert row["std_deg"] == 0.0 and row["max_deg"] == 0.0  # exact
     # add a known torsion of +/- 1 deg to one saccade: its bin shows it, the others do not
     r_noisy = [r.copy() for r in r_all]
     tor = np.tan(np.radians(1.0) / 2) * np.where(np.arange(len(r_noisy[0])) % 2, 1, -1)
     r_noisy[0][:, 0] = tor
     rows = torsion_table([rot.rotvec_to_deg(r[:, 0]) for r in r_noisy], amps)
-    assert rows[0]["std_deg"] == pytest.approx(1.0, abs=0.02)
-    assert rows[0]["max_deg"] == pytest.approx(1.0, abs=1e-9)
-    assert rows[1]["std_deg"] == pytest.approx(0.0, abs=1e-9)
+    assert rows[0]["std_deg"] == 1.0 and rows[0]["max_deg"] == 1.0  # exact
+    assert rows[1]["std_deg"] == 0.0  # exact
 
 
 def test_main_sequence_fits_recover_known_parameters():
     A = np.linspace(3, 32, 15)
     d = fit_duration(A, 2.5 * A + 20.0)
-    assert d["a_ms_per_deg"] == pytest.approx(2.5) and d["b_ms"] == pytest.approx(20.0)
-    assert d["r2"] == pytest.approx(1.0)
+    # measured: a exact, b 7.1e-15 ms off, R^2 exact
+    assert d["a_ms_per_deg"] == 2.5 and d["b_ms"] == pytest.approx(20.0, abs=2.2e-14)
+    assert d["r2"] == 1.0
     V = 550.0 * (1 - np.exp(-A / 8.0))
     v = fit_peak_velocity(A, V)
-    assert v["eta_deg_s"] == pytest.approx(550.0, rel=1e-5)
-    assert v["c_deg"] == pytest.approx(8.0, rel=1e-5)
-    assert v["r2"] == pytest.approx(1.0)
+    assert v["eta_deg_s"] == pytest.approx(550.0, rel=6.2e-16)  # measured 2.1e-16
+    assert v["c_deg"] == pytest.approx(8.0, rel=6.7e-16)  # measured 2.2e-16
+    assert v["r2"] == 1.0  # exact
     few = fit_peak_velocity([5.0, 10.0], [100.0, 200.0])
     assert np.isnan(few["eta_deg_s"]) and "error" in few
 
@@ -148,7 +149,9 @@ def test_vpk_d_slope():
     D = 2.2 * A + 21
     V = 2 * A / (D * 1e-3)  # triangular profile: Vpk D = 2 A
     vd = fit_vpk_d(A, V, D)
-    assert vd["slope"] == pytest.approx(2.0) and vd["offset_deg"] == pytest.approx(0.0, abs=1e-9)
+    # measured: slope 1.1e-15 off, offset 1.05e-14 deg
+    assert vd["slope"] == pytest.approx(2.0, abs=3.3e-15)
+    assert vd["offset_deg"] == pytest.approx(0.0, abs=3.2e-14)
 
 
 def test_pulse_step_pairing_on_synthetic_command():
@@ -165,10 +168,12 @@ def test_pulse_step_pairing_on_synthetic_command():
     assert roles == {"IR": "held", "MR": "antagonist", "SR": "held", "LR": "agonist",
                      "IO": "held", "SO": "held"}
     lr = p[3]
-    assert lr["pulse_rad"] == pytest.approx(0.8) and lr["step_rad"] == pytest.approx(0.2)
-    assert lr["pulse_duration_ms"] == pytest.approx(Tp * DT)
-    assert lr["pulse_over_saccade_duration"] == pytest.approx(Tp / 15)
-    assert lr["pulse_over_step"] == pytest.approx(4.0)
+    # measured: pulse and step within 2.2e-16 rad, ratio 4.4e-15, the rest exact
+    assert lr["pulse_rad"] == pytest.approx(0.8, abs=6.7e-16)
+    assert lr["step_rad"] == pytest.approx(0.2, abs=6.7e-16)
+    assert lr["pulse_duration_ms"] == Tp * DT
+    assert lr["pulse_over_saccade_duration"] == Tp / 15
+    assert lr["pulse_over_step"] == pytest.approx(4.0, abs=1.4e-14)
     rows = pairing_by_direction([0.0, 2.0], [p, p])
     assert len(rows) == 1 and rows[0]["direction"] == "R"
     assert rows[0]["agonists"] == "LR" and rows[0]["antagonists"] == "MR"
@@ -179,16 +184,17 @@ def test_pulse_step_pairing_on_synthetic_command():
 def test_pulling_directions_horizontal_recti():
     pd = pulling_directions()
     d = pd["directions"]
-    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0)
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, rtol=0, atol=0)  # exact
     # LR turns the eye rightward (negative z), MR leftward (positive z): mostly horizontal
-    assert d[3, 2] < -0.9 and d[1, 2] > 0.9
+    # (measured z components -0.99979 and 0.99989)
+    assert d[3, 2] < -0.9993 and d[1, 2] > 0.9996
 
 
 def test_paper_set_matches_description():
     s = paper_set()
     assert len(s) == 24 and len({x.goal_azel for x in s}) == 24
     amps = np.array([x.amplitude_deg for x in s])
-    assert amps.min() == pytest.approx(5.0) and 31 < amps.max() <= 33
+    assert amps.min() == 5.0 and amps.max() == pytest.approx(31.5354, abs=1e-4)  # measured
     # 8 in each of Table III's bins; 8 directions x 3 rings
     assert [int(np.sum((amps >= lo) & (amps < hi))) for lo, hi in ((0, 10), (10, 20),
                                                                    (20, 35))] == [8, 8, 8]
