@@ -184,7 +184,8 @@ def test_pulse_step_pairing_on_synthetic_command():
 def test_pulling_directions_horizontal_recti():
     pd = pulling_directions()
     d = pd["directions"]
-    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, rtol=0, atol=0)  # exact
+    # measured: exact alone, 1.1e-16 (1 ulp) when run after the other test files
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, rtol=0, atol=3.3e-16)
     # LR turns the eye rightward (negative z), MR leftward (positive z): mostly horizontal
     # (measured z components -0.99979 and 0.99989)
     assert d[3, 2] < -0.9993 and d[1, 2] > 0.9996
