@@ -168,6 +168,12 @@ def test_bad_input_is_rejected():
         plant.rollout(np.full((3, 6), np.nan))
     with pytest.raises(ValueError, match="integrator"):
         EyePlant(integrator="euler")
+    with pytest.raises(ValueError, match="substeps"):
+        EyePlant(substeps=0)
+    with pytest.raises(TypeError, match="substeps"):
+        EyePlant(substeps=2.5)
+    with pytest.raises(ValueError, match="non-zero"):
+        PlantState.at_rest((0.0, 0.0, 0.0, 0.0))
 
 
 @pytest.mark.parametrize("bad, msg", [

@@ -26,7 +26,12 @@ class PlantState:
 
     @classmethod
     def at_rest(cls, quat=(1.0, 0.0, 0.0, 0.0)) -> PlantState:
-        return cls(rot.quat_canonical(np.asarray(quat, float)), np.zeros(3), np.zeros(3))
+        """At rest at ``quat`` (any finite non-zero 4-vector, normalised, w >= 0).
+
+        Raises:
+            TypeError, ValueError: as :func:`check_quat`.
+        """
+        return cls(rot.quat_canonical(check_quat(quat)), np.zeros(3), np.zeros(3))
 
     @classmethod
     def from_vector(cls, s: np.ndarray) -> PlantState:
@@ -237,10 +242,14 @@ class EyePlant:
         if integrator not in K.INTEGRATORS:
             raise ValueError(
                 f"integrator must be one of {sorted(K.INTEGRATORS)}, got {integrator!r}")
-        if int(substeps) < 1:
-            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        try:
+            n_sub = operator.index(substeps)
+        except TypeError:
+            raise TypeError(f"substeps must be an integer in [1, 1000], got {substeps!r}") from None
+        if not 1 <= n_sub <= 1000:  # 1000 RK4 stages per ms is already a 1-us step
+            raise ValueError(f"substeps must be an integer in [1, 1000], got {substeps!r}")
         self.integrator = integrator
-        self.substeps = int(substeps)
+        self.substeps = n_sub
         self.integ_id = K.INTEGRATORS[integrator]
         self.P = K.pack_params(self.params)
 
