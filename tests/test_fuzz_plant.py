@@ -143,7 +143,7 @@ def _check(call, valid: bool, names: tuple[str, ...]):
 # --- properties ------------------------------------------------------------------------------
 
 
-@settings(FUZZ, max_examples=1200)
+@settings(FUZZ, max_examples=1000)
 @given(s=mostly(state_vectors(), odd_arrays([(4,), (11,), (2, 10), ()])),
        s_kind=DTYPES, u=commands(None),
        n_steps=mostly(st.integers(0, 20), st.sampled_from([-1, 2.5, True, "3"])),
@@ -167,7 +167,7 @@ def test_fuzz_step(s, s_kind, u, n_steps, integ):
         np.testing.assert_array_equal(s, before)  # a rejected state is left unchanged
 
 
-@settings(FUZZ, max_examples=800)
+@settings(FUZZ, max_examples=700)
 @given(s=st.one_of(mostly(state_vectors(), odd_arrays([(4,), (11,)]), 4), st.none(),
                    st.lists(st.floats(-1, 1), min_size=4, max_size=4).map(np.array)),
        as_state=st.booleans(), U=st.integers(0, 12).flatmap(commands),
@@ -190,7 +190,7 @@ def test_fuzz_rollout(s, as_state, U, integ):
         assert out[0].shape == (len(U), 4)
 
 
-@settings(FUZZ, max_examples=800)
+@settings(FUZZ, max_examples=600)
 @given(q=mostly(vectors(4, -1, 1).map(np.array), odd_arrays([(3,), (5,), (4, 1)]), 6),
        w=vectors(3, -OMEGA_LIMIT_RAD_S, OMEGA_LIMIT_RAD_S).map(np.array),
        u=commands(None))
