@@ -36,12 +36,20 @@ def mostly(good, bad, one_in: int = 8):
 
 @st.composite
 def vectors(draw, n: int, lo: float, hi: float):
-    """An n-vector inside [lo, hi]; in one draw of 8 one entry is replaced by an out-of-range or
-    special value (so that with several arguments valid and invalid cases are both common)."""
-    v = draw(st.lists(st.floats(lo, hi), min_size=n, max_size=n))
-    if draw(st.integers(0, 7)) == 0:
-        v[draw(st.integers(0, n - 1))] = draw(st.one_of(st.sampled_from(SPECIAL),
-                                                        st.floats(1.01 * hi, 2 * hi)))
+    """An n-vector inside [lo, hi], sometimes with an entry exactly at a limit; in one draw of 8
+    one entry is replaced by an out-of-range or special value (so that with several arguments
+    valid and invalid cases are both common). The plausible values come from a numpy generator
+    seeded by hypothesis: one draw instead of n keeps a case at ~3 ms."""
+    if n == 0:
+        return []
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    v = rng.uniform(lo, hi, n).tolist()
+    i = draw(st.integers(0, n - 1))
+    kind = draw(st.integers(0, 7))
+    if kind == 0:
+        v[i] = draw(st.one_of(st.sampled_from(SPECIAL), st.floats(1.01 * hi, 2 * hi)))
+    elif kind == 1:
+        v[i] = draw(st.sampled_from([lo, hi]))  # the limit itself is allowed
     return v
 
 
@@ -76,13 +84,12 @@ DTYPES = mostly(st.just("f8"), st.sampled_from(["f4", "i8", "c16", "list", "stri
 
 
 def commands(n: int | None):
+    """Motor commands (6,) or (n, 6) with their dtype/container kind: mostly inside the motors'
+    range [0, 4] rad, sometimes anywhere in the allowed range, one entry in 8 draws corrupted."""
     shape = (6,) if n is None else (n, 6)
-    # mostly the motors' range [0, 4] rad, sometimes the whole allowed range
-    vals = mostly(vectors(6, 0.0, 4.0), vectors(6, -COMMAND_LIMIT_RAD, COMMAND_LIMIT_RAD), 3)
-    rows = 1 if n is None else n
-    base = st.lists(vals, min_size=rows, max_size=rows).map(
-        lambda r: np.array(r, dtype=float).reshape(shape))
-    return st.tuples(base, DTYPES)
+    hi = mostly(st.just(4.0), st.just(COMMAND_LIMIT_RAD), 3)
+    base = hi.flatmap(lambda h: vectors(6 * (1 if n is None else n), -h if h > 4 else 0.0, h))
+    return st.tuples(base.map(lambda v: np.array(v, dtype=float).reshape(shape)), DTYPES)
 
 
 # --- the independent validity rules ----------------------------------------------------------
