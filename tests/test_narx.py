@@ -52,8 +52,8 @@ def test_data_shapes_metadata_and_bounds(small_data):
     assert m["generator_version"] == GENERATOR_VERSION
     assert m["plant_digest"] == DEFAULT_PARAMS.digest()
     assert m["config"]["seed"] == 7 and m["sample_dt_ms"] == 3 and m["physics_dt_ms"] == 1.0
-    assert np.allclose(d.x[:, 0], 0.0)  # every sequence starts at rest at primary
-    np.testing.assert_allclose(d.u0, EyePlant().pretension())
+    np.testing.assert_array_equal(d.x[:, 0], 0.0)  # every sequence starts at rest at primary
+    np.testing.assert_array_equal(d.u0, EyePlant().pretension())  # measured: exact
 
 
 def test_data_matches_the_plant(small_data):
@@ -111,10 +111,10 @@ def test_rollout_matches_one_step(tiny_model):
     U = torch.rand(3, 5, 6) * 3
     X = tiny_model.rollout(xh, up, U)
     x1 = tiny_model(xh, torch.cat([up, U[:, :1]], 1))
-    torch.testing.assert_close(X[:, 0], x1)
+    torch.testing.assert_close(X[:, 0], x1, rtol=0, atol=0)  # measured: exact
     xh2 = torch.cat([xh[:, 1:], x1[:, None]], 1)
     x2 = tiny_model(xh2, U[:, 0:2])
-    torch.testing.assert_close(X[:, 1], x2)
+    torch.testing.assert_close(X[:, 1], x2, rtol=0, atol=0)
 
 
 def test_weights_roundtrip(tiny_model, tmp_path):
@@ -123,7 +123,7 @@ def test_weights_roundtrip(tiny_model, tmp_path):
     back = load_narx(p)
     xh = torch.randn(4, 4, 6) * 0.1
     uh = torch.rand(4, 2, 6) * 3
-    torch.testing.assert_close(back(xh, uh), tiny_model(xh, uh))
+    torch.testing.assert_close(back(xh, uh), tiny_model(xh, uh), rtol=0, atol=0)  # exact
     assert back.meta["architecture"] == architecture(16)
 
 
