@@ -242,3 +242,44 @@ def test_chain_start_carries_state_and_command():
     terms = episode_cost(rows["rotvec"], rows["omega"], rows["motor_angles"], last_u,
                          env.goal_rotvec, env.control_dt_ms, env.cost)
     assert total == pytest.approx(-terms.J, rel=1e-12)
+
+
+@pytest.mark.parametrize("start_mode", ["zero", "random", "continuous"])
+def test_same_step_autoreset_equals_sync_vector_env(start_mode):
+    from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+    from eye_gym.envs.vector import BioEyeVectorEnv
+
+    N = 4
+    venv = BioEyeVectorEnv(N, autoreset_mode=AutoresetMode.SAME_STEP, start_mode=start_mode)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    assert BioEyeVectorEnv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP  # per instance
+    sync = SyncVectorEnv([lambda: BioEyeEnv(start_mode=start_mode)] * N,
+                         autoreset_mode=AutoresetMode.SAME_STEP)
+    o1, _ = venv.reset(seed=5)
+    o2, _ = sync.reset(seed=5)
+    np.testing.assert_array_equal(o1, o2)
+    rng = np.random.default_rng(2)
+    n_done = 0
+    for _ in range(200):
+        a = rng.uniform(-1, 1, (N, 6)).astype(np.float32)
+        o1, r1, t1, tr1, i1 = venv.step(a)
+        o2, r2, t2, tr2, i2 = sync.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(t1, t2)
+        np.testing.assert_array_equal(tr1, tr2)
+        assert ("final_obs" in i1) == ("final_obs" in i2)
+        if "final_obs" in i2:
+            m = i2["_final_obs"]
+            np.testing.assert_array_equal(i1["_final_obs"], m)
+            assert i1["final_obs"].shape == (N, 21) and i1["final_obs"].dtype == np.float32
+            np.testing.assert_array_equal(i1["final_obs"][m], np.stack(i2["final_obs"][m]))
+            f1, f2 = i1["final_info"], i2["final_info"]
+            for key in ("reward_duration", "reward_accuracy", "reward_energy", "quat",
+                        "motor_angles", "tension"):
+                np.testing.assert_array_equal(f1[key][m], f2[key][m])
+            n_done += int(m.sum())
+        for key in ("quat", "motor_angles", "reward_energy"):  # the reset's info where reset
+            np.testing.assert_array_equal(i1[key], i2[key])
+    assert n_done >= 2 * N  # autoresets really exercised

@@ -1,5 +1,5 @@
 """Native batched BioEye-v0: N eyes stepped in one compiled call (the same kernel as the single
-env), with Gymnasium's default next-step autoreset."""
+env), with Gymnasium's next-step (default) or same-step autoreset."""
 
 from __future__ import annotations
 
@@ -22,17 +22,40 @@ class BioEyeVectorEnv(VectorEnv):
     """``num_envs`` independent BioEye-v0 eyes; accepts every :class:`BioEyeEnv` argument.
 
     Sub-env ``i`` draws from its own generator seeded ``seed + i`` (as ``SyncVectorEnv`` of
-    single envs does), so the batch reproduces N single envs exactly. Autoreset is next-step:
-    the step after a termination resets that eye and returns its first observation with reward 0.
+    single envs does), so the batch reproduces N single envs exactly.
+
+    ``autoreset_mode`` (``metadata["autoreset_mode"]``) follows ``SyncVectorEnv``:
+
+    - ``AutoresetMode.NEXT_STEP`` (default): the step after a termination resets that eye and
+      returns its first observation with reward 0 (the action is ignored).
+    - ``AutoresetMode.SAME_STEP``: an eye that terminates is reset in the same call; ``step``
+      returns ``terminated=True``, the finished episode's last reward and the new episode's
+      first observation, with ``infos["final_obs"]`` ((N, 21) float32, valid where
+      ``infos["_final_obs"]``) and ``infos["final_info"]`` (the finished episodes' per-eye info
+      arrays, masked by ``infos["_final_info"]``); the eye's other infos are the reset's.
+
     ``reset(options=...)`` takes the single env's options, applied to every eye, or
     ``{"goals": [(az, el), ...]}`` with one goal per eye.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
 
-    def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
+    def __init__(self, num_envs: int = 1,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 **kwargs: Any) -> None:
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            mode = None
+        if mode not in self.AUTORESET_MODES:
+            raise ValueError(
+                f"autoreset_mode must be one of {[m.value for m in self.AUTORESET_MODES]} "
+                f"(AutoresetMode.NEXT_STEP or SAME_STEP), got {autoreset_mode!r}")
+        self.autoreset_mode = mode
+        self.metadata = dict(type(self).metadata, autoreset_mode=mode)
         kwargs.pop("render_mode", None)  # rendering is per single env
         self.num_envs = int(num_envs)
         self._template = BioEyeEnv(**kwargs)
@@ -49,6 +72,7 @@ class BioEyeVectorEnv(VectorEnv):
         self._OBS = np.zeros((N, EK.OBS_SIZE), np.float32)
         self._DONE = np.zeros(N, np.bool_)
         self._needs_reset = np.zeros(N, np.bool_)
+        self._no_skip = np.zeros(N, np.bool_)
         self._rngs = [seeding.np_random(None)[0] for _ in range(N)]
         self._last_quat: list[np.ndarray | None] = [None] * N
         self._options: dict = {}
@@ -97,28 +121,43 @@ class BioEyeVectorEnv(VectorEnv):
         if a.shape != (self.num_envs, 6):
             raise ValueError(f"actions must have shape ({self.num_envs}, 6), got {a.shape}")
         self._A[:] = a
-        resetting = self._needs_reset.copy()
-        # eyes that terminated last step are reset now (next-step autoreset); step the others
+        same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        # next-step: eyes that terminated last step are reset now instead of stepped
+        resetting = self._no_skip if same_step else self._needs_reset.copy()
         bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
                                  self.n_ms, self.u_max, self._C, self._A, self._WS, self._OBS,
                                  self._DONE, resetting)
         if bad >= 0:
             raise ValueError(f"actions of eye {bad} contain NaN or inf: {a[bad].tolist()}")
         rew = self._WS[:, EK.W_REW:EK.W_REW + 3].copy()
+        terminated = self._DONE.copy()
+        rewards = rew[:, 0] + rew[:, 1] + rew[:, 2]
+        final = None
+        if same_step:
+            if terminated.any():
+                final_obs = np.zeros_like(self._OBS)
+                final_obs[terminated] = self._OBS[terminated]
+                final = (final_obs, self._infos(rew.copy(), terminated))
+            resetting = terminated
         for i in np.flatnonzero(resetting):
             self._last_quat[i] = self._WS[i, EK.W_S:EK.W_S + 4].copy()
             self._reset_eye(i, self._options)
             rew[i] = 0.0
             self._DONE[i] = False
-        terminated = self._DONE.copy()
-        self._needs_reset = terminated.copy()
-        rewards = rew[:, 0] + rew[:, 1] + rew[:, 2]
+        if not same_step:
+            rewards[resetting] = 0.0
+            terminated[resetting] = False
+            self._needs_reset = terminated.copy()
+        infos = self._infos(rew)
+        if final is not None:
+            infos["final_obs"], infos["_final_obs"] = final[0], terminated.copy()
+            infos["final_info"], infos["_final_info"] = final[1], terminated.copy()
         return (self._OBS.copy(), rewards, terminated, np.zeros(self.num_envs, np.bool_),
-                self._infos(rew))
+                infos)
 
-    def _infos(self, rew: np.ndarray) -> dict:
+    def _infos(self, rew: np.ndarray, mask: np.ndarray | None = None) -> dict:
         buf = self._WS[:, EK.W_INFO:].copy()
-        ones = np.ones(self.num_envs, np.bool_)
+        ones = np.ones(self.num_envs, np.bool_) if mask is None else mask.copy()
         info = {
             "reward_duration": rew[:, 0], "reward_accuracy": rew[:, 1],
             "reward_energy": rew[:, 2], "rotvec": buf[:, 0:3], "quat": buf[:, 3:7],
