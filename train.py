@@ -1,193 +1,111 @@
-"""Train the RL agents that eye_gym ships (PPO, SAC with Stable-Baselines3) and regenerate the
-NARX model: one script for every trained artefact of the package.
+"""Train the RL agents of eye_gym with rl-baselines3-zoo, and regenerate the NARX model.
 
-Zoo-style CLI (rl-baselines3-zoo's flags and ``logs/<algo>/<env>_<N>/`` layout)::
+Training is the zoo's own ``ExperimentManager`` (its flags, ``logs/<algo>/BioEye-v0_<N>/``
+layout, ``-optimize`` with Optuna, ``enjoy``, ``record_video`` and ``plots``); this script checks
+the arguments first (one argparse-style line and exit 2 for a bad one, before any run folder
+exists), reads ``hyperparams/<algo>.yml`` of this repository, adds ``--n-envs`` and
+``--vec-env batched`` and resumes a checkpoint with its own VecNormalize statistics::
 
     python train.py --algo ppo --env BioEye-v0 -n 300000 --seed 0 -tb logs/tb -P
-    python train.py --algo sac -n 60000 --seed 1 --eval-freq 5000 --save-freq 5000
-    python train.py --algo ppo -i logs/ppo/BioEye-v0_1 --resume      # after a kill
-    python train.py --algo ppo -params n_steps:128 learning_rate:1e-4 --env-kwargs beta:0.005
-    python train.py ship --algo ppo logs/ppo/BioEye-v0_1              # -> eye_gym/data/agents
-    python train.py narx [narx_train options]                         # NARX data + weights
-    python train.py curves logs/ppo/BioEye-v0_{1,2,3} logs/sac/BioEye-v0_{1,2,3}  # figure
+    python train.py --algo ppo --vec-env batched --n-envs 256 -params n_steps:64 batch_size:4096
+    python train.py --algo sac -i logs/sac/BioEye-v0_1/rl_model_20000_steps.zip -n 20000
+    python train.py --algo ppo -optimize --n-trials 20 --storage sqlite:///logs/optuna.db \\
+        --study-name ppo-bioeye                                     # several processes at once
+    python train.py ship --algo ppo logs/ppo/BioEye-v0_1           # -> eye_gym/data/agents
+    python train.py narx [narx_train options]                      # NARX data + weights
+    python train.py curves logs/ppo/BioEye-v0_{1,2,3}              # learning-curve figure
 
-A run folder holds ``BioEye-v0.zip`` (final), ``best_model.zip`` + ``best_vecnormalize.pkl``,
-checkpoints ``rl_model_<steps>_steps.zip`` with their ``rl_model_vecnormalize_*`` (and, for SAC,
-the latest ``rl_model_replay_buffer_*``), ``vecnormalize.pkl``, ``evaluations.npz`` (the
-EvalCallback on the fixed 24-target zero-initial set), ``<i>.monitor.csv``, ``config.yml``,
-``args.yml``, ``command.txt``, ``progress.json`` and ``metadata.json``.
-
-``-i`` continues from a saved agent (zip or run folder: its latest complete checkpoint),
-restoring VecNormalize and the SAC replay buffer; ``-n`` steps more, or with ``--resume`` up
-to ``-n`` in total (the default ``-n`` then being the loaded run's budget), so a killed run
-loses at most one checkpoint interval.
+The same yml trains identically through ``python -m rl_zoo3.train --algo ppo --env BioEye-v0
+--gym-packages eye_gym -conf hyperparams/ppo.yml``: the evaluation on the fixed goal set and the
+run's ``metadata.json`` come from ``agents.callbacks.BioEyeRunCallback``, named in the yml.
 """
 
 from __future__ import annotations
 
 import argparse
-import ast
+import inspect
 import json
 import os
-import shlex
+import shutil
 import sys
-import time
 import zipfile
 from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # shared CPUs; set before torch is imported
 
-import yaml
-
 ROOT = Path(__file__).resolve().parent
 HYPERPARAMS_DIR = ROOT / "hyperparams"
 ENV_ID = "BioEye-v0"
-INFO_KEYWORDS = ("gaze_error_deg", "saccade_end_ms", "is_success")
+ALGOS = ("ppo", "sac")
+BATCHED_WRAPPER = "agents.vec_env.batched"
 
 
-# --- zoo-style parsing ------------------------------------------------------------------------
+# --- argument checks (before the zoo creates a run folder) -------------------------------------
 
-def _literal(value: str) -> Any:
-    """A ``key:value`` value: a Python literal if it parses as one, else the string."""
+def _check_parser() -> argparse.ArgumentParser:
+    """The flags this script checks or adds; everything else goes to the zoo's parser."""
+    p = argparse.ArgumentParser(prog="train.py", add_help=False)
+    p.add_argument("--algo", default="ppo", choices=ALGOS)
+    p.add_argument("--env", default=ENV_ID)
+    p.add_argument("-n", "--n-timesteps", type=int, default=None)
+    p.add_argument("--n-envs", type=int, default=None)
+    p.add_argument("--vec-env", default="dummy", choices=["dummy", "subproc", "batched"])
+    p.add_argument("--env-kwargs", nargs="+", default=None)
+    p.add_argument("--eval-env-kwargs", nargs="+", default=None)
+    p.add_argument("-params", "--hyperparams", nargs="+", default=None)
+    p.add_argument("-f", "--log-folder", default="logs")
+    p.add_argument("-i", "--trained-agent", default="")
+    p.add_argument("-conf", "--conf-file", default=None)
+    return p
+
+
+def parse_kwargs(items: list[str], flag: str, error) -> dict[str, Any]:
+    """``key:value`` items as the zoo reads them (the value is a Python expression), each key
+    checked against :class:`eye_gym.envs.BioEyeEnv`'s arguments and the whole set by building
+    the env, so a bad one is one line from ``error``."""
+    from eye_gym.envs.bioeye import BioEyeEnv
+
+    allowed = [k for k in inspect.signature(BioEyeEnv).parameters]
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition(":")
+        if not sep or not key:
+            error(f"argument {flag}: expected key:value, got {item!r}")
+        if key not in allowed:
+            error(f"argument {flag}: unknown env argument {key!r}; allowed: "
+                  f"{', '.join(allowed)}")
+        try:
+            out[key] = eval(value, {"__builtins__": {}}, {})  # the zoo's StoreDict eval
+        except Exception:
+            error(f"argument {flag}: value of {key!r} must be a Python literal "
+                  f"(quote strings: {key}:'text'), got {value!r}")
     try:
-        return ast.literal_eval(value)
-    except (ValueError, SyntaxError):
-        return value
-
-
-class StoreDict(argparse.Action):
-    """``key:value key2:value2`` -> dict (the zoo's StoreDict)."""
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        out = {}
-        for item in values:
-            if ":" not in item:
-                raise argparse.ArgumentError(self, f"expected key:value, got {item!r}")
-            k, v = item.split(":", 1)
-            out[k] = _literal(v)
-        setattr(namespace, self.dest, out)
-
-
-def _eval_expr(expr: str) -> Any:
-    """Evaluate a zoo hyperparameter string such as ``"dict(net_arch=[64, 64])"``."""
-    import torch.nn as nn
-
-    return eval(expr, {"__builtins__": {}}, {"dict": dict, "nn": nn, "list": list,
-                                            "True": True, "False": False, "None": None})
-
-
-def _schedule(value: Any):
-    """``"lin_3e-4"`` -> linear decay from 3e-4 to 0 (zoo syntax); numbers pass through."""
-    if isinstance(value, str) and value.startswith("lin_"):
-        start = float(value[4:])
-        return lambda progress_remaining: progress_remaining * start
-    return float(value) if isinstance(value, str) else value
-
-
-def load_hyperparams(algo: str, env_id: str, overrides: dict | None = None,
-                     path: Path | None = None) -> dict:
-    """The env's entry of ``hyperparams/<algo>.yml`` with ``-params`` overrides applied."""
-    path = HYPERPARAMS_DIR / f"{algo}.yml" if path is None else path
-    with open(path) as f:
-        table = yaml.safe_load(f)
-    if env_id not in table:
-        raise ValueError(f"no hyperparameters for {env_id} in {path}; keys: {sorted(table)}")
-    hp = dict(table[env_id])
-    hp.update(overrides or {})
-    return hp
-
-
-def split_hyperparams(hp: dict) -> tuple[dict, dict]:
-    """(run settings: n_envs, n_timesteps, policy, normalize, env_wrapper; algo kwargs)."""
-    hp = dict(hp)
-    run = {"n_envs": int(hp.pop("n_envs", 1)),
-           "n_timesteps": int(float(hp.pop("n_timesteps", 1e5))),
-           "policy": hp.pop("policy", "MlpPolicy"), "normalize": hp.pop("normalize", False),
-           "normalize_kwargs": hp.pop("normalize_kwargs", {}),
-           "env_wrapper": hp.pop("env_wrapper", None)}
-    for k in ("frame_stack", "callback", "n_eval_envs"):  # zoo keys we do not use
-        hp.pop(k, None)
-    if isinstance(run["normalize"], str):
-        run["normalize_kwargs"] = dict(_eval_expr(run["normalize"]), **run["normalize_kwargs"])
-        run["normalize"] = True
-    if "policy_kwargs" in hp and isinstance(hp["policy_kwargs"], str):
-        hp["policy_kwargs"] = _eval_expr(hp["policy_kwargs"])
-    for k in ("learning_rate", "clip_range"):
-        if k in hp:
-            hp[k] = _schedule(hp[k])
-    for k in ("buffer_size", "batch_size", "n_steps", "n_epochs", "learning_starts",
-              "gradient_steps"):
-        if k in hp and isinstance(hp[k], float):
-            hp[k] = int(hp[k])
-    if isinstance(hp.get("train_freq"), list):
-        hp["train_freq"] = tuple(hp["train_freq"])
-    return run, hp
-
-
-TRAINING_ONLY_WRAPPERS = ("PotentialShaping",)  # reward shaping: never in evaluation
-
-
-def wrapper_from_spec(spec: Any, gamma: float, evaluation: bool = False):
-    """The zoo's ``env_wrapper`` (a dotted name, or ``{name: kwargs}``, or a list of them) as a
-    single callable; ``agents.rl.PotentialShaping`` gets the algorithm's gamma by default and
-    is left out when ``evaluation`` (the evaluation scores the exact cost), while action
-    re-parametrisations (``agents.rl.DeltaAction``) apply to both."""
-    if spec is None:
-        return None
-    import importlib
-
-    specs = spec if isinstance(spec, list) else [spec]
-    chain = []
-    for s in specs:
-        name, kwargs = (next(iter(s.items())) if isinstance(s, dict) else (s, {}))
-        mod, _, cls = str(name).rpartition(".")
-        if evaluation and cls in TRAINING_ONLY_WRAPPERS:
-            continue
-        wcls = getattr(importlib.import_module(mod), cls)
-        kwargs = dict(kwargs or {})
-        if cls == "PotentialShaping":
-            kwargs.setdefault("gamma", gamma)
-        chain.append((wcls, kwargs))
-    if not chain:
-        return None
-
-    def wrap(env):
-        for wcls, kw in chain:
-            env = wcls(env, **kw)
-        return env
-
-    return wrap
-
-
-def wrapper_metadata(spec: Any) -> dict:
-    """What the loader must know of the wrappers: the DeltaAction scale, the shaping used."""
-    out: dict = {"env_wrapper": spec, "delta_action_scale": None, "reward_shaping": None}
-    for s in (spec if isinstance(spec, list) else [spec] if spec else []):
-        name, kwargs = (next(iter(s.items())) if isinstance(s, dict) else (s, {}))
-        cls = str(name).rpartition(".")[2]
-        if cls == "DeltaAction":
-            out["delta_action_scale"] = float((kwargs or {}).get("scale", 1.0))
-        elif cls == "PotentialShaping":
-            out["reward_shaping"] = {"type": "potential", **(kwargs or {})}
+        BioEyeEnv(**out)
+    except (TypeError, ValueError) as e:
+        error(f"argument {flag}: {e}")
     return out
 
 
-# --- run folder -------------------------------------------------------------------------------
-
-def next_run_dir(log_folder: Path, algo: str, env_id: str) -> Path:
-    base = log_folder / algo
-    base.mkdir(parents=True, exist_ok=True)
-    ids = [int(p.name.rsplit("_", 1)[1]) for p in base.glob(f"{env_id}_*")
-           if p.name.rsplit("_", 1)[1].isdigit()]
-    run = base / f"{env_id}_{max(ids, default=0) + 1}"
-    run.mkdir()
-    return run
+def model_algo(path: Path) -> str | None:
+    """The algorithm (``"ppo"``, ``"sac"``, ...) of an SB3 model zip, from its ``data`` entry."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            data = json.loads(z.read("data"))
+    except (OSError, KeyError, zipfile.BadZipFile, json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    module = str(data.get("policy_class", {}).get("__module__", ""))
+    parts = module.split(".")
+    return parts[1] if len(parts) > 2 and parts[0] == "stable_baselines3" else None
 
 
 def latest_checkpoint(run_dir: Path) -> Path:
     """Newest checkpoint of a run that was written completely: a valid zip and, when the run
-    normalises, its VecNormalize file (saved last by SB3's CheckpointCallback)."""
+    normalises, its VecNormalize file (saved after the zip).
+
+    Raises:
+        ValueError: no complete checkpoint and no final model.
+    """
     normalizes = any(run_dir.glob("rl_model_vecnormalize_*_steps.pkl"))
     ckpts = sorted(run_dir.glob("rl_model_*_steps.zip"), key=lambda f: int(f.stem.split("_")[-2]))
     for c in reversed(ckpts):
@@ -201,220 +119,218 @@ def latest_checkpoint(run_dir: Path) -> Path:
     raise ValueError(f"no complete checkpoint in {run_dir}")
 
 
-def _companions(model_path: Path) -> tuple[Path | None, Path | None]:
-    """(VecNormalize, replay buffer) saved with a model zip by this script."""
-    d, stem = model_path.parent, model_path.stem
-    if stem.startswith("rl_model_") and stem.endswith("_steps"):
-        vn = d / (stem.replace("rl_model_", "rl_model_vecnormalize_", 1) + ".pkl")
-        rb = d / (stem.replace("rl_model_", "rl_model_replay_buffer_", 1) + ".pkl")
-    elif stem == "best_model":
-        vn, rb = d / "best_vecnormalize.pkl", d / "replay_buffer.pkl"
-    else:
-        vn, rb = d / "vecnormalize.pkl", d / "replay_buffer.pkl"
-    return (vn if vn.is_file() else None), (rb if rb.is_file() else None)
+def _set_option(argv: list[str], flags: tuple[str, ...], value: str | None,
+                drop: bool = False) -> list[str]:
+    """``argv`` with the value of an option replaced (or the option dropped)."""
+    out, i = [], 0
+    while i < len(argv):
+        if argv[i] in flags:
+            i += 2
+            continue
+        out.append(argv[i])
+        i += 1
+    return out if drop or value is None else out + [flags[0], value]
 
 
-# --- training ---------------------------------------------------------------------------------
+def _add_params(argv: list[str], params: list[str]) -> list[str]:
+    """Append ``key:value`` items to the (single) ``-params`` option of ``argv``."""
+    for i, a in enumerate(argv):
+        if a in ("-params", "--hyperparams"):
+            j = i + 1
+            while j < len(argv) and not argv[j].startswith("-"):
+                j += 1
+            return argv[:j] + params + argv[j:]
+    return argv + ["-params", *params]
 
-def make_envs(env_id: str, n_envs: int, seed: int, env_kwargs: dict, run_dir: Path | None,
-              vec_env: str, wrapper_spec, normalize: bool, normalize_kwargs: dict, gamma: float):
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+def prepare(argv: list[str]) -> list[str]:
+    """Check the arguments and translate this script's own flags into the zoo's.
+
+    Raises:
+        SystemExit: (2) with one argparse-style line for a bad argument.
+    """
+    p = _check_parser()
+    a, _ = p.parse_known_args(argv)
+    if a.n_timesteps is not None and a.n_timesteps <= 0:
+        p.error(f"argument -n/--n-timesteps: must be > 0 steps, got {a.n_timesteps} "
+                "(leave it out to use the hyperparameter file's n_timesteps)")
+    if a.n_envs is not None and a.n_envs < 1:
+        p.error(f"argument --n-envs: must be >= 1, got {a.n_envs}")
+    for flag, items in (("--env-kwargs", a.env_kwargs), ("--eval-env-kwargs", a.eval_env_kwargs)):
+        if items:
+            parse_kwargs(items, flag, p.error)
+    log = Path(a.log_folder) / a.algo
+    try:
+        log.mkdir(parents=True, exist_ok=True)
+        probe = log / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        p.error(f"argument -f/--log-folder: cannot write to {log}: {e.strerror or e}")
+    if a.trained_agent:
+        ta = Path(a.trained_agent)
+        if ta.is_dir():
+            try:
+                ta = latest_checkpoint(ta)
+            except ValueError as e:
+                p.error(f"argument -i/--trained-agent: {e}")
+            argv = _set_option(argv, ("-i", "--trained-agent"), str(ta))
+        if not ta.is_file() or not zipfile.is_zipfile(ta):
+            p.error(f"argument -i/--trained-agent: {ta} is not a saved model (.zip)")
+        held = model_algo(ta)
+        if held != a.algo:
+            p.error(f"argument -i/--trained-agent: {ta} holds a {held or 'unknown'} model, "
+                    f"not {a.algo} (--algo)")
+    conf = Path(a.conf_file) if a.conf_file else HYPERPARAMS_DIR / f"{a.algo}.yml"
+    if not conf.is_file():
+        p.error(f"argument -conf/--conf-file: no such file {conf}")
+    argv = _set_option(argv, ("-conf", "--conf-file"), str(conf))
+    argv = _set_option(_set_option(argv, ("--algo",), a.algo), ("--env",), a.env)
+    params = []
+    if a.n_envs is not None:
+        argv = _set_option(argv, ("--n-envs",), None, drop=True)
+        params.append(f"n_envs:{a.n_envs}")
+    if a.vec_env == "batched":
+        argv = _set_option(argv, ("--vec-env",), "dummy")
+        params.append(f"vec_env_wrapper:'{BATCHED_WRAPPER}'")
+    return _add_params(argv, params) if params else argv
+
+
+# --- the zoo, subclassed where our layout needs it --------------------------------------------
+
+def _manager_class():
+    from rl_zoo3.exp_manager import ExperimentManager
+
+    class BioEyeExperimentManager(ExperimentManager):
+        """The zoo's ExperimentManager; ``-i`` from a checkpoint uses that checkpoint's own
+        VecNormalize statistics and replay buffer (``rl_model_vecnormalize_<N>_steps.pkl``,
+        ``rl_model_replay_buffer_<N>_steps.pkl``) where the zoo would take the run's final
+        ones from ``<run>/BioEye-v0/``."""
+
+        last: BioEyeExperimentManager | None = None
+
+        def __init__(self, *args, **kwargs) -> None:
+            super().__init__(*args, **kwargs)
+            type(self).last = self
+
+        def _own(self, kind: str) -> Path | None:
+            ta = Path(self.trained_agent) if self.trained_agent else None
+            if ta is None or not (ta.stem.startswith("rl_model_") and
+                                  ta.stem.endswith("_steps")):
+                return None
+            own = ta.with_name(ta.stem.replace("rl_model_", f"rl_model_{kind}_", 1) + ".pkl")
+            return own if own.is_file() else None
+
+        def _maybe_normalize(self, env, eval_env: bool):
+            own = self._own("vecnormalize")
+            if own is None:
+                return super()._maybe_normalize(env, eval_env)
+            from stable_baselines3.common.vec_env import VecNormalize
+
+            print(f"Loading the checkpoint's VecNormalize stats {own}")
+            env = VecNormalize.load(str(own), env)
+            if eval_env:
+                env.training, env.norm_reward = False, False
+            return env
+
+        def _load_pretrained_agent(self, hyperparams, env):
+            model = super()._load_pretrained_agent(hyperparams, env)
+            own = self._own("replay_buffer")
+            if own is not None and hasattr(model, "load_replay_buffer"):
+                print(f"Loading the checkpoint's replay buffer {own}")
+                model.load_replay_buffer(str(own))
+            return model
+
+    return BioEyeExperimentManager
+
+
+def run_zoo(argv: list[str]) -> Path | None:
+    """``rl_zoo3.train`` on ``argv`` with :func:`_manager_class`'s manager; returns the run
+    folder (None for ``-optimize``). A run that fails leaves no stub folder behind."""
+    import rl_zoo3.train as zoo_train
 
     import eye_gym  # noqa: F401  (registers BioEye-v0)
-    from agents.rl import GoalCycleWrapper
 
-    cls = {"dummy": DummyVecEnv, "subproc": SubprocVecEnv}[vec_env]
-    eval_wrap = wrapper_from_spec(wrapper_spec, gamma, evaluation=True)
-
-    def eval_wrapper(env):
-        env = GoalCycleWrapper(env)
-        return eval_wrap(env) if eval_wrap else env
-
-    env = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs,
-                       monitor_dir=str(run_dir) if run_dir else None,
-                       wrapper_class=wrapper_from_spec(wrapper_spec, gamma),
-                       vec_env_cls=cls, monitor_kwargs={"info_keywords": INFO_KEYWORDS})
-    # evaluation: the exact cost (no shaping), the fixed 24-target zero-initial set, in order
-    eval_env = make_vec_env(env_id, n_envs=1, seed=seed + 10_000, env_kwargs=env_kwargs,
-                            wrapper_class=eval_wrapper, vec_env_cls=DummyVecEnv)
-    if normalize:
-        nk = dict(normalize_kwargs)
-        nk.setdefault("gamma", gamma)
-        env = VecNormalize(env, **nk)
-        eval_env = VecNormalize(eval_env, training=False, norm_reward=False,
-                                **{k: v for k, v in nk.items() if k in ("clip_obs", "epsilon")})
-    return env, eval_env
+    manager = _manager_class()
+    manager.last = None
+    zoo_train.ExperimentManager = manager  # the zoo's train() builds it by this name
+    old_argv = sys.argv
+    sys.argv = ["train.py", *argv]
+    try:
+        zoo_train.train()
+    except BaseException:
+        em = manager.last
+        if em is not None and Path(em.save_path).is_dir() and \
+                not any(Path(em.save_path).glob("*.zip")):
+            shutil.rmtree(em.save_path, ignore_errors=True)  # no model saved: a stub
+        raise
+    finally:
+        sys.argv = old_argv
+    em = manager.last
+    if em is None or em.optimize_hyperparameters:
+        return None
+    return Path(em.save_path)
 
 
-def plant_digest(env_kwargs: dict) -> tuple[str, dict]:
+def zoo_hyperparams(algo: str, overrides: dict | None = None) -> dict[str, Any]:
+    """The algorithm keyword arguments (policy included) that the zoo builds from
+    ``hyperparams/<algo>.yml`` with ``overrides``: used by the benchmarks."""
+    import tempfile
+
+    manager = _manager_class()
+    with tempfile.TemporaryDirectory() as tmp:
+        em = manager(argparse.Namespace(), algo, ENV_ID, tmp, hyperparams=overrides,
+                     config=str(HYPERPARAMS_DIR / f"{algo}.yml"), verbose=0)
+        hp, _ = em.read_hyperparameters()
+        kwargs, *_ = em._preprocess_hyperparams(hp)
+    return kwargs
+
+
+# --- subcommands ------------------------------------------------------------------------------
+
+def _curves(argv: list[str]) -> Path:
+    cp = argparse.ArgumentParser(prog="train.py curves",
+                                 description="learning-curve figure from run folders")
+    cp.add_argument("run_dirs", nargs="+")
+    cp.add_argument("--out", default="docs/figures/learning_curves.png")
+    cp.add_argument("--no-zero-reference", action="store_true",
+                    help="do not draw the hold-still (zero) policy's J")
+    a = cp.parse_args(argv)
+    for d in a.run_dirs:
+        if not (Path(d) / "evaluations.npz").is_file():
+            cp.error(f"argument run_dirs: {d} has no evaluations.npz")
+    import numpy as np
+
+    from agents.base import ZeroPolicy
+    from agents.rl import plot_learning_curves
     from eye_gym.envs.bioeye import BioEyeEnv
+    from eye_gym.evaluation import run_set
+    from eye_gym.saccade_sets import paper_set
 
-    e = BioEyeEnv(**env_kwargs)
-    return e.plant.params.digest(), e.cost.to_dict()
-
-
-def train(args: argparse.Namespace, argv: list[str]) -> Path:
-    import torch
-
-    torch.set_num_threads(1)
-    import stable_baselines3 as sb3
-    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
-    from stable_baselines3.common.utils import set_random_seed
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    import eye_gym
-    from agents.callbacks import (
-        CostTermsCallback,
-        LatestReplayCheckpoint,
-        ProgressRecordCallback,
-        SaveVecNormalizeCallback,
-    )
-    from agents.rl import algo_class
-
-    t0 = time.time()
-    algo = args.algo
-    cls = algo_class(algo)
-    loaded_cfg: dict = {}
-    trained = None
-    if args.trained_agent:
-        trained = Path(args.trained_agent)
-        if trained.is_dir():
-            trained = latest_checkpoint(trained)
-        if not zipfile.is_zipfile(trained):
-            raise ValueError(f"--trained-agent {trained} is not a saved model (.zip)")
-        cfg_path = trained.parent / "config.yml"
-        if cfg_path.is_file():
-            loaded_cfg = yaml.safe_load(cfg_path.read_text()) or {}
-    hp_over = dict(loaded_cfg.get("hyperparams_overrides", {}))
-    hp_over.update(args.hyperparams or {})
-    hp = load_hyperparams(algo, args.env, hp_over,
-                          Path(args.hyperparams_file) if args.hyperparams_file else None)
-    run, algo_kwargs = split_hyperparams(hp)
-    if args.n_envs is not None:
-        run["n_envs"] = int(args.n_envs)
-    n_timesteps = int(args.n_timesteps) if args.n_timesteps is not None else int(
-        loaded_cfg.get("n_timesteps", run["n_timesteps"]))
-    seed = int(args.seed) if args.seed is not None else int(loaded_cfg.get("seed", 0))
-    env_kwargs = dict(loaded_cfg.get("env_kwargs", {}))
-    env_kwargs.update(args.env_kwargs or {})
-    gamma = float(algo_kwargs.get("gamma", 0.99))
-    set_random_seed(seed)
-
-    run_dir = next_run_dir(Path(args.log_folder), algo, args.env)
-    command = "python train.py " + " ".join(shlex.quote(a) for a in argv)
-    (run_dir / "command.txt").write_text(command + "\n")
-    config = {"algo": algo, "env": args.env, "seed": seed, "n_timesteps": n_timesteps,
-              "n_envs": run["n_envs"], "env_kwargs": env_kwargs, "hyperparams": hp,
-              "hyperparams_overrides": hp_over, "vec_env": args.vec_env,
-              "trained_agent": str(trained) if trained else None}
-    (run_dir / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
-    (run_dir / "args.yml").write_text(yaml.safe_dump(
-        {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}))
-
-    env, eval_env = make_envs(args.env, run["n_envs"], seed, env_kwargs, run_dir, args.vec_env,
-                              run["env_wrapper"], run["normalize"],
-                              run["normalize_kwargs"], gamma)
-    tb = args.tensorboard_log or None
-    if trained is not None:
-        vn_path, rb_path = _companions(trained)
-        if isinstance(env, VecNormalize):
-            if vn_path is None:
-                raise ValueError(f"no VecNormalize statistics saved with {trained}")
-            env = VecNormalize.load(str(vn_path), env.venv)
-            env.training = True
-        # -params given now apply to the continued model (the zoo does the same); the network
-        # (policy_kwargs) is fixed by the saved weights
-        new_kwargs = split_hyperparams(args.hyperparams or {})[1]
-        new_kwargs.pop("policy_kwargs", None)
-        model = cls.load(trained, env=env, tensorboard_log=tb, device="cpu", seed=seed,
-                         **new_kwargs)
-        if rb_path is not None and hasattr(model, "load_replay_buffer"):
-            model.load_replay_buffer(str(rb_path))
-        if args.resume:
-            n_timesteps = max(0, n_timesteps - int(model.num_timesteps))
-        print(f"continuing {trained} at {model.num_timesteps} steps for {n_timesteps} more"
-              + (f" (replay buffer {rb_path.name})" if rb_path else ""))
-    else:
-        model = cls(run["policy"], env, seed=seed, tensorboard_log=tb, device="cpu",
-                    verbose=args.verbose, **algo_kwargs)
-
-    n_envs = run["n_envs"]
-    callbacks = [CostTermsCallback(), ProgressRecordCallback(run_dir / "progress.json",
-                                                             max(1, 2000 // n_envs), t0)]
-    if args.save_freq > 0:
-        callbacks.append(LatestReplayCheckpoint(max(args.save_freq // n_envs, 1), str(run_dir),
-                                                name_prefix="rl_model",
-                                                save_replay_buffer=args.save_replay_buffer,
-                                                save_vecnormalize=True))
-    if args.eval_freq > 0:
-        callbacks.append(EvalCallback(
-            eval_env, n_eval_episodes=args.eval_episodes,
-            eval_freq=max(args.eval_freq // n_envs, 1),
-            log_path=str(run_dir), best_model_save_path=str(run_dir), deterministic=True,
-            callback_on_new_best=SaveVecNormalizeCallback(run_dir), verbose=args.verbose))
-    model.learn(n_timesteps, callback=CallbackList(callbacks), progress_bar=args.progress,
-                reset_num_timesteps=trained is None, tb_log_name=f"{algo}_{run_dir.name}")
-
-    model.save(run_dir / f"{args.env}.zip")
-    vn = model.get_vec_normalize_env()
-    if vn is not None:
-        vn.save(str(run_dir / "vecnormalize.pkl"))
-    if args.save_replay_buffer and hasattr(model, "save_replay_buffer"):
-        model.save_replay_buffer(str(run_dir / "replay_buffer.pkl"))
-    digest, cost = plant_digest(env_kwargs)
-    best = run_dir / "best_model.json"
-    meta = {"algo": algo, "env": args.env, "command": command, "seed": seed,
-            "num_timesteps": int(model.num_timesteps), "wall_time_s": round(time.time() - t0, 1),
-            "n_envs": n_envs, "hyperparams": {k: str(v) for k, v in hp.items()},
-            "env_kwargs": env_kwargs, "eye_gym_version": eye_gym.__version__,
-            "stable_baselines3_version": sb3.__version__, "torch_version": torch.__version__,
-            "cost_params": cost, "plant_digest": digest, **wrapper_metadata(run["env_wrapper"]),
-            "best": json.loads(best.read_text()) if best.is_file() else None,
-            "continued_from": str(trained) if trained else None,
-            "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-    (run_dir / "metadata.json").write_text(json.dumps(meta, indent=2) + "\n")
-    env.close()
-    eval_env.close()
-    print(f"saved {run_dir} ({meta['num_timesteps']} steps, {meta['wall_time_s']} s)")
-    return run_dir
+    refs = {}
+    if not a.no_zero_reference:
+        recs = run_set(BioEyeEnv(), ZeroPolicy(), paper_set(), progress=False)
+        refs["zero policy (hold still)"] = float(np.mean([r.J for r in recs]))
+    print(f"wrote {plot_learning_curves(a.run_dirs, a.out, refs)}")
+    return Path(a.out)
 
 
-# --- CLI --------------------------------------------------------------------------------------
+def _ship(argv: list[str]) -> Path:
+    sp = argparse.ArgumentParser(prog="train.py ship",
+                                 description="copy a run's best agent into eye_gym/data/agents")
+    sp.add_argument("run_dir")
+    sp.add_argument("--algo", choices=ALGOS, required=True)
+    sp.add_argument("--which", choices=["best", "final", "last-checkpoint"], default="best")
+    sp.add_argument("--out", default=None)
+    a = sp.parse_args(argv)
+    from agents.rl import ship_agent
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--algo", choices=["ppo", "sac"], required=True)
-    p.add_argument("--env", default=ENV_ID)
-    p.add_argument("-n", "--n-timesteps", type=int, default=None,
-                   help="training steps (default: the hyperparameter file's n_timesteps)")
-    p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
-    p.add_argument("-tb", "--tensorboard-log", default="", help="TensorBoard log folder")
-    p.add_argument("--eval-freq", type=int, default=10_000,
-                   help="evaluate every this many env steps (all envs together); <= 0: never")
-    p.add_argument("--eval-episodes", type=int, default=24,
-                   help="episodes per evaluation (24: the fixed paper set once)")
-    p.add_argument("--save-freq", type=int, default=10_000,
-                   help="checkpoint every this many env steps; <= 0: never")
-    p.add_argument("--no-replay-buffer", dest="save_replay_buffer", action="store_false",
-                   help="do not save SAC's replay buffer with checkpoints")
-    p.add_argument("-f", "--log-folder", default="logs")
-    p.add_argument("--env-kwargs", nargs="+", action=StoreDict, default={},
-                   help="env keyword arguments, key:value")
-    p.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default={},
-                   help="hyperparameter overrides, key:value")
-    p.add_argument("-yaml", "--yaml-file", dest="hyperparams_file", default=None,
-                   help="hyperparameter file (default hyperparams/<algo>.yml)")
-    p.add_argument("--n-envs", type=int, default=None)
-    p.add_argument("--vec-env", choices=["dummy", "subproc"], default="dummy")
-    p.add_argument("-P", "--progress", action="store_true", help="progress bar")
-    p.add_argument("-i", "--trained-agent", default="",
-                   help="continue from a saved agent (.zip or a run folder)")
-    p.add_argument("--resume", action="store_true",
-                   help="with -i: -n is the total budget, not the extra steps")
-    p.add_argument("--verbose", type=int, default=0)
-    return p
+    try:
+        out = ship_agent(a.run_dir, a.algo, a.out, a.which)
+    except ValueError as e:
+        sp.error(str(e))
+    print(f"shipped {a.run_dir} -> {out}")
+    return out
 
 
 def main(argv: list[str] | None = None) -> Path | None:
@@ -428,37 +344,12 @@ def main(argv: list[str] | None = None) -> Path | None:
         narx_train.main(argv[1:])
         return None
     if argv and argv[0] == "curves":
-        cp = argparse.ArgumentParser(prog="train.py curves",
-                                     description="learning-curve figure from run folders")
-        cp.add_argument("run_dirs", nargs="+")
-        cp.add_argument("--out", default="docs/figures/learning_curves.png")
-        cp.add_argument("--no-zero-reference", action="store_true",
-                        help="do not draw the hold-still (zero) policy's J")
-        a = cp.parse_args(argv[1:])
-        from agents.base import ZeroPolicy
-        from agents.rl import evaluate_set, plot_learning_curves
-
-        refs = {} if a.no_zero_reference else {
-            "zero policy (hold still)": evaluate_set(ZeroPolicy())["J"]}
-        print(f"wrote {plot_learning_curves(a.run_dirs, a.out, refs)}")
-        return Path(a.out)
+        return _curves(argv[1:])
     if argv and argv[0] == "ship":
-        sp = argparse.ArgumentParser(prog="train.py ship",
-                                     description="copy a run's best agent into eye_gym/data/agents")
-        sp.add_argument("run_dir")
-        sp.add_argument("--algo", choices=["ppo", "sac"], required=True)
-        sp.add_argument("--which", choices=["best", "final", "last-checkpoint"], default="best")
-        sp.add_argument("--out", default=None)
-        a = sp.parse_args(argv[1:])
-        from agents.rl import ship_agent
-
-        out = ship_agent(a.run_dir, a.algo, a.out, a.which)
-        print(f"shipped {a.run_dir} -> {out}")
-        return out
-    args = build_parser().parse_args(argv)
-    if args.resume and not args.trained_agent:
-        raise SystemExit("--resume needs -i/--trained-agent")
-    return train(args, argv)
+        return _ship(argv[1:])
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__)
+    return run_zoo(prepare(argv))
 
 
 if __name__ == "__main__":

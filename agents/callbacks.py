@@ -1,73 +1,101 @@
-"""Stable-Baselines3 callbacks of ``train.py``: cost terms in TensorBoard, VecNormalize saved with
-the best model, checkpoints that keep only the latest replay buffer, and the run's progress
-record."""
+"""Stable-Baselines3 callbacks for runs of the rl-baselines3-zoo trainer on BioEye-v0.
+
+:class:`BioEyeRunCallback` is named in ``hyperparams/<algo>.yml`` (``callback:``), so both
+``python train.py`` and ``python -m rl_zoo3.train`` build it. At the start of training it
+
+* makes the zoo's ``EvalCallback`` score the exact cost on the fixed 24-target zero-initial set:
+  its eval env is rebuilt from the zoo's eval env kwargs (``--eval-env-kwargs``, default the
+  training ones) without the training-only wrappers (reward shaping), cycling the fixed goals,
+  with ``n_eval_episodes`` a multiple of 24;
+* saves the VecNormalize statistics with every checkpoint and with the best model
+  (``best_vecnormalize.pkl``), and keeps only the latest checkpoint's replay buffer;
+* writes ``metadata.json`` in the run folder (plant digest, cost, versions, seed, command),
+  updated at the end with the step count, wall time and best evaluation;
+
+and during training it logs the cost terms of the finished episodes.
+"""
 
 from __future__ import annotations
 
 import json
+import math
+import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+from stable_baselines3.common.callbacks import (
+    BaseCallback,
+    CallbackList,
+    CheckpointCallback,
+    EvalCallback,
+)
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
 COST_TERMS: tuple[str, ...] = ("duration", "accuracy", "energy")
+N_GOALS = 24  # the fixed zero-initial evaluation set (eye_gym.saccade_sets.paper_set)
 
 
-class CostTermsCallback(BaseCallback):
-    """Logs per finished training episode the weighted cost terms (``cost/J_duration`` etc.,
-    each ``-sum reward_<term>``), the total ``cost/J``, the gaze error ``eye/gaze_error_deg``
-    (deg), the saccade end ``eye/saccade_end_ms`` (ms) and ``eye/success``, averaged over
-    the episodes finished since the last log dump (SB3 ``record_mean``)."""
-
-    def _on_training_start(self) -> None:
-        self._acc = np.zeros((self.training_env.num_envs, len(COST_TERMS)))
-
-    def _on_step(self) -> bool:
-        infos = self.locals.get("infos", [])
-        dones = self.locals.get("dones", np.zeros(len(infos), bool))
-        for i, info in enumerate(infos):
-            for j, k in enumerate(COST_TERMS):
-                self._acc[i, j] += info.get(f"reward_{k}", 0.0)
-            if dones[i]:
-                terms = -self._acc[i]
-                for j, k in enumerate(COST_TERMS):
-                    self.logger.record_mean(f"cost/J_{k}", float(terms[j]))
-                self.logger.record_mean("cost/J", float(terms.sum()))
-                if "gaze_error_deg" in info:
-                    self.logger.record_mean("eye/gaze_error_deg", float(info["gaze_error_deg"]))
-                    self.logger.record_mean("eye/success", float(info["is_success"]))
-                if info.get("saccade_end_ms") is not None:
-                    self.logger.record_mean("eye/saccade_end_ms", float(info["saccade_end_ms"]))
-                self._acc[i] = 0.0
-        return True
+def _flatten(cb: BaseCallback) -> list[BaseCallback]:
+    if isinstance(cb, CallbackList):
+        return [c for sub in cb.callbacks for c in _flatten(sub)]
+    return [cb]
 
 
-class SaveVecNormalizeCallback(BaseCallback):
-    """``callback_on_new_best`` of the EvalCallback: saves the training env's VecNormalize
-    statistics next to ``best_model.zip`` (as ``best_vecnormalize.pkl``), so the best model is
-    always evaluated with the statistics it was selected with."""
+def _base_venv(venv: VecEnv) -> VecEnv:
+    while isinstance(venv, VecEnvWrapper):
+        venv = venv.venv
+    return venv
 
-    def __init__(self, save_path: str | Path, name: str = "best_vecnormalize.pkl",
-                 verbose: int = 0) -> None:
-        super().__init__(verbose)
+
+def monitor_folder(venv: VecEnv) -> Path | None:
+    """The folder of the training env's Monitor CSV (the zoo's run folder), if it writes one."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.vec_env import BioEyeBatchedVecEnv
+
+    base = _base_venv(venv)
+    writer = None
+    if isinstance(base, BioEyeBatchedVecEnv):
+        writer = base._writer
+    elif isinstance(base, DummyVecEnv):
+        env = base.envs[0]
+        while env is not None and not isinstance(env, Monitor):
+            env = getattr(env, "env", None)
+        writer = None if env is None else env.results_writer
+    if writer is None:
+        return None
+    return Path(writer.file_handler.name).parent
+
+
+class SaveBestVecNormalize(BaseCallback):
+    """``callback_on_new_best``: saves the training env's VecNormalize as
+    ``best_vecnormalize.pkl`` and the best step and return in ``best_model.json`` next to
+    ``best_model.zip``, then runs the zoo's own ``callback_on_new_best`` (if any)."""
+
+    def __init__(self, save_path: str | Path, then: BaseCallback | None = None) -> None:
+        super().__init__(0)
         self.save_path = Path(save_path)
-        self.name = name
+        self.then = then
 
     def _on_step(self) -> bool:
         vn = self.model.get_vec_normalize_env()
         if vn is not None:
-            vn.save(str(self.save_path / self.name))
+            vn.save(str(self.save_path / "best_vecnormalize.pkl"))
         best = {"num_timesteps": int(self.num_timesteps),
                 "best_mean_reward": float(getattr(self.parent, "best_mean_reward", np.nan))}
         (self.save_path / "best_model.json").write_text(json.dumps(best) + "\n")
+        if self.then is not None:
+            self.then.parent = self.parent
+            return self.then.on_step()
         return True
 
 
 class LatestReplayCheckpoint(CheckpointCallback):
-    """SB3's CheckpointCallback (model, VecNormalize and, for off-policy algorithms, the
-    replay buffer at every ``save_freq`` calls) that deletes the replay buffers of older
-    checkpoints: resuming needs only the latest, and each one is megabytes."""
+    """SB3's CheckpointCallback with the VecNormalize statistics of every checkpoint and, for
+    off-policy algorithms, the replay buffer of the latest one only (each is megabytes)."""
 
     def _on_step(self) -> bool:
         result = super()._on_step()
@@ -79,26 +107,168 @@ class LatestReplayCheckpoint(CheckpointCallback):
         return result
 
 
-class ProgressRecordCallback(BaseCallback):
-    """Writes ``progress.json`` (timesteps, wall time s, env steps/s) every ``every`` calls
-    and at the end, so a killed run says how far it got."""
+class BioEyeRunCallback(BaseCallback):
+    """The run's evaluation, checkpoints, metadata and cost-term logs (see the module doc).
 
-    def __init__(self, path: str | Path, every: int = 1000, t0: float | None = None) -> None:
-        super().__init__(0)
-        self.path = Path(path)
-        self.every = max(1, int(every))
-        self.t0 = time.time() if t0 is None else t0
+    Args:
+        save_replay_buffer: save the replay buffer with the checkpoints of off-policy
+            algorithms (only the latest is kept).
+        verbose: 1 prints what it changed in the zoo's callbacks.
+    """
 
-    def _write(self) -> None:
-        wall = time.time() - self.t0
-        rec = {"num_timesteps": int(self.num_timesteps), "wall_time_s": round(wall, 2),
-               "steps_per_s": round(self.num_timesteps / max(wall, 1e-9), 1)}
-        self.path.write_text(json.dumps(rec) + "\n")
+    def __init__(self, save_replay_buffer: bool = True, verbose: int = 1) -> None:
+        super().__init__(verbose)
+        self.save_replay_buffer = bool(save_replay_buffer)
+        self.run_dir: Path | None = None
+        self.t0 = time.time()
+
+    # --- setup ------------------------------------------------------------------------------
+
+    def _on_training_start(self) -> None:
+        self.t0 = time.time()
+        self._acc = np.zeros((self.training_env.num_envs, len(COST_TERMS)))
+        self.run_dir = monitor_folder(self.training_env)
+        root = self.locals.get("callback")
+        siblings = _flatten(root) if isinstance(root, BaseCallback) else []
+        for cb in siblings:
+            if isinstance(cb, EvalCallback):
+                self._fix_eval(cb)
+                if self.run_dir is None and cb.log_path is not None:
+                    self.run_dir = Path(cb.log_path).parent
+        if isinstance(root, CallbackList):
+            self._replace_checkpoints(root)
+        if self.run_dir is not None:
+            self.write_metadata()
+
+    def _fix_eval(self, cb: EvalCallback) -> None:
+        from agents.rl import make_eval_vec_env
+
+        old = cb.eval_env
+        kwargs = dict(old.get_attr("spec")[0].kwargs)
+        new = make_eval_vec_env(kwargs, old if isinstance(old, VecNormalize) else None)
+        old.close()
+        cb.eval_env = new
+        n = max(N_GOALS, int(math.ceil(cb.n_eval_episodes / N_GOALS)) * N_GOALS)
+        if self.verbose and n != cb.n_eval_episodes:
+            print(f"BioEyeRunCallback: evaluation on the fixed {N_GOALS}-target set, "
+                  f"n_eval_episodes {cb.n_eval_episodes} -> {n}")
+        cb.n_eval_episodes = n
+        cb.deterministic = True
+        if cb.best_model_save_path is not None:
+            best = SaveBestVecNormalize(cb.best_model_save_path, cb.callback_on_new_best)
+            best.init_callback(self.model)
+            best.parent = cb
+            cb.callback_on_new_best = best
+
+    def _replace_checkpoints(self, root: CallbackList) -> None:
+        for i, cb in enumerate(root.callbacks):
+            if isinstance(cb, CallbackList):
+                self._replace_checkpoints(cb)
+            elif type(cb) is CheckpointCallback:
+                off_policy = hasattr(self.model, "replay_buffer")
+                new = LatestReplayCheckpoint(
+                    cb.save_freq, cb.save_path, cb.name_prefix,
+                    save_replay_buffer=self.save_replay_buffer and off_policy,
+                    save_vecnormalize=True, verbose=cb.verbose)
+                new.init_callback(self.model)
+                root.callbacks[i] = new
+
+    # --- metadata ---------------------------------------------------------------------------
+
+    def metadata(self) -> dict[str, Any]:
+        import gymnasium
+        import rl_zoo3
+        import stable_baselines3 as sb3
+        import torch
+
+        import eye_gym
+        from eye_gym.envs.bioeye import BioEyeEnv
+
+        env = _base_venv(self.training_env)
+        spec = env.get_attr("spec")[0]
+        env_kwargs = {k: v for k, v in (spec.kwargs or {}).items() if k != "render_mode"}
+        e = BioEyeEnv(**env_kwargs)
+        vn = self.model.get_vec_normalize_env()
+        shaping = _wrapper_metadata(self.training_env)
+        best_file = None if self.run_dir is None else self.run_dir / "best_model.json"
+        return {
+            "algo": type(self.model).__name__.lower(), "env": spec.id,
+            "command": " ".join(getattr(sys, "orig_argv", sys.argv)),
+            "seed": self.model.seed, "n_envs": int(self.training_env.num_envs),
+            "vec_env": type(env).__name__, "env_kwargs": env_kwargs,
+            "normalize": vn is not None,
+            "normalize_kwargs": None if vn is None else {
+                "norm_obs": vn.norm_obs, "norm_reward": vn.norm_reward,
+                "clip_obs": vn.clip_obs, "epsilon": vn.epsilon, "gamma": vn.gamma},
+            **shaping,
+            "plant_digest": e.plant.params.digest(), "cost_params": e.cost.to_dict(),
+            "num_timesteps": int(self.model.num_timesteps),
+            "wall_time_s": round(time.time() - self.t0, 1),
+            "best": json.loads(best_file.read_text()) if best_file and best_file.is_file()
+            else None,
+            "eye_gym_version": eye_gym.__version__, "rl_zoo3_version": rl_zoo3.__version__,
+            "stable_baselines3_version": sb3.__version__, "torch_version": torch.__version__,
+            "gymnasium_version": gymnasium.__version__,
+            "python_version": sys.version.split()[0],
+            "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        }
+
+    def write_metadata(self) -> None:
+        assert self.run_dir is not None
+        path = self.run_dir / "metadata.json"
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(self.metadata(), indent=2, default=str) + "\n")
+        tmp.replace(path)  # atomic: a killed run never leaves half a file
+
+    # --- per step ---------------------------------------------------------------------------
 
     def _on_step(self) -> bool:
-        if self.n_calls % self.every == 0:
-            self._write()
+        """Log per finished episode the weighted cost terms (``cost/J_<term>`` = -sum of
+        ``reward_<term>``), ``cost/J``, the gaze error (deg), the saccade end (ms) and the
+        success flag, averaged over the episodes since the last dump."""
+        infos = self.locals.get("infos", [])
+        dones = self.locals.get("dones", np.zeros(len(infos), bool))
+        for i, info in enumerate(infos):
+            for j, k in enumerate(COST_TERMS):
+                self._acc[i, j] += info.get(f"reward_{k}", 0.0)
+            if dones[i]:
+                terms = -self._acc[i]
+                for j, k in enumerate(COST_TERMS):
+                    self.logger.record_mean(f"cost/J_{k}", float(terms[j]))
+                self.logger.record_mean("cost/J", float(terms.sum()))
+                if info.get("gaze_error_deg") is not None:
+                    self.logger.record_mean("eye/gaze_error_deg", float(info["gaze_error_deg"]))
+                if info.get("is_success") is not None:
+                    self.logger.record_mean("eye/success", float(info["is_success"]))
+                if info.get("saccade_end_ms") is not None:
+                    self.logger.record_mean("eye/saccade_end_ms", float(info["saccade_end_ms"]))
+                self._acc[i] = 0.0
         return True
 
     def _on_training_end(self) -> None:
-        self._write()
+        if self.run_dir is not None:
+            self.write_metadata()
+
+
+def _wrapper_metadata(venv: VecEnv) -> dict[str, Any]:
+    """What a loader must know of the training wrappers: the DeltaAction scale, the shaping."""
+    from agents.rl import DeltaAction, PotentialShaping
+    from agents.vec_env import BioEyeBatchedVecEnv
+
+    base = _base_venv(venv)
+    out: dict[str, Any] = {"delta_action_scale": None, "reward_shaping": None}
+    if isinstance(base, BioEyeBatchedVecEnv):
+        out["delta_action_scale"] = base.delta_scale
+        if base.shaping is not None:
+            out["reward_shaping"] = {"type": "potential", "scale": base.shaping.scale,
+                                     "gamma": base.shaping.gamma}
+        return out
+    env = getattr(base, "envs", [None])[0]
+    while env is not None and hasattr(env, "env"):
+        if isinstance(env, DeltaAction):
+            out["delta_action_scale"] = env.scale
+        elif isinstance(env, PotentialShaping):
+            out["reward_shaping"] = {"type": "potential", "scale": env.scale,
+                                     "gamma": env.gamma}
+        env = env.env
+    return out

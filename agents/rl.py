@@ -247,20 +247,55 @@ class SB3Policy(SaccadePolicy):
 
 # --- locating and loading artefacts -----------------------------------------------------------
 
-def _vecnormalize_beside(model_path: Path) -> Path | None:
-    """Normalisation statistics that belong to a model zip, by the naming of ``train.py``."""
+ZOO_PARAMS_DIR = ENV_ID  # the zoo keeps vecnormalize.pkl and config.yml in <run>/BioEye-v0/
+
+
+def _vecnormalize_for(model_path: Path) -> Path | None:
+    """The normalisation statistics that belong to a model zip: a checkpoint's own
+    ``rl_model_vecnormalize_<N>_steps.pkl``, the best model's ``best_vecnormalize.pkl``, else
+    ``vecnormalize.pkl`` beside the zip (the shipped layout) or in the zoo's ``<run>/BioEye-v0/``.
+    """
     stem, d = model_path.stem, model_path.parent
-    candidates = []
     if stem.startswith("rl_model_") and stem.endswith("_steps"):
-        candidates.append(d / stem.replace("rl_model_", "rl_model_vecnormalize_", 1))
-    if stem == "best_model":
-        candidates.append(d / "best_vecnormalize")
-    candidates.append(d / "vecnormalize")
-    for c in candidates:
-        p = c.with_suffix(".pkl")
-        if p.is_file():
-            return p
+        own = d / (stem.replace("rl_model_", "rl_model_vecnormalize_", 1) + ".pkl")
+        return own if own.is_file() else None  # another step's statistics would be wrong
+    candidates = [d / "best_vecnormalize.pkl"] if stem == "best_model" else []
+    candidates += [d / "vecnormalize.pkl", d / ZOO_PARAMS_DIR / "vecnormalize.pkl"]
+    return next((c for c in candidates if c.is_file()), None)
+
+
+def _run_normalized(model_path: Path, metadata: dict) -> bool | None:
+    """Whether the run normalised observations (metadata.json or the zoo's config.yml);
+    None if neither says."""
+    if "normalize" in metadata:
+        return bool(metadata["normalize"])
+    hp = metadata.get("hyperparams") or {}
+    if "normalize" in hp:
+        return str(hp["normalize"]) not in ("False", "false", "0", "None", "")
+    cfg = model_path.parent / ZOO_PARAMS_DIR / "config.yml"
+    if cfg.is_file():
+        return "normalize" in read_zoo_config(cfg)
     return None
+
+
+def read_zoo_config(path: Path) -> dict:
+    """The zoo's ``config.yml`` (a YAML-dumped OrderedDict of the run's hyperparameters) as a
+    dict, read without constructing arbitrary Python objects."""
+    import yaml
+
+    class _Loader(yaml.SafeLoader):
+        pass
+
+    def _ordered(loader, node):
+        return dict(loader.construct_sequence(node, deep=True))
+
+    _Loader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict",
+                            _ordered)
+    _Loader.add_multi_constructor("tag:yaml.org,2002:python/", lambda ld, s, n: None)
+    try:
+        return dict(yaml.load(path.read_text(), Loader=_Loader) or {})
+    except (OSError, yaml.YAMLError, TypeError, ValueError) as e:
+        raise ValueError(f"could not read the zoo config {path}: {e}") from e
 
 
 def resolve_artifacts(algo: str, path: str | Path | None = None,
@@ -268,29 +303,27 @@ def resolve_artifacts(algo: str, path: str | Path | None = None,
     """(model zip, VecNormalize pickle or None, metadata JSON or None) for ``path``.
 
     ``path`` None is the shipped agent of ``algo``; a folder is the shipped layout
-    (``model.zip``) or a ``train.py`` run folder, from which ``which`` picks ``"best"``
+    (``model.zip``) or a zoo run folder, from which ``which`` picks ``"best"``
     (``best_model.zip``), ``"final"`` (``BioEye-v0.zip``) or ``"last-checkpoint"``.
+
+    Raises:
+        ValueError: unknown ``algo`` or ``which``, or no model at ``path``.
     """
     algo = str(algo).lower()
     if algo not in ALGO_NAMES:
         raise ValueError(f"unknown algo {algo!r}; choose from {ALGO_NAMES}")
+    if which not in ("best", "final", "last-checkpoint"):
+        raise ValueError(f"which must be 'best', 'final' or 'last-checkpoint', got {which!r}")
     p = SHIPPED_DIR / algo if path is None else Path(path)
     if p.is_dir():
-        if (p / "model.zip").is_file():
-            model = p / "model.zip"
-        elif which == "best" and (p / "best_model.zip").is_file():
-            model = p / "best_model.zip"
-        elif which in ("best", "final") and (p / f"{ENV_ID}.zip").is_file():
-            model = p / f"{ENV_ID}.zip"
-        elif which == "last-checkpoint" or which in ("best", "final"):
-            ckpts = sorted(p.glob("rl_model_*_steps.zip"),
-                           key=lambda f: int(f.stem.split("_")[-2]))
-            if not ckpts:
-                raise ValueError(f"no model found in {p} (expected model.zip, best_model.zip, "
-                                 f"{ENV_ID}.zip or rl_model_<N>_steps.zip)")
-            model = ckpts[-1]
-        else:
-            raise ValueError(f"which must be 'best', 'final' or 'last-checkpoint', got {which!r}")
+        ckpts = sorted(p.glob("rl_model_*_steps.zip"), key=lambda f: int(f.stem.split("_")[-2]))
+        order = {"best": ["model.zip", "best_model.zip", f"{ENV_ID}.zip"],
+                 "final": ["model.zip", f"{ENV_ID}.zip"], "last-checkpoint": []}[which]
+        found = [p / n for n in order if (p / n).is_file()] + ckpts[-1:]
+        if not found:
+            raise ValueError(f"no model found in {p} (expected model.zip, best_model.zip, "
+                             f"{ENV_ID}.zip or rl_model_<N>_steps.zip)")
+        model = found[0]
     elif p.is_file():
         model = p
     elif p.with_suffix(".zip").is_file():
@@ -299,18 +332,70 @@ def resolve_artifacts(algo: str, path: str | Path | None = None,
         hint = " (no shipped agent: train one with train.py and ship it)" if path is None else ""
         raise ValueError(f"no {algo} model at {p}{hint}")
     meta = model.parent / METADATA_FILE
-    return model, _vecnormalize_beside(model), meta if meta.is_file() else None
+    return model, _vecnormalize_for(model), meta if meta.is_file() else None
 
 
 def read_obs_rms(path: Path) -> tuple[tuple[np.ndarray, np.ndarray], float, float]:
-    """``((mean, var), clip_obs, epsilon)`` from a pickled ``VecNormalize``."""
+    """``((mean, var), clip_obs, epsilon)`` from a pickled ``VecNormalize``.
+
+    Raises:
+        ValueError: the file is not a VecNormalize pickle, or its statistics are not finite or
+            have a negative variance (the policy would act on garbage).
+    """
     try:
         with open(path, "rb") as f:
             vn = pickle.load(f)
         rms = vn.obs_rms
-        return (np.asarray(rms.mean), np.asarray(rms.var)), float(vn.clip_obs), float(vn.epsilon)
+        mean, var = np.asarray(rms.mean, float), np.asarray(rms.var, float)
+        clip_obs, eps = float(vn.clip_obs), float(vn.epsilon)
     except Exception as e:  # corrupt file or not a VecNormalize pickle
         raise ValueError(f"could not read VecNormalize statistics from {path}: {e}") from e
+    if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(var))):
+        raise ValueError(f"VecNormalize statistics in {path} are not finite "
+                         f"(mean {mean.tolist()}, var {var.tolist()})")
+    if np.any(var < 0):
+        raise ValueError(f"VecNormalize statistics in {path} have a negative variance: "
+                         f"{var.tolist()}")
+    if not (np.isfinite(clip_obs) and clip_obs > 0 and np.isfinite(eps) and eps > 0):
+        raise ValueError(f"VecNormalize in {path}: clip_obs {clip_obs} and epsilon {eps} "
+                         "must be finite and > 0")
+    return (mean, var), clip_obs, eps
+
+
+def check_model_zip(path: Path) -> None:
+    """Check that ``path`` is an intact SB3 model archive (zip CRCs of every member).
+
+    Raises:
+        ValueError: not a zip, or a member (e.g. ``policy.pth``) fails its CRC check.
+    """
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path} is not a Stable-Baselines3 model (not a zip archive)")
+    try:
+        with zipfile.ZipFile(path) as z:
+            bad = z.testzip()
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as e:
+        raise ValueError(f"{path} is a corrupt model archive: {e}") from e
+    if bad is not None:
+        raise ValueError(f"{path} is corrupt: its member {bad!r} fails the zip CRC check "
+                         "(the file was damaged after it was saved)")
+
+
+def make_eval_vec_env(env_kwargs: dict | None = None, like: Any = None):
+    """The evaluation VecEnv of every run: one ``Monitor``-wrapped BioEye-v0 with the exact
+    cost (no training wrapper, no shaping), cycling the fixed 24-target zero-initial set
+    (:class:`GoalCycleWrapper`), normalised like ``like`` (a training-side ``VecNormalize``,
+    frozen: ``training=False, norm_reward=False``) when given."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    kwargs = {k: v for k, v in (env_kwargs or {}).items() if k != "render_mode"}
+    venv = DummyVecEnv([lambda: Monitor(GoalCycleWrapper(gym.make(ENV_ID, **kwargs)))])
+    if like is None:
+        return venv
+    out = VecNormalize(venv, training=False, norm_obs=like.norm_obs, norm_reward=False,
+                       clip_obs=like.clip_obs, epsilon=like.epsilon, gamma=like.gamma)
+    out.obs_rms = like.obs_rms.copy() if hasattr(like.obs_rms, "copy") else like.obs_rms
+    return out
 
 
 def _reference_spaces(env_kwargs: dict | None = None):
@@ -352,8 +437,13 @@ def load_policy(algo: str, path: str | Path | None = None, deterministic: bool =
             raise ValueError(f"corrupt metadata {meta_path}: {e}") from e
     if metadata.get("algo") and metadata["algo"] != algo.lower():
         raise ValueError(f"{model_path} holds a {metadata['algo']} agent, not {algo}")
-    if not zipfile.is_zipfile(model_path):
-        raise ValueError(f"{model_path} is not a Stable-Baselines3 model (not a zip archive)")
+    check_model_zip(model_path)
+    normalized = _run_normalized(model_path, metadata)
+    if normalized and vn_path is None:
+        raise ValueError(f"{model_path} was trained with normalised observations but its "
+                         "VecNormalize statistics are missing (expected "
+                         f"{_expected_vecnormalize(model_path)}); refusing to act on raw "
+                         "observations")
     cls = algo_class(algo)
     try:
         with warnings.catch_warnings():
@@ -376,10 +466,19 @@ def load_policy(algo: str, path: str | Path | None = None, deterministic: bool =
                          f"this plant is {digest}")
     if not check_plant:
         metadata.pop("plant_digest", None)
-    if vn_path is not None:
+    if vn_path is not None and normalized is not False:
         obs_rms, clip_obs, eps = read_obs_rms(vn_path)
         return SB3Policy(model, algo, obs_rms, clip_obs, eps, deterministic, metadata)
     return SB3Policy(model, algo, deterministic=deterministic, metadata=metadata)
+
+
+def _expected_vecnormalize(model_path: Path) -> str:
+    stem, d = model_path.stem, model_path.parent
+    if stem.startswith("rl_model_") and stem.endswith("_steps"):
+        return str(d / (stem.replace("rl_model_", "rl_model_vecnormalize_", 1) + ".pkl"))
+    if stem == "model":
+        return str(d / "vecnormalize.pkl")
+    return f"{d / 'best_vecnormalize.pkl'} or {d / ZOO_PARAMS_DIR / 'vecnormalize.pkl'}"
 
 
 def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None,
@@ -405,44 +504,6 @@ def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None
     else:
         metadata["model_num_timesteps"] = metadata.get("num_timesteps")
     (out / METADATA_FILE).write_text(json.dumps(metadata, indent=2, sort_keys=True) + "\n")
-    return out
-
-
-def rollout(policy: SaccadePolicy, env, goal=None, start="zero", seed: int | None = None
-            ) -> dict[str, float]:
-    """One episode of ``policy`` on the unwrapped BioEye ``env``: exact cost terms and gaze
-    error (used by the tests, the learning curves and quick checks)."""
-    base = getattr(env, "unwrapped", env)
-    opts = {"start": start}
-    if goal is not None:
-        opts["goal"] = tuple(goal)
-    obs, info = base.reset(seed=seed, options=opts)
-    policy.reset(base, obs, info)
-    totals = {"duration": 0.0, "accuracy": 0.0, "energy": 0.0}
-    while True:
-        obs, r, term, trunc, info = base.step(policy.act(obs))
-        for k in totals:
-            totals[k] += info[f"reward_{k}"]
-        if term or trunc:
-            break
-    J = -(totals["duration"] + totals["accuracy"] + totals["energy"])
-    return {"J": J, "J_duration_w": -totals["duration"], "J_accuracy_w": -totals["accuracy"],
-            "J_energy_w": -totals["energy"], "gaze_error_deg": float(info["gaze_error_deg"]),
-            "saccade_end_ms": float(info["saccade_end_ms"] or np.nan),
-            "is_success": float(info["is_success"])}
-
-
-def evaluate_set(policy: SaccadePolicy, goals: Sequence[Sequence[float]] | None = None,
-                 env_kwargs: dict | None = None) -> dict[str, float]:
-    """Mean (and std of J) of :func:`rollout` over ``goals`` (default: the 24-target set)
-    from primary position."""
-    from eye_gym.envs.bioeye import BioEyeEnv
-
-    env = BioEyeEnv(**(env_kwargs or {}))
-    rows = [rollout(policy, env, goal=g) for g in (paper_goals() if goals is None else goals)]
-    out = {k: float(np.nanmean([r[k] for r in rows])) for k in rows[0]}
-    out["J_std"] = float(np.std([r["J"] for r in rows]))
-    out["n"] = len(rows)
     return out
 
 

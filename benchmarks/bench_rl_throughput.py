@@ -1,7 +1,12 @@
-"""Training throughput (env steps/s) of PPO and SAC with the shipped hyperparameters, against
-the anchor of the bare env stepped with random actions in the same run.
+"""Training throughput (env steps/s) of PPO and SAC: the batched SB3 VecEnv
+(:class:`agents.vec_env.BioEyeBatchedVecEnv`) against ``DummyVecEnv`` of 8 single envs, all in
+one run, with the bare batched env stepped with random actions as the anchor.
 
-    OMP_NUM_THREADS=1 python benchmarks/bench_rl_throughput.py [--steps-ppo N] [--steps-sac N]
+    OMP_NUM_THREADS=1 python benchmarks/bench_rl_throughput.py [--rollouts 2] [--sac-steps N]
+
+PPO rows share every algorithm setting (hyperparams/ppo.yml with a rollout of 16384 steps and
+minibatches of 4096, so each row does the same gradient work per env step); only the VecEnv
+and the split of the rollout into eyes x n_steps differ. The "shipped" row is ppo.yml as is.
 """
 
 from __future__ import annotations
@@ -16,37 +21,73 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 
-def bare_env_rate(seconds: float = 2.0) -> float:
-    import gymnasium as gym
+def bare_batched_rate(n: int = 256, seconds: float = 2.0) -> float:
+    """Env steps/s of the native batched env (same-step autoreset), random actions."""
     import numpy as np
+    from gymnasium.vector import AutoresetMode
+
+    from eye_gym.envs.vector import BioEyeVectorEnv
+
+    env = BioEyeVectorEnv(n, autoreset_mode=AutoresetMode.SAME_STEP)
+    env.reset(seed=0)
+    acts = np.random.default_rng(0).uniform(-1, 1, (64, n, 6)).astype(np.float32)
+    k, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        env.step(acts[k % 64])
+        k += 1
+    return k * n / (time.perf_counter() - t0)
+
+
+def make_venv(kind: str, n: int, gamma: float, norm_reward: bool, shaping: bool = False):
+    import gymnasium as gym
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
 
     import eye_gym  # noqa: F401
+    from agents.rl import PotentialShaping
+    from agents.vec_env import BioEyeBatchedVecEnv
 
-    env = gym.make("BioEye-v0")
-    env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    acts = rng.uniform(-1, 1, (4096, 6)).astype(np.float32)
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        _, _, term, _, _ = env.step(acts[n % 4096])
-        n += 1
-        if term:
-            env.reset()
-    return n / (time.perf_counter() - t0)
+    if kind == "batched":
+        tmpl = PotentialShaping(gym.make("BioEye-v0"), gamma=gamma) if shaping else None
+        venv = BioEyeBatchedVecEnv(n, shaping=tmpl)
+        venv.seed(0)
+    else:
+        wrap = (lambda e: PotentialShaping(e, gamma=gamma)) if shaping else None
+        venv = make_vec_env("BioEye-v0", n_envs=n, seed=0, wrapper_class=wrap)
+    return VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, gamma=gamma)
 
 
-def algo_rate(algo: str, steps: int) -> float:
+def ppo_rate(kind: str, n: int, n_steps: int, batch_size: int, rollouts: int) -> float:
     import torch
 
     torch.set_num_threads(1)
-    import train
-    from agents.rl import algo_class
+    from stable_baselines3 import PPO
 
-    run, kwargs = train.split_hyperparams(train.load_hyperparams(algo, train.ENV_ID))
-    gamma = float(kwargs.get("gamma", 0.99))
-    env, _ = train.make_envs(train.ENV_ID, run["n_envs"], 0, {}, None, "dummy",
-                             run["env_wrapper"], run["normalize"], run["normalize_kwargs"], gamma)
-    model = algo_class(algo)(run["policy"], env, seed=0, device="cpu", **kwargs)
+    import train
+
+    hp = train.yml_hyperparams("ppo")
+    kwargs = train.algo_kwargs(hp)
+    kwargs.update(n_steps=n_steps, batch_size=batch_size)
+    model = PPO(env=make_venv(kind, n, kwargs["gamma"], True), seed=0, device="cpu", **kwargs)
+    t0 = time.perf_counter()
+    model.learn(rollouts * n * n_steps)
+    return model.num_timesteps / (time.perf_counter() - t0)
+
+
+def sac_rate(kind: str, n: int, steps: int, gradient_steps: int, batch_size: int) -> float:
+    import torch
+
+    torch.set_num_threads(1)
+    from stable_baselines3 import SAC
+
+    import train
+
+    hp = train.yml_hyperparams("sac")
+    kwargs = train.algo_kwargs(hp)
+    kwargs.update(gradient_steps=gradient_steps, batch_size=batch_size,
+                  learning_starts=min(kwargs["learning_starts"], steps // 4))
+    model = SAC(env=make_venv(kind, n, kwargs["gamma"], False, shaping=True), seed=0,
+                device="cpu", **kwargs)
     t0 = time.perf_counter()
     model.learn(steps)
     return model.num_timesteps / (time.perf_counter() - t0)
@@ -54,13 +95,34 @@ def algo_rate(algo: str, steps: int) -> float:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--steps-ppo", type=int, default=50_000)
-    p.add_argument("--steps-sac", type=int, default=10_000)
+    p.add_argument("--rollouts", type=int, default=2, help="PPO rollouts of 16384 steps per row")
+    p.add_argument("--eyes", type=int, default=256, help="eyes of the batched rows (>= 256)")
+    p.add_argument("--sac-steps", type=int, default=60_000)
+    p.add_argument("--sac-eyes", type=int, default=256)
+    p.add_argument("--sac-gradient-steps", type=int, default=8)
+    p.add_argument("--sac-batch", type=int, default=1024)
     a = p.parse_args()
-    print(f"anchor: bare BioEye-v0, random actions: {bare_env_rate():,.0f} env steps/s")
-    print(f"PPO (hyperparams/ppo.yml): {algo_rate('ppo', a.steps_ppo):,.0f} env steps/s")
-    print(f"SAC (hyperparams/sac.yml): {algo_rate('sac', a.steps_sac):,.0f} env steps/s "
-          "(includes learning_starts random steps)")
+    rollout = 16384
+    print(f"anchor: bare BioEyeVectorEnv({a.eyes}), random actions: "
+          f"{bare_batched_rate(a.eyes):,.0f} env steps/s")
+    rows = []
+    d8 = ppo_rate("dummy", 8, rollout // 8, 4096, a.rollouts)
+    rows.append(("PPO", "DummyVecEnv", 8, f"n_steps {rollout // 8}, batch 4096", d8))
+    bN = ppo_rate("batched", a.eyes, rollout // a.eyes, 4096, a.rollouts)
+    rows.append(("PPO", "batched", a.eyes, f"n_steps {rollout // a.eyes}, batch 4096", bN))
+    sh = ppo_rate("dummy", 8, 256, 256, max(1, a.rollouts * rollout // 2048 // 4))
+    rows.append(("PPO", "DummyVecEnv", 8, "ppo.yml as shipped (n_steps 256, batch 256)", sh))
+    s8 = sac_rate("dummy", 8, 4000, 1, 256)
+    rows.append(("SAC", "DummyVecEnv", 8, "sac.yml as shipped (gradient_steps 1, batch 256)",
+                 s8))
+    sN = sac_rate("batched", a.sac_eyes, a.sac_steps, a.sac_gradient_steps, a.sac_batch)
+    rows.append(("SAC", "batched", a.sac_eyes,
+                 f"gradient_steps {a.sac_gradient_steps}, batch {a.sac_batch}", sN))
+    print("\n| algo | VecEnv | eyes | settings | env steps/s |\n|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]} | {r[4]:,.0f} |")
+    print(f"\nPPO batched / DummyVecEnv(8), same settings: {bN / d8:.1f}x")
+    print(f"SAC batched / DummyVecEnv(8) as shipped: {sN / s8:.1f}x")
 
 
 if __name__ == "__main__":

@@ -13,7 +13,15 @@
 #   optimal policy (Ng et al. 1999); the EvalCallback and every reported number use the exact
 #   cost. Probe (seed 0, the earlier cost lambda_A 30 / lambda_E 0.1 / beta 0.004): without
 #   it SAC reached J = 4.2 at 30k steps, with it J = 1.7.
+# Every run: agents.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
+# exact cost (never the shaping), saves VecNormalize with checkpoints and the best model, and
+# writes metadata.json; the Monitor CSV keeps the gaze error, saccade end and success.
+# Batched training (one compiled step for all eyes): `train.py --vec-env batched`, or add
+# `vec_env_wrapper: agents.vec_env.batched` here (then n_envs >= 256 pays, see docs/rl.md).
 BioEye-v0:
+  callback:
+    - agents.callbacks.BioEyeRunCallback
+  monitor_kwargs: "dict(info_keywords=('gaze_error_deg', 'saccade_end_ms', 'is_success'))"
   n_envs: 8
   policy: 'MlpPolicy'
   n_timesteps: !!float 6e4
