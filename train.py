@@ -23,6 +23,7 @@ run's ``metadata.json`` come from ``agents.callbacks.BioEyeRunCallback``, named 
 from __future__ import annotations
 
 import argparse
+import functools
 import inspect
 import json
 import os
@@ -96,7 +97,14 @@ def model_algo(path: Path) -> str | None:
         return None
     module = str(data.get("policy_class", {}).get("__module__", ""))
     parts = module.split(".")
-    return parts[1] if len(parts) > 2 and parts[0] == "stable_baselines3" else None
+    if len(parts) > 2 and parts[0] == "stable_baselines3" and parts[1] != "common":
+        return parts[1]
+    # PPO's MlpPolicy lives in stable_baselines3.common: tell the algorithms by their fields
+    if "clip_range" in data and "n_epochs" in data:
+        return "ppo"
+    if "target_entropy" in data:
+        return "sac"
+    return None
 
 
 def latest_checkpoint(run_dir: Path) -> Path:
@@ -198,6 +206,7 @@ def prepare(argv: list[str]) -> list[str]:
 
 # --- the zoo, subclassed where our layout needs it --------------------------------------------
 
+@functools.lru_cache(maxsize=1)
 def _manager_class():
     from rl_zoo3.exp_manager import ExperimentManager
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -193,7 +194,7 @@ class BioEyeRunCallback(BaseCallback):
         best_file = None if self.run_dir is None else self.run_dir / "best_model.json"
         return {
             "algo": type(self.model).__name__.lower(), "env": spec.id,
-            "command": " ".join(getattr(sys, "orig_argv", sys.argv)),
+            "command": " ".join(["python", *map(shlex.quote, sys.argv)]),
             "seed": self.model.seed, "n_envs": int(self.training_env.num_envs),
             "vec_env": type(env).__name__, "env_kwargs": env_kwargs,
             "normalize": vn is not None,

@@ -65,8 +65,7 @@ def ppo_rate(kind: str, n: int, n_steps: int, batch_size: int, rollouts: int) ->
 
     import train
 
-    hp = train.yml_hyperparams("ppo")
-    kwargs = train.algo_kwargs(hp)
+    kwargs = train.zoo_hyperparams("ppo")
     kwargs.update(n_steps=n_steps, batch_size=batch_size)
     model = PPO(env=make_venv(kind, n, kwargs["gamma"], True), seed=0, device="cpu", **kwargs)
     t0 = time.perf_counter()
@@ -82,8 +81,7 @@ def sac_rate(kind: str, n: int, steps: int, gradient_steps: int, batch_size: int
 
     import train
 
-    hp = train.yml_hyperparams("sac")
-    kwargs = train.algo_kwargs(hp)
+    kwargs = train.zoo_hyperparams("sac")
     kwargs.update(gradient_steps=gradient_steps, batch_size=batch_size,
                   learning_starts=min(kwargs["learning_starts"], steps // 4))
     model = SAC(env=make_venv(kind, n, kwargs["gamma"], False, shaping=True), seed=0,

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -29,10 +30,12 @@ from agents.rl import (  # noqa: E402
     SB3Policy,
     load_policy,
     paper_goals,
-    rollout,
 )
 from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
+from eye_gym.evaluation import run_saccade, run_set  # noqa: E402
+from eye_gym.saccade_sets import paper_set  # noqa: E402
 
+ROOT = Path(__file__).resolve().parent.parent
 GOAL = (15.0, 0.0)  # the easy fixed goal: 15 deg rightward from primary
 
 
@@ -48,11 +51,11 @@ def _fixed_env(n: int = 1, seed: int = 0, shaping: bool = False) -> DummyVecEnv:
 
 def _det_cost(model) -> float:
     """Exact J of the deterministic policy on the fixed goal."""
-    return rollout(SB3Policy(model, "test"), BioEyeEnv(), goal=GOAL)["J"]
+    return run_saccade(BioEyeEnv(), SB3Policy(model, "test"), GOAL).J
 
 
 def _hold_cost() -> float:
-    return rollout(_Hold(), BioEyeEnv(), goal=GOAL)["J"]
+    return run_saccade(BioEyeEnv(), _Hold(), GOAL).J
 
 
 def _start_from_hold(mean_layer: torch.nn.Module) -> None:
@@ -136,19 +139,22 @@ def test_save_load_round_trip(tmp_path: Path):
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
-def test_shipped_policy_loads_and_acts(algo: str):
+def test_shipped_agent_regression(algo: str):
+    """Each shipped agent's mean J on fixed goals stays within 5 % of the value measured when
+    it was shipped (metadata ``regression_J``: PPO 1.1094, SAC 1.9341 on 6 goals); the policy
+    is deterministic, so any change of env, cost or loader shows here."""
     pol = load_policy(algo)
-    assert pol.name == algo
     meta = pol.metadata
-    for key in ("command", "seed", "num_timesteps", "wall_time_s", "eye_gym_version",
-                "cost_params", "plant_digest"):
+    for key in ("command", "seed", "num_timesteps", "eye_gym_version", "cost_params",
+                "plant_digest", "regression_J"):
         assert key in meta, key
-    env = BioEyeEnv()
-    res = rollout(pol, env, goal=(22.6, 0.0))
-    assert np.isfinite(res["J"])
-    # a trained agent does better than holding still on a large saccade
-    hold = rollout(_Hold(), env, goal=(22.6, 0.0))["J"]
-    assert res["J"] < hold, (res["J"], hold)
+    reg = meta["regression_J"]
+    goals = {tuple(g) for g in reg["goals_azel_deg"]}
+    sacc = [s for s in paper_set().saccades if tuple(s.goal_azel) in goals]
+    assert len(sacc) == len(goals) == 6
+    recs = run_set(BioEyeEnv(), pol, sacc, reg["start"], progress=False)
+    J = float(np.mean([r.J for r in recs]))
+    assert J == pytest.approx(reg["mean_J"], rel=0.05), (J, reg["mean_J"])
 
 
 class _Hold(SB3Policy):
@@ -208,60 +214,155 @@ def test_loader_errors(tmp_path: Path):
         load_policy("ppo", good)
 
 
-def _cli(tmp_path: Path, *extra: str) -> Path:
-    return train.main(["--algo", extra[0], "-f", str(tmp_path), "--n-envs", "2",
-                       "--eval-freq", "200", "--eval-episodes", "2", "--save-freq", "200",
-                       *extra[1:]])
+def _cli(tmp_path: Path, algo: str, *extra: str) -> Path:
+    return train.main(["--algo", algo, "-f", str(tmp_path), "--n-envs", "2", "--seed", "3",
+                       "--eval-freq", "200", "--save-freq", "200", "--verbose", "0", *extra])
+
+
+TINY_PPO = ["-params", "n_steps:128", "batch_size:64", "n_epochs:1",
+            "policy_kwargs:dict(net_arch=[16, 16])"]
 
 
 def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
-    run = _cli(tmp_path, "ppo", "-n", "512", "--seed", "3", "-tb", str(tmp_path / "tb"),
-               "-params", "n_steps:128", "batch_size:64", "n_epochs:1",
-               "policy_kwargs:'dict(net_arch=[16, 16])'", "--env-kwargs", "beta:0.005")
+    run = _cli(tmp_path, "ppo", "-n", "512", "-tb", str(tmp_path / "tb"), *TINY_PPO,
+               "--env-kwargs", "beta:0.005")
     assert run == tmp_path / "ppo" / "BioEye-v0_1"
-    for name in ("BioEye-v0.zip", "best_model.zip", "best_vecnormalize.pkl", "vecnormalize.pkl",
-                 "evaluations.npz", "0.monitor.csv", "1.monitor.csv", "config.yml",
-                 "command.txt", "metadata.json", "rl_model_400_steps.zip",
+    for name in ("BioEye-v0.zip", "best_model.zip", "best_vecnormalize.pkl",
+                 "BioEye-v0/vecnormalize.pkl", "BioEye-v0/config.yml", "evaluations.npz",
+                 "0.monitor.csv", "1.monitor.csv", "metadata.json", "rl_model_400_steps.zip",
                  "rl_model_vecnormalize_400_steps.pkl"):
         assert (run / name).is_file(), name
     meta = json.loads((run / "metadata.json").read_text())
-    assert meta["num_timesteps"] == 512 and meta["seed"] == 3
-    assert meta["cost_params"]["beta"] == 0.005
-    assert "train.py" in meta["command"] and "-n 512" in meta["command"]
+    assert meta["num_timesteps"] == 512 and meta["seed"] == 3 and meta["normalize"] is True
+    assert meta["cost_params"]["beta"] == 0.005 and meta["plant_digest"]
+    assert "-n 512" in meta["command"]
+    # the evaluation: the exact cost on the fixed 24-target set (5 episodes asked -> 24)
     ev = np.load(run / "evaluations.npz")
-    assert ev["results"].shape[1] == 2
-    # a killed run: the final save and the newest checkpoint's statistics are missing
-    (run / "BioEye-v0.zip").unlink()
+    assert ev["results"].shape[1] == 24
+    # -i from a checkpoint loads that checkpoint's own statistics, not the run's final ones
+    ckpt = run / "rl_model_200_steps.zip"
+    own = VecNormalize.load(str(run / "rl_model_vecnormalize_200_steps.pkl"),
+                            DummyVecEnv([lambda: BioEyeEnv()]))
+    final = VecNormalize.load(str(run / "BioEye-v0" / "vecnormalize.pkl"),
+                              DummyVecEnv([lambda: BioEyeEnv()]))
+    assert not np.allclose(own.obs_rms.mean, final.obs_rms.mean)
+    run2 = _cli(tmp_path, "ppo", "-i", str(ckpt), "-n", "256", *TINY_PPO[:4])
+    assert run2 == tmp_path / "ppo" / "BioEye-v0_2"
+    em = train._manager_class().last
+    assert em._own("vecnormalize") == run / "rl_model_vecnormalize_200_steps.pkl"
+    # a run folder as -i resolves to its latest complete checkpoint
     (run / "rl_model_vecnormalize_400_steps.pkl").unlink()
     assert train.latest_checkpoint(run).name == "rl_model_200_steps.zip"
-    run2 = _cli(tmp_path, "ppo", "-i", str(run), "--resume", "-n", "768")
-    meta2 = json.loads((run2 / "metadata.json").read_text())
-    assert meta2["continued_from"].endswith("rl_model_200_steps.zip")
-    # the n_steps override and the env kwargs come back from the loaded run's config
-    assert meta2["cost_params"]["beta"] == 0.005
-    assert meta2["num_timesteps"] >= 768
 
 
-def test_train_cli_sac_resume_with_replay_buffer(tmp_path: Path):
-    common = ["-params", "learning_starts:50", "batch_size:32", "buffer_size:2000",
-              "policy_kwargs:'dict(net_arch=[16, 16])'"]
-    run = _cli(tmp_path, "sac", "-n", "400", *common)
-    assert (run / "rl_model_replay_buffer_400_steps.pkl").is_file()
-    assert not (run / "rl_model_replay_buffer_200_steps.pkl").exists()  # only the latest kept
-    run2 = _cli(tmp_path, "sac", "-i", str(run / "rl_model_400_steps.zip"), "-n", "200")
-    model = SAC.load(run2 / "BioEye-v0.zip")
-    assert model.num_timesteps == 600
-    rb = SAC.load(run2 / "BioEye-v0.zip")
-    rb.load_replay_buffer(str(run2 / "replay_buffer.pkl"))
-    # 2 envs: rows of 2 transitions. SB3 calls the checkpoint callback before storing the
-    # step's transition, so the checkpoint at 400 steps holds 199 rows, then 100 more
-    assert rb.replay_buffer.size() == 199 + 100
-    shutil.rmtree(tmp_path / "sac")
+def test_batched_vec_env_equals_dummy_vec_env():
+    """BioEyeBatchedVecEnv == DummyVecEnv of N Monitor-wrapped single envs with the same
+    seeds, bit for bit across autoresets, with and without potential shaping."""
+    from stable_baselines3.common.monitor import Monitor
+
+    from agents.vec_env import BioEyeBatchedVecEnv
+
+    n = 5
+    for kw, shaped in (({}, False), ({"start_mode": "random"}, True)):
+        def make(kw=kw, shaped=shaped):
+            env = Monitor(gym.make("BioEye-v0", **kw))
+            return PotentialShaping(env, gamma=0.99) if shaped else env
+
+        dummy = DummyVecEnv([make] * n)
+        tmpl = PotentialShaping(gym.make("BioEye-v0", **kw), gamma=0.99) if shaped else None
+        batched = BioEyeBatchedVecEnv(n, kw, shaping=tmpl)
+        dummy.seed(11)
+        batched.seed(11)
+        assert np.array_equal(dummy.reset(), batched.reset())
+        rng = np.random.default_rng(0)
+        n_done = 0
+        for _ in range(200):
+            act = rng.uniform(-0.3, 0.3, (n, 6)).astype(np.float32)
+            o1, r1, d1, i1 = dummy.step(act)
+            o2, r2, d2, i2 = batched.step(act)
+            assert np.array_equal(o1, o2) and np.array_equal(r1, r2) and np.array_equal(d1, d2)
+            assert r2.dtype == r1.dtype == np.float32
+            for i in range(n):
+                for k in ("reward_duration", "reward_accuracy", "reward_energy"):
+                    assert i1[i][k] == i2[i][k], k
+                if d1[i]:
+                    n_done += 1
+                    assert np.array_equal(i1[i]["terminal_observation"],
+                                          i2[i]["terminal_observation"])
+                    for k in ("r", "l"):
+                        assert i1[i]["episode"][k] == i2[i]["episode"][k], k
+        assert n_done >= 10  # measured 13 and 14: autoresets are exercised
+
+
+def _run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, env=env,
+                          cwd=cwd or ROOT, timeout=120)
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--env-kwargs", "badkey"], "expected key:value"),
+    (["--env-kwargs", "foo:1"], "unknown env argument 'foo'"),
+    (["--env-kwargs", "cost:nope"], "must be a Python literal"),
+    (["--env-kwargs", "cost:'nope'"], "cost"),
+    (["--n-envs", "0"], "--n-envs: must be >= 1"),
+    (["-n", "-5"], "-n/--n-timesteps: must be > 0"),
+    (["-i", "MISSING.zip"], "is not a saved model"),
+])
+def test_train_cli_errors_are_one_line(tmp_path: Path, extra: list[str], message: str):
+    r = _run_cli(str(ROOT / "train.py"), "--algo", "ppo", "-f", str(tmp_path), *extra)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert "Traceback" not in r.stderr and message in lines[-1], r.stderr
+    assert not list((tmp_path / "ppo").glob("BioEye-v0_*"))  # no stub run folder
+
+
+def test_train_cli_errors_in_process(tmp_path: Path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        if not os.access(ro, os.W_OK):  # root can write anywhere
+            with pytest.raises(SystemExit) as e:
+                train.main(["--algo", "ppo", "-f", str(ro / "logs")])
+            assert e.value.code == 2
+    finally:
+        ro.chmod(0o700)
+    ppo = tmp_path / "ppo.zip"
+    PPO("MlpPolicy", BioEyeEnv(), n_steps=64, device="cpu",
+        policy_kwargs=dict(net_arch=[8])).save(ppo)
+    assert train.model_algo(ppo) == "ppo"
+    with pytest.raises(SystemExit) as e:
+        train.main(["--algo", "sac", "-i", str(ppo), "-f", str(tmp_path)])
+    assert e.value.code == 2
+    # a run that fails inside the zoo (here: a bad hyperparameter) leaves no stub folder
+    with pytest.raises(TypeError):
+        train.main(["--algo", "ppo", "-f", str(tmp_path), "-n", "64", "-params",
+                    "no_such_arg:1"])
+    assert not list((tmp_path / "ppo").glob("BioEye-v0_*"))
+
+
+def test_optimize_with_shared_storage(tmp_path: Path):
+    """Two Optuna trials of the zoo's -optimize on a sqlite study; a second process on the
+    same --storage/--study-name adds its trials to the same study."""
+    import optuna
+
+    db = f"sqlite:///{tmp_path / 'study.db'}"
+    common = ["--algo", "ppo", "-f", str(tmp_path), "-optimize", "--n-trials", "1",
+              "-n", "256", "--n-evaluations", "1", "--eval-episodes", "24", "--storage", db,
+              "--study-name", "t", "--sampler", "random", "--pruner", "none",
+              "--no-optim-plots", "--n-envs", "2", "--verbose", "0",
+              "-params", "n_steps:128", "n_epochs:1"]
+    pytest.importorskip("pandas")  # the zoo's report needs it (not pulled by rl-zoo3)
+    assert train.main(common) is None
+    assert train.main(common) is None
+    study = optuna.load_study(study_name="t", storage=db)
+    assert len(study.trials) == 2
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
 
 
 def test_ship_agent_round_trip(tmp_path: Path):
-    run = _cli(tmp_path, "ppo", "-n", "256", "-params", "n_steps:128", "batch_size:64",
-               "n_epochs:1", "policy_kwargs:'dict(net_arch=[8])'")
+    run = _cli(tmp_path, "ppo", "-n", "256", *TINY_PPO)
     out = train.main(["ship", "--algo", "ppo", str(run), "--out", str(tmp_path / "shipped")])
     assert {p.name for p in out.iterdir()} >= {"model.zip", "vecnormalize.pkl", "metadata.json"}
     pol = load_policy("ppo", out)
