@@ -76,7 +76,7 @@ def test_ppo_improves_on_fixed_goal():
     assert before == pytest.approx(_hold_cost(), rel=1e-6)  # ~9.6: 15 deg error, T_max
     model.learn(6144)
     after = _det_cost(model)
-    assert after < 0.7 * before, (before, after)
+    assert after < 0.6 * before, (before, after)  # measured after/before 0.225 (seed 0)
 
 
 def test_sac_improves_on_fixed_goal():
@@ -90,7 +90,7 @@ def test_sac_improves_on_fixed_goal():
     assert before == pytest.approx(_hold_cost(), rel=1e-6)
     model.learn(1500)
     after = _det_cost(model)
-    assert after < 0.5 * before, (before, after)
+    assert after < 0.4 * before, (before, after)  # measured after/before 0.138 (seed 0)
 
 
 def test_goal_cycle_and_shaping():
@@ -387,3 +387,36 @@ def test_train_narx_subcommand(monkeypatch):
     monkeypatch.delattr(eye_gym.models, "narx_train", raising=False)
     with pytest.raises(SystemExit, match="narx_train is not available"):
         train.main(["narx"])
+
+
+def test_artefact_errors(tmp_path: Path):
+    """A normalised run without its statistics, statistics with NaN or negative variance, and
+    a bit-flipped policy.pth are clear errors at load, never a policy on raw observations."""
+    import pickle
+    import shutil
+    import zipfile
+
+    ship = tmp_path / "ppo"
+    shutil.copytree(SHIPPED_DIR / "ppo", ship)
+    (ship / "vecnormalize.pkl").unlink()
+    with pytest.raises(ValueError, match="normalised observations but its VecNormalize"):
+        load_policy("ppo", ship)
+    for bad in ("nan", "negative"):
+        shutil.copyfile(SHIPPED_DIR / "ppo" / "vecnormalize.pkl", ship / "vecnormalize.pkl")
+        with open(ship / "vecnormalize.pkl", "rb") as f:
+            vn = pickle.load(f)
+        vn.obs_rms.var[3] = np.nan if bad == "nan" else -1.0
+        for k in ("venv", "class_attributes", "returns"):  # dropped again by __getstate__
+            vn.__dict__.setdefault(k, None)
+        with open(ship / "vecnormalize.pkl", "wb") as f:
+            pickle.dump(vn, f)
+        with pytest.raises(ValueError, match="not finite" if bad == "nan" else "negative"):
+            load_policy("ppo", ship)
+    shutil.copyfile(SHIPPED_DIR / "ppo" / "vecnormalize.pkl", ship / "vecnormalize.pkl")
+    with zipfile.ZipFile(ship / "model.zip") as z:
+        info = z.getinfo("policy.pth")
+    raw = bytearray((ship / "model.zip").read_bytes())
+    raw[info.header_offset + 30 + len(info.filename) + info.compress_size // 2] ^= 0x10
+    (ship / "model.zip").write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match="policy.pth"):
+        load_policy("ppo", ship)
