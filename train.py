@@ -286,6 +286,8 @@ def zoo_hyperparams(algo: str, overrides: dict | None = None) -> dict[str, Any]:
     ``hyperparams/<algo>.yml`` with ``overrides``: used by the benchmarks."""
     import tempfile
 
+    import eye_gym  # noqa: F401  (registers BioEye-v0)
+
     manager = _manager_class()
     with tempfile.TemporaryDirectory() as tmp:
         em = manager(argparse.Namespace(), algo, ENV_ID, tmp, hyperparams=overrides,

@@ -135,7 +135,9 @@ class BioEyeRunCallback(BaseCallback):
             if isinstance(cb, EvalCallback):
                 self._fix_eval(cb)
                 if self.run_dir is None and cb.log_path is not None:
-                    self.run_dir = Path(cb.log_path).parent
+                    self.run_dir = Path(cb.log_path).parent  # log_path is <run>/evaluations
+            elif isinstance(cb, CheckpointCallback) and self.run_dir is None:
+                self.run_dir = Path(cb.save_path)  # e.g. SubprocVecEnv: no Monitor to ask
         if isinstance(root, CallbackList):
             self._replace_checkpoints(root)
         if self.run_dir is not None:

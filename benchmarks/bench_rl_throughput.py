@@ -97,8 +97,8 @@ def main() -> None:
     p.add_argument("--eyes", type=int, default=256, help="eyes of the batched rows (>= 256)")
     p.add_argument("--sac-steps", type=int, default=60_000)
     p.add_argument("--sac-eyes", type=int, default=256)
-    p.add_argument("--sac-gradient-steps", type=int, default=8)
-    p.add_argument("--sac-batch", type=int, default=1024)
+    p.add_argument("--sac-gradient-steps", type=int, default=2)
+    p.add_argument("--sac-batch", type=int, default=256)
     a = p.parse_args()
     rollout = 16384
     print(f"anchor: bare BioEyeVectorEnv({a.eyes}), random actions: "

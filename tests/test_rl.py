@@ -308,6 +308,7 @@ def _run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess
     (["--n-envs", "0"], "--n-envs: must be >= 1"),
     (["-n", "-5"], "-n/--n-timesteps: must be > 0"),
     (["-i", "MISSING.zip"], "is not a saved model"),
+    (["-f", "/dev/null/logs"], "-f/--log-folder: cannot write"),
 ])
 def test_train_cli_errors_are_one_line(tmp_path: Path, extra: list[str], message: str):
     r = _run_cli(str(ROOT / "train.py"), "--algo", "ppo", "-f", str(tmp_path), *extra)
