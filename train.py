@@ -14,6 +14,8 @@ exists), reads ``hyperparams/<algo>.yml`` of this repository, adds ``--n-envs`` 
     python train.py ship --algo ppo logs/ppo/BioEye-v0_1           # -> eye_gym/data/agents
     python train.py narx [narx_train options]                      # NARX data + weights
     python train.py curves logs/ppo/BioEye-v0_{1,2,3}              # learning-curve figure
+    python train.py zoo record_video --algo ppo --env BioEye-v0 -f logs --exp-id 1 -n 300
+    python train.py zoo plots.plot_train --algo ppo --env BioEye-v0 -f logs
 
 The same yml trains identically through ``python -m rl_zoo3.train --algo ppo --env BioEye-v0
 --gym-packages eye_gym -conf hyperparams/ppo.yml``: the evaluation on the fixed goal set and the
@@ -344,6 +346,29 @@ def _ship(argv: list[str]) -> Path:
     return out
 
 
+ZOO_TOOLS = ("enjoy", "record_video", "record_training", "plots.plot_train",
+             "plots.all_plots", "plots.plot_from_file")
+
+
+def _zoo_tool(argv: list[str]) -> None:
+    """``train.py zoo <tool> ...``: one of the zoo's scripts with BioEye-v0 registered (its
+    ``record_video`` and ``plots`` have no ``--gym-packages``)."""
+    import runpy
+
+    if not argv or argv[0] not in ZOO_TOOLS:
+        zp = argparse.ArgumentParser(prog="train.py zoo")
+        zp.error(f"argument tool: choose from {', '.join(ZOO_TOOLS)}, got "
+                 f"{argv[0] if argv else 'nothing'!r}")
+    import eye_gym  # noqa: F401  (registers BioEye-v0)
+
+    old_argv = sys.argv
+    sys.argv = [f"rl_zoo3.{argv[0]}", *argv[1:]]
+    try:
+        runpy.run_module(f"rl_zoo3.{argv[0]}", run_name="__main__", alter_sys=True)
+    finally:
+        sys.argv = old_argv
+
+
 def main(argv: list[str] | None = None) -> Path | None:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "narx":
@@ -358,6 +383,9 @@ def main(argv: list[str] | None = None) -> Path | None:
         return _curves(argv[1:])
     if argv and argv[0] == "ship":
         return _ship(argv[1:])
+    if argv and argv[0] == "zoo":
+        _zoo_tool(argv[1:])
+        return None
     if any(a in ("-h", "--help") for a in argv):
         print(__doc__)
     return run_zoo(prepare(argv))

@@ -336,6 +336,9 @@ def test_train_cli_errors_in_process(tmp_path: Path):
     with pytest.raises(SystemExit) as e:
         train.main(["--algo", "sac", "-i", str(ppo), "-f", str(tmp_path)])
     assert e.value.code == 2
+    with pytest.raises(SystemExit) as e:
+        train.main(["zoo", "no_such_tool"])
+    assert e.value.code == 2
     # a run that fails inside the zoo (here: a bad hyperparameter) leaves no stub folder
     with pytest.raises(TypeError):
         train.main(["--algo", "ppo", "-f", str(tmp_path), "-n", "64", "-params",
@@ -421,3 +424,19 @@ def test_artefact_errors(tmp_path: Path):
     (ship / "model.zip").write_bytes(bytes(raw))
     with pytest.raises(ValueError, match="policy.pth"):
         load_policy("ppo", ship)
+
+
+def test_eval_is_exact_cost_on_fixed_set(tmp_path: Path):
+    """SAC trains with potential shaping, yet the zoo's EvalCallback (fixed by
+    BioEyeRunCallback) scores the exact J on the 24-target set: the best evaluation equals
+    run_set's mean J of best_model.zip with best_vecnormalize.pkl."""
+    run = _cli(tmp_path, "sac", "-n", "400", "-params", "learning_starts:100", "batch_size:32",
+               "policy_kwargs:dict(net_arch=[16, 16])")
+    meta = json.loads((run / "metadata.json").read_text())
+    assert meta["reward_shaping"]["type"] == "potential" and meta["best"] is not None
+    ev = np.load(run / "evaluations.npz")
+    best = ev["results"].mean(axis=1)[list(ev["timesteps"]).index(meta["best"]["num_timesteps"])]
+    recs = run_set(BioEyeEnv(), load_policy("sac", run, which="best"), paper_set(),
+                   progress=False)
+    J = float(np.mean([r.J for r in recs]))
+    assert -best == pytest.approx(J, abs=1e-5), (best, J)  # Monitor rounds returns to 1e-6
