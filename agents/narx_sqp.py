@@ -39,9 +39,7 @@ from agents.sqp_common import (
 )
 from eye_gym import rotations as rot
 from eye_gym.cost import CostParams
-
-OMEGA_OBS_SCALE = 0.05
-"""Observation scaling of omega (eye_gym.envs.kernel.OMEGA_OBS_SCALE: obs = 0.05 * rad/s)."""
+from eye_gym.envs.layout import OMEGA_OBS_SCALE  # obs = 0.05 * rad/s
 
 
 class NarxArrays:

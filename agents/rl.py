@@ -32,6 +32,7 @@ import numpy as np
 
 import eye_gym
 from agents.base import SaccadePolicy
+from eye_gym.envs.layout import OBS
 
 ENV_ID = "BioEye-v0"
 ALGO_NAMES: tuple[str, ...] = ("ppo", "sac")
@@ -125,9 +126,10 @@ class PotentialShaping(gym.Wrapper):
         self._phi = 0.0
 
     def _potential(self, obs: np.ndarray) -> float:
-        # obs[0:3] rotation vector, obs[6:8] goal (G_y, G_z), both rad/2 (BioEyeEnv layout)
+        # |x_G - r|^2 with x_G = (0, G_y, G_z), both rad/2 (eye_gym.envs.layout)
         o = np.asarray(obs, float)
-        d2 = o[0] ** 2 + (o[1] - o[6]) ** 2 + (o[2] - o[7]) ** 2
+        r, g = o[OBS["rotvec"]], o[OBS["goal"]]
+        d2 = r[0] ** 2 + (r[1] - g[0]) ** 2 + (r[2] - g[1]) ** 2
         return -self.scale * float(d2)
 
     def reset(self, **kwargs):
@@ -145,7 +147,7 @@ class PotentialShaping(gym.Wrapper):
         return obs, float(reward + shaping), terminated, truncated, info
 
 
-PREV_ACTION_SLICE = slice(8, 14)  # BioEyeEnv observation: the previous (held) action
+PREV_ACTION_SLICE = OBS["prev_action"]  # BioEyeEnv observation: the previous (held) action
 
 
 class DeltaAction(gym.Wrapper):

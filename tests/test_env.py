@@ -190,29 +190,57 @@ def test_make_in_fresh_interpreter_and_make_vec():
     venv.close()
 
 
-def test_batched_env_equals_single_envs():
+def _assert_infos_match(vinfo, sinfo, i):
+    """Eye ``i`` of the batched env's infos equals the single env's info dict."""
+    for key in ("reward_duration", "reward_accuracy", "reward_energy", "rotvec", "quat", "omega",
+                "motor_angles", "tension", "slack", "saccade_ended"):
+        assert vinfo["_" + key][i]
+        np.testing.assert_array_equal(vinfo[key][i], sinfo[key])
+    if sinfo["saccade_end_ms"] is None:
+        assert not vinfo["_saccade_end_ms"][i] and np.isnan(vinfo["saccade_end_ms"][i])
+    else:
+        assert vinfo["_saccade_end_ms"][i] and vinfo["saccade_end_ms"][i] == sinfo["saccade_end_ms"]
+    for key in ("gaze_error_deg", "is_success", "start_fallback"):
+        assert bool(vinfo.get("_" + key, np.zeros(i + 1, bool))[i]) == (key in sinfo), key
+        if key in sinfo:
+            assert vinfo[key][i] == sinfo[key], key
+
+
+@pytest.mark.parametrize("start_mode", ["zero", "random", "continuous", "chain"])
+def test_batched_env_equals_single_envs(start_mode):
+    """Next-step autoreset, every start mode (fallbacks included), infos, reset options that
+    hold for one reset only (autoresets draw new goals, as SyncVectorEnv does)."""
     N = 4
-    venv = gym.make_vec("BioEye-v0", num_envs=N, vectorization_mode="vector_entry_point")
-    singles = [BioEyeEnv() for _ in range(N)]
-    obs, _ = venv.reset(seed=11)
-    np.testing.assert_array_equal(obs, np.array([e.reset(seed=11 + i)[0]
-                                                 for i, e in enumerate(singles)]))
+    venv = gym.make_vec("BioEye-v0", num_envs=N, vectorization_mode="vector_entry_point",
+                        start_mode=start_mode)
+    singles = [BioEyeEnv(start_mode=start_mode) for _ in range(N)]
+    obs, vinfo = venv.reset(seed=11, options={"goal": (20.0, 5.0)})
+    for i, e in enumerate(singles):
+        o, info = e.reset(seed=11 + i, options={"goal": (20.0, 5.0)})
+        np.testing.assert_array_equal(obs[i], o)
+        _assert_infos_match(vinfo, info, i)
     rng = np.random.default_rng(0)
     done = np.zeros(N, bool)
-    n_done = 0
-    for _ in range(250):
+    n_done, fallbacks, goals = 0, 0, set()
+    for _ in range(400):
         a = rng.uniform(-1, 1, (N, 6)).astype(np.float32)
-        obs, rew, term, trunc, info = venv.step(a)
+        obs, rew, term, trunc, vinfo = venv.step(a)
         for i, e in enumerate(singles):
             if done[i]:  # next-step autoreset
-                o, r, t = e.reset()[0], 0.0, False
+                (o, info), r, t = e.reset(), 0.0, False
+                fallbacks += info["start_fallback"] != ""
+                goals.add(tuple(e.goal_azel))
             else:
-                o, r, t, _, _ = e.step(a[i])
+                o, r, t, _, info = e.step(a[i])
             np.testing.assert_array_equal(obs[i], o)
             assert rew[i] == r and term[i] == t
+            _assert_infos_match(vinfo, info, i)
         n_done += int(term.sum())
         done = term
-    assert n_done >= N  # autoreset really exercised
+    assert n_done >= 3 * N  # autoreset really exercised
+    assert (20.0, 5.0) not in goals and len(goals) >= 2 * N  # the option did not persist
+    if start_mode == "chain":
+        assert fallbacks >= 1  # random actions leave the range: the fallback was compared too
     with pytest.raises(ValueError, match="NaN"):
         venv.step(np.full((N, 6), np.nan))
 
@@ -244,7 +272,7 @@ def test_chain_start_carries_state_and_command():
     assert total == pytest.approx(-terms.J, rel=1e-12)
 
 
-@pytest.mark.parametrize("start_mode", ["zero", "random", "continuous"])
+@pytest.mark.parametrize("start_mode", ["zero", "random", "continuous", "chain"])
 def test_same_step_autoreset_equals_sync_vector_env(start_mode):
     from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
@@ -277,9 +305,180 @@ def test_same_step_autoreset_equals_sync_vector_env(start_mode):
             np.testing.assert_array_equal(i1["final_obs"][m], np.stack(i2["final_obs"][m]))
             f1, f2 = i1["final_info"], i2["final_info"]
             for key in ("reward_duration", "reward_accuracy", "reward_energy", "quat",
-                        "motor_angles", "tension"):
+                        "motor_angles", "tension", "gaze_error_deg", "is_success"):
                 np.testing.assert_array_equal(f1[key][m], f2[key][m])
+                np.testing.assert_array_equal(f1["_" + key], f2["_" + key])
             n_done += int(m.sum())
         for key in ("quat", "motor_angles", "reward_energy"):  # the reset's info where reset
             np.testing.assert_array_equal(i1[key], i2[key])
     assert n_done >= 2 * N  # autoresets really exercised
+
+
+def test_layout_is_the_docstring_table_the_bounds_and_what_the_kernel_writes():
+    from eye_gym.envs import layout as L
+
+    doc = BioEyeEnv.__doc__
+    table = doc[doc.index("## Observation Space"):doc.index("## Rewards")]
+    rows = re.findall(r"^\s*\| ([\d-]+) \| (\w+) \|([^|]+)\|([^|]*)\|([^|]+)\|$", table,
+                      flags=re.M)
+    assert len(rows) == len(L.OBS_ENTRIES)
+    for (index, name, desc, unit, bounds), e in zip(rows, L.OBS_ENTRIES, strict=True):
+        lo, _, hi = index.partition("-")
+        assert (int(lo), int(hi or lo) + 1) == (e.start, e.stop), name
+        assert (name, desc.strip(), unit.strip()) == (e.name, e.description, e.unit)
+        b = bounds.strip()
+        want = (-float(b[3:]), float(b[3:])) if b.startswith("+/-") else \
+            tuple(float(x) for x in b.strip("[]").split(","))
+        assert want == (e.low, e.high), name
+    env = BioEyeEnv()
+    lo, hi = L.observation_bounds()
+    np.testing.assert_array_equal(env.observation_space.low, lo)
+    np.testing.assert_array_equal(env.observation_space.high, hi)
+    assert sum(env.observation_structure.values()) == env.observation_space.shape[0] == L.OBS_SIZE
+    # what the kernel writes where, against values computed here from the env's state
+    obs, _ = env.reset(seed=0, options={"start": (10.0, -5.0), "goal": (-15.0, 8.0)})
+    a = np.array([0.5, -2.0, 0.1, 0.0, 1.0, -0.3], np.float32)
+    obs, _, _, _, info = env.step(a)
+    s = env.state_vector
+    O = L.OBS
+    np.testing.assert_allclose(obs[O["rotvec"]], s[1:4] / s[0], rtol=1e-6)
+    np.testing.assert_allclose(obs[O["omega"]], L.OMEGA_OBS_SCALE * s[4:7], rtol=1e-6)
+    np.testing.assert_allclose(obs[O["goal"]], env.goal_rotvec[1:], rtol=1e-6)
+    np.testing.assert_array_equal(obs[O["prev_action"]], np.clip(a, -1, 1))
+    np.testing.assert_allclose(obs[O["start_rotvec"]], rot.quat_to_rotvec(env.start_state.quat),
+                               rtol=1e-6)
+    np.testing.assert_allclose(obs[O["elapsed"]], 1 / env.cost.t_max_steps(env.control_dt_ms),
+                               rtol=1e-6)
+    assert obs[O["saccade_ended"]] == 0.0 and obs[O["window_left"]] == 0.0
+    np.testing.assert_array_equal(info["quat"], s[:4])
+    np.testing.assert_array_equal(info["omega"], s[4:7])
+    np.testing.assert_array_equal(info["motor_angles"], env.action_to_command(a))
+    np.testing.assert_allclose(info["tension"], env.plant.tension(s[:4], info["motor_angles"]),
+                               rtol=1e-12)
+    assert set(L.INFO) <= set(info)
+
+
+def test_command_to_action_at_a_saturated_chain_pretension_is_finite():
+    # issue 8's repro: a chain start whose carried command sits at u_max divided 0 by 0
+    env = BioEyeEnv(start_mode="chain")
+    run_episode(env, lambda k, o: np.array([0, 1, 0, 1, 0, 0], np.float32),
+                options={"goal": (10.0, 0.0)}, seed=0)
+    env.reset(options={"goal": (0.0, 0.0)})
+    assert (env.u_hold == env.u_max).any()  # the case of the bug
+    a = env.command_to_action(env.u_hold)
+    np.testing.assert_array_equal(a, np.zeros(6, np.float32))
+    np.testing.assert_array_equal(env.action_to_command(a), env.u_hold)
+    u = np.array([0.0, 1.0, 2.5, 3.0, 0.3, 2.0])
+    np.testing.assert_allclose(env.action_to_command(env.command_to_action(u)), u, atol=1e-6)
+    env.step(a)  # does not raise
+
+
+@pytest.mark.parametrize("start_mode", ["continuous", "chain"])
+def test_carried_starts_fall_back_and_never_raise(start_mode):
+    from eye_gym.envs.episode import START_FALLBACKS, eccentricity_deg, start_problem
+
+    env = BioEyeEnv(start_mode=start_mode)
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    seen = set()
+    for _ in range(200):
+        done = False
+        while not done:
+            obs, r, done, _, _ = env.step(rng.uniform(-1, 1, 6).astype(np.float32))
+            assert np.isfinite(obs).all() and np.isfinite(r)
+        end = rot.quat_canonical(env.state_vector[:4])
+        obs, info = env.reset()
+        seen.add(info["start_fallback"])
+        q = env.start_state.quat
+        assert start_problem(q, env.oculomotor_range_deg) is None
+        if info["start_fallback"] == "nearest":  # same gaze direction, eccentricity reduced
+            assert start_problem(end, env.oculomotor_range_deg) is not None or \
+                env.rows._solve(end) is None  # the carried end was not a valid start
+            g_end, g0 = rot.gaze_direction(end), rot.gaze_direction(q)
+            assert eccentricity_deg(g0) <= min(eccentricity_deg(g_end),
+                                               env.oculomotor_range_deg) + 1e-9
+            d_end = np.arctan2(g_end[2], -g_end[1])
+            d0 = np.arctan2(g0[2], -g0[1])
+            assert abs(np.angle(np.exp(1j * (d_end - d0)))) < 1e-9
+            np.testing.assert_array_equal(env.state_vector[4:], 0.0)  # at rest
+        elif info["start_fallback"] == "" and start_mode == "chain":
+            np.testing.assert_array_equal(env.start_state.quat, end)
+        assert env.observation_space.contains(obs)
+    assert seen <= set(START_FALLBACKS) and "nearest" in seen
+
+
+def test_start_fallback_is_primary_where_nothing_nearer_is_feasible():
+    env = BioEyeEnv(start_mode="continuous")
+    env.reset(seed=0)
+    env.rows.carry_state[0] = np.r_[rot.listing_quat(60.0, 0.0), np.zeros(6)]  # out of range
+    env.rows.has_carry[0] = True
+    env.rows._solve = lambda q: None  # no equilibrium anywhere but the cached primary one
+    obs, info = env.reset()
+    assert info["start_fallback"] == "primary"
+    np.testing.assert_array_equal(env.start_state.quat, [1, 0, 0, 0])
+    np.testing.assert_array_equal(env.u_hold, env.rows.pretension.primary)
+
+
+def test_vector_env_never_gets_stuck_in_carried_starts():
+    from eye_gym.envs.vector import BioEyeVectorEnv
+
+    for mode in ("continuous", "chain"):
+        venv = BioEyeVectorEnv(16, start_mode=mode)
+        venv.reset(seed=0)
+        rng = np.random.default_rng(1)
+        fell_back = 0
+        for _ in range(600):
+            obs, r, term, _, info = venv.step(rng.uniform(-1, 1, (16, 6)).astype(np.float32))
+            assert np.isfinite(obs).all() and np.isfinite(r).all()
+            if "start_fallback" in info:
+                fell_back += int((info["start_fallback"][info["_start_fallback"]] != "").sum())
+        assert fell_back >= (1 if mode == "chain" else 0), mode  # chain leaves the range often
+
+
+def test_vector_reset_seeds_options_and_rejections():
+    from eye_gym.envs.vector import BioEyeVectorEnv
+
+    venv = BioEyeVectorEnv(4)
+    obs, _ = venv.reset(seed=[1, 2, 3, 40])
+    for i, s in enumerate([1, 2, 3, 40]):
+        np.testing.assert_array_equal(obs[i], BioEyeEnv().reset(seed=s)[0])
+    obs2, _ = venv.reset(seed=[1, None, 3, None])
+    np.testing.assert_array_equal(obs2[[0, 2]], obs[[0, 2]])
+    for bad, exc in (([1, 2], ValueError), ([1, 2, 3, -1], ValueError), ("7", TypeError),
+                     ([1.5, 2, 3, 4], ValueError)):
+        with pytest.raises(exc, match="seed"):
+            venv.reset(seed=bad)
+    with pytest.raises(ValueError, match="unknown reset options.*'colour'"):
+        venv.reset(options={"colour": 1})
+    with pytest.raises(ValueError, match="oculomotor range"):
+        venv.reset(options={"start": (60.0, 0.0)})
+    with pytest.raises(ValueError, match=r"goals'\]\[2\]"):
+        venv.reset(options={"goals": [(0, 0), (5, 0), (80, 0), (0, 5)]})
+    obs, _ = venv.reset(options={"goals": [(0, 10), (5, 0), (-20, 0), (0, 5)]})
+    np.testing.assert_array_equal(venv.goal_azel, [(0, 10), (5, 0), (-20, 0), (0, 5)])
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        BioEyeVectorEnv(2, autoreset_mode="Disabled")
+    with pytest.raises(ValueError, match="num_envs"):
+        BioEyeVectorEnv(0)
+
+
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+@pytest.mark.parametrize("start_mode", ["random", "chain"])
+def test_copied_mid_episode_env_continues_the_episode(how, start_mode):
+    import copy
+
+    env = BioEyeEnv(start_mode=start_mode)
+    run_episode(env, pulse_step, seed=3)  # something to carry into the next start
+    env.reset()
+    for k in range(5):
+        env.step(pulse_step(k, None))
+    twin = pickle.loads(pickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
+    for k in range(5, 200):
+        a = pulse_step(k, None)
+        out1, out2 = env.step(a), twin.step(a)
+        np.testing.assert_array_equal(out1[0], out2[0])
+        assert out1[1:4] == out2[1:4]
+        if out1[2]:
+            break
+    # the generator and the carried state continue too: the next episodes agree
+    np.testing.assert_array_equal(env.reset()[0], twin.reset()[0])

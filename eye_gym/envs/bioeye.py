@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -11,24 +12,46 @@ from gymnasium.utils import EzPickle
 
 from eye_gym import rotations as rot
 from eye_gym.cost import CostParams, get_cost
-from eye_gym.envs import kernel as EK
-from eye_gym.envs.episode import (
-    PRIMARY_QUAT,
-    START_MODES,
-    PretensionCache,
-    check_in_range,
-    eccentricity_deg,
-    resolve_start,
-    sample_goal,
-)
+from eye_gym.envs import layout as L
+from eye_gym.envs import step_kernel as EK
+from eye_gym.envs.episode import START_MODES, EyeRows, PretensionCache, end_metrics
 from eye_gym.params import MOTOR_MAX, PlantParams
-from eye_gym.plant import EyePlant, PlantState
+from eye_gym.plant import EyePlant, NoEquilibriumError, PlantState
 from eye_gym.plant.plant import DEFAULT_INTEGRATOR
+
+MAX_CONTROL_DT_MS = 1000
+"""Largest control period (ms): one step then integrates 1000 physics steps (about 1 ms of
+compute); longer periods would make a single step hang for no use (T_max is 210 ms)."""
+MAX_OCULOMOTOR_RANGE_DEG = 90.0
+"""Largest oculomotor range (deg): keeps the goal entries tan(rho/2) inside +/-1."""
+
+
+def real_arg(name: str, value: Any, allowed: str, ok) -> float:
+    """``value`` as a float after checking that it is a real number for which ``ok(v)`` holds.
+
+    Raises:
+        TypeError: not a real number (bool, str, complex, None, ...).
+        ValueError: ``ok`` fails (NaN and inf fail every range); the message names ``name``,
+            the value and ``allowed``.
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
+                                                                     np.floating)):
+        raise TypeError(f"{name} must be a real number {allowed}, got {value!r}")
+    v = float(value)
+    if not (math.isfinite(v) and ok(v)):
+        raise ValueError(f"{name} must be {allowed}, got {value!r}")
+    return v
 
 
 def build_cost(cost, overrides: dict[str, float | None]) -> CostParams:
-    c = get_cost(cost)
-    changes = {k: v for k, v in overrides.items() if v is not None}
+    """The env's :class:`CostParams`: ``cost`` (instance, preset name or dict of fields) with the
+    non-None ``overrides`` (finite, >= 0) applied."""
+    try:
+        c = get_cost(cost)
+    except (TypeError, ValueError) as e:
+        raise type(e)(f"cost: {e}") from None
+    changes = {k: real_arg(k, v, "finite and >= 0 (or None)", lambda x: x >= 0)
+               for k, v in overrides.items() if v is not None}
     return c.replace(**changes) if changes else c
 
 
@@ -56,19 +79,20 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     | 0-5 | IR, MR, SR, LR, IO, SO | -1 | 0 | +1 |
 
     ## Observation Space
-    ``Box(float32, (21,))`` with finite bounds:
+    ``Box(float32, (21,))`` with finite bounds, laid out by :mod:`eye_gym.envs.layout`
+    (``OBS[name]`` is the slice; ``env.observation_structure`` the sizes):
 
-    | index | observation | unit / scaling | bounds |
-    |---|---|---|---|
-    | 0-2 | rotation vector r = tan(rho/2) n | rad/2 | +/-1.5 |
-    | 3-5 | angular velocity omega (eye frame) | 0.05 * rad/s | +/-3 |
-    | 6-7 | goal (G_y, G_z) of x_G = (0, G_y, G_z) | rad/2 | +/-1 |
-    | 8-13 | previous action (the held command) | normalised | +/-1 |
-    | 14 | saccade ended (10%-of-peak rule) | 0/1 | [0, 1] |
-    | 15 | accuracy-window samples left / W | | [0, 1] |
-    | 16 | peak speed so far | 0.05 * rad/s | [0, 3] |
-    | 17 | samples elapsed / T_max | | [0, 2] |
-    | 18-20 | start rotation vector | rad/2 | +/-1.5 |
+    | index | name | observation | unit / scaling | bounds |
+    |---|---|---|---|---|
+    | 0-2 | rotvec | rotation vector r = tan(rho/2) n | rad/2 | +/-1.5 |
+    | 3-5 | omega | angular velocity omega (eye frame) | 0.05 * rad/s | +/-3 |
+    | 6-7 | goal | goal (G_y, G_z) of x_G = (0, G_y, G_z) | rad/2 | +/-1 |
+    | 8-13 | prev_action | previous action (the held command) | normalised | +/-1 |
+    | 14 | saccade_ended | saccade ended (10%-of-peak rule) | 0/1 | [0, 1] |
+    | 15 | window_left | accuracy-window samples left / W | | [0, 1] |
+    | 16 | peak_speed | peak speed so far | 0.05 * rad/s | [0, 3] |
+    | 17 | elapsed | samples elapsed / T_max | | [0, 2] |
+    | 18-20 | start_rotvec | start rotation vector | rad/2 | +/-1.5 |
 
     Entries 14-17 make the reward Markov (the duration term depends on elapsed time, the
     accuracy term on the end sample); 18-20 fix the action mapping (pretension of the start).
@@ -94,17 +118,25 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     then holds the last command). ``options={"start": ...}`` overrides ``start_mode`` and also
     takes ``(azimuth_deg, elevation_deg)`` or a quaternion. The goal is drawn from
     ``self.np_random``: amplitude uniform in ``goal_amplitude_deg`` from the start gaze, direction
-    uniform; ``options={"goal": (azimuth_deg, elevation_deg)}`` fixes it. A goal or start beyond
-    ``oculomotor_range_deg`` from primary is a ``ValueError``.
+    uniform; ``options={"goal": (azimuth_deg, elevation_deg)}`` fixes it. A goal or an explicit
+    start beyond ``oculomotor_range_deg`` from primary, a start rotated more than 90 deg (torsion
+    included) or one without a tensioned equilibrium is a ``ValueError``. A drawn or carried
+    start ("random", "continuous", "chain") that is invalid in the same way is replaced by the
+    nearest feasible resting orientation on its gaze direction, else primary, and
+    ``info["start_fallback"]`` says so ("nearest" or "primary"; "" when the start is as asked;
+    see :class:`eye_gym.envs.episode.EyeRows`). The same path serves the batched env.
 
     ## Episode End
     Terminates W samples after the saccade end T (the 10%-of-peak rule, or T_max = 210 ms when it
     never fires), i.e. after at most T_max + W samples; there is no truncation.
 
     ## Arguments
+    Each is validated here; a bad value is a ``ValueError`` (``TypeError`` for a wrong type)
+    naming the argument, the value and what is allowed.
+
     | argument | default | description |
     |---|---|---|
-    | ``control_dt_ms`` | 3 | control period (ms), a whole number of 1-ms physics steps |
+    | ``control_dt_ms`` | 3 | control period (ms), a whole number of 1-ms physics steps, <= 1000 |
     | ``integrator`` | "rk4" | plant integrator, "rk4" or "reference" |
     | ``plant_params`` | None | a ``PlantParams`` (None: the authors' simulator) |
     | ``cost`` | "default" | ``CostParams``, preset name or dict |
@@ -114,11 +146,11 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     | ``beta`` | None | override of J_D's rate (1/ms) |
     | ``omega_scale`` | None | override of the velocity weight in J_A (s) |
     | ``start_mode`` | "zero" | "zero", "random", "continuous" or "chain" |
-    | ``random_start_max_deg`` | 20 | eccentricity limit of random starts (deg) |
-    | ``goal_amplitude_deg`` | (5, 33) | amplitude range of random goals (deg) |
-    | ``oculomotor_range_deg`` | 40 | largest allowed gaze eccentricity (deg) |
-    | ``pretension_theta`` | 2 | theta of Eq. (22) (rad) |
-    | ``u_max`` | 4 | largest motor angle (rad) |
+    | ``random_start_max_deg`` | 20 | eccentricity limit of random starts (deg), <= range |
+    | ``goal_amplitude_deg`` | (5, 33) | amplitude range of random goals (deg), low < range |
+    | ``oculomotor_range_deg`` | 40 | largest allowed gaze eccentricity (deg), in (0, 90] |
+    | ``pretension_theta`` | 2 | theta of Eq. (22) (rad), > 0, feasible at primary |
+    | ``u_max`` | 4 | largest motor angle (rad), finite, > 0 |
     | ``render_mode`` | None | "rgb_array" or "human" |
 
     ## Version History
@@ -150,18 +182,36 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
                           lambda_duration, lambda_energy, beta, omega_scale, start_mode,
                           random_start_max_deg, goal_amplitude_deg, oculomotor_range_deg,
                           pretension_theta, u_max, render_mode)
-        n_ms = int(round(float(control_dt_ms)))
-        if n_ms < 1 or abs(n_ms - float(control_dt_ms)) > 1e-9:
-            raise ValueError(
-                f"control_dt_ms must be a positive whole number of ms, got {control_dt_ms}")
-        if start_mode not in START_MODES:
+        dt = real_arg("control_dt_ms", control_dt_ms,
+                      f"a whole number of ms in [1, {MAX_CONTROL_DT_MS}]",
+                      lambda v: 1 <= v <= MAX_CONTROL_DT_MS and abs(v - round(v)) <= 1e-9)
+        n_ms = int(round(dt))
+        if not isinstance(start_mode, str) or start_mode not in START_MODES:
             raise ValueError(f"start_mode must be one of {START_MODES}, got {start_mode!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
-        lo, hi = (float(x) for x in goal_amplitude_deg)
-        if not 0 < lo <= hi:
-            raise ValueError(
-                f"goal_amplitude_deg must satisfy 0 < low <= high, got {goal_amplitude_deg}")
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
+                             f"None, got {render_mode!r}")
+        if plant_params is not None and not isinstance(plant_params, PlantParams):
+            raise TypeError(f"plant_params must be a PlantParams or None, got "
+                            f"{type(plant_params).__name__}")
+        rng_deg = real_arg("oculomotor_range_deg", oculomotor_range_deg,
+                           f"in (0, {MAX_OCULOMOTOR_RANGE_DEG:g}] deg",
+                           lambda v: 0 < v <= MAX_OCULOMOTOR_RANGE_DEG)
+        try:
+            lo, hi = goal_amplitude_deg
+        except (TypeError, ValueError):
+            raise TypeError(f"goal_amplitude_deg must be a pair (low, high) of degrees, got "
+                            f"{goal_amplitude_deg!r}") from None
+        allowed = f"(low, high) deg with 0 < low <= high <= 180 and low < oculomotor_range_deg " \
+                  f"({rng_deg:g})"
+        lo = real_arg("goal_amplitude_deg low", lo, allowed, lambda v: 0 < v < rng_deg)
+        hi = real_arg("goal_amplitude_deg high", hi, allowed, lambda v: lo <= v <= 180)
+        max_start = real_arg("random_start_max_deg", random_start_max_deg,
+                             f"in [0, oculomotor_range_deg = {rng_deg:g}] deg",
+                             lambda v: 0 <= v <= rng_deg)
+        theta = real_arg("pretension_theta", pretension_theta, "finite and > 0 (rad)",
+                         lambda v: v > 0)
+        u_max = real_arg("u_max", u_max, "finite and > 0 (rad)", lambda v: v > 0)
         self.plant = EyePlant(plant_params, integrator=integrator)
         self.n_ms = n_ms
         self.control_dt_ms = float(n_ms * self.plant.dt * 1000.0)
@@ -170,31 +220,34 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
                                           lambda_energy=lambda_energy, beta=beta,
                                           omega_scale=omega_scale))
         self.start_mode = start_mode
-        self.random_start_max_deg = float(random_start_max_deg)
+        self.random_start_max_deg = max_start
         self.goal_amplitude_deg = (lo, hi)
-        self.oculomotor_range_deg = float(oculomotor_range_deg)
-        self.u_max = float(u_max)
+        self.oculomotor_range_deg = rng_deg
+        self.u_max = u_max
         self.render_mode = render_mode
         self.metadata = dict(self.metadata, render_fps=int(round(1000.0 / self.control_dt_ms)))
-        self._pretension = PretensionCache(self.plant, float(pretension_theta), self.u_max)
-        self._C = EK.cost_vector(self.cost, self.control_dt_ms)
+        try:
+            pretension = PretensionCache(self.plant, theta, self.u_max)
+        except NoEquilibriumError:
+            raise ValueError(
+                f"pretension_theta={pretension_theta!r} with u_max={u_max!r} has no tensioned "
+                "equilibrium at primary position (Eq. 22); allowed: 2 * pretension_theta within "
+                "reach of two motors in [0, u_max], e.g. the defaults 2 and 4") from None
+        # the cost constants as the step kernel reads them (public: the batched env shares it)
+        self.cost_vector = EK.cost_vector(self.cost, self.control_dt_ms)
 
         self.action_space = spaces.Box(-1.0, 1.0, (6,), np.float32)
-        hi_obs = np.array([EK.ROTVEC_BOUND] * 3 + [EK.OMEGA_BOUND] * 3 + [1.0] * 2 + [1.0] * 6
-                          + [1.0, 1.0, EK.OMEGA_BOUND, 2.0] + [EK.ROTVEC_BOUND] * 3, np.float32)
-        lo_obs = -hi_obs
-        lo_obs[14:18] = 0.0
-        self.observation_space = spaces.Box(lo_obs, hi_obs, dtype=np.float32)
+        self.observation_space = spaces.Box(*L.observation_bounds(), dtype=np.float32)
+        self.observation_structure = dict(L.OBSERVATION_STRUCTURE)
 
-        # one workspace row and observation row for the shared (batched) kernel
-        self._WS = np.zeros((1, EK.W_SIZE))
+        # one workspace row and observation row of the shared (batched) kernel and reset path
+        self.rows = EyeRows(self.plant, self.cost_vector, 1, pretension, start_mode, max_start,
+                            (lo, hi), rng_deg)
+        self._WS = self.rows.WS
+        self._OBS = self.rows.OBS
         self._A = np.zeros((1, 6))
-        self._OBS = np.zeros((1, EK.OBS_SIZE), np.float32)
         self._DONE = np.zeros(1, np.bool_)
         self._SKIP = np.zeros(1, np.bool_)
-        self._last_quat: np.ndarray | None = None
-        self._last_state: np.ndarray | None = None
-        self._last_command: np.ndarray | None = None
         self._needs_reset = True
         self.goal_azel = np.zeros(2)
         self.goal_rotvec = np.zeros(3)
@@ -214,11 +267,16 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         return out
 
     def command_to_action(self, command) -> np.ndarray:
-        """Inverse of :meth:`action_to_command` for commands in [0, u_max] (clipped)."""
+        """Inverse of :meth:`action_to_command` for commands in [0, u_max] (clipped).
+
+        Where the pretension sits at a bound (``u_hold = u_max`` or 0, e.g. a "chain" start
+        that carries a saturated command) that half of the map is a single point: the command
+        ``u_hold`` itself, whose action is 0."""
         u = np.clip(np.asarray(command, float), 0.0, self.u_max)
         uh = self._WS[0, EK.W_UH:EK.W_UH + 6]
         scale = np.where(u >= uh, self.u_max - uh, uh)
-        return np.clip((u - uh) / scale, -1.0, 1.0).astype(np.float32)
+        safe = np.where(scale > 0.0, scale, 1.0)  # scale 0 only where u == uh
+        return np.clip(np.where(scale > 0.0, (u - uh) / safe, 0.0), -1.0, 1.0).astype(np.float32)
 
     @property
     def state_vector(self) -> np.ndarray:
@@ -227,102 +285,89 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     # -- Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = set(options) - {"goal", "start"}
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; use 'goal' and 'start'")
-        start = options.get("start", self.start_mode)
-        chain = isinstance(start, str) and start == "chain" and self._last_state is not None
-        primary = isinstance(start, str) and (start == "zero" or (start == "chain" and not chain))
-        if chain:  # the full plant state and the last command carry over: no new pretension
-            q0 = rot.quat_canonical(self._last_state[:4])
-        elif primary:  # the common case, kept cheap (RL resets every ~20-75 steps)
-            q0 = PRIMARY_QUAT.copy()
-        else:
-            q0 = resolve_start(start, self.np_random, self._last_quat, self.random_start_max_deg)
-        if not primary and \
-                eccentricity_deg(rot.gaze_direction(q0)) > self.oculomotor_range_deg + 1e-9:
-            raise ValueError(
-                f"start orientation is {eccentricity_deg(rot.gaze_direction(q0)):.1f} deg from "
-                f"primary, outside the oculomotor range of {self.oculomotor_range_deg:g} deg")
-        if "goal" in options and options["goal"] is not None:
-            goal = check_in_range(options["goal"], self.oculomotor_range_deg, "goal")
-        else:
-            goal = sample_goal(self.np_random, q0, self.goal_amplitude_deg,
-                               self.oculomotor_range_deg)
-        self.goal_azel = goal
+        opts = self.rows.check_options(options)
+        self.rows.reset(0, self.np_random, opts.get("start"), opts.get("goal"))
+        goal = self.rows.goal_azel[0]
+        self.goal_azel = goal.copy()
         self.goal_rotvec = rot.listing_rotvec(goal[0], goal[1])
-        if chain:
-            self.start_state = PlantState(q0, self._last_state[4:7].copy(),
-                                          self._last_state[7:10].copy())
-            u_hold = self._last_command.copy()
-        elif primary:
-            self.start_state = PlantState(q0, np.zeros(3), np.zeros(3))
-            u_hold = self._pretension.primary
-        else:
-            self.start_state = PlantState.at_rest(q0)
-            u_hold = self._pretension(q0)
-        EK.reset_row(self.plant.P, self._WS[0], self.start_state.quat, u_hold,
-                     self.goal_rotvec[1:].copy(), q0[1:] / q0[0], self._C, self._OBS[0])
-        if chain:
-            w = self._WS[0]
-            w[EK.W_S + 4:EK.W_S + 10] = self._last_state[4:10]
-            EK.write_outputs(w, w[EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6], self._C,
-                             self._OBS[0])
+        self.start_state = PlantState.from_vector(self._WS[0, EK.W_S:EK.W_S + 10])
         self._needs_reset = False
         if self.render_mode == "human":
             self.render()
-        return self._OBS[0].copy(), self._info(0.0, 0.0, 0.0)
+        info = self._info(0.0, 0.0, 0.0)
+        info["start_fallback"] = str(self.rows.start_fallback[0])
+        return self._OBS[0].copy(), info
 
     def step(self, action):
         if self._needs_reset:
             raise RuntimeError("call reset() before step() (the episode has terminated)")
-        if np.shape(action) != (6,):
-            raise ValueError(f"action must have shape (6,), got {np.shape(action)}")
-        self._A[0] = action
+        a = np.asarray(action)
+        if a.shape != (6,):
+            raise ValueError(f"action must have shape (6,), got {a.shape}")
+        if a.dtype.kind not in "biuf":
+            raise TypeError(f"action must be real numbers (float32 in [-1, 1]), got dtype "
+                            f"{a.dtype}: {a.tolist()}")
+        self._A[0] = a
         bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
-                                 self.n_ms, self.u_max, self._C, self._A, self._WS, self._OBS,
-                                 self._DONE, self._SKIP)
+                                 self.n_ms, self.u_max, self.cost_vector, self._A, self._WS,
+                                 self._OBS, self._DONE, self._SKIP)
         if bad >= 0:
-            raise ValueError(f"action contains NaN or inf: {np.asarray(action).tolist()}")
+            raise ValueError(f"action contains NaN or inf: {a.tolist()}")
         r_d, r_a, r_e = self._WS[0, EK.W_REW:EK.W_REW + 3].tolist()
         reward = r_d + r_a + r_e
         terminated = bool(self._DONE[0])
         if terminated:
             self._needs_reset = True
-            self._last_quat = self._WS[0, EK.W_S:EK.W_S + 4].copy()
-            self._last_state = self._WS[0, EK.W_S:EK.W_S + 10].copy()
-            self._last_command = self._WS[0, EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6].copy()
+            self.rows.end_episode(0)
         if self.render_mode == "human":
             self.render()
         return self._OBS[0].copy(), reward, terminated, False, \
             self._info(r_d, r_a, r_e, terminated)
 
+    # -- pickling (also copy.deepcopy): the episode in progress carries over ------------------
+    def __getstate__(self) -> dict:
+        state = EzPickle.__getstate__(self)
+        state["_episode"] = {
+            "WS": self._WS.copy(), "OBS": self._OBS.copy(), "needs_reset": self._needs_reset,
+            "carry": (self.rows.carry_state.copy(), self.rows.carry_command.copy(),
+                      self.rows.has_carry.copy()),
+            "rows": (self.rows.goal_azel.copy(), self.rows.start_quat.copy(),
+                     self.rows.start_fallback.copy()),
+            "goal_azel": self.goal_azel.copy(), "goal_rotvec": self.goal_rotvec.copy(),
+            "start_state": self.start_state,
+            "np_random": None if self._np_random is None else self._np_random.bit_generator.state,
+            "np_random_seed": self._np_random_seed,
+        }
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        ep = state.pop("_episode", None)
+        EzPickle.__setstate__(self, state)
+        if ep is None:
+            return
+        self._WS[:] = ep["WS"]
+        self._OBS[:] = ep["OBS"]
+        self._needs_reset = ep["needs_reset"]
+        r = self.rows
+        r.carry_state[:], r.carry_command[:], r.has_carry[:] = ep["carry"]
+        r.goal_azel[:], r.start_quat[:], r.start_fallback[:] = ep["rows"]
+        self.goal_azel, self.goal_rotvec = ep["goal_azel"], ep["goal_rotvec"]
+        self.start_state = ep["start_state"]
+        if ep["np_random"] is not None:
+            rng = np.random.Generator(np.random.PCG64())
+            rng.bit_generator.state = ep["np_random"]
+            self._np_random, self._np_random_seed = rng, ep["np_random_seed"]
+
     def _info(self, r_d: float, r_a: float, r_e: float, terminated: bool = False) -> dict:
         w = self._WS[0]
         ended = bool(w[EK.W_ENDED])
         buf = w[EK.W_INFO:].copy()  # one copy; the arrays below are views of it
-        info = {
-            "reward_duration": r_d,
-            "reward_accuracy": r_a,
-            "reward_energy": r_e,
-            "rotvec": buf[0:3],
-            "quat": buf[3:7],
-            "omega": buf[7:10],
-            "motor_angles": buf[10:16],
-            "tension": buf[16:22],
-            "slack": buf[16:22] <= 0.0,
-            "saccade_ended": ended,
-            "saccade_end_ms": float(w[EK.W_T] * self.control_dt_ms) if ended else None,
-        }
+        info = {"reward_duration": r_d, "reward_accuracy": r_a, "reward_energy": r_e,
+                **L.info_arrays(buf), "saccade_ended": ended,
+                "saccade_end_ms": float(w[EK.W_T] * self.control_dt_ms) if ended else None}
         if terminated:
-            err = float(rot.angle_between_deg(rot.gaze_direction(buf[3:7]),
-                                              rot.azel_to_gaze(*self.goal_azel)))
-            amp = float(rot.angle_between_deg(rot.gaze_direction(self.start_state.quat),
-                                              rot.azel_to_gaze(*self.goal_azel)))
-            info["gaze_error_deg"] = err
-            # success: within 15% of the amplitude (humans undershoot by ~10%) or 1 deg
-            info["is_success"] = bool(err <= max(1.0, 0.15 * amp))
+            info["gaze_error_deg"], info["is_success"] = end_metrics(
+                buf[L.INFO["quat"]], self.start_state.quat, self.goal_azel)
         return info
 
     def render(self):
@@ -334,7 +379,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         if self._renderer is None:
             self._renderer = EyeRenderer(self.plant, human=self.render_mode == "human")
         buf = self._WS[0, EK.W_INFO:]
-        frame = self._renderer.draw(buf[3:7], buf[16:22], self.goal_azel)
+        frame = self._renderer.draw(buf[L.INFO["quat"]], buf[L.INFO["tension"]], self.goal_azel)
         return frame if self.render_mode == "rgb_array" else None
 
     def close(self):

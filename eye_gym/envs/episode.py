@@ -1,16 +1,29 @@
-"""Episode set-up shared by the single and the batched env: starts, goals, pretension."""
+"""Episode set-up shared by the single and the batched env: starts, goals, pretension.
+
+:class:`EyeRows` is the one reset path of :class:`~eye_gym.envs.bioeye.BioEyeEnv` (one row) and
+:class:`~eye_gym.envs.vector.BioEyeVectorEnv` (one row per eye).
+"""
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
 
 from eye_gym import rotations as rot
-from eye_gym.plant import EyePlant
+from eye_gym.envs import step_kernel as EK
+from eye_gym.plant import EyePlant, NoEquilibriumError
 
 START_MODES = ("zero", "random", "continuous", "chain")
+MAX_START_ROTATION_DEG = 90.0
+"""deg: largest rotation angle of a start orientation from primary (torsion included); keeps
+the rotation vector r = tan(rho/2) n of the observation finite (|r| <= 1)."""
+START_FALLBACKS = ("", "nearest", "primary")
+"""``info["start_fallback"]``: "" the start as asked, "nearest" the nearest feasible resting
+orientation on the same gaze direction, "primary" primary position (see :class:`EyeRows`)."""
+RESET_OPTIONS = ("goal", "start")
 
 
 class PretensionCache:
@@ -98,7 +111,11 @@ def offset_gaze(gaze: np.ndarray, amplitude_deg: float, direction_deg: float) ->
 def sample_goal(rng: np.random.Generator, start_quat: np.ndarray, amp_range: tuple[float, float],
                 range_deg: float, max_tries: int = 1000) -> np.ndarray:
     """Goal (azimuth, elevation) deg: amplitude uniform in ``amp_range`` deg from the start gaze,
-    direction uniform; redrawn until it lies inside the oculomotor range."""
+    direction uniform; redrawn until it lies inside the oculomotor range.
+
+    After ``max_tries`` draws outside it (only when the range barely admits the amplitudes), the
+    goal is the gaze ``amp_range[0]`` deg from the start towards primary position, which lies
+    inside whenever the start does and ``amp_range[0] <= range_deg``: a reset never fails."""
     if start_quat[0] == 1.0:  # primary position (the common case): gaze +x
         gx, gy, gz = 1.0, 0.0, 0.0
     else:
@@ -111,7 +128,13 @@ def sample_goal(rng: np.random.Generator, start_quat: np.ndarray, amp_range: tup
         ecc, az, el = _goal_draw(gx, gy, gz, amp, direction)
         if ecc <= range_deg:
             return np.array([az, el])
-    raise RuntimeError("could not draw a goal inside the oculomotor range")
+    g0 = np.array([gx, gy, gz])
+    t = _PRIMARY_GAZE - float(g0 @ _PRIMARY_GAZE) * g0  # tangent at g0 towards primary
+    nt = float(np.linalg.norm(t))
+    t = t / nt if nt > 1e-12 else np.array([0.0, -1.0, 0.0])
+    a = math.radians(lo)
+    az, el = rot.gaze_to_azel(math.cos(a) * g0 + math.sin(a) * t)
+    return np.array([float(az), float(el)])
 
 
 def sample_start(rng: np.random.Generator, max_deg: float) -> np.ndarray:
@@ -124,22 +147,213 @@ def sample_start(rng: np.random.Generator, max_deg: float) -> np.ndarray:
     return rot.listing_quat(az, el)
 
 
-def resolve_start(start, rng, last_quat, max_deg: float) -> np.ndarray:
-    """Start quaternion from a mode name, an (azimuth, elevation) pair or a quaternion."""
+def start_problem(q: np.ndarray, range_deg: float) -> str | None:
+    """Why the unit quaternion ``q`` is no valid start (None if it is one): gaze beyond
+    ``range_deg`` from primary, or a rotation beyond :data:`MAX_START_ROTATION_DEG`."""
+    ecc = eccentricity_deg(rot.gaze_direction(q))
+    if not ecc <= range_deg + 1e-9:
+        return (f"its gaze is {ecc:.1f} deg from primary, outside the oculomotor range of "
+                f"{range_deg:g} deg")
+    angle = math.degrees(2.0 * math.atan2(math.sqrt(q[1] ** 2 + q[2] ** 2 + q[3] ** 2), abs(q[0])))
+    if not angle <= MAX_START_ROTATION_DEG:
+        return (f"it is a {angle:.1f} deg rotation from primary (torsion included), more than "
+                f"{MAX_START_ROTATION_DEG:g} deg")
+    return None
+
+
+def parse_start(start: Any, range_deg: float) -> str | np.ndarray:
+    """A validated ``options["start"]``: a mode name, or the unit quaternion of an
+    ``(azimuth_deg, elevation_deg)`` pair or of a quaternion (w, x, y, z).
+
+    Raises:
+        ValueError: an unknown name, a wrong shape, NaN/inf, a zero quaternion, or a start
+            beyond the oculomotor range or :data:`MAX_START_ROTATION_DEG`.
+        TypeError: a value that is neither a string nor real numbers.
+    """
+    allowed = f"one of {START_MODES}, (azimuth_deg, elevation_deg) or a quaternion (w, x, y, z)"
     if isinstance(start, str):
-        if start == "zero":
-            return np.array([1.0, 0.0, 0.0, 0.0])
-        if start == "random":
-            return sample_start(rng, max_deg)
-        if start == "continuous":
-            return np.array([1.0, 0.0, 0.0, 0.0]) if last_quat is None else last_quat.copy()
-        if start == "chain":
-            raise ValueError("start 'chain' is supported by the single env only")
-        raise ValueError(
-            f"start must be one of {START_MODES}, (az, el) or a quaternion; got {start!r}")
-    a = np.asarray(start, float).ravel()
+        if start not in START_MODES:
+            raise ValueError(f"options['start'] must be {allowed}; got {start!r}")
+        return start
+    try:
+        a = np.asarray(start)
+    except Exception as e:  # ragged sequences and the like
+        raise TypeError(f"options['start'] must be {allowed}; got {start!r}") from e
+    if a.dtype.kind not in "biuf":
+        raise TypeError(f"options['start'] must be {allowed} (real numbers); got {start!r}")
+    a = a.astype(float).ravel()
+    if a.shape not in ((2,), (4,)) or not np.all(np.isfinite(a)):
+        raise ValueError(f"options['start'] must be {allowed}, finite; got {a.tolist()}")
     if a.shape == (2,):
-        return rot.listing_quat(a[0], a[1])
-    if a.shape == (4,) and np.all(np.isfinite(a)) and np.linalg.norm(a) > 0:
-        return rot.quat_canonical(a)
-    raise ValueError(f"start must be one of {START_MODES}, (az, el) or a quaternion; got {start!r}")
+        q = rot.listing_quat(a[0], a[1])
+    else:
+        n = float(np.linalg.norm(a))
+        if not 1e-6 < n < 1e6:
+            raise ValueError(f"options['start'] quaternion must have a norm in (1e-6, 1e6) "
+                             f"(it is normalised); got {a.tolist()}")
+        q = rot.quat_canonical(a)
+    why = start_problem(q, range_deg)
+    if why is not None:
+        raise ValueError(f"options['start'] {a.tolist()} is not a valid start: {why}")
+    return q
+
+
+def end_metrics(end_quat: np.ndarray, start_quat: np.ndarray,
+                goal_azel: np.ndarray) -> tuple[float, bool]:
+    """``(gaze_error_deg, is_success)`` of a finished saccade: the angle between the final gaze
+    and the goal, and success = within 15% of the amplitude (humans undershoot by about 10%)
+    or 1 deg."""
+    goal = rot.azel_to_gaze(goal_azel[0], goal_azel[1])
+    err = float(rot.angle_between_deg(rot.gaze_direction(end_quat), goal))
+    amp = float(rot.angle_between_deg(rot.gaze_direction(start_quat), goal))
+    return err, bool(err <= max(1.0, 0.15 * amp))
+
+
+class EyeRows:
+    """Workspace rows of N eyes and the one reset path of the single and the batched env.
+
+    Row ``i`` holds eye ``i``'s plant state, pretension, goal and episode status (columns of
+    :mod:`eye_gym.envs.step_kernel`); ``OBS[i]`` its observation. :meth:`end_episode` stores what
+    a finished episode leaves for the next start ("continuous", "chain"); :meth:`reset` starts
+    the next episode.
+
+    Fallback: a drawn or carried start ("random", "continuous", "chain") that is not a valid
+    start (gaze beyond the oculomotor range, a rotation beyond :data:`MAX_START_ROTATION_DEG`,
+    or no tensioned equilibrium there) is replaced by the resting Listing orientation on the
+    same gaze direction at the largest eccentricity, among ``min(ecc, range)`` times
+    1, 3/4, 1/2 and 1/4, where Eq. (22) has a solution ("nearest"), else by primary position
+    ("primary"); a "chain" start then rests there with its pretension re-solved.
+    ``start_fallback[i]`` says which (:data:`START_FALLBACKS`). An explicit
+    ``options["start"]`` is never replaced: it is validated by :func:`parse_start` and an
+    infeasible one raises ``ValueError``.
+    """
+
+    def __init__(self, plant: EyePlant, cost_vector: np.ndarray, n: int, pretension:
+                 PretensionCache, start_mode: str, random_start_max_deg: float,
+                 goal_amplitude_deg: tuple[float, float], oculomotor_range_deg: float) -> None:
+        self.plant = plant
+        self.C = cost_vector
+        self.n = int(n)
+        self.pretension = pretension
+        self.start_mode = start_mode
+        self.random_start_max_deg = float(random_start_max_deg)
+        self.goal_amplitude_deg = goal_amplitude_deg
+        self.oculomotor_range_deg = float(oculomotor_range_deg)
+        self.WS = np.zeros((n, EK.W_SIZE))
+        self.OBS = np.zeros((n, EK.OBS_SIZE), np.float32)
+        self.carry_state = np.zeros((n, 10))
+        self.carry_command = np.zeros((n, 6))
+        self.has_carry = np.zeros(n, np.bool_)
+        self.goal_azel = np.zeros((n, 2))
+        self.start_quat = np.tile(PRIMARY_QUAT, (n, 1))
+        self.start_fallback = np.full(n, "", dtype="<U7")
+
+    def with_rows(self, n: int) -> EyeRows:
+        """A fresh set of ``n`` rows with the same configuration."""
+        return EyeRows(self.plant, self.C, n, self.pretension, self.start_mode,
+                       self.random_start_max_deg, self.goal_amplitude_deg,
+                       self.oculomotor_range_deg)
+
+    def check_options(self, options: dict | None, extra: tuple[str, ...] = ()) -> dict:
+        """Validated reset options: ``goal`` as (azimuth, elevation), ``start`` through
+        :func:`parse_start`; unknown keys (other than ``extra``) raise ``ValueError``."""
+        if options is None:
+            return {}
+        if not isinstance(options, dict):
+            raise TypeError(f"options must be a dict or None, got {type(options).__name__}")
+        out = dict(options)
+        unknown = set(out) - set(RESET_OPTIONS) - set(extra)
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(map(str, unknown))}; allowed: "
+                             f"{sorted(RESET_OPTIONS + tuple(extra))}")
+        if out.get("goal") is not None:
+            out["goal"] = check_in_range(out["goal"], self.oculomotor_range_deg,
+                                         "options['goal']")
+        if out.get("start") is not None:
+            out["start"] = parse_start(out["start"], self.oculomotor_range_deg)
+        return out
+
+    def end_episode(self, i: int) -> None:
+        """Remember row ``i``'s final state and command for a "continuous"/"chain" start."""
+        w = self.WS[i]
+        self.carry_state[i] = w[EK.W_S:EK.W_S + 10]
+        self.carry_command[i] = w[EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6]
+        self.has_carry[i] = True
+
+    def _solve(self, q: np.ndarray) -> np.ndarray | None:
+        """Pretension at ``q``, or None where it has no solution."""
+        try:
+            u = self.pretension(q)
+        except NoEquilibriumError:
+            return None
+        return u if np.all(np.isfinite(u)) else None
+
+    def _fallback(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
+        """The documented replacement of an invalid drawn or carried start ``q``."""
+        if np.all(np.isfinite(q)):
+            g = rot.gaze_direction(q)
+            ecc = min(eccentricity_deg(g), self.oculomotor_range_deg)
+            # direction of g seen from primary: rightward (-y) and upward (z) tangent parts
+            norm = math.hypot(g[1], g[2])
+            if norm > 1e-9 and ecc > 1e-9:
+                for f in (1.0, 0.75, 0.5, 0.25):
+                    # the Listing orientation whose gaze is ecc * f from primary, same direction
+                    gf = offset_gaze(_PRIMARY_GAZE, f * ecc, math.degrees(math.atan2(g[2], -g[1])))
+                    qn = rot.quat_canonical(
+                        rot.listing_quat(*(float(x) for x in rot.gaze_to_azel(gf))))
+                    if start_problem(qn, self.oculomotor_range_deg) is None:
+                        u = self._solve(qn)
+                        if u is not None:
+                            return qn, u, "nearest"
+        return PRIMARY_QUAT.copy(), self.pretension.primary.copy(), "primary"
+
+    def reset(self, i: int, rng: np.random.Generator, start: str | np.ndarray | None = None,
+              goal: np.ndarray | None = None) -> None:
+        """Start row ``i``'s next episode: start (mode name or validated quaternion from
+        :meth:`check_options`; None: ``start_mode``), goal (validated; None: drawn from
+        ``rng``), pretension, workspace and observation rows."""
+        start = self.start_mode if start is None else start
+        chain = False
+        fallback = ""
+        if isinstance(start, str):
+            carried = start in ("continuous", "chain") and self.has_carry[i]
+            if start == "random":
+                q0 = sample_start(rng, self.random_start_max_deg)
+            elif carried:
+                q0 = self.carry_state[i, :4]
+                n = math.sqrt(float(q0 @ q0))
+                q0 = q0 / (n if q0[0] >= 0 else -n) if n > 0 else np.full(4, np.nan)
+                chain = start == "chain"
+            else:  # "zero", or nothing carried yet
+                q0 = PRIMARY_QUAT
+        else:
+            q0 = start
+        if q0 is not PRIMARY_QUAT and not chain:
+            q0 = rot.quat_canonical(q0)
+        if q0 is PRIMARY_QUAT:  # the common case, kept cheap (RL resets every ~20-75 steps)
+            u_hold = self.pretension.primary
+        else:
+            ok = bool(np.all(np.isfinite(q0))) and \
+                start_problem(q0, self.oculomotor_range_deg) is None
+            if chain and ok and np.all(np.isfinite(self.carry_state[i])):
+                u_hold = self.carry_command[i].copy()
+            else:
+                chain = False
+                u_hold = self._solve(q0) if ok else None
+                if u_hold is None:
+                    if not isinstance(start, str):
+                        raise ValueError(f"options['start'] {np.round(q0, 6).tolist()} is not a "
+                                         "valid start: no tensioned equilibrium there (Eq. 22)")
+                    q0, u_hold, fallback = self._fallback(q0)
+        if goal is None:
+            goal = sample_goal(rng, q0, self.goal_amplitude_deg, self.oculomotor_range_deg)
+        self.goal_azel[i] = goal
+        self.start_quat[i] = q0
+        self.start_fallback[i] = fallback
+        g = rot.listing_rotvec(goal[0], goal[1])
+        w = self.WS[i]
+        EK.reset_row(self.plant.P, w, q0, u_hold, g[1:], q0[1:] / q0[0], self.C, self.OBS[i])
+        if chain:  # the full plant state and the last command carry over
+            w[EK.W_S + 4:EK.W_S + 10] = self.carry_state[i, 4:10]
+            EK.write_outputs(w, w[EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6], self.C,
+                             self.OBS[i])

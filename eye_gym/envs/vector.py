@@ -10,12 +10,10 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from eye_gym import rotations as rot
-from eye_gym.envs import kernel as EK
+from eye_gym.envs import layout as L
+from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.bioeye import BioEyeEnv
-from eye_gym.envs.episode import PRIMARY_QUAT, check_in_range, resolve_start, sample_goal
-
-_ZERO3 = np.zeros(3)
+from eye_gym.envs.episode import check_in_range, end_metrics
 
 
 class BioEyeVectorEnv(VectorEnv):
@@ -34,8 +32,18 @@ class BioEyeVectorEnv(VectorEnv):
       ``infos["_final_obs"]``) and ``infos["final_info"]`` (the finished episodes' per-eye info
       arrays, masked by ``infos["_final_info"]``); the eye's other infos are the reset's.
 
-    ``reset(options=...)`` takes the single env's options, applied to every eye, or
-    ``{"goals": [(az, el), ...]}`` with one goal per eye.
+    ``reset(seed=...)`` takes an int (eye ``i`` gets ``seed + i``), a list of N ints or Nones,
+    or None (the generators go on). ``reset(options=...)`` takes the single env's options
+    (validated alike), applied to every eye, or ``{"goals": [(az, el), ...]}`` with one goal per
+    eye; they apply to that reset only: autoresets draw new goals and use ``start_mode``, as
+    ``SyncVectorEnv`` of single envs does. Every start mode, "chain" included, and the
+    fallback of invalid drawn or carried starts are the single env's
+    (:class:`eye_gym.envs.episode.EyeRows`, the one reset path).
+
+    ``infos`` holds the single env's keys as per-eye arrays, each with its ``_key`` mask:
+    ``saccade_end_ms`` (NaN where the saccade has not ended, masked by ``saccade_ended``),
+    ``gaze_error_deg`` and ``is_success`` where an episode finished this step (in same-step mode
+    inside ``final_info``), ``start_fallback`` where an eye was reset.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -44,8 +52,9 @@ class BioEyeVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                  **kwargs: Any) -> None:
-        if int(num_envs) < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) \
+                or num_envs < 1:
+            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:
@@ -57,114 +66,140 @@ class BioEyeVectorEnv(VectorEnv):
         self.autoreset_mode = mode
         self.metadata = dict(type(self).metadata, autoreset_mode=mode)
         kwargs.pop("render_mode", None)  # rendering is per single env
-        self.num_envs = int(num_envs)
-        self._template = BioEyeEnv(**kwargs)
-        t = self._template
-        self.plant, self.cost, self._C = t.plant, t.cost, t._C
+        self.num_envs = N = int(num_envs)
+        t = BioEyeEnv(**kwargs)  # validates the arguments; its configuration is shared
+        self.plant, self.cost, self.cost_vector = t.plant, t.cost, t.cost_vector
         self.n_ms, self.u_max, self.control_dt_ms = t.n_ms, t.u_max, t.control_dt_ms
+        self.start_mode = t.start_mode
         self.single_observation_space = t.observation_space
         self.single_action_space = t.action_space
-        self.observation_space = batch_space(t.observation_space, self.num_envs)
-        self.action_space = batch_space(t.action_space, self.num_envs)
-        N = self.num_envs
-        self._WS = np.zeros((N, EK.W_SIZE))
+        self.observation_structure = t.observation_structure
+        self.observation_space = batch_space(t.observation_space, N)
+        self.action_space = batch_space(t.action_space, N)
+        self.rows = t.rows.with_rows(N)
+        self._WS, self._OBS = self.rows.WS, self.rows.OBS
         self._A = np.zeros((N, 6))
-        self._OBS = np.zeros((N, EK.OBS_SIZE), np.float32)
         self._DONE = np.zeros(N, np.bool_)
         self._needs_reset = np.zeros(N, np.bool_)
         self._no_skip = np.zeros(N, np.bool_)
         self._rngs = [seeding.np_random(None)[0] for _ in range(N)]
-        self._last_quat: list[np.ndarray | None] = [None] * N
-        self._options: dict = {}
-        self.goal_azel = np.zeros((N, 2))
 
-    def _reset_eye(self, i: int, options: dict, goal=None) -> None:
-        t = self._template
-        start = options.get("start", t.start_mode)
-        primary = isinstance(start, str) and start == "zero"
-        q0 = PRIMARY_QUAT if primary else resolve_start(
-            start, self._rngs[i], self._last_quat[i], t.random_start_max_deg)
-        if goal is None:
-            goal = options.get("goal")
-        if goal is not None:
-            goal = check_in_range(goal, t.oculomotor_range_deg, "goal")
+    @property
+    def goal_azel(self) -> np.ndarray:
+        """(N, 2) goals (azimuth, elevation) deg of the current episodes."""
+        return self.rows.goal_azel
+
+    def _seeds(self, seed) -> list[int | None]:
+        N = self.num_envs
+        allowed = f"an int >= 0, a list of {N} ints >= 0 or Nones, or None"
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            seeds = [int(seed) + i for i in range(N)]
+        elif isinstance(seed, (list, tuple, np.ndarray)):
+            seeds = list(seed)
+            if len(seeds) != N:
+                raise ValueError(f"seed must be {allowed}; got {len(seeds)} seeds")
         else:
-            goal = sample_goal(self._rngs[i], q0, t.goal_amplitude_deg, t.oculomotor_range_deg)
-        if not primary:
-            q0 = rot.quat_canonical(q0)
-        self.goal_azel[i] = goal
-        g = rot.listing_rotvec(goal[0], goal[1])
-        u_hold = t._pretension.primary if primary else t._pretension(q0)
-        EK.reset_row(self.plant.P, self._WS[i], q0, u_hold, g[1:],
-                     _ZERO3 if primary else q0[1:] / q0[0], self._C, self._OBS[i])
-        self._needs_reset[i] = False
+            raise TypeError(f"seed must be {allowed}; got {seed!r}")
+        for s in seeds:
+            if s is not None and (isinstance(s, (bool, np.bool_))
+                                  or not isinstance(s, (int, np.integer)) or s < 0):
+                raise ValueError(f"seed must be {allowed}; got {seed!r}")
+        return [None if s is None else int(s) for s in seeds]
 
-    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
-        super().reset(seed=seed)
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         N = self.num_envs
         if seed is not None:
-            seeds = [seed + i for i in range(N)] if isinstance(seed, int) else list(seed)
-            if len(seeds) != N:
-                raise ValueError(f"expected {N} seeds, got {len(seeds)}")
+            seeds = self._seeds(seed)
+            super().reset(seed=seeds[0])
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
-        options = dict(options or {})
-        goals = options.pop("goals", None)
-        if goals is not None and len(goals) != N:
-            raise ValueError(f"options['goals'] needs one goal per eye ({N}), got {len(goals)}")
-        self._options = options
+        opts = self.rows.check_options(options, extra=("goals",))
+        goals = opts.pop("goals", None)
+        if goals is not None:
+            if len(goals) != N:
+                raise ValueError(f"options['goals'] needs one goal per eye ({N}), got "
+                                 f"{len(goals)}")
+            goals = [check_in_range(g, self.rows.oculomotor_range_deg, f"options['goals'][{i}]")
+                     for i, g in enumerate(goals)]
         for i in range(N):
-            self._reset_eye(i, options, None if goals is None else goals[i])
-        return self._OBS.copy(), self._infos(np.zeros((N, 3)))
+            self.rows.reset(i, self._rngs[i], opts.get("start"),
+                            opts.get("goal") if goals is None else goals[i])
+        self._needs_reset[:] = False
+        return self._OBS.copy(), self._infos(np.zeros((N, 3)), reset=np.ones(N, np.bool_))
 
     def step(self, actions):
         a = np.asarray(actions)
         if a.shape != (self.num_envs, 6):
             raise ValueError(f"actions must have shape ({self.num_envs}, 6), got {a.shape}")
+        if a.dtype.kind not in "biuf":
+            raise TypeError(f"actions must be real numbers (float32 in [-1, 1]), got dtype "
+                            f"{a.dtype}")
         self._A[:] = a
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         # next-step: eyes that terminated last step are reset now instead of stepped
         resetting = self._no_skip if same_step else self._needs_reset.copy()
         bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
-                                 self.n_ms, self.u_max, self._C, self._A, self._WS, self._OBS,
-                                 self._DONE, resetting)
+                                 self.n_ms, self.u_max, self.cost_vector, self._A, self._WS,
+                                 self._OBS, self._DONE, resetting)
         if bad >= 0:
             raise ValueError(f"actions of eye {bad} contain NaN or inf: {a[bad].tolist()}")
         rew = self._WS[:, EK.W_REW:EK.W_REW + 3].copy()
         terminated = self._DONE.copy()
+        if not same_step:
+            terminated[resetting] = False
         rewards = rew[:, 0] + rew[:, 1] + rew[:, 2]
+        for i in np.flatnonzero(terminated):
+            self.rows.end_episode(i)
+        ended = self._episode_metrics(terminated)
         final = None
         if same_step:
             if terminated.any():
                 final_obs = np.zeros_like(self._OBS)
                 final_obs[terminated] = self._OBS[terminated]
-                final = (final_obs, self._infos(rew.copy(), terminated))
+                final = (final_obs, self._infos(rew.copy(), mask=terminated, ended=ended))
+                ended = None
             resetting = terminated
-        for i in np.flatnonzero(resetting):
-            self._last_quat[i] = self._WS[i, EK.W_S:EK.W_S + 4].copy()
-            self._reset_eye(i, self._options)
+        for i in np.flatnonzero(resetting):  # autoreset: no options, as SyncVectorEnv
+            self.rows.reset(i, self._rngs[i])
             rew[i] = 0.0
             self._DONE[i] = False
         if not same_step:
             rewards[resetting] = 0.0
-            terminated[resetting] = False
             self._needs_reset = terminated.copy()
-        infos = self._infos(rew)
+        infos = self._infos(rew, ended=ended, reset=resetting)
         if final is not None:
             infos["final_obs"], infos["_final_obs"] = final[0], terminated.copy()
             infos["final_info"], infos["_final_info"] = final[1], terminated.copy()
         return (self._OBS.copy(), rewards, terminated, np.zeros(self.num_envs, np.bool_),
                 infos)
 
-    def _infos(self, rew: np.ndarray, mask: np.ndarray | None = None) -> dict:
+    def _episode_metrics(self, terminated: np.ndarray) -> tuple | None:
+        """(mask, gaze_error_deg, is_success) of the episodes that finished this step."""
+        if not terminated.any():
+            return None
+        err = np.zeros(self.num_envs)
+        ok = np.zeros(self.num_envs, np.bool_)
+        q = self._WS[:, EK.W_INFO + EK.I_QUAT:EK.W_INFO + EK.I_QUAT + 4]
+        for i in np.flatnonzero(terminated):
+            err[i], ok[i] = end_metrics(q[i], self.rows.start_quat[i], self.rows.goal_azel[i])
+        return terminated.copy(), err, ok
+
+    def _infos(self, rew: np.ndarray, mask: np.ndarray | None = None, ended: tuple | None = None,
+               reset: np.ndarray | None = None) -> dict:
+        N = self.num_envs
         buf = self._WS[:, EK.W_INFO:].copy()
-        ones = np.ones(self.num_envs, np.bool_) if mask is None else mask.copy()
-        info = {
-            "reward_duration": rew[:, 0], "reward_accuracy": rew[:, 1],
-            "reward_energy": rew[:, 2], "rotvec": buf[:, 0:3], "quat": buf[:, 3:7],
-            "omega": buf[:, 7:10], "motor_angles": buf[:, 10:16], "tension": buf[:, 16:22],
-            "slack": buf[:, 16:22] <= 0.0,
-            "saccade_ended": self._WS[:, EK.W_ENDED] > 0.0,
-        }
+        ones = np.ones(N, np.bool_) if mask is None else mask.copy()
+        sacc = self._WS[:, EK.W_ENDED] > 0.0
+        info = {"reward_duration": rew[:, 0], "reward_accuracy": rew[:, 1],
+                "reward_energy": rew[:, 2], **L.info_arrays(buf), "saccade_ended": sacc}
         for k in list(info):
             info["_" + k] = ones
+        info["saccade_end_ms"] = np.where(sacc, self._WS[:, EK.W_T] * self.control_dt_ms, np.nan)
+        info["_saccade_end_ms"] = sacc & ones
+        if ended is not None:
+            m, err, ok = ended
+            info["gaze_error_deg"], info["_gaze_error_deg"] = err, m
+            info["is_success"], info["_is_success"] = ok, m.copy()
+        if reset is not None and reset.any():
+            info["start_fallback"] = np.where(reset, self.rows.start_fallback, "")
+            info["_start_fallback"] = reset.copy()
         return info

@@ -14,23 +14,30 @@ import numpy as np
 from numba import njit
 
 from eye_gym.cost import accuracy_sample, duration_cost, end_update, energy_sample
+from eye_gym.envs import layout as L
+from eye_gym.envs.layout import OBS_SIZE, OMEGA_BOUND, OMEGA_OBS_SCALE, ROTVEC_BOUND
 from eye_gym.plant.kernels import FASTMATH, step, tensions
 
-# observation layout (see the BioEyeEnv docstring table)
-OBS_SIZE = 21
-OMEGA_OBS_SCALE = 0.05  # s: 20 rad/s -> 1
-ROTVEC_BOUND = 1.5
-OMEGA_BOUND = 3.0
+__all__ = ["OBS_SIZE", "OMEGA_OBS_SCALE", "ROTVEC_BOUND", "OMEGA_BOUND", "env_step_kernel",
+           "reset_row", "write_outputs", "action_to_command", "cost_vector"]
+
+# observation offsets (numba freezes module globals at compile time), from the one layout
+O_ROTVEC, O_OMEGA, O_GOAL = L.OBS["rotvec"].start, L.OBS["omega"].start, L.OBS["goal"].start
+O_APREV, O_ENDED = L.OBS["prev_action"].start, L.OBS["saccade_ended"].start
+O_WLEFT, O_PEAK = L.OBS["window_left"].start, L.OBS["peak_speed"].start
+O_ELAPSED, O_START = L.OBS["elapsed"].start, L.OBS["start_rotvec"].start
+ELAPSED_MAX = L.OBS_ENTRIES[[e.name for e in L.OBS_ENTRIES].index("elapsed")].high
 
 # workspace columns: plant state, pretension, previous command/action, goal, start, status,
 # reward terms, and the info block (rotvec, quat, omega, motor angles, tension)
 W_S, W_UH, W_UPREV, W_APREV, W_GOAL, W_START = 0, 10, 16, 22, 28, 30
 W_PEAK, W_ENDED, W_WLEFT, W_N, W_T = 33, 34, 35, 36, 37
 W_REW = 38  # duration, accuracy, energy
-W_INFO = 41  # rotvec 3, quat 4, omega 3, motor angles 6, tension 6
-INFO_SIZE = 22
+W_INFO = 41  # the info block of eye_gym.envs.layout.INFO_ENTRIES
+INFO_SIZE = L.INFO_SIZE
 W_SIZE = W_INFO + INFO_SIZE
-I_ROTVEC, I_QUAT, I_OMEGA, I_U, I_TEN = 0, 3, 7, 10, 16
+I_ROTVEC, I_QUAT, I_OMEGA = L.INFO["rotvec"].start, L.INFO["quat"].start, L.INFO["omega"].start
+I_U, I_TEN = L.INFO["motor_angles"].start, L.INFO["tension"].start
 
 # cost vector entries
 C_LA, C_LD, C_LE, C_BETA, C_OS, C_W, C_TMAX, C_FRAC, C_MINPK, C_DT = range(10)
@@ -65,22 +72,22 @@ def write_outputs(w, u, C, obs):
     inf = W_INFO
     for j in range(3):
         r = w[W_S + 1 + j] / qw
-        obs[j] = _clip(r, -ROTVEC_BOUND, ROTVEC_BOUND)
-        obs[3 + j] = _clip(OMEGA_OBS_SCALE * w[W_S + 4 + j], -OMEGA_BOUND, OMEGA_BOUND)
-        obs[18 + j] = w[W_START + j]
+        obs[O_ROTVEC + j] = _clip(r, -ROTVEC_BOUND, ROTVEC_BOUND)
+        obs[O_OMEGA + j] = _clip(OMEGA_OBS_SCALE * w[W_S + 4 + j], -OMEGA_BOUND, OMEGA_BOUND)
+        obs[O_START + j] = w[W_START + j]
         w[inf + I_ROTVEC + j] = r
         w[inf + I_OMEGA + j] = w[W_S + 4 + j]
     for j in range(4):
         w[inf + I_QUAT + j] = w[W_S + j]
-    obs[6] = w[W_GOAL]
-    obs[7] = w[W_GOAL + 1]
+    obs[O_GOAL] = w[W_GOAL]
+    obs[O_GOAL + 1] = w[W_GOAL + 1]
     for m in range(6):
-        obs[8 + m] = w[W_APREV + m]
+        obs[O_APREV + m] = w[W_APREV + m]
         w[inf + I_U + m] = u[m]
-    obs[14] = w[W_ENDED]
-    obs[15] = w[W_WLEFT] / C[C_W]
-    obs[16] = _clip(OMEGA_OBS_SCALE * w[W_PEAK], 0.0, OMEGA_BOUND)
-    obs[17] = _clip(w[W_N] / C[C_TMAX], 0.0, 2.0)
+    obs[O_ENDED] = w[W_ENDED]
+    obs[O_WLEFT] = w[W_WLEFT] / C[C_W]
+    obs[O_PEAK] = _clip(OMEGA_OBS_SCALE * w[W_PEAK], 0.0, OMEGA_BOUND)
+    obs[O_ELAPSED] = _clip(w[W_N] / C[C_TMAX], 0.0, ELAPSED_MAX)
 
 
 @njit(cache=True, fastmath=FASTMATH)
