@@ -22,6 +22,8 @@ from eye_gym.plant.plant import DEFAULT_INTEGRATOR
 MAX_CONTROL_DT_MS = 1000
 """Largest control period (ms): one step then integrates 1000 physics steps (about 1 ms of
 compute); longer periods would make a single step hang for no use (T_max is 210 ms)."""
+MAX_U_MAX = 100.0
+"""Largest ``u_max`` (rad, 16 turns of the spindle; the paper's motors use [0, 3] rad)."""
 MAX_OCULOMOTOR_RANGE_DEG = 90.0
 """Largest oculomotor range (deg): keeps the goal entries tan(rho/2) inside +/-1."""
 
@@ -149,8 +151,8 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     | ``random_start_max_deg`` | 20 | eccentricity limit of random starts (deg), <= range |
     | ``goal_amplitude_deg`` | (5, 33) | amplitude range of random goals (deg), low < range |
     | ``oculomotor_range_deg`` | 40 | largest allowed gaze eccentricity (deg), in (0, 90] |
-    | ``pretension_theta`` | 2 | theta of Eq. (22) (rad), > 0, feasible at primary |
-    | ``u_max`` | 4 | largest motor angle (rad), finite, > 0 |
+    | ``pretension_theta`` | 2 | theta of Eq. (22) (rad), in (0, u_max], feasible at primary |
+    | ``u_max`` | 4 | largest motor angle (rad), in (0, 100] |
     | ``render_mode`` | None | "rgb_array" or "human" |
 
     ## Version History
@@ -209,9 +211,9 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         max_start = real_arg("random_start_max_deg", random_start_max_deg,
                              f"in [0, oculomotor_range_deg = {rng_deg:g}] deg",
                              lambda v: 0 <= v <= rng_deg)
-        theta = real_arg("pretension_theta", pretension_theta, "finite and > 0 (rad)",
-                         lambda v: v > 0)
-        u_max = real_arg("u_max", u_max, "finite and > 0 (rad)", lambda v: v > 0)
+        u_max = real_arg("u_max", u_max, f"in (0, {MAX_U_MAX:g}] rad", lambda v: 0 < v <= MAX_U_MAX)
+        theta = real_arg("pretension_theta", pretension_theta, f"in (0, u_max = {u_max:g}] rad",
+                         lambda v: 0 < v <= u_max)
         self.plant = EyePlant(plant_params, integrator=integrator)
         self.n_ms = n_ms
         self.control_dt_ms = float(n_ms * self.plant.dt * 1000.0)
@@ -231,8 +233,10 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         except NoEquilibriumError:
             raise ValueError(
                 f"pretension_theta={pretension_theta!r} with u_max={u_max!r} has no tensioned "
-                "equilibrium at primary position (Eq. 22); allowed: 2 * pretension_theta within "
-                "reach of two motors in [0, u_max], e.g. the defaults 2 and 4") from None
+                "equilibrium at primary position (Eq. 22: no motor angles in [0, u_max] keep "
+                "every cable taut with each antagonist pair summing to >= 2 pretension_theta); "
+                "allowed: a pretension_theta below u_max by a margin, e.g. the defaults 2 and 4"
+            ) from None
         # the cost constants as the step kernel reads them (public: the batched env shares it)
         self.cost_vector = EK.cost_vector(self.cost, self.control_dt_ms)
 

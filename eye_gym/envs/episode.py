@@ -59,10 +59,33 @@ def eccentricity_deg(gaze: np.ndarray) -> float:
     return float(rot.angle_between_deg(np.asarray(gaze, float), _PRIMARY_GAZE))
 
 
+def real_vector(value: Any, what: str, allowed: str) -> np.ndarray:
+    """``value`` as a flat float array of real numbers.
+
+    Raises:
+        TypeError: not an array of real numbers (complex, strings, ragged, None, ...); the
+            message names ``what`` and ``allowed``.
+    """
+    try:
+        a = np.asarray(value)
+    except Exception:  # ragged sequences and the like
+        raise TypeError(f"{what} must be {allowed}; got {value!r}") from None
+    if a.dtype.kind not in "biuf":
+        raise TypeError(f"{what} must be {allowed} (real numbers); got {value!r}")
+    return a.astype(float).ravel()
+
+
 def check_in_range(az_el, range_deg: float, what: str) -> np.ndarray:
-    az_el = np.asarray(az_el, float).ravel()
+    """A finite (azimuth_deg, elevation_deg) pair within ``range_deg`` of primary.
+
+    Raises:
+        TypeError: not real numbers.
+        ValueError: another shape, NaN/inf, or outside the range.
+    """
+    az_el = real_vector(az_el, what, "(azimuth_deg, elevation_deg)")
     if az_el.shape != (2,) or not np.all(np.isfinite(az_el)):
-        raise ValueError(f"{what} must be (azimuth_deg, elevation_deg), got {az_el.tolist()}")
+        raise ValueError(f"{what} must be (azimuth_deg, elevation_deg), finite, got "
+                         f"{az_el.tolist()}")
     ecc = eccentricity_deg(rot.azel_to_gaze(*az_el))
     if ecc > range_deg + 1e-9:
         raise ValueError(
@@ -175,13 +198,7 @@ def parse_start(start: Any, range_deg: float) -> str | np.ndarray:
         if start not in START_MODES:
             raise ValueError(f"options['start'] must be {allowed}; got {start!r}")
         return start
-    try:
-        a = np.asarray(start)
-    except Exception as e:  # ragged sequences and the like
-        raise TypeError(f"options['start'] must be {allowed}; got {start!r}") from e
-    if a.dtype.kind not in "biuf":
-        raise TypeError(f"options['start'] must be {allowed} (real numbers); got {start!r}")
-    a = a.astype(float).ravel()
+    a = real_vector(start, "options['start']", allowed)
     if a.shape not in ((2,), (4,)) or not np.all(np.isfinite(a)):
         raise ValueError(f"options['start'] must be {allowed}, finite; got {a.tolist()}")
     if a.shape == (2,):

@@ -65,7 +65,10 @@ class BioEyeVectorEnv(VectorEnv):
                 f"(AutoresetMode.NEXT_STEP or SAME_STEP), got {autoreset_mode!r}")
         self.autoreset_mode = mode
         self.metadata = dict(type(self).metadata, autoreset_mode=mode)
-        kwargs.pop("render_mode", None)  # rendering is per single env
+        render_mode = kwargs.pop("render_mode", None)
+        if render_mode is not None:
+            raise ValueError(f"render_mode must be None for the batched env (render a single "
+                             f"BioEyeEnv instead), got {render_mode!r}")
         self.num_envs = N = int(num_envs)
         t = BioEyeEnv(**kwargs)  # validates the arguments; its configuration is shared
         self.plant, self.cost, self.cost_vector = t.plant, t.cost, t.cost_vector
