@@ -14,7 +14,7 @@ from eye_gym import rotations as rot
 from eye_gym.cost import CostParams, get_cost
 from eye_gym.envs import layout as L
 from eye_gym.envs import step_kernel as EK
-from eye_gym.envs.episode import START_MODES, EyeRows, PretensionCache, end_metrics
+from eye_gym.envs.episode import START_FALLBACKS, START_MODES, EyeRows, PretensionCache
 from eye_gym.params import MOTOR_MAX, PlantParams
 from eye_gym.plant import EyePlant, NoEquilibriumError, PlantState
 from eye_gym.plant.plant import DEFAULT_INTEGRATOR
@@ -299,7 +299,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         if self.render_mode == "human":
             self.render()
         info = self._info(0.0, 0.0, 0.0)
-        info["start_fallback"] = str(self.rows.start_fallback[0])
+        info["start_fallback"] = START_FALLBACKS[self.rows.fallback_code[0]]
         return self._OBS[0].copy(), info
 
     def step(self, action):
@@ -320,13 +320,14 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         r_d, r_a, r_e = self._WS[0, EK.W_REW:EK.W_REW + 3].tolist()
         reward = r_d + r_a + r_e
         terminated = bool(self._DONE[0])
+        info = self._info(r_d, r_a, r_e)
         if terminated:
             self._needs_reset = True
-            self.rows.end_episode(0)
+            err, ok = self.rows.end_episodes(0)
+            info["gaze_error_deg"], info["is_success"] = float(err[0]), bool(ok[0])
         if self.render_mode == "human":
             self.render()
-        return self._OBS[0].copy(), reward, terminated, False, \
-            self._info(r_d, r_a, r_e, terminated)
+        return self._OBS[0].copy(), reward, terminated, False, info
 
     # -- pickling (also copy.deepcopy): the episode in progress carries over ------------------
     def __getstate__(self) -> dict:
@@ -336,7 +337,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
             "carry": (self.rows.carry_state.copy(), self.rows.carry_command.copy(),
                       self.rows.has_carry.copy()),
             "rows": (self.rows.goal_azel.copy(), self.rows.start_quat.copy(),
-                     self.rows.start_fallback.copy()),
+                     self.rows.fallback_code.copy()),
             "goal_azel": self.goal_azel.copy(), "goal_rotvec": self.goal_rotvec.copy(),
             "start_state": self.start_state,
             "np_random": None if self._np_random is None else self._np_random.bit_generator.state,
@@ -354,7 +355,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self._needs_reset = ep["needs_reset"]
         r = self.rows
         r.carry_state[:], r.carry_command[:], r.has_carry[:] = ep["carry"]
-        r.goal_azel[:], r.start_quat[:], r.start_fallback[:] = ep["rows"]
+        r.goal_azel[:], r.start_quat[:], r.fallback_code[:] = ep["rows"]
         self.goal_azel, self.goal_rotvec = ep["goal_azel"], ep["goal_rotvec"]
         self.start_state = ep["start_state"]
         if ep["np_random"] is not None:
@@ -362,16 +363,13 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
             rng.bit_generator.state = ep["np_random"]
             self._np_random, self._np_random_seed = rng, ep["np_random_seed"]
 
-    def _info(self, r_d: float, r_a: float, r_e: float, terminated: bool = False) -> dict:
+    def _info(self, r_d: float, r_a: float, r_e: float) -> dict:
         w = self._WS[0]
         ended = bool(w[EK.W_ENDED])
         buf = w[EK.W_INFO:].copy()  # one copy; the arrays below are views of it
         info = {"reward_duration": r_d, "reward_accuracy": r_a, "reward_energy": r_e,
                 **L.info_arrays(buf), "saccade_ended": ended,
                 "saccade_end_ms": float(w[EK.W_T] * self.control_dt_ms) if ended else None}
-        if terminated:
-            info["gaze_error_deg"], info["is_success"] = end_metrics(
-                buf[L.INFO["quat"]], self.start_state.quat, self.goal_azel)
         return info
 
     def render(self):

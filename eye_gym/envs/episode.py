@@ -21,6 +21,9 @@ MAX_START_ROTATION_DEG = 90.0
 """deg: largest rotation angle of a start orientation from primary (torsion included); keeps
 the rotation vector r = tan(rho/2) n of the observation finite (|r| <= 1)."""
 START_FALLBACKS = ("", "nearest", "primary")
+_FALLBACK_NAMES = np.array(START_FALLBACKS)
+_ZERO3 = np.zeros(3)
+_ZERO3.setflags(write=False)
 """``info["start_fallback"]``: "" the start as asked, "nearest" the nearest feasible resting
 orientation on the same gaze direction, "primary" primary position (see :class:`EyeRows`)."""
 RESET_OPTIONS = ("goal", "start")
@@ -215,15 +218,30 @@ def parse_start(start: Any, range_deg: float) -> str | np.ndarray:
     return q
 
 
+def _gaze_rows(q: np.ndarray) -> np.ndarray:
+    """Gaze directions (k, 3) of quaternion rows (k, 4): the first column of R(q), unit."""
+    w, x, y, z = (q[:, j] for j in range(4))
+    n2 = w * w + x * x + y * y + z * z
+    return np.stack([n2 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)],
+                    axis=1) / n2[:, None]
+
+
+def _angle_rows_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angles (deg) between the rows of two (k, 3) arrays, accurate for small angles."""
+    c = np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                  a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+    return np.degrees(np.arctan2(np.sqrt((c * c).sum(axis=1)), (a * b).sum(axis=1)))
+
+
 def end_metrics(end_quat: np.ndarray, start_quat: np.ndarray,
-                goal_azel: np.ndarray) -> tuple[float, bool]:
-    """``(gaze_error_deg, is_success)`` of a finished saccade: the angle between the final gaze
-    and the goal, and success = within 15% of the amplitude (humans undershoot by about 10%)
-    or 1 deg."""
-    goal = rot.azel_to_gaze(goal_azel[0], goal_azel[1])
-    err = float(rot.angle_between_deg(rot.gaze_direction(end_quat), goal))
-    amp = float(rot.angle_between_deg(rot.gaze_direction(start_quat), goal))
-    return err, bool(err <= max(1.0, 0.15 * amp))
+                goal_azel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(gaze_error_deg, is_success)`` of finished saccades (rows of the (k, 4), (k, 4) and
+    (k, 2) arrays): the angle between the final gaze and the goal; success = within 15% of the
+    amplitude (humans undershoot by about 10%) or 1 deg."""
+    goal = rot.azel_to_gaze(goal_azel[:, 0], goal_azel[:, 1])
+    err = _angle_rows_deg(_gaze_rows(end_quat), goal)
+    amp = _angle_rows_deg(_gaze_rows(start_quat), goal)
+    return err, err <= np.maximum(1.0, 0.15 * amp)
 
 
 class EyeRows:
@@ -263,7 +281,12 @@ class EyeRows:
         self.has_carry = np.zeros(n, np.bool_)
         self.goal_azel = np.zeros((n, 2))
         self.start_quat = np.tile(PRIMARY_QUAT, (n, 1))
-        self.start_fallback = np.full(n, "", dtype="<U7")
+        self.fallback_code = np.zeros(n, np.int8)  # index into START_FALLBACKS
+
+    @property
+    def start_fallback(self) -> np.ndarray:
+        """Per row, the :data:`START_FALLBACKS` entry of the current episode's start."""
+        return _FALLBACK_NAMES[self.fallback_code]
 
     def with_rows(self, n: int) -> EyeRows:
         """A fresh set of ``n`` rows with the same configuration."""
@@ -290,12 +313,18 @@ class EyeRows:
             out["start"] = parse_start(out["start"], self.oculomotor_range_deg)
         return out
 
-    def end_episode(self, i: int) -> None:
-        """Remember row ``i``'s final state and command for a "continuous"/"chain" start."""
-        w = self.WS[i]
-        self.carry_state[i] = w[EK.W_S:EK.W_S + 10]
-        self.carry_command[i] = w[EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6]
-        self.has_carry[i] = True
+    def end_episodes(self, rows: np.ndarray | int) -> tuple[np.ndarray, np.ndarray]:
+        """Remember the final state and command of ``rows`` (indices or a mask) for a
+        "continuous"/"chain" start; returns their ``(gaze_error_deg, is_success)``
+        (:func:`end_metrics`)."""
+        w = self.WS[rows]
+        self.carry_state[rows] = w[..., EK.W_S:EK.W_S + 10]
+        self.carry_command[rows] = w[..., EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6]
+        self.has_carry[rows] = True
+        w = w.reshape(-1, EK.W_SIZE)
+        return end_metrics(w[:, EK.W_INFO + EK.I_QUAT:EK.W_INFO + EK.I_QUAT + 4],
+                           self.start_quat[rows].reshape(-1, 4),
+                           self.goal_azel[rows].reshape(-1, 2))
 
     def _solve(self, q: np.ndarray) -> np.ndarray | None:
         """Pretension at ``q``, or None where it has no solution."""
@@ -305,7 +334,7 @@ class EyeRows:
             return None
         return u if np.all(np.isfinite(u)) else None
 
-    def _fallback(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
+    def _fallback(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
         """The documented replacement of an invalid drawn or carried start ``q``."""
         if np.all(np.isfinite(q)):
             g = rot.gaze_direction(q)
@@ -321,8 +350,8 @@ class EyeRows:
                     if start_problem(qn, self.oculomotor_range_deg) is None:
                         u = self._solve(qn)
                         if u is not None:
-                            return qn, u, "nearest"
-        return PRIMARY_QUAT.copy(), self.pretension.primary.copy(), "primary"
+                            return qn, u, 1  # "nearest"
+        return PRIMARY_QUAT, self.pretension.primary, 2  # "primary"
 
     def reset(self, i: int, rng: np.random.Generator, start: str | np.ndarray | None = None,
               goal: np.ndarray | None = None) -> None:
@@ -331,7 +360,7 @@ class EyeRows:
         ``rng``), pretension, workspace and observation rows."""
         start = self.start_mode if start is None else start
         chain = False
-        fallback = ""
+        fallback = 0
         if isinstance(start, str):
             carried = start in ("continuous", "chain") and self.has_carry[i]
             if start == "random":
@@ -366,10 +395,11 @@ class EyeRows:
             goal = sample_goal(rng, q0, self.goal_amplitude_deg, self.oculomotor_range_deg)
         self.goal_azel[i] = goal
         self.start_quat[i] = q0
-        self.start_fallback[i] = fallback
+        self.fallback_code[i] = fallback
         g = rot.listing_rotvec(goal[0], goal[1])
         w = self.WS[i]
-        EK.reset_row(self.plant.P, w, q0, u_hold, g[1:], q0[1:] / q0[0], self.C, self.OBS[i])
+        EK.reset_row(self.plant.P, w, q0, u_hold, g[1:],
+                     _ZERO3 if q0 is PRIMARY_QUAT else q0[1:] / q0[0], self.C, self.OBS[i])
         if chain:  # the full plant state and the last command carry over
             w[EK.W_S + 4:EK.W_S + 10] = self.carry_state[i, 4:10]
             EK.write_outputs(w, w[EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6], self.C,

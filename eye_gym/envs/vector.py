@@ -13,7 +13,7 @@ from gymnasium.vector.utils import batch_space
 from eye_gym.envs import layout as L
 from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.bioeye import BioEyeEnv
-from eye_gym.envs.episode import check_in_range, end_metrics
+from eye_gym.envs.episode import check_in_range
 
 
 class BioEyeVectorEnv(VectorEnv):
@@ -150,9 +150,11 @@ class BioEyeVectorEnv(VectorEnv):
         if not same_step:
             terminated[resetting] = False
         rewards = rew[:, 0] + rew[:, 1] + rew[:, 2]
-        for i in np.flatnonzero(terminated):
-            self.rows.end_episode(i)
-        ended = self._episode_metrics(terminated)
+        ended = None
+        if terminated.any():
+            err, ok = np.zeros(self.num_envs), np.zeros(self.num_envs, np.bool_)
+            err[terminated], ok[terminated] = self.rows.end_episodes(terminated)
+            ended = (terminated.copy(), err, ok)
         final = None
         if same_step:
             if terminated.any():
@@ -175,17 +177,6 @@ class BioEyeVectorEnv(VectorEnv):
         return (self._OBS.copy(), rewards, terminated, np.zeros(self.num_envs, np.bool_),
                 infos)
 
-    def _episode_metrics(self, terminated: np.ndarray) -> tuple | None:
-        """(mask, gaze_error_deg, is_success) of the episodes that finished this step."""
-        if not terminated.any():
-            return None
-        err = np.zeros(self.num_envs)
-        ok = np.zeros(self.num_envs, np.bool_)
-        q = self._WS[:, EK.W_INFO + EK.I_QUAT:EK.W_INFO + EK.I_QUAT + 4]
-        for i in np.flatnonzero(terminated):
-            err[i], ok[i] = end_metrics(q[i], self.rows.start_quat[i], self.rows.goal_azel[i])
-        return terminated.copy(), err, ok
-
     def _infos(self, rew: np.ndarray, mask: np.ndarray | None = None, ended: tuple | None = None,
                reset: np.ndarray | None = None) -> dict:
         N = self.num_envs
@@ -203,6 +194,6 @@ class BioEyeVectorEnv(VectorEnv):
             info["gaze_error_deg"], info["_gaze_error_deg"] = err, m
             info["is_success"], info["_is_success"] = ok, m.copy()
         if reset is not None and reset.any():
-            info["start_fallback"] = np.where(reset, self.rows.start_fallback, "")
+            info["start_fallback"] = np.where(reset, self.rows.start_fallback, "")  # strings
             info["_start_fallback"] = reset.copy()
         return info
