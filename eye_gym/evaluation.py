@@ -245,14 +245,12 @@ def run_set(env, policy, saccades: SaccadeSet | Sequence[Saccade], sequence: str
             start = s.start
         kw = dict(policy_name=name, set_name=set_name, sequence=sequence, index=i,
                   label=s.label, seed=seed if i == 0 else None, check_reward=check_reward)
-        try:
-            rec = run_saccade(env, policy, s.goal_azel, start, **kw)
-        except ValueError as e:
-            # a continuous sequence whose last saccade ended outside the oculomotor range (a
-            # floor baseline can throw the eye anywhere) restarts from primary position
-            if sequence != "continuous" or i == 0 or "start" not in str(e):
-                raise
-            rec = run_saccade(env, policy, s.goal_azel, "zero", **kw)
-            rec.info["restarted_from_primary"] = str(e)
+        # a continuous sequence whose last saccade ended where no start is valid (outside the
+        # oculomotor range: a floor baseline can throw the eye anywhere) restarts from primary
+        why = env.unwrapped.carried_start_problem(start) \
+            if sequence == "continuous" and i > 0 and isinstance(start, str) else None
+        rec = run_saccade(env, policy, s.goal_azel, "zero" if why else start, **kw)
+        if why:
+            rec.info["restarted_from_primary"] = why
         out.append(rec)
     return out

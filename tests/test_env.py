@@ -482,3 +482,18 @@ def test_copied_mid_episode_env_continues_the_episode(how, start_mode):
             break
     # the generator and the carried state continue too: the next episodes agree
     np.testing.assert_array_equal(env.reset()[0], twin.reset()[0])
+
+
+def test_carried_start_problem_predicts_the_fallback():
+    env = BioEyeEnv(start_mode="continuous")
+    assert env.carried_start_problem() is None  # nothing carried yet
+    run_episode(env, lambda k, o: np.array([0, -1, 0, 1, 0, 0], np.float32),
+                options={"goal": (20.0, 0.0)}, seed=0)  # thrown far right, out of the range
+    why = env.carried_start_problem()
+    assert "outside the oculomotor range of 40 deg" in why
+    assert env.carried_start_problem("chain") == why
+    _, info = env.reset()
+    assert info["start_fallback"] == "nearest"
+    run_episode(env, lambda k, o: np.zeros(6, np.float32), seed=1)  # holds still: valid end
+    assert env.carried_start_problem() is None
+    assert env.reset()[1]["start_fallback"] == ""

@@ -282,6 +282,12 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         safe = np.where(scale > 0.0, scale, 1.0)  # scale 0 only where u == uh
         return np.clip(np.where(scale > 0.0, (u - uh) / safe, 0.0), -1.0, 1.0).astype(np.float32)
 
+    def carried_start_problem(self, start: str | None = None) -> str | None:
+        """Why the next ``start`` ("continuous" or "chain"; None: ``start_mode``) would not
+        start where the last episode ended but fall back (``info["start_fallback"]``), or None.
+        """
+        return self.rows.carried_start_problem(0, self.start_mode if start is None else start)
+
     @property
     def state_vector(self) -> np.ndarray:
         return self._WS[0, EK.W_S:EK.W_S + 10].copy()

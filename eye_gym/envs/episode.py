@@ -326,6 +326,21 @@ class EyeRows:
                            self.start_quat[rows].reshape(-1, 4),
                            self.goal_azel[rows].reshape(-1, 2))
 
+    def carried_start_problem(self, i: int, mode: str) -> str | None:
+        """Why row ``i``'s next ``mode`` ("continuous"/"chain") start would fall back (the
+        carried end is no valid start), or None: it would be used as it is."""
+        if mode not in ("continuous", "chain") or not self.has_carry[i]:
+            return None
+        q = self.carry_state[i, :4]
+        n = math.sqrt(float(q @ q))
+        if not (n > 0 and math.isfinite(n)) or not np.all(np.isfinite(self.carry_state[i])):
+            return f"the last episode ended in a non-finite state {self.carry_state[i].tolist()}"
+        q = q / (n if q[0] >= 0 else -n)
+        why = start_problem(q, self.oculomotor_range_deg)
+        if why is None and mode == "continuous" and self._solve(q) is None:
+            why = "there is no tensioned equilibrium there (Eq. 22)"
+        return None if why is None else f"the last episode ended where {why}"
+
     def _solve(self, q: np.ndarray) -> np.ndarray | None:
         """Pretension at ``q``, or None where it has no solution."""
         try:
@@ -380,7 +395,7 @@ class EyeRows:
             u_hold = self.pretension.primary
         else:
             ok = bool(np.all(np.isfinite(q0))) and \
-                start_problem(q0, self.oculomotor_range_deg) is None
+                start_problem(q0, self.oculomotor_range_deg) is None  # see carried_start_problem
             if chain and ok and np.all(np.isfinite(self.carry_state[i])):
                 u_hold = self.carry_command[i].copy()
             else:
