@@ -110,8 +110,13 @@ def observation_bounds() -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
+_INFO_ITEMS = tuple(INFO.items())
+_INFO_ITEMS_2D = tuple((k, (slice(None), s)) for k, s in _INFO_ITEMS)
+
+
 def info_arrays(buf: np.ndarray) -> dict[str, np.ndarray]:
-    """Named views of an info block ``buf`` (``(..., INFO_SIZE)``), plus ``slack``."""
-    out = {e.name: buf[..., e.slice] for e in INFO_ENTRIES}
+    """Named views of an info block ``buf`` ((INFO_SIZE,) or (N, INFO_SIZE)), plus ``slack``
+    (kept cheap: the single env builds one per step)."""
+    out = {k: buf[s] for k, s in (_INFO_ITEMS if buf.ndim == 1 else _INFO_ITEMS_2D)}
     out["slack"] = out["tension"] <= 0.0
     return out
