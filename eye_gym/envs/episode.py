@@ -1,16 +1,32 @@
-"""Episode set-up shared by the single and the batched env: starts, goals, pretension."""
+"""Episode set-up shared by the single and the batched env: starts, goals, pretension.
+
+:class:`EyeRows` is the one reset path of :class:`~eye_gym.envs.bioeye.BioEyeEnv` (one row) and
+:class:`~eye_gym.envs.vector.BioEyeVectorEnv` (one row per eye).
+"""
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
 
 from eye_gym import rotations as rot
-from eye_gym.plant import EyePlant
+from eye_gym.envs import step_kernel as EK
+from eye_gym.plant import EyePlant, NoEquilibriumError
 
 START_MODES = ("zero", "random", "continuous", "chain")
+MAX_START_ROTATION_DEG = 90.0
+"""deg: largest rotation angle of a start orientation from primary (torsion included); keeps
+the rotation vector r = tan(rho/2) n of the observation finite (|r| <= 1)."""
+START_FALLBACKS = ("", "nearest", "primary")
+_FALLBACK_NAMES = np.array(START_FALLBACKS)
+_ZERO3 = np.zeros(3)
+_ZERO3.setflags(write=False)
+"""``info["start_fallback"]``: "" the start as asked, "nearest" the nearest feasible resting
+orientation on the same gaze direction, "primary" primary position (see :class:`EyeRows`)."""
+RESET_OPTIONS = ("goal", "start")
 
 
 class PretensionCache:
@@ -46,10 +62,33 @@ def eccentricity_deg(gaze: np.ndarray) -> float:
     return float(rot.angle_between_deg(np.asarray(gaze, float), _PRIMARY_GAZE))
 
 
+def real_vector(value: Any, what: str, allowed: str) -> np.ndarray:
+    """``value`` as a flat float array of real numbers.
+
+    Raises:
+        TypeError: not an array of real numbers (complex, strings, ragged, None, ...); the
+            message names ``what`` and ``allowed``.
+    """
+    try:
+        a = np.asarray(value)
+    except Exception:  # ragged sequences and the like
+        raise TypeError(f"{what} must be {allowed}; got {value!r}") from None
+    if a.dtype.kind not in "biuf":
+        raise TypeError(f"{what} must be {allowed} (real numbers); got {value!r}")
+    return a.astype(float).ravel()
+
+
 def check_in_range(az_el, range_deg: float, what: str) -> np.ndarray:
-    az_el = np.asarray(az_el, float).ravel()
+    """A finite (azimuth_deg, elevation_deg) pair within ``range_deg`` of primary.
+
+    Raises:
+        TypeError: not real numbers.
+        ValueError: another shape, NaN/inf, or outside the range.
+    """
+    az_el = real_vector(az_el, what, "(azimuth_deg, elevation_deg)")
     if az_el.shape != (2,) or not np.all(np.isfinite(az_el)):
-        raise ValueError(f"{what} must be (azimuth_deg, elevation_deg), got {az_el.tolist()}")
+        raise ValueError(f"{what} must be (azimuth_deg, elevation_deg), finite, got "
+                         f"{az_el.tolist()}")
     ecc = eccentricity_deg(rot.azel_to_gaze(*az_el))
     if ecc > range_deg + 1e-9:
         raise ValueError(
@@ -98,7 +137,11 @@ def offset_gaze(gaze: np.ndarray, amplitude_deg: float, direction_deg: float) ->
 def sample_goal(rng: np.random.Generator, start_quat: np.ndarray, amp_range: tuple[float, float],
                 range_deg: float, max_tries: int = 1000) -> np.ndarray:
     """Goal (azimuth, elevation) deg: amplitude uniform in ``amp_range`` deg from the start gaze,
-    direction uniform; redrawn until it lies inside the oculomotor range."""
+    direction uniform; redrawn until it lies inside the oculomotor range.
+
+    After ``max_tries`` draws outside it (only when the range barely admits the amplitudes), the
+    goal is the gaze ``amp_range[0]`` deg from the start towards primary position, which lies
+    inside whenever the start does and ``amp_range[0] <= range_deg``: a reset never fails."""
     if start_quat[0] == 1.0:  # primary position (the common case): gaze +x
         gx, gy, gz = 1.0, 0.0, 0.0
     else:
@@ -111,7 +154,13 @@ def sample_goal(rng: np.random.Generator, start_quat: np.ndarray, amp_range: tup
         ecc, az, el = _goal_draw(gx, gy, gz, amp, direction)
         if ecc <= range_deg:
             return np.array([az, el])
-    raise RuntimeError("could not draw a goal inside the oculomotor range")
+    g0 = np.array([gx, gy, gz])
+    t = _PRIMARY_GAZE - float(g0 @ _PRIMARY_GAZE) * g0  # tangent at g0 towards primary
+    nt = float(np.linalg.norm(t))
+    t = t / nt if nt > 1e-12 else np.array([0.0, -1.0, 0.0])
+    a = math.radians(lo)
+    az, el = rot.gaze_to_azel(math.cos(a) * g0 + math.sin(a) * t)
+    return np.array([float(az), float(el)])
 
 
 def sample_start(rng: np.random.Generator, max_deg: float) -> np.ndarray:
@@ -124,22 +173,249 @@ def sample_start(rng: np.random.Generator, max_deg: float) -> np.ndarray:
     return rot.listing_quat(az, el)
 
 
-def resolve_start(start, rng, last_quat, max_deg: float) -> np.ndarray:
-    """Start quaternion from a mode name, an (azimuth, elevation) pair or a quaternion."""
+def start_problem(q: np.ndarray, range_deg: float) -> str | None:
+    """Why the unit quaternion ``q`` is no valid start (None if it is one): gaze beyond
+    ``range_deg`` from primary, or a rotation beyond :data:`MAX_START_ROTATION_DEG`."""
+    ecc = eccentricity_deg(rot.gaze_direction(q))
+    if not ecc <= range_deg + 1e-9:
+        return (f"its gaze is {ecc:.1f} deg from primary, outside the oculomotor range of "
+                f"{range_deg:g} deg")
+    angle = math.degrees(2.0 * math.atan2(math.sqrt(q[1] ** 2 + q[2] ** 2 + q[3] ** 2), abs(q[0])))
+    if not angle <= MAX_START_ROTATION_DEG:
+        return (f"it is a {angle:.1f} deg rotation from primary (torsion included), more than "
+                f"{MAX_START_ROTATION_DEG:g} deg")
+    return None
+
+
+def parse_start(start: Any, range_deg: float) -> str | np.ndarray:
+    """A validated ``options["start"]``: a mode name, or the unit quaternion of an
+    ``(azimuth_deg, elevation_deg)`` pair or of a quaternion (w, x, y, z).
+
+    Raises:
+        ValueError: an unknown name, a wrong shape, NaN/inf, a zero quaternion, or a start
+            beyond the oculomotor range or :data:`MAX_START_ROTATION_DEG`.
+        TypeError: a value that is neither a string nor real numbers.
+    """
+    allowed = f"one of {START_MODES}, (azimuth_deg, elevation_deg) or a quaternion (w, x, y, z)"
     if isinstance(start, str):
-        if start == "zero":
-            return np.array([1.0, 0.0, 0.0, 0.0])
-        if start == "random":
-            return sample_start(rng, max_deg)
-        if start == "continuous":
-            return np.array([1.0, 0.0, 0.0, 0.0]) if last_quat is None else last_quat.copy()
-        if start == "chain":
-            raise ValueError("start 'chain' is supported by the single env only")
-        raise ValueError(
-            f"start must be one of {START_MODES}, (az, el) or a quaternion; got {start!r}")
-    a = np.asarray(start, float).ravel()
+        if start not in START_MODES:
+            raise ValueError(f"options['start'] must be {allowed}; got {start!r}")
+        return start
+    a = real_vector(start, "options['start']", allowed)
+    if a.shape not in ((2,), (4,)) or not np.all(np.isfinite(a)):
+        raise ValueError(f"options['start'] must be {allowed}, finite; got {a.tolist()}")
     if a.shape == (2,):
-        return rot.listing_quat(a[0], a[1])
-    if a.shape == (4,) and np.all(np.isfinite(a)) and np.linalg.norm(a) > 0:
-        return rot.quat_canonical(a)
-    raise ValueError(f"start must be one of {START_MODES}, (az, el) or a quaternion; got {start!r}")
+        q = rot.listing_quat(a[0], a[1])
+    else:
+        n = float(np.linalg.norm(a))
+        if not 1e-6 < n < 1e6:
+            raise ValueError(f"options['start'] quaternion must have a norm in (1e-6, 1e6) "
+                             f"(it is normalised); got {a.tolist()}")
+        q = rot.quat_canonical(a)
+    why = start_problem(q, range_deg)
+    if why is not None:
+        raise ValueError(f"options['start'] {a.tolist()} is not a valid start: {why}")
+    return q
+
+
+def _gaze_rows(q: np.ndarray) -> np.ndarray:
+    """Gaze directions (k, 3) of quaternion rows (k, 4): the first column of R(q), unit."""
+    w, x, y, z = (q[:, j] for j in range(4))
+    n2 = w * w + x * x + y * y + z * z
+    return np.stack([n2 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)],
+                    axis=1) / n2[:, None]
+
+
+def _angle_rows_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angles (deg) between the rows of two (k, 3) arrays, accurate for small angles."""
+    c = np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                  a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+    return np.degrees(np.arctan2(np.sqrt((c * c).sum(axis=1)), (a * b).sum(axis=1)))
+
+
+def end_metrics(end_quat: np.ndarray, start_quat: np.ndarray,
+                goal_azel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(gaze_error_deg, is_success)`` of finished saccades (rows of the (k, 4), (k, 4) and
+    (k, 2) arrays): the angle between the final gaze and the goal; success = within 15% of the
+    amplitude (humans undershoot by about 10%) or 1 deg."""
+    goal = rot.azel_to_gaze(goal_azel[:, 0], goal_azel[:, 1])
+    err = _angle_rows_deg(_gaze_rows(end_quat), goal)
+    amp = _angle_rows_deg(_gaze_rows(start_quat), goal)
+    return err, err <= np.maximum(1.0, 0.15 * amp)
+
+
+class EyeRows:
+    """Workspace rows of N eyes and the one reset path of the single and the batched env.
+
+    Row ``i`` holds eye ``i``'s plant state, pretension, goal and episode status (columns of
+    :mod:`eye_gym.envs.step_kernel`); ``OBS[i]`` its observation. :meth:`end_episode` stores what
+    a finished episode leaves for the next start ("continuous", "chain"); :meth:`reset` starts
+    the next episode.
+
+    Fallback: a drawn or carried start ("random", "continuous", "chain") that is not a valid
+    start (gaze beyond the oculomotor range, a rotation beyond :data:`MAX_START_ROTATION_DEG`,
+    or no tensioned equilibrium there) is replaced by the resting Listing orientation on the
+    same gaze direction at the largest eccentricity, among ``min(ecc, range)`` times
+    1, 3/4, 1/2 and 1/4, where Eq. (22) has a solution ("nearest"), else by primary position
+    ("primary"); a "chain" start then rests there with its pretension re-solved.
+    ``start_fallback[i]`` says which (:data:`START_FALLBACKS`). An explicit
+    ``options["start"]`` is never replaced: it is validated by :func:`parse_start` and an
+    infeasible one raises ``ValueError``.
+    """
+
+    def __init__(self, plant: EyePlant, cost_vector: np.ndarray, n: int, pretension:
+                 PretensionCache, start_mode: str, random_start_max_deg: float,
+                 goal_amplitude_deg: tuple[float, float], oculomotor_range_deg: float) -> None:
+        self.plant = plant
+        self.C = cost_vector
+        self.n = int(n)
+        self.pretension = pretension
+        self.start_mode = start_mode
+        self.random_start_max_deg = float(random_start_max_deg)
+        self.goal_amplitude_deg = goal_amplitude_deg
+        self.oculomotor_range_deg = float(oculomotor_range_deg)
+        self.WS = np.zeros((n, EK.W_SIZE))
+        self.OBS = np.zeros((n, EK.OBS_SIZE), np.float32)
+        self.carry_state = np.zeros((n, 10))
+        self.carry_command = np.zeros((n, 6))
+        self.has_carry = np.zeros(n, np.bool_)
+        self.goal_azel = np.zeros((n, 2))
+        self.start_quat = np.tile(PRIMARY_QUAT, (n, 1))
+        self.fallback_code = np.zeros(n, np.int8)  # index into START_FALLBACKS
+
+    @property
+    def start_fallback(self) -> np.ndarray:
+        """Per row, the :data:`START_FALLBACKS` entry of the current episode's start."""
+        return _FALLBACK_NAMES[self.fallback_code]
+
+    def with_rows(self, n: int) -> EyeRows:
+        """A fresh set of ``n`` rows with the same configuration."""
+        return EyeRows(self.plant, self.C, n, self.pretension, self.start_mode,
+                       self.random_start_max_deg, self.goal_amplitude_deg,
+                       self.oculomotor_range_deg)
+
+    def check_options(self, options: dict | None, extra: tuple[str, ...] = ()) -> dict:
+        """Validated reset options: ``goal`` as (azimuth, elevation), ``start`` through
+        :func:`parse_start`; unknown keys (other than ``extra``) raise ``ValueError``."""
+        if options is None:
+            return {}
+        if not isinstance(options, dict):
+            raise TypeError(f"options must be a dict or None, got {type(options).__name__}")
+        out = dict(options)
+        unknown = set(out) - set(RESET_OPTIONS) - set(extra)
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(map(str, unknown))}; allowed: "
+                             f"{sorted(RESET_OPTIONS + tuple(extra))}")
+        if out.get("goal") is not None:
+            out["goal"] = check_in_range(out["goal"], self.oculomotor_range_deg,
+                                         "options['goal']")
+        if out.get("start") is not None:
+            out["start"] = parse_start(out["start"], self.oculomotor_range_deg)
+        return out
+
+    def end_episodes(self, rows: np.ndarray | int) -> tuple[np.ndarray, np.ndarray]:
+        """Remember the final state and command of ``rows`` (indices or a mask) for a
+        "continuous"/"chain" start; returns their ``(gaze_error_deg, is_success)``
+        (:func:`end_metrics`)."""
+        w = self.WS[rows]
+        self.carry_state[rows] = w[..., EK.W_S:EK.W_S + 10]
+        self.carry_command[rows] = w[..., EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6]
+        self.has_carry[rows] = True
+        w = w.reshape(-1, EK.W_SIZE)
+        return end_metrics(w[:, EK.W_INFO + EK.I_QUAT:EK.W_INFO + EK.I_QUAT + 4],
+                           self.start_quat[rows].reshape(-1, 4),
+                           self.goal_azel[rows].reshape(-1, 2))
+
+    def carried_start_problem(self, i: int, mode: str) -> str | None:
+        """Why row ``i``'s next ``mode`` ("continuous"/"chain") start would fall back (the
+        carried end is no valid start), or None: it would be used as it is."""
+        if mode not in ("continuous", "chain") or not self.has_carry[i]:
+            return None
+        q = self.carry_state[i, :4]
+        n = math.sqrt(float(q @ q))
+        if not (n > 0 and math.isfinite(n)) or not np.all(np.isfinite(self.carry_state[i])):
+            return f"the last episode ended in a non-finite state {self.carry_state[i].tolist()}"
+        q = q / (n if q[0] >= 0 else -n)
+        why = start_problem(q, self.oculomotor_range_deg)
+        if why is None and mode == "continuous" and self._solve(q) is None:
+            why = "there is no tensioned equilibrium there (Eq. 22)"
+        return None if why is None else f"the last episode ended where {why}"
+
+    def _solve(self, q: np.ndarray) -> np.ndarray | None:
+        """Pretension at ``q``, or None where it has no solution."""
+        try:
+            u = self.pretension(q)
+        except NoEquilibriumError:
+            return None
+        return u if np.all(np.isfinite(u)) else None
+
+    def _fallback(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        """The documented replacement of an invalid drawn or carried start ``q``."""
+        if np.all(np.isfinite(q)):
+            g = rot.gaze_direction(q)
+            ecc = min(eccentricity_deg(g), self.oculomotor_range_deg)
+            # direction of g seen from primary: rightward (-y) and upward (z) tangent parts
+            norm = math.hypot(g[1], g[2])
+            if norm > 1e-9 and ecc > 1e-9:
+                for f in (1.0, 0.75, 0.5, 0.25):
+                    # the Listing orientation whose gaze is ecc * f from primary, same direction
+                    gf = offset_gaze(_PRIMARY_GAZE, f * ecc, math.degrees(math.atan2(g[2], -g[1])))
+                    qn = rot.quat_canonical(
+                        rot.listing_quat(*(float(x) for x in rot.gaze_to_azel(gf))))
+                    if start_problem(qn, self.oculomotor_range_deg) is None:
+                        u = self._solve(qn)
+                        if u is not None:
+                            return qn, u, 1  # "nearest"
+        return PRIMARY_QUAT, self.pretension.primary, 2  # "primary"
+
+    def reset(self, i: int, rng: np.random.Generator, start: str | np.ndarray | None = None,
+              goal: np.ndarray | None = None) -> None:
+        """Start row ``i``'s next episode: start (mode name or validated quaternion from
+        :meth:`check_options`; None: ``start_mode``), goal (validated; None: drawn from
+        ``rng``), pretension, workspace and observation rows."""
+        start = self.start_mode if start is None else start
+        chain = False
+        fallback = 0
+        if isinstance(start, str):
+            carried = start in ("continuous", "chain") and self.has_carry[i]
+            if start == "random":
+                q0 = sample_start(rng, self.random_start_max_deg)
+            elif carried:
+                q0 = self.carry_state[i, :4]
+                n = math.sqrt(float(q0 @ q0))
+                q0 = q0 / (n if q0[0] >= 0 else -n) if n > 0 else np.full(4, np.nan)
+                chain = start == "chain"
+            else:  # "zero", or nothing carried yet
+                q0 = PRIMARY_QUAT
+        else:
+            q0 = start
+        if q0 is not PRIMARY_QUAT and not chain:
+            q0 = rot.quat_canonical(q0)
+        if q0 is PRIMARY_QUAT:  # the common case, kept cheap (RL resets every ~20-75 steps)
+            u_hold = self.pretension.primary
+        else:
+            ok = bool(np.all(np.isfinite(q0))) and \
+                start_problem(q0, self.oculomotor_range_deg) is None  # see carried_start_problem
+            if chain and ok and np.all(np.isfinite(self.carry_state[i])):
+                u_hold = self.carry_command[i].copy()
+            else:
+                chain = False
+                u_hold = self._solve(q0) if ok else None
+                if u_hold is None:
+                    if not isinstance(start, str):
+                        raise ValueError(f"options['start'] {np.round(q0, 6).tolist()} is not a "
+                                         "valid start: no tensioned equilibrium there (Eq. 22)")
+                    q0, u_hold, fallback = self._fallback(q0)
+        if goal is None:
+            goal = sample_goal(rng, q0, self.goal_amplitude_deg, self.oculomotor_range_deg)
+        self.goal_azel[i] = goal
+        self.start_quat[i] = q0
+        self.fallback_code[i] = fallback
+        g = rot.listing_rotvec(goal[0], goal[1])
+        w = self.WS[i]
+        EK.reset_row(self.plant.P, w, q0, u_hold, g[1:],
+                     _ZERO3 if q0 is PRIMARY_QUAT else q0[1:] / q0[0], self.C, self.OBS[i])
+        if chain:  # the full plant state and the last command carry over
+            w[EK.W_S + 4:EK.W_S + 10] = self.carry_state[i, 4:10]
+            EK.write_outputs(w, w[EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6], self.C,
+                             self.OBS[i])
