@@ -291,6 +291,8 @@ def test_batched_vec_env_equals_dummy_vec_env():
                                           i2[i]["terminal_observation"])
                     for k in ("r", "l"):
                         assert i1[i]["episode"][k] == i2[i]["episode"][k], k
+                    for k in ("gaze_error_deg", "is_success", "saccade_end_ms"):
+                        assert i1[i].get(k) == i2[i].get(k), k  # None: saccade not ended
         assert n_done >= 10  # measured 13 and 14: autoresets are exercised
 
 
