@@ -264,6 +264,7 @@ def run_zoo(argv: list[str]) -> Path | None:
 
     manager = _manager_class()
     manager.last = None
+    plain = zoo_train.ExperimentManager
     zoo_train.ExperimentManager = manager  # the zoo's train() builds it by this name
     old_argv = sys.argv
     sys.argv = ["train.py", *argv]
@@ -277,6 +278,7 @@ def run_zoo(argv: list[str]) -> Path | None:
         raise
     finally:
         sys.argv = old_argv
+        zoo_train.ExperimentManager = plain
     em = manager.last
     if em is None or em.optimize_hyperparameters:
         return None

@@ -442,3 +442,26 @@ def test_eval_is_exact_cost_on_fixed_set(tmp_path: Path):
                    progress=False)
     J = float(np.mean([r.J for r in recs]))
     assert -best == pytest.approx(J, abs=1e-5), (best, J)  # Monitor rounds returns to 1e-6
+
+
+def test_zoo_cli_and_train_py_train_identically(tmp_path: Path):
+    """The same yml, seed and flags through the zoo's ``train()`` and ``train.py`` give
+    bit-identical weights and both write metadata.json (the callback named in the yml)."""
+    args = ["--algo", "ppo", "--env", "BioEye-v0", "-n", "256", "--seed", "0",
+            "--eval-freq", "-1", "--verbose", "0", "-params", "n_envs:2", "n_steps:128",
+            "n_epochs:1", "policy_kwargs:dict(net_arch=[8])"]
+    import rl_zoo3.train as zoo_train
+
+    argv = sys.argv
+    sys.argv = ["rl_zoo3.train", "--gym-packages", "eye_gym", "-conf",
+                str(ROOT / "hyperparams" / "ppo.yml"), "-f", str(tmp_path / "zoo"), *args]
+    try:
+        zoo_train.train()  # the zoo's own CLI, in process (a subprocess costs ~20 s here)
+    finally:
+        sys.argv = argv
+    train.main(["-f", str(tmp_path / "ours"), *args])
+    runs = [tmp_path / d / "ppo" / "BioEye-v0_1" for d in ("zoo", "ours")]
+    a, b = (PPO.load(r / "BioEye-v0.zip", device="cpu").policy.state_dict() for r in runs)
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    for r in runs:
+        assert json.loads((r / "metadata.json").read_text())["num_timesteps"] == 256
