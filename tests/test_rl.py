@@ -349,16 +349,18 @@ def test_train_cli_errors_in_process(tmp_path: Path):
 
 
 def test_optimize_with_shared_storage(tmp_path: Path):
-    """Two Optuna trials of the zoo's -optimize on a sqlite study; a second process on the
-    same --storage/--study-name adds its trials to the same study."""
+    """Two Optuna trials of the zoo's -optimize on a sqlite study; a second run on the same
+    --storage/--study-name adds its trial to the same study. SAC with learning_starts above
+    the budget: the zoo's sampler cannot make a trial slow (PPO's samples n_steps up to 4096
+    and 20 epochs: 45 s here)."""
     import optuna
 
     db = f"sqlite:///{tmp_path / 'study.db'}"
-    common = ["--algo", "ppo", "-f", str(tmp_path), "-optimize", "--n-trials", "1",
+    common = ["--algo", "sac", "-f", str(tmp_path), "-optimize", "--n-trials", "1",
               "-n", "256", "--n-evaluations", "1", "--eval-episodes", "24", "--storage", db,
               "--study-name", "t", "--sampler", "random", "--pruner", "none",
               "--no-optim-plots", "--n-envs", "2", "--verbose", "0",
-              "-params", "n_steps:128", "n_epochs:1"]
+              "-params", "learning_starts:100000"]
     pytest.importorskip("pandas")  # the zoo's report needs it (not pulled by rl-zoo3)
     assert train.main(common) is None
     assert train.main(common) is None
