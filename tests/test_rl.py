@@ -312,12 +312,21 @@ def _run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess
     (["-i", "MISSING.zip"], "is not a saved model"),
     (["-f", "/dev/null/logs"], "-f/--log-folder: cannot write"),
 ])
-def test_train_cli_errors_are_one_line(tmp_path: Path, extra: list[str], message: str):
-    r = _run_cli(str(ROOT / "train.py"), "--algo", "ppo", "-f", str(tmp_path), *extra)
-    assert r.returncode == 2, r.stderr
-    lines = r.stderr.strip().splitlines()
-    assert "Traceback" not in r.stderr and message in lines[-1], r.stderr
+def test_train_cli_errors_are_one_line(tmp_path: Path, capsys, extra: list[str],
+                                       message: str):
+    with pytest.raises(SystemExit) as e:
+        train.main(["--algo", "ppo", "-f", str(tmp_path), *extra])
+    assert e.value.code == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines[-1].startswith("train.py: error: ") and message in lines[-1], lines
     assert not list((tmp_path / "ppo").glob("BioEye-v0_*"))  # no stub run folder
+
+
+def test_train_cli_error_in_a_fresh_process(tmp_path: Path):
+    r = _run_cli(str(ROOT / "train.py"), "--algo", "ppo", "-f", str(tmp_path),
+                 "--env-kwargs", "cost:nope")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert r.stderr.strip().splitlines()[-1].startswith("train.py: error: argument --env-kwargs")
 
 
 def test_train_cli_errors_in_process(tmp_path: Path):
