@@ -1,0 +1,339 @@
+"""Discrete adjoint (reverse mode) of the compiled RK4 plant and of the fixed-T saccade cost.
+
+:func:`cost_grad` returns ``lambda_A J_A + lambda_E J_E`` of a command sequence ``U`` (K, 6)
+(the fixed-T inner cost of the SQP controllers, :mod:`agents.sqp_common`) and its exact gradient
+``dJ/dU`` (K, 6): one forward pass that stores the plant state at the start of every physics
+step, then one backward pass that re-runs each step's RK4 stages and pulls the adjoint through
+them. Cost: about 3-4 forward rollouts, independent of the number of commands.
+
+One source of truth for the dynamics: the forward pass calls :func:`eye_gym.plant.kernels.step`
+itself, so the stored trajectory and the cost are the env's bit for bit; the backward pass
+re-evaluates the stages with the kernels' own ``_deriv`` and differentiates the same formulas
+(``rotation_matrix``, ``cable_geometry``, ``cable_tension``, ``total_torque``, ``_euler_acc``,
+the quaternion kinematics and the renormalisation after each substep).
+
+Timing convention (:mod:`eye_gym.cost`, :mod:`eye_gym.envs.kernel`): command ``u_k`` is held for
+``n_ms`` physics steps from state ``x_k``; sample ``n = k + 1`` is the state at the end of that
+control period. ``J_A = sum_{n=T+1..min(T+W, K)} |x_G - x_n|^2`` with
+``x = (q_vec / q_w, omega_scale * omega)`` and ``J_E = sum_{k=0..K-1} |u_k - u_{k-1}|^2``
+(``u_{-1}`` the command held before the sequence).
+
+Kinks and their one-sided derivatives (the gradient is that of the branch the forward pass took):
+
+* Slack cables: tension ``f = k max(0, stretch) / l0``. For ``stretch <= 0`` (slack, and the
+  boundary ``stretch == 0`` itself, as :func:`~eye_gym.plant.kernels.cable_tension` returns 0
+  there) the cable contributes nothing and its derivative is 0: the left derivative. A plan whose
+  stretch sits exactly at 0 has measure zero; elsewhere the derivative is exact.
+* Dead zone (static friction): where every |omega_i| < omega_dz and every |tau_i| < tau_dz the
+  torque is set to 0, so the derivative of the torque w.r.t. state and command is 0 there (the
+  inside branch; the set is open, so its boundary belongs to the outside branch, whose
+  derivative is the plain elastic-minus-viscous one). The jump of the torque across the
+  boundary is not differentiable; finite differences across it disagree with any gradient.
+
+Only the ``"rk4"`` integrator is differentiated (the ``"reference"`` semi-implicit Euler carries
+the torque in the state; its adjoint is not implemented and :func:`cost_grad` refuses it).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from eye_gym.cost import accuracy_sample
+from eye_gym.plant.kernels import (
+    _D,
+    _DL,
+    _DT,
+    _DZON,
+    _DZT,
+    _DZW,
+    _E,
+    _H,
+    _I,
+    _IINV,
+    _K,
+    _L0,
+    _RS,
+    FASTMATH,
+    _deriv,
+    cable_geometry,
+    elastic_torque,
+    rotation_matrix,
+    step,
+)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _deriv_vjp(P, y, u, g, gy, gu):
+    """Vector-Jacobian product of the state derivative ``_deriv`` at y = (q, omega) (7,) with
+    command u (6,): adds g^T d(_deriv)/dy to gy (7,) and g^T d(_deriv)/du to gu (6,)."""
+    qw, qx, qy, qz, wx, wy, wz = y[0], y[1], y[2], y[3], y[4], y[5], y[6]
+    gqw, gqx, gqy, gqz, gax, gay, gaz = g[0], g[1], g[2], g[3], g[4], g[5], g[6]
+    # quaternion kinematics dq = q * (0, omega) / 2 (bilinear)
+    gy[0] += 0.5 * (gqx * wx + gqy * wy + gqz * wz)
+    gy[1] += 0.5 * (-gqw * wx - gqy * wz + gqz * wy)
+    gy[2] += 0.5 * (-gqw * wy + gqx * wz - gqz * wx)
+    gy[3] += 0.5 * (-gqw * wz - gqx * wy + gqy * wx)
+    gy[4] += 0.5 * (-gqw * qx + gqx * qw + gqy * qz - gqz * qy)
+    gy[5] += 0.5 * (-gqw * qy - gqx * qz + gqy * qw + gqz * qx)
+    gy[6] += 0.5 * (-gqw * qz + gqx * qy - gqy * qx + gqz * qw)
+    # Euler: a = Iinv (tau - omega x I omega)
+    Ix, Iy, Iz = P[_I], P[_I + 1], P[_I + 2]
+    cx, cy, cz = P[_IINV] * gax, P[_IINV + 1] * gay, P[_IINV + 2] * gaz
+    # gyroscopic term g = ((Iz-Iy) wy wz, (Ix-Iz) wz wx, (Iy-Ix) wx wy), enters with a minus
+    gy[4] -= cy * (Ix - Iz) * wz + cz * (Iy - Ix) * wy
+    gy[5] -= cx * (Iz - Iy) * wz + cz * (Iy - Ix) * wx
+    gy[6] -= cx * (Iz - Iy) * wy + cy * (Ix - Iz) * wx
+    # torque: elastic(q, u) - D omega, then the dead zone (zero torque: zero derivative)
+    if P[_DZON] > 0.0:
+        tx, ty, tz = elastic_torque(P, qw, qx, qy, qz, u)
+        tx -= P[_D] * wx
+        ty -= P[_D + 1] * wy
+        tz -= P[_D + 2] * wz
+        dzw = P[_DZW]
+        dzt = P[_DZT]
+        if (abs(wx) < dzw and abs(wy) < dzw and abs(wz) < dzw
+                and abs(tx) < dzt and abs(ty) < dzt and abs(tz) < dzt):
+            return
+    gy[4] -= P[_D] * cx
+    gy[5] -= P[_D + 1] * cy
+    gy[6] -= P[_D + 2] * cz
+    # elastic torque: sum over taut cables of e_m x F_m, F_m = (f_m / l_m) d_m
+    R = rotation_matrix(qw, qx, qy, qz)
+    g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
+    for m in range(6):
+        dx, dy, dz, ln = cable_geometry(P, R, m)
+        l0 = P[_L0 + m]
+        stretch = ln + P[_DL + m] + P[_RS] * u[m] - l0
+        if stretch <= 0.0:
+            continue  # slack (and stretch == 0): no tension, derivative 0 (left derivative)
+        f = P[_K] * stretch / l0
+        s = f / ln
+        ex, ey, ez = P[_E + 3 * m], P[_E + 3 * m + 1], P[_E + 3 * m + 2]
+        # torque = e x F  ->  dL/dF = g_tau x e
+        gFx = cy * ez - cz * ey
+        gFy = cz * ex - cx * ez
+        gFz = cx * ey - cy * ex
+        gs = gFx * dx + gFy * dy + gFz * dz
+        gln = -gs * f / (ln * ln)
+        gstretch = gs / ln * P[_K] / l0
+        gln += gstretch
+        gu[m] += gstretch * P[_RS]
+        il = gln / ln
+        gdx = s * gFx + il * dx
+        gdy = s * gFy + il * dy
+        gdz = s * gFz + il * dz
+        # d = R^T h_head - e: d_i = sum_j R[j, i] H_j
+        hx, hy, hz = P[_H + 3 * m], P[_H + 3 * m + 1], P[_H + 3 * m + 2]
+        g00 += gdx * hx
+        g10 += gdx * hy
+        g20 += gdx * hz
+        g01 += gdy * hx
+        g11 += gdy * hy
+        g21 += gdy * hz
+        g02 += gdz * hx
+        g12 += gdz * hy
+        g22 += gdz * hz
+    # R(q) entries -> q
+    gy[0] += 2.0 * (-g01 * qz + g02 * qy + g10 * qz - g12 * qx - g20 * qy + g21 * qx)
+    gy[1] += 2.0 * (g01 * qy + g02 * qz + g10 * qy - 2.0 * g11 * qx - g12 * qw + g20 * qz
+                    + g21 * qw - 2.0 * g22 * qx)
+    gy[2] += 2.0 * (-2.0 * g00 * qy + g01 * qx + g02 * qw + g10 * qx + g12 * qz - g20 * qw
+                    + g21 * qz - 2.0 * g22 * qy)
+    gy[3] += 2.0 * (-2.0 * g00 * qz - g01 * qw + g02 * qx + g10 * qw - 2.0 * g11 * qz
+                    + g12 * qy + g20 * qx + g21 * qy)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _rk4_step_vjp(P, s, u, nsub, lam, gu, Y, A, G, tmp):
+    """Pull the adjoint ``lam`` (7,) of the state after one RK4 physics step back to the state
+    ``s`` before it (in place) and add the command's share to ``gu`` (6,).
+
+    Y (nsub, 4, 7) and A (nsub, 4, 7) are work arrays for the stage states and derivatives,
+    G (4, 7) and tmp (7,) for their adjoints."""
+    h = P[_DT] / nsub
+    hh = 0.5 * h
+    k6 = h / 6.0
+    y = tmp
+    for j in range(7):
+        y[j] = s[j]
+    # forward, storing the stages (the same expressions as kernels.step_rk4)
+    for i in range(nsub):
+        for j in range(7):
+            Y[i, 0, j] = y[j]
+        a = _deriv(P, y[0], y[1], y[2], y[3], y[4], y[5], y[6], u)
+        for j in range(7):
+            A[i, 0, j] = a[j]
+            Y[i, 1, j] = y[j] + hh * a[j]
+        b = _deriv(P, Y[i, 1, 0], Y[i, 1, 1], Y[i, 1, 2], Y[i, 1, 3], Y[i, 1, 4], Y[i, 1, 5],
+                   Y[i, 1, 6], u)
+        for j in range(7):
+            A[i, 1, j] = b[j]
+            Y[i, 2, j] = y[j] + hh * b[j]
+        c = _deriv(P, Y[i, 2, 0], Y[i, 2, 1], Y[i, 2, 2], Y[i, 2, 3], Y[i, 2, 4], Y[i, 2, 5],
+                   Y[i, 2, 6], u)
+        for j in range(7):
+            A[i, 2, j] = c[j]
+            Y[i, 3, j] = y[j] + h * c[j]
+        d = _deriv(P, Y[i, 3, 0], Y[i, 3, 1], Y[i, 3, 2], Y[i, 3, 3], Y[i, 3, 4], Y[i, 3, 5],
+                   Y[i, 3, 6], u)
+        for j in range(7):
+            A[i, 3, j] = d[j]
+            y[j] = y[j] + k6 * (A[i, 0, j] + 2.0 * (A[i, 1, j] + A[i, 2, j]) + A[i, 3, j])
+        inv = 1.0 / math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2] + y[3] * y[3])
+        for j in range(4):
+            y[j] *= inv
+    # backward through the substeps
+    for i in range(nsub - 1, -1, -1):
+        # renormalisation q = p / |p|: dL/dp = (lam_q - q (q . lam_q)) / |p|
+        for j in range(4):
+            tmp[j] = Y[i, 0, j] + k6 * (A[i, 0, j] + 2.0 * (A[i, 1, j] + A[i, 2, j])
+                                        + A[i, 3, j])
+        pw, px, py, pz = tmp[0], tmp[1], tmp[2], tmp[3]
+        nrm = math.sqrt(pw * pw + px * px + py * py + pz * pz)
+        qw_, qx_, qy_, qz_ = pw / nrm, px / nrm, py / nrm, pz / nrm
+        dot = qw_ * lam[0] + qx_ * lam[1] + qy_ * lam[2] + qz_ * lam[3]
+        lam[0] = (lam[0] - qw_ * dot) / nrm
+        lam[1] = (lam[1] - qx_ * dot) / nrm
+        lam[2] = (lam[2] - qy_ * dot) / nrm
+        lam[3] = (lam[3] - qz_ * dot) / nrm
+        # y' = y + k6 (a + 2 b + 2 c + d)
+        for j in range(7):
+            G[0, j] = k6 * lam[j]
+            G[1, j] = 2.0 * k6 * lam[j]
+            G[2, j] = 2.0 * k6 * lam[j]
+            G[3, j] = k6 * lam[j]
+        # d = f(y + h c)
+        for j in range(7):
+            tmp[j] = 0.0
+        _deriv_vjp(P, Y[i, 3], u, G[3], tmp, gu)
+        for j in range(7):
+            lam[j] += tmp[j]
+            G[2, j] += h * tmp[j]
+        # c = f(y + hh b)
+        for j in range(7):
+            tmp[j] = 0.0
+        _deriv_vjp(P, Y[i, 2], u, G[2], tmp, gu)
+        for j in range(7):
+            lam[j] += tmp[j]
+            G[1, j] += hh * tmp[j]
+        # b = f(y + hh a)
+        for j in range(7):
+            tmp[j] = 0.0
+        _deriv_vjp(P, Y[i, 1], u, G[1], tmp, gu)
+        for j in range(7):
+            lam[j] += tmp[j]
+            G[0, j] += hh * tmp[j]
+        # a = f(y)
+        _deriv_vjp(P, Y[i, 0], u, G[0], lam, gu)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def cost_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e, omega_scale,
+              want_grad):
+    """Fixed-T cost of a command sequence on the plant and its exact gradient.
+
+    Args:
+        P, integ, nsub: packed parameters, integrator id (must be 1, RK4) and substeps.
+        n_ms: physics steps per command (the control period in ms).
+        s0: start state (10,) (quaternion, omega rad/s, tau).
+        U: commands (K, 6) rad, one row per control period.
+        u_prev: the command held before U (6,) rad (``u_{-1}``).
+        gy, gz: goal rotation vector components (rad/2).
+        T, W: planning end (samples) and accuracy window.
+        lam_a, lam_e: weights of J_A and J_E.
+        omega_scale: velocity weight inside J_A (s).
+        want_grad: False skips the backward pass.
+
+    Returns:
+        (J_A, J_E, S, G): raw terms, the states S (K + 1, 10) at the end of every control period
+        (row 0 = s0) and G = d(lam_a J_A + lam_e J_E)/dU (K, 6) (zeros without want_grad).
+    """
+    K = U.shape[0]
+    n_hi = min(T + W, K)
+    nphys = n_hi * n_ms
+    X = np.empty((nphys + 1, s0.shape[0]))
+    S = np.empty((K + 1, s0.shape[0]))
+    s = s0.copy()
+    X[0] = s
+    S[0] = s
+    for k in range(n_hi):
+        for j in range(n_ms):
+            step(P, integ, nsub, s, U[k])
+            X[k * n_ms + j + 1] = s
+        S[k + 1] = s
+    for k in range(n_hi, K):  # states past the window do not enter the cost
+        for _ in range(n_ms):
+            step(P, integ, nsub, s, U[k])
+        S[k + 1] = s
+    ja = 0.0
+    for n in range(T + 1, n_hi + 1):
+        x = S[n]
+        ja += accuracy_sample(x[1] / x[0], x[2] / x[0], x[3] / x[0], x[4], x[5], x[6], gy, gz,
+                              omega_scale)
+    je = 0.0
+    for k in range(K):
+        for c in range(6):
+            d = U[k, c] - (u_prev[c] if k == 0 else U[k - 1, c])
+            je += d * d
+    G = np.zeros((K, 6))
+    if not want_grad:
+        return ja, je, S, G
+    for k in range(K):
+        for c in range(6):
+            prev = u_prev[c] if k == 0 else U[k - 1, c]
+            g = 2.0 * lam_e * (U[k, c] - prev)
+            if k + 1 < K:
+                g -= 2.0 * lam_e * (U[k + 1, c] - U[k, c])
+            G[k, c] = g
+    lam = np.zeros(7)
+    Y = np.empty((nsub, 4, 7))
+    A = np.empty((nsub, 4, 7))
+    Gs = np.empty((4, 7))
+    tmp = np.empty(7)
+    gu = np.zeros(6)
+    s2 = omega_scale * omega_scale
+    for k in range(n_hi - 1, -1, -1):
+        n = k + 1
+        if n >= T + 1:  # d J_A / d x_n, through r = q_vec / q_w
+            x = S[n]
+            qw = x[0]
+            er0 = x[1] / qw
+            er1 = x[2] / qw - gy
+            er2 = x[3] / qw - gz
+            g0, g1, g2 = 2.0 * lam_a * er0 / qw, 2.0 * lam_a * er1 / qw, 2.0 * lam_a * er2 / qw
+            lam[0] -= g0 * x[1] / qw + g1 * x[2] / qw + g2 * x[3] / qw
+            lam[1] += g0
+            lam[2] += g1
+            lam[3] += g2
+            for j in range(3):
+                lam[4 + j] += 2.0 * lam_a * s2 * x[4 + j]
+        for c in range(6):
+            gu[c] = 0.0
+        for j in range(n_ms - 1, -1, -1):
+            _rk4_step_vjp(P, X[k * n_ms + j], U[k], nsub, lam, gu, Y, A, Gs, tmp)
+        for c in range(6):
+            G[k, c] += gu[c]
+    return ja, je, S, G
+
+
+def check_integrator(integ: int) -> None:
+    """Raise unless ``integ`` is the RK4 id (the only integrator with an adjoint)."""
+    if int(integ) != 1:
+        raise ValueError(f"the plant adjoint differentiates the 'rk4' integrator (id 1) only, "
+                         f"got integrator id {integ}")
+
+
+def plan_cost_grad(plant, s0: np.ndarray, U: np.ndarray, u_prev: np.ndarray, goal_yz, T: int,
+                   n_ms: int, cost, want_grad: bool = True):
+    """:func:`cost_grad` for an :class:`~eye_gym.plant.EyePlant` and a
+    :class:`~eye_gym.cost.CostParams`; returns (lam_A J_A + lam_E J_E, dJ/dU (K, 6))."""
+    check_integrator(plant.integ_id)
+    ja, je, _, G = cost_grad(plant.P, plant.integ_id, plant.substeps, int(n_ms),
+                             np.ascontiguousarray(s0, float), np.ascontiguousarray(U, float),
+                             np.ascontiguousarray(u_prev, float), float(goal_yz[0]),
+                             float(goal_yz[1]), int(T), cost.window, cost.lambda_accuracy,
+                             cost.lambda_energy, cost.omega_scale, bool(want_grad))
+    return cost.lambda_accuracy * ja + cost.lambda_energy * je, G
