@@ -36,6 +36,7 @@ from agents.sqp_common import (
     n_basis,
     resample_commands,
     solve_inner,
+    true_cost,
 )
 from eye_gym import rotations as rot
 from eye_gym.cost import CostParams
@@ -390,8 +391,6 @@ class NarxSQPPolicy(OpenLoopPolicy):
                            maxiter=self.maxiter, ftol=self.ftol, m_init=self.m_init,
                            warm_start=self.warm_start, method=self.method)
         if self.evaluate_on_plant:  # what each duration's plan costs on the true plant
-            from agents.plant_sqp import true_cost
-
             s0 = env.start_state.to_vector()
             for row in res["table"]:
                 row["plant_J"] = true_cost(env.plant, s0, row["commands"], env.u_hold,

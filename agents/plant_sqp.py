@@ -1,22 +1,44 @@
-"""``plant-sqp``: the same SQP as ``narx-sqp`` with the TRUE plant as the forward model.
+"""``plant-sqp``: the optimum of the paper's cost on the TRUE plant (the optimality reference),
+``plant-sqp-chain`` (the same in the paper's chained continuous sequences), ``plant-mpc``
+(receding horizon) and :func:`optimal_plan` (the optimum as a service, from any state).
 
-What the paper could not measure: how far a controller is from the optimum of the same cost on
-the real plant. The forward model is the env's own plant (``env.plant``: same integrator, each
-command held ``env.n_ms`` physics steps, the state sampled at the end of each control period,
-starting from ``env.start_state``), so a planned sequence gives exactly the env's trajectory.
+Forward model: the env's own plant (same integrator, each command held ``n_ms`` physics steps,
+the state sampled at the end of each control period), so a planned sequence gives exactly the
+env's trajectory.
 
-Inner problem (fixed planning T, like :mod:`agents.narx_sqp`): lambda_A J_A(T) + lambda_E J_E +
-lambda_D J_D(T) over the T + W commands. Gradients by central finite differences on the compiled
-plant (:func:`plant_cost_grad`): a perturbation of u_k only changes the samples after k, so each
-of the 6K perturbed rollouts starts from the stored nominal state x_k (about 6 K^2 n_ms physics
-steps per gradient, ~0.1 s at K = 75).
+Inner problem (fixed planning T, as in :mod:`agents.narx_sqp`): lambda_A J_A(T) + lambda_E J_E +
+lambda_D J_D(T) over the T + W commands, bounds 0 <= M <= u_max on the Gaussian-basis
+coefficients (:mod:`agents.sqp_common`). The gradient is exact: the discrete adjoint of the RK4
+plant and the cost (:mod:`eye_gym.plant.adjoint`; one forward and one backward pass, ~0.2 ms at
+K = 25 commands). The default inner solver is L-BFGS-B (bounds only; SLSQP gives the same optima
+at several times the cost per iteration on 30-300 variables, ``method="SLSQP"``).
 
-Every candidate is scored with the env's TRUE cost (:func:`true_cost`: the sequence, then its last
-command held, as the env's :class:`~agents.base.OpenLoopPolicy` plays it; T re-measured with the
-10 %-of-peak rule; :func:`eye_gym.cost.episode_cost`), and the best candidate wins, warm starts
-included, so the result is never worse than any warm start. Warm starts: command sequences passed
-in, and (by default) the plans of ``narx-sqp`` and ``linear-qp`` on the same episode (imported
-lazily; a missing or failing policy is skipped and noted in ``plan_info``).
+Outer loop (Alg. 1) with multi-start: at each of the d = 10 planning durations the inner problem
+is solved from several initial plans (``starts``):
+
+* ``"warm"``: the best warm start (the plans of ``linear-qp`` and optionally ``narx-sqp`` on the
+  same episode, and command sequences passed in), resampled to the duration;
+* ``"prev"``: the solution at the previous (shorter) duration, extended (continuation);
+* ``"paper"``: all coefficients 2 rad (the paper's initial point);
+* ``"hold"``: the held command ``u_{-1}`` (no movement).
+
+Every candidate is scored with the env's TRUE cost (:func:`agents.sqp_common.true_cost`: the
+sequence then its last command held, T re-measured with the 10 %-of-peak rule), the best wins
+(warm starts included, so the result is never worse than any warm start); then the planning
+durations next to the winner's are tried (its measured T need not be its planning T) and the
+winner is re-solved with one variable per command (``raw_polish``). ``plan_info["multistart"]``
+records, per start kind, the best true J it reached over all durations and its spread.
+
+Mid-saccade states. :func:`optimal_plan` takes ``elapsed`` (control samples since the episode
+started) and ``peak_speed`` (rad/s so far). With ``elapsed = 0`` it minimises a fresh saccade's
+cost from the given state (the env's episode cost of a ``"chain"`` start at that state holding
+``u_held``). With ``elapsed > 0`` it minimises the REST of the current episode: the energy from
+``u_held`` on, J_D at the episode's absolute end sample (T counted from the episode's start,
+with the peak speed so far; the constant lambda_D J_D(elapsed dt) already paid is left out) and
+J_A on the W samples after that end. This is what the env will still charge, so a receding-
+horizon controller and a DAgger teacher relabelling its student's states optimise the env's own
+objective. A state whose saccade end the env has already declared is not handled (the window's
+remaining cost); :class:`PlantMPCPolicy` plays its plan on in the window.
 """
 
 from __future__ import annotations
@@ -24,7 +46,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from numba import njit
 
 from agents.base import OpenLoopPolicy
 from agents.sqp_common import (
@@ -36,259 +57,399 @@ from agents.sqp_common import (
     n_basis,
     resample_commands,
     solve_inner,
+    true_cost,
 )
-from eye_gym.cost import CostParams, accuracy_sample, episode_cost
-from eye_gym.plant.kernels import step
+from eye_gym import rotations as rot
+from eye_gym.cost import CostParams, CostTerms, duration_cost, get_cost
+from eye_gym.plant.adjoint import check_integrator, cost_grad
 
+__all__ = ["PlantProblem", "PlantSQPPolicy", "PlantSQPChainPolicy",
+           "optimal_plan", "true_cost"]
 
-@njit(cache=True)
-def _accuracy_from(P, integ, nsub, n_ms, s_start, U, k0, n_lo, n_hi, u_pert, m_pert, gy, gz,
-                   omega_scale):
-    """J_A over samples n_lo..n_hi of a rollout restarted at period k0 from ``s_start``, with
-    u_{k0}[m_pert] replaced by ``u_pert`` (m_pert < 0: no change)."""
-    s = s_start.copy()
-    u = np.empty(6)
-    ja = 0.0
-    for k in range(k0, n_hi):
-        for c in range(6):
-            u[c] = U[k, c]
-        if k == k0 and m_pert >= 0:
-            u[m_pert] = u_pert
-        for _ in range(n_ms):
-            step(P, integ, nsub, s, u)
-        n = k + 1
-        if n >= n_lo:
-            qw = s[0]
-            ja += accuracy_sample(s[1] / qw, s[2] / qw, s[3] / qw, s[4], s[5], s[6], gy, gz,
-                                  omega_scale)
-    return ja
+START_KINDS = ("warm", "prev", "paper", "hold", "jitter")
+"""Initial plans of the multi-start (see the module docstring)."""
 
-
-@njit(cache=True)
-def plant_cost_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e,
-                    omega_scale, eps, want_grad):
-    """Fixed-T J_A, J_E of the true plant for commands U (K, 6) and the central-difference
-    gradient of lam_a J_A + lam_e J_E (exact part for J_E)."""
-    K = U.shape[0]
-    n_hi = min(T + W, K)
-    S = np.empty((K + 1, s0.shape[0]))
-    S[0] = s0
-    s = s0.copy()
-    for k in range(n_hi):
-        for _ in range(n_ms):
-            step(P, integ, nsub, s, U[k])
-        S[k + 1] = s
-    ja = 0.0
-    for n in range(T + 1, n_hi + 1):
-        x = S[n]
-        ja += accuracy_sample(x[1] / x[0], x[2] / x[0], x[3] / x[0], x[4], x[5], x[6], gy, gz,
-                              omega_scale)
-    je = 0.0
-    for k in range(K):
-        for c in range(6):
-            d = U[k, c] - (u_prev[c] if k == 0 else U[k - 1, c])
-            je += d * d
-    G = np.zeros((K, 6))
-    if not want_grad:
-        return ja, je, G
-    for k in range(K):
-        for c in range(6):
-            prev = u_prev[c] if k == 0 else U[k - 1, c]
-            g = 2.0 * lam_e * (U[k, c] - prev)
-            if k + 1 < K:
-                g -= 2.0 * lam_e * (U[k + 1, c] - U[k, c])
-            if k < n_hi:
-                jp = _accuracy_from(P, integ, nsub, n_ms, S[k], U, k, T + 1, n_hi,
-                                    U[k, c] + eps, c, gy, gz, omega_scale)
-                jm = _accuracy_from(P, integ, nsub, n_ms, S[k], U, k, T + 1, n_hi,
-                                    U[k, c] - eps, c, gy, gz, omega_scale)
-                g += lam_a * (jp - jm) / (2.0 * eps)
-            G[k, c] = g
-    return ja, je, G
+DEFAULT_STARTS = ("warm", "prev", "paper", "jitter")
+"""The multi-start's default kinds (``"hold"`` starts in the dead zone at rest, where the
+gradient is zero, so it never moves from a resting start)."""
 
 
 class PlantProblem:
-    """The episode's optimal-control problem on the true plant (read from an unwrapped env)."""
+    """The optimal-control problem on the true plant from one state.
 
-    def __init__(self, env, u_max: float | None = None) -> None:
-        self.plant = env.plant
-        self.P = env.plant.P
-        self.integ, self.nsub = env.plant.integ_id, env.plant.substeps
-        self.n_ms = int(env.n_ms)
-        self.dt_ms = float(env.control_dt_ms)
-        self.cost: CostParams = env.cost
-        self.s0 = env.start_state.to_vector()
-        self.u_hold = np.asarray(env.u_hold, float)
-        self.goal = np.asarray(env.goal_rotvec, float)
-        self.env_u_max = float(env.u_max)
-        self.u_max = float(env.u_max if u_max is None else min(u_max, env.u_max))
+    Args:
+        plant: an :class:`~eye_gym.plant.EyePlant` (the ``"rk4"`` integrator).
+        s0: start state (10,): quaternion eye->head, omega (rad/s, eye frame), tau.
+        u_prev: command held at ``s0`` (6,) rad (``u_{-1}``).
+        goal_rotvec: (3,) goal rotation vector (rad/2; its x part is ignored) or (G_y, G_z).
+        n_ms: physics steps (1 ms) per control period.
+        dt_ms: control period (ms).
+        cost: the cost (:class:`~eye_gym.cost.CostParams`).
+        u_max: upper command bound of the optimiser (rad).
+        env_u_max: the env's command clip (rad; default ``u_max``).
+        elapsed, peak_speed: episode samples already played and the peak speed so far (rad/s);
+            see the module docstring (mid-saccade replanning).
+    """
 
-    def fun_grad(self, T: int, eps: float = 1e-6):
+    def __init__(self, plant, s0: np.ndarray, u_prev: np.ndarray, goal_rotvec, n_ms: int,
+                 dt_ms: float, cost: CostParams, u_max: float, env_u_max: float | None = None,
+                 elapsed: int = 0, peak_speed: float = 0.0) -> None:
+        check_integrator(plant.integ_id)
+        self.plant = plant
+        self.P = plant.P
+        self.integ, self.nsub = plant.integ_id, plant.substeps
+        self.n_ms = int(n_ms)
+        self.dt_ms = float(dt_ms)
+        self.cost = get_cost(cost)
+        s0 = np.asarray(s0, float).ravel()
+        if s0.shape != (10,) or not np.all(np.isfinite(s0)):
+            raise ValueError(f"s0 must be a finite plant state of 10 values, got {s0!r}")
+        self.s0 = s0.copy()
+        self.u_hold = np.asarray(u_prev, float).ravel().copy()
+        if self.u_hold.shape != (6,):
+            raise ValueError(f"u_prev must have 6 motor angles, got shape {self.u_hold.shape}")
+        g = np.asarray(goal_rotvec, float).ravel()
+        self.goal = np.r_[0.0, g] if g.size == 2 else g.copy()
+        self.u_max = float(u_max)
+        self.env_u_max = float(u_max if env_u_max is None else env_u_max)
+        self.elapsed = int(elapsed)
+        self.peak_speed = float(peak_speed)
+        t_max = self.cost.t_max_steps(self.dt_ms)
+        if not 0 <= self.elapsed < t_max:
+            raise ValueError(f"elapsed must be in [0, T_max = {t_max}) samples, got {elapsed}")
+        self.t_max_left = t_max - self.elapsed
+        self._J_D_paid = self.cost.lambda_duration * float(
+            duration_cost(self.elapsed * self.dt_ms, self.cost.beta))
+
+    @classmethod
+    def from_env(cls, env, u_max: float | None = None) -> PlantProblem:
+        """The episode that an (unwrapped) env has just been reset to."""
+        return cls(env.plant, env.start_state.to_vector(), env.u_hold, env.goal_rotvec,
+                   env.n_ms, env.control_dt_ms, env.cost,
+                   float(env.u_max if u_max is None else min(u_max, env.u_max)),
+                   float(env.u_max))
+
+    def _const(self, T: int) -> float:
+        """lambda_D J_D at the absolute end elapsed + T, less what is already paid."""
+        return duration_cost_const(self.cost, self.elapsed + T, self.dt_ms) - self._J_D_paid
+
+    def fun_grad(self, T: int):
+        """A closure U (T + W, 6) -> (fixed-T J, exact dJ/dU) for planning duration T."""
         c = self.cost
-        const = duration_cost_const(c, T, self.dt_ms)
+        const = self._const(T)
         gy, gz = float(self.goal[1]), float(self.goal[2])
 
         def fg(U):
-            ja, je, G = plant_cost_grad(self.P, self.integ, self.nsub, self.n_ms, self.s0,
-                                        np.ascontiguousarray(U), self.u_hold, gy, gz, T,
-                                        c.window, c.lambda_accuracy, c.lambda_energy,
-                                        c.omega_scale, eps, True)
+            ja, je, _, G = cost_grad(self.P, self.integ, self.nsub, self.n_ms, self.s0,
+                                     np.ascontiguousarray(U), self.u_hold, gy, gz, T, c.window,
+                                     c.lambda_accuracy, c.lambda_energy, c.omega_scale, True)
             return c.lambda_accuracy * ja + c.lambda_energy * je + const, G
         return fg
 
     def fixed_T_cost(self, U: np.ndarray, T: int) -> float:
         c = self.cost
-        ja, je, _ = plant_cost_grad(self.P, self.integ, self.nsub, self.n_ms, self.s0,
-                                    np.ascontiguousarray(U, dtype=float), self.u_hold,
-                                    float(self.goal[1]), float(self.goal[2]), T, c.window,
-                                    c.lambda_accuracy, c.lambda_energy, c.omega_scale, 1e-6,
-                                    False)
-        return c.lambda_accuracy * ja + c.lambda_energy * je + duration_cost_const(c, T,
-                                                                                  self.dt_ms)
+        ja, je, _, _ = cost_grad(self.P, self.integ, self.nsub, self.n_ms, self.s0,
+                                 np.ascontiguousarray(U, dtype=float), self.u_hold,
+                                 float(self.goal[1]), float(self.goal[2]), T, c.window,
+                                 c.lambda_accuracy, c.lambda_energy, c.omega_scale, False)
+        return c.lambda_accuracy * ja + c.lambda_energy * je + self._const(T)
 
-    def true_cost(self, U: np.ndarray):
-        """The env's cost of playing ``U`` (then holding its last row): CostTerms."""
+    def true_terms(self, U: np.ndarray) -> CostTerms:
+        """The env's cost terms of playing ``U`` then holding its last row (T absolute)."""
         return true_cost(self.plant, self.s0, U, self.u_hold, self.goal, self.n_ms, self.dt_ms,
-                         self.cost, self.env_u_max)
+                         self.cost, self.env_u_max, self.elapsed, self.peak_speed)
+
+    def true_cost(self, U: np.ndarray) -> tuple[float, int, CostTerms]:
+        """(J still to pay, T counted from ``s0`` in samples, the episode's terms)."""
+        ct = self.true_terms(U)
+        return ct.J - self._J_D_paid, ct.T - self.elapsed, ct
 
 
-def true_cost(plant, s0: np.ndarray, U: np.ndarray, u_hold: np.ndarray, goal_rotvec: np.ndarray,
-              n_ms: int, dt_ms: float, cost: CostParams, u_max: float | None = None):
-    """:func:`eye_gym.cost.episode_cost` of a command sequence as the env plays it: commands
-    (control period) padded with the last row to T_max + W, each held ``n_ms`` physics steps,
-    the state sampled at the end of each period, T from the 10 %-of-peak rule; commands clipped
-    to [0, u_max] as the env's action mapping does."""
-    U = np.clip(np.asarray(U, float), 0.0, u_max)
-    n = cost.t_max_steps(dt_ms) + cost.window
-    Up = resample_commands(U, n)
-    traj = plant.rollout(np.repeat(Up, n_ms, axis=0), state=np.asarray(s0, float))
-    idx = np.arange(n_ms - 1, n * n_ms, n_ms)
-    return episode_cost(traj.rotvec[idx], traj.omega[idx], Up, u_hold, goal_rotvec, dt_ms, cost)
+def _initial_plan(kind: str, K: int, prob: PlantProblem, warm: np.ndarray | None,
+                  prev: np.ndarray | None, rng: np.random.Generator) -> np.ndarray | None:
+    """The initial command sequence (K, 6) of one start kind, or None where it has none."""
+    if kind == "warm":
+        U0 = warm
+    elif kind == "prev":
+        U0 = prev
+    elif kind == "paper":
+        U0 = np.full((K, 6), min(2.0, prob.u_max))
+    elif kind == "hold":
+        U0 = np.tile(prob.u_hold, (K, 1))
+    elif kind == "jitter":
+        base = warm if warm is not None else np.tile(prob.u_hold, (K, 1))
+        U0 = resample_commands(base, K) + rng.normal(0.0, 0.3, (K, 6))
+    else:
+        raise ValueError(f"unknown start kind {kind!r}; choose from {START_KINDS}")
+    return None if U0 is None else np.clip(resample_commands(U0, K), 0.0, prob.u_max)
+
+
+def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: int = 10,
+             starts: tuple[str, ...] = DEFAULT_STARTS, refine: int | None = 2,
+             scan_maxiter: int = 40, maxiter: int = 150, ftol: float = 1e-10,
+             method: str = "L-BFGS-B", c_basis: float = C_BASIS, polish: int = 3,
+             raw_polish: bool = True, max_walk: int = 6,
+             durations: list[int] | None = None, seed: int = 0) -> dict:
+    """Alg. 1 with multi-start on ``prob``; returns the best plan by true cost and a log.
+
+    1. Scan: at every planning duration one inner solve (``scan_maxiter`` iterations) from the
+       cheaper (fixed-T cost) of the best warm start and the previous duration's solution.
+    2. Multi-start: at the ``refine`` durations whose scan plans have the lowest true cost (all
+       of them with ``refine=None``), one solve (``maxiter``) from each start kind in ``starts``
+       plus the scan's own plan (``"scan"``).
+    3. Polish (``raw_polish``): the ``polish`` best plans re-solved with one variable per
+       command at their planning T and the durations next to it; then a walk in T from the
+       best while that lowers the true cost.
+
+    Args:
+        candidates: warm starts (label, commands (n, 6) rad); each is scored as it is.
+        d: number of planning durations (T_i = i T_max / d, cut to what is left of T_max).
+        starts: start kinds of step 2 (:data:`START_KINDS`).
+        refine: durations that get the multi-start (None: every one).
+        scan_maxiter, maxiter, ftol, method: inner solver limits and method
+            (:func:`agents.sqp_common.solve_inner`).
+        polish: the number of best plans (warm starts included) that step 3 re-solves.
+        max_walk: the most steps of step 3's walk in T.
+        durations: planning durations (samples from the state) instead of the grid.
+        seed: generator of the ``"jitter"`` starts.
+
+    Returns:
+        dict with ``commands``, ``J`` (true, still to pay), ``T`` (samples from the state),
+        ``source``, ``cost`` (the episode's terms), ``log``, ``multistart`` (per start kind the
+        best true J it reached; best, median and worst over kinds) and ``seconds``.
+    """
+    for k in starts:
+        if k not in START_KINDS:
+            raise ValueError(f"unknown start kind {k!r}; choose from {START_KINDS}")
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(seed)
+    W = prob.cost.window
+    best: dict | None = None
+    log: list[dict] = []
+    reached: dict[str, float] = {}
+
+    def consider(label: str, kind: str, U: np.ndarray, T_plan: int | None, extra: dict) -> float:
+        nonlocal best
+        J, T, ct = prob.true_cost(U)
+        log.append({"source": label, "T_plan": T_plan, "J_true": J, "T": T, **extra})
+        reached[kind] = min(reached.get(kind, np.inf), J)
+        if best is None or J < best["J"]:
+            best = {"source": label, "U": resample_commands(U, T + W), "J": J, "T": T,
+                    "cost": ct, "T_plan": T_plan if T_plan is not None else T}
+        return J
+
+    sols: list[tuple[float, int, np.ndarray]] = []  # basis solutions (true J, T_plan, U)
+    best_warm = None
+    J_warm = np.inf
+    for name, U in candidates:
+        U = np.asarray(U, float)
+        J = consider(name, "given", U, None, {})
+        sols.append((J, log[-1]["T"], U))
+        if J < J_warm:
+            best_warm, J_warm = U, J
+
+    def solve(T: int, U0: np.ndarray, raw: bool, label: str, kind: str, iters: int):
+        K = T + W
+        Phi = np.eye(K) if raw else gaussian_basis(n_basis(T, c_basis), K)
+        M0 = np.clip(U0, 0.0, prob.u_max).T if raw else fit_coefficients(U0, Phi, prob.u_max)
+        res = solve_inner(prob.fun_grad(T), Phi, M0, prob.u_max, maxiter=iters, ftol=ftol, T=T,
+                          method=method)
+        J = consider(f"{label} from {kind}", kind, res.commands, T,
+                     {"J_plan": res.J_plan, "J_init": res.J_init, "nit": res.nit,
+                      "seconds": round(res.seconds, 4)})
+        if not raw:
+            sols.append((J, T, res.commands))
+        return res.commands, J
+
+    grid = durations or [T for T in duration_grid(prob.cost, prob.dt_ms, d)
+                         if T <= prob.t_max_left]
+    grid = sorted(set(grid)) or [prob.t_max_left]
+    # 1. scan
+    scan: dict[int, tuple[np.ndarray, float]] = {}
+    prev = None
+    for T in grid:
+        K = T + W
+        inits = [U for U in (_initial_plan("warm", K, prob, best_warm, None, rng),
+                             _initial_plan("prev", K, prob, None, prev, rng)) if U is not None]
+        if not inits:
+            inits = [_initial_plan("paper", K, prob, None, None, rng)]
+        U0 = min(inits, key=lambda U: prob.fixed_T_cost(U, T))
+        U, J = solve(T, U0, False, f"scan T={T}", "scan", scan_maxiter)
+        scan[T] = (U, J)
+        prev = U
+    # 2. multi-start at the most promising durations
+    order = sorted(grid, key=lambda T: scan[T][1])
+    chosen = order if refine is None else order[:max(1, int(refine))]
+    for T in chosen:
+        K = T + W
+        i = grid.index(T)
+        prev_T = scan[grid[i - 1]][0] if i > 0 else None
+        solve(T, scan[T][0], False, f"T={T}", "scan", maxiter)
+        for kind in starts:
+            U0 = _initial_plan(kind, K, prob, best_warm, prev_T, rng)
+            if U0 is not None:
+                solve(T, U0, False, f"T={T}", kind, maxiter)
+    # 3. polish: the measured T of a plan need not be its planning T and the local optima of
+    # neighbouring bases differ, so the best few plans are re-solved with one variable per
+    # command (no basis) at their planning T and its neighbours; then the best plan walks in T
+    # (raw solves at T -/+ 1 from the best) while that lowers the true cost
+    if raw_polish:
+        top = sorted(sols, key=lambda r: r[0])[:max(1, int(polish))]
+        for _, Tp, U in top:
+            for T in (Tp - 1, Tp, Tp + 1):
+                if 1 <= T <= prob.t_max_left:
+                    solve(T, resample_commands(U, T + W), True, f"raw T={T}", "polish", maxiter)
+        raw_done = {e["T_plan"] for e in log if e["source"].startswith("raw")}
+        for _ in range(max_walk):
+            before = best["J"]
+            Tc = best["T_plan"]
+            for T in (Tc - 1, Tc + 1):
+                if 1 <= T <= prob.t_max_left and T not in raw_done:
+                    raw_done.add(T)
+                    solve(T, resample_commands(best["U"], T + W), True, f"walk T={T}", "polish",
+                          maxiter)
+            if best["J"] >= before:
+                break
+    kinds = [k for k in ("scan", *starts) if k in reached]
+    vals = np.array([reached[k] for k in kinds])
+    multistart = {"per_start": {k: float(reached[k]) for k in kinds},
+                  "durations": [int(T) for T in chosen]}
+    if len(vals):
+        multistart.update(best=float(vals.min()), median=float(np.median(vals)),
+                          worst=float(vals.max()))
+    return {"commands": best["U"], "J": float(best["J"]), "T": int(best["T"]),
+            "source": best["source"], "cost": best["cost"].to_dict(), "log": log,
+            "multistart": multistart, "seconds": time.perf_counter() - t0}
+
+
+def _warm_plans(env, names: tuple[str, ...], cache: dict, notes: dict):
+    """Plans of other policies on the env's current episode (lazy imports; failures noted)."""
+    out = []
+    for name in names:
+        try:
+            if name not in cache:
+                if name == "narx-sqp":
+                    from agents.narx_sqp import NarxSQPPolicy
+
+                    cache[name] = NarxSQPPolicy(continuous=False)
+                elif name == "linear-qp":
+                    from agents.linear_qp import LinearQPPolicy
+
+                    cache[name] = LinearQPPolicy()
+                else:
+                    raise ValueError(f"unknown warm-start policy {name!r}; use 'narx-sqp' or "
+                                     "'linear-qp'")
+            out.append((name, np.asarray(cache[name].plan(env), float)))
+        except Exception as e:  # a warm start is optional: note it and go on
+            notes[name] = f"skipped ({type(e).__name__}: {e})"
+    return out
+
+
+def optimal_plan(env_or_plant, goal_azel, state: np.ndarray, u_held: np.ndarray, *,
+                 cost: CostParams | str | None = None, n_ms: int | None = None,
+                 dt_ms: float | None = None, u_max: float | None = None, elapsed: int = 0,
+                 peak_speed: float = 0.0, warm_starts: list[np.ndarray] | None = None,
+                 **search) -> dict:
+    """The optimal plan and its cost from any plant state (the optimum as a service).
+
+    Args:
+        env_or_plant: a (possibly wrapped) :class:`~eye_gym.envs.BioEyeEnv` (its plant, control
+            period, cost and u_max are the defaults) or an :class:`~eye_gym.plant.EyePlant`.
+        goal_azel: goal (azimuth, elevation) deg.
+        state: plant state (10,) (quaternion eye->head, omega rad/s eye frame, tau N m; see
+            :mod:`eye_gym.plant.kernels`), or (7,) quaternion + omega.
+        u_held: the command (6,) rad being held at ``state`` (``u_{-1}``).
+        cost: the cost (default: the env's, or ``CostParams()`` for a plant).
+        n_ms, dt_ms: physics steps per command and control period (default: the env's, or 3).
+        u_max: command bound (rad; default the env's, or 4).
+        elapsed, peak_speed: for a mid-saccade state, the control samples the current episode
+            has played and its peak speed so far (rad/s); the plan then minimises the rest of
+            that episode (module docstring). 0, 0: a fresh saccade from ``state``.
+        warm_starts: command sequences (n, 6) to start from (e.g. the shifted previous plan).
+        search: keyword arguments of :func:`optimise` (``d``, ``starts``, ``maxiter``, ...).
+
+    Returns:
+        dict: ``commands`` (T + W, 6) rad, ``J`` (the true cost still to pay), ``T`` (samples
+        from ``state``), ``cost`` (the terms of the whole episode), ``multistart``, ``log``,
+        ``seconds``.
+    """
+    base = getattr(env_or_plant, "unwrapped", env_or_plant)
+    if hasattr(base, "plant"):
+        plant = base.plant
+        cost = base.cost if cost is None else get_cost(cost)
+        n_ms = int(base.n_ms if n_ms is None else n_ms)
+        dt_ms = float(base.control_dt_ms if dt_ms is None else dt_ms)
+        env_u_max = float(base.u_max)
+        u_max = env_u_max if u_max is None else min(float(u_max), env_u_max)
+    else:
+        plant = base
+        cost = get_cost(cost)
+        n_ms = int(3 if n_ms is None else n_ms)
+        dt_ms = float(n_ms * plant.params.dt * 1000.0 if dt_ms is None else dt_ms)
+        u_max = float(4.0 if u_max is None else u_max)
+        env_u_max = u_max
+    s = np.asarray(state, float).ravel()
+    if s.size == 7:
+        s = np.r_[s, 0.0, 0.0, 0.0]
+    if s.size != 10:
+        raise ValueError(f"state must have 10 (or 7) values, got {s.size}")
+    s = s.copy()
+    s[0:4] /= np.linalg.norm(s[0:4])
+    goal = rot.listing_rotvec(float(goal_azel[0]), float(goal_azel[1]))
+    prob = PlantProblem(plant, s, u_held, goal, n_ms, dt_ms, cost, u_max, env_u_max,
+                        elapsed, peak_speed)
+    cands = [(f"given{i}", np.asarray(U, float)) for i, U in enumerate(warm_starts or [])]
+    return optimise(prob, cands, **search)
 
 
 class PlantSQPPolicy(OpenLoopPolicy):
-    """SQP on the true plant, warm-started from other controllers (the optimality reference).
+    """The optimum on the true plant (see the module docstring), played open loop.
+
+    In continuous sequences each saccade starts at rest where the last one ended with the
+    pretension re-solved there (env start ``"continuous"``); :class:`PlantSQPChainPolicy` is the
+    paper's chained protocol instead.
 
     Args:
         warm_starts: command sequences (n, 6) rad at the control period to start from.
-        warm_policies: names of policies whose plans on the same episode are warm starts
-            (``"narx-sqp"``, ``"linear-qp"``); missing ones are skipped.
-        durations: ``"warm"`` optimises at the measured T of each warm start, ``"grid"`` also
-            over the d-point grid of Alg. 1 (from M = 2 where no warm start exists).
-        d, c_basis: grid size and basis factor (as narx-sqp).
-        maxiter, ftol: SLSQP limits per inner solve.
-        polish: rounds of re-solving at the planning durations next to the best one (the
-            measured T of a plan need not equal its planning T), while that improves.
-        raw_polish: finally re-solve the best planning T with per-sample commands (one variable
-            per command, no basis).
-        eps: finite-difference step (rad).
+        warm_policies: policies whose plans on the same episode are warm starts
+            (``"linear-qp"``, ``"narx-sqp"``; the latter costs ~2 s per saccade, so it is off by
+            default); failing ones are skipped and noted in ``plan_info``.
         u_max: upper command bound (default: the env's ``u_max``, the true problem's bound).
+        search: keyword arguments of :func:`optimise` (``d``, ``starts``, ``refine``,
+            ``maxiter``, ``method``, ...).
     """
 
     name = "plant-sqp"
+    continuous_start = "continuous"
 
     def __init__(self, warm_starts: list[np.ndarray] | None = None,
-                 warm_policies: tuple[str, ...] = ("narx-sqp", "linear-qp"),
-                 durations: str = "warm", d: int = 10, c_basis: float = C_BASIS,
-                 maxiter: int = 100, ftol: float = 1e-9, polish: int = 2, raw_polish: bool = True,
-                 eps: float = 1e-6, u_max: float | None = None) -> None:
+                 warm_policies: tuple[str, ...] = ("linear-qp",), u_max: float | None = None,
+                 **search) -> None:
         super().__init__()
-        if durations not in ("warm", "grid"):
-            raise ValueError(f"durations must be 'warm' or 'grid', got {durations!r}")
         self.warm_starts = list(warm_starts or [])
         self.warm_policies = tuple(warm_policies)
-        self.durations, self.d, self.c_basis = durations, d, c_basis
-        self.maxiter, self.ftol, self.polish, self.raw_polish = maxiter, ftol, polish, raw_polish
-        self.eps = eps
+        self.search = {"starts": DEFAULT_STARTS, **search}
+        for k in self.search["starts"]:
+            if k not in START_KINDS:
+                raise ValueError(f"unknown start kind {k!r}; choose from {START_KINDS}")
         self.u_max = u_max
         self._warm_policy_objs: dict = {}
 
-    def _policy_plans(self, env, notes: dict) -> list[tuple[str, np.ndarray]]:
-        out = []
-        for name in self.warm_policies:
-            try:
-                if name not in self._warm_policy_objs:
-                    if name == "narx-sqp":
-                        from agents.narx_sqp import NarxSQPPolicy
-
-                        self._warm_policy_objs[name] = NarxSQPPolicy(continuous=False)
-                    elif name == "linear-qp":
-                        from agents.linear_qp import LinearQPPolicy
-
-                        self._warm_policy_objs[name] = LinearQPPolicy()
-                    else:
-                        raise ValueError(f"unknown warm-start policy {name!r}")
-                out.append((name, np.asarray(self._warm_policy_objs[name].plan(env), float)))
-            except Exception as e:  # a warm start is optional: note it and go on
-                notes[name] = f"skipped ({type(e).__name__}: {e})"
-        return out
-
-    def optimise(self, prob: PlantProblem, candidates: list[tuple[str, np.ndarray]]) -> dict:
-        """Optimise from the candidates; returns the best by true cost and a log."""
-        t0 = time.perf_counter()
-        W = prob.cost.window
-        scored = []
-        for name, U in candidates:
-            ct = prob.true_cost(U)
-            scored.append({"source": name, "U": resample_commands(U, ct.T + W), "J": ct.J,
-                           "T": ct.T, "cost": ct})
-        log = [{"source": s["source"], "J_true": s["J"], "T": s["T"]} for s in scored]
-        best = min(scored, key=lambda s: s["J"]) if scored else None
-        Ts = sorted({s["T"] for s in scored})
-        if self.durations == "grid" or not Ts:
-            Ts = sorted(set(Ts) | set(duration_grid(prob.cost, prob.dt_ms, self.d)))
-
-        tried: set[tuple[int, bool]] = set()
-
-        def run(T: int, U0: np.ndarray | None, raw: bool, label: str) -> bool:
-            """One inner solve at planning T; True when it improved the best true cost."""
-            nonlocal best
-            tried.add((T, raw))
-            K = T + W
-            Phi = np.eye(K) if raw else gaussian_basis(n_basis(T, self.c_basis), K)
-            if U0 is None:
-                M0 = np.full((6, Phi.shape[0]), 2.0)
-            elif raw:
-                M0 = np.clip(resample_commands(U0, K), 0.0, prob.u_max).T
-            else:
-                M0 = fit_coefficients(resample_commands(U0, K), Phi, prob.u_max)
-            res = solve_inner(prob.fun_grad(T, self.eps), Phi, M0, prob.u_max,
-                              maxiter=self.maxiter, ftol=self.ftol, T=T)
-            ct = prob.true_cost(res.commands)
-            log.append({"source": label, "T_plan": T, "J_plan": res.J_plan, "J_init": res.J_init,
-                        "J_true": ct.J, "T": ct.T, "nit": res.nit,
-                        "seconds": round(res.seconds, 3)})
-            if best is None or ct.J < best["J"]:
-                best = {"source": label, "U": res.commands, "J": ct.J, "T": ct.T, "cost": ct,
-                        "T_plan": T}
-                return True
-            return False
-
-        for T in Ts:
-            start = min((s for s in scored if s["T"] == T), key=lambda s: s["J"], default=best)
-            run(T, None if start is None else start["U"], False, f"basis T={T}")
-        # polish: the measured T of a plan need not be its planning T, so try the neighbours
-        # of the best planning T while that helps, then (optionally) per-sample commands
-        for _ in range(self.polish):
-            Tc = best.get("T_plan", best["T"])
-            improved = False
-            for T in (Tc - 1, Tc + 1):
-                if T >= 1 and (T, False) not in tried:
-                    improved |= run(T, best["U"], False, f"polish T={T}")
-            if not improved:
-                break
-        if self.raw_polish:
-            Tc = best.get("T_plan", best["T"])
-            run(Tc, best["U"], True, f"raw T={Tc}")
-        return {"commands": best["U"], "J": best["J"], "T": best["T"], "source": best["source"],
-                "cost": best["cost"].to_dict(), "log": log, "seconds": time.perf_counter() - t0}
-
     def plan(self, env) -> np.ndarray:
-        prob = PlantProblem(env, self.u_max)
+        prob = PlantProblem.from_env(env, self.u_max)
         notes: dict = {}
         cands = [(f"given{i}", np.asarray(U, float)) for i, U in enumerate(self.warm_starts)]
-        cands += self._policy_plans(env, notes)
-        res = self.optimise(prob, cands)
+        cands += _warm_plans(env, self.warm_policies, self._warm_policy_objs, notes)
+        res = optimise(prob, cands, **self.search)
         self.plan_info = {k: v for k, v in res.items() if k != "commands"}
         self.plan_info["warm_start_notes"] = notes
         return res["commands"]
+
+
+class PlantSQPChainPolicy(PlantSQPPolicy):
+    """:class:`PlantSQPPolicy` in the paper's chained continuous sequences: the plant state
+    (velocity included) and the last command carry over (env start ``"chain"``), so its gap is
+    like for like with ``narx-sqp``'s protocol."""
+
+    name = "plant-sqp-chain"
+    continuous_start = "chain"

@@ -8,11 +8,20 @@ name                    object                                      kind
 ``linear-qp``           ``agents.linear_qp:LinearQPPolicy``         optimal control
 ``narx-sqp``            ``agents.narx_sqp:NarxSQPPolicy``           optimal control
 ``plant-sqp``           ``agents.plant_sqp:PlantSQPPolicy``         optimal control
+``plant-sqp-chain``     ``agents.plant_sqp:PlantSQPChainPolicy``    optimal control
+``plant-mpc``           ``agents.plant_sqp:PlantMPCPolicy``         optimal control
 ``ppo`` / ``sac``       ``agents.rl.load_policy(algo, ...)``        RL (trained agent)
 ======================  ==========================================  ===================
 
 :func:`make_policy` raises :class:`PolicyUnavailable` (with the list of what is available) when a
 policy's module is not installed or its trained agent cannot be found.
+
+Continuous sequences (:func:`eye_gym.evaluation.run_set`) follow each policy's
+``continuous_start``: ``"continuous"`` starts each saccade at rest where the last one ended with
+the pretension re-solved there (``linear-qp``, ``plant-sqp``, ``plant-mpc``, the RL agents);
+``"chain"`` carries the whole plant state and the last command over (the paper's NARX protocol:
+``narx-sqp``, ``plant-sqp-chain``). ``plant-sqp`` is the optimality reference of the first
+protocol and ``plant-sqp-chain`` of the second, so each policy's gap is like for like.
 """
 
 from __future__ import annotations
@@ -47,8 +56,15 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
                "the paper's NARX network model + SQP (Section V-B; ~2 s per saccade on one "
                "core, so not in the default list)", default=False),
     PolicySpec("plant-sqp", "agents.plant_sqp", "PlantSQPPolicy", "optimal-control",
-               "SQP on the true nonlinear plant (the optimality reference; ~0.5 min per "
-               "saccade, so not in the default list)", default=False),
+               "the optimum on the true nonlinear plant (exact adjoint gradients, multi-start; "
+               "the optimality reference; continuous sequences re-solve the pretension)",
+               default=False),
+    PolicySpec("plant-sqp-chain", "agents.plant_sqp", "PlantSQPChainPolicy", "optimal-control",
+               "plant-sqp in the paper's chained continuous sequences (state and command carried "
+               "over, like narx-sqp)", default=False),
+    PolicySpec("plant-mpc", "agents.plant_sqp", "PlantMPCPolicy", "optimal-control",
+               "receding horizon on the true plant: re-plans every k control steps from the "
+               "env's current state", default=False),
     PolicySpec("ppo", "agents.rl", "load_policy", "rl", "trained PPO agent (Stable-Baselines3)"),
     PolicySpec("sac", "agents.rl", "load_policy", "rl", "trained SAC agent (Stable-Baselines3)"),
     PolicySpec("zero", "agents.base", "ZeroPolicy", "baseline", "holds the pretension"),

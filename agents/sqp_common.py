@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import minimize
 
-from eye_gym.cost import CostParams, duration_cost
+from eye_gym.cost import CostParams, CostTerms, duration_cost, episode_cost
 
 C_BASIS = 1.0 / 1.4
 """The paper's basis-count factor c (Alg. 1), per control sample."""
@@ -151,3 +151,35 @@ def solve_inner(fun_grad_U: Callable[[np.ndarray], tuple[float, np.ndarray]], Ph
 def duration_cost_const(cost: CostParams, T: int, dt_ms: float) -> float:
     """lambda_D J_D(T dt): the constant duration term of the fixed-T inner problem."""
     return float(cost.lambda_duration * duration_cost(T * dt_ms, cost.beta))
+
+
+def true_cost(plant, s0: np.ndarray, U: np.ndarray, u_hold: np.ndarray, goal_rotvec: np.ndarray,
+              n_ms: int, dt_ms: float, cost: CostParams, u_max: float | None = None,
+              elapsed: int = 0, peak_speed: float = 0.0) -> CostTerms:
+    """:func:`eye_gym.cost.episode_cost` of a command sequence as the env plays it.
+
+    Commands (one row per control period) are clipped to [0, u_max] as the env's action mapping
+    does, padded with the last row to T_max + W, each held ``n_ms`` physics steps from state
+    ``s0``; the state is sampled at the end of each period and T comes from the 10 %-of-peak rule.
+
+    ``elapsed`` > 0 scores the rest of an episode that is ``elapsed`` samples old with peak speed
+    ``peak_speed`` (rad/s) so far and whose saccade end has not been declared yet: the samples
+    before ``s0`` are a placeholder prefix (commands ``u_hold``, so no energy; speed
+    ``peak_speed``, which never ends the saccade), so T, J_D(T) and T_max are counted from the
+    episode's start as in the env. The returned terms are those of the whole episode with that
+    prefix (``T`` absolute); the rest of the episode costs ``J - lambda_D J_D(elapsed dt)``.
+    """
+    U = np.clip(np.asarray(U, float), 0.0, u_max)
+    n0 = int(elapsed)
+    n = max(cost.t_max_steps(dt_ms) + cost.window - n0, cost.window + 1)
+    Up = resample_commands(U, n)
+    traj = plant.rollout(np.repeat(Up, n_ms, axis=0), state=np.asarray(s0, float))
+    idx = np.arange(n_ms - 1, n * n_ms, n_ms)
+    rotvec, omega = traj.rotvec[idx], traj.omega[idx]
+    if n0 > 0:
+        pre_w = np.zeros((n0, 3))
+        pre_w[:, 0] = peak_speed
+        rotvec = np.vstack([np.zeros((n0, 3)), rotvec])
+        omega = np.vstack([pre_w, omega])
+        Up = np.vstack([np.tile(np.asarray(u_hold, float), (n0, 1)), Up])
+    return episode_cost(rotvec, omega, Up, u_hold, goal_rotvec, dt_ms, cost)

@@ -117,7 +117,7 @@ def test_narx_sqp_policy_in_env_and_continuous_history(env):
 
 def test_plant_gradient_matches_finite_differences(env):
     env.reset(options={"goal": (10.0, 0.0), "start": "zero"})
-    prob = PlantProblem(env)
+    prob = PlantProblem.from_env(env)
     rng = np.random.default_rng(2)
     U = np.clip(env.u_hold + rng.normal(0.0, 0.3, (15, 6)), 0.0, 3.0)
     J, G = prob.fun_grad(10)(U)

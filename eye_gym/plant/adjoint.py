@@ -87,15 +87,15 @@ def _deriv_vjp(P, y, u, g, gy, gu):
     gy[5] -= cx * (Iz - Iy) * wz + cz * (Iy - Ix) * wx
     gy[6] -= cx * (Iz - Iy) * wy + cy * (Ix - Iz) * wx
     # torque: elastic(q, u) - D omega, then the dead zone (zero torque: zero derivative)
-    if P[_DZON] > 0.0:
+    dzw = P[_DZW]
+    # the dead zone needs every |omega_i| below dzw: test that first (cheap), the torque only then
+    if P[_DZON] > 0.0 and abs(wx) < dzw and abs(wy) < dzw and abs(wz) < dzw:
         tx, ty, tz = elastic_torque(P, qw, qx, qy, qz, u)
         tx -= P[_D] * wx
         ty -= P[_D + 1] * wy
         tz -= P[_D + 2] * wz
-        dzw = P[_DZW]
         dzt = P[_DZT]
-        if (abs(wx) < dzw and abs(wy) < dzw and abs(wz) < dzw
-                and abs(tx) < dzt and abs(ty) < dzt and abs(tz) < dzt):
+        if abs(tx) < dzt and abs(ty) < dzt and abs(tz) < dzt:
             return
     gy[4] -= P[_D] * cx
     gy[5] -= P[_D + 1] * cy

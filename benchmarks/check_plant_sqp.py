@@ -1,0 +1,119 @@
+"""plant-sqp against its committed results: J per saccade no worse than docs/results (issue 11).
+
+    PYTHONPATH=. python benchmarks/check_plant_sqp.py [--sets paper heldout]
+        [--sequences zero continuous] [--limit N] [--policy plant-sqp] [--csv out.csv]
+
+Plays ``--policy`` through the episode runner (:func:`eye_gym.evaluation.run_set`) on the
+sets and sequences, and compares each saccade's J with the row of the same policy name (default
+``plant-sqp``), set, sequence and index in ``docs/results/saccades.csv``. Prints per group: the
+mean old and new J, the mean and largest change, how many saccades are worse by more than
+``--tol`` (1e-4), the planning time per saccade with linear-qp's on the same saccades (the
+anchor, same run) and the spread of the multi-start optima (per saccade: worst and median minus
+best over the start kinds). Exit status 1 when a saccade is worse than ``--tol``.
+
+In continuous sequences each saccade starts where this run's previous one ended, so its start is
+not exactly the committed run's; the comparison there is per position in the sequence.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from agents.registry import make_policy  # noqa: E402
+from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
+from eye_gym.evaluation import run_set  # noqa: E402
+from eye_gym.saccade_sets import get_set  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def committed(path: Path, policy: str) -> dict:
+    out = {}
+    with open(path) as f:
+        for r in csv.DictReader(f):
+            if r["policy"] == policy:
+                out[(r["set"], r["sequence"], int(r["index"]))] = float(r["J"])
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sets", nargs="+", default=["paper", "heldout"])
+    ap.add_argument("--sequences", nargs="+", default=["zero", "continuous"])
+    ap.add_argument("--limit", type=int, default=0, help="first N saccades of each set (0: all)")
+    ap.add_argument("--policy", default="plant-sqp")
+    ap.add_argument("--reference", default="plant-sqp",
+                    help="policy name of the committed rows to compare with")
+    ap.add_argument("--tol", type=float, default=1e-4)
+    ap.add_argument("--csv", default="", help="write per-saccade rows here")
+    ap.add_argument("--no-anchor", action="store_true", help="skip the linear-qp timing")
+    args = ap.parse_args()
+    if args.limit < 0:
+        ap.error(f"--limit must be >= 0, got {args.limit}")
+    ref = committed(ROOT / "docs" / "results" / "saccades.csv", args.reference)
+    env = BioEyeEnv()
+    warm = make_policy(args.policy)  # compile the kernels outside the timings
+    run_set(env, warm, get_set("paper").saccades[:1], "zero", progress=False)
+    rows = []
+    bad = 0
+    print(f"{'set/sequence':20s} {'n':>3s} {'J old':>8s} {'J new':>8s} {'mean d':>9s} "
+          f"{'max d':>9s} {'worse':>5s} {'s/sacc':>7s} {'lqp s':>7s} {'spread med':>10s} "
+          f"{'spread max':>10s}")
+    for set_name in args.sets:
+        sset = get_set(set_name)
+        items = sset.saccades[:args.limit] if args.limit else sset.saccades
+        for seq in args.sequences:
+            pol = make_policy(args.policy)
+            t0 = time.perf_counter()
+            recs = run_set(env, pol, items, seq, progress=False, set_name=set_name)
+            wall = time.perf_counter() - t0
+            lqp_s = float("nan")
+            if not args.no_anchor:
+                lrecs = run_set(env, make_policy("linear-qp"), items, seq, progress=False,
+                                set_name=set_name)
+                lqp_s = float(np.mean([r.plan_time_s for r in lrecs]))
+            d, old, new, spread_med, spread_max = [], [], [], [], []
+            for r in recs:
+                key = (set_name, seq, r.index)
+                ms = r.plan_info.get("multistart", {})
+                row = {"set": set_name, "sequence": seq, "index": r.index, "label": r.label,
+                       "J_new": r.J, "J_old": ref.get(key, float("nan")),
+                       "plan_s": r.plan_time_s, "T": r.cost["T"],
+                       "ms_best": ms.get("best"), "ms_median": ms.get("median"),
+                       "ms_worst": ms.get("worst")}
+                rows.append(row)
+                if key in ref:
+                    d.append(r.J - ref[key])
+                    old.append(ref[key])
+                    new.append(r.J)
+                if ms.get("best") is not None:
+                    spread_med.append(ms["median"] - ms["best"])
+                    spread_max.append(ms["worst"] - ms["best"])
+            d = np.array(d)
+            worse = int(np.sum(d > args.tol))
+            bad += worse
+            print(f"{set_name + '/' + seq:20s} {len(recs):3d} {np.mean(old):8.4f} "
+                  f"{np.mean(new):8.4f} {np.mean(d):+9.2e} {np.max(d):+9.2e} {worse:5d} "
+                  f"{np.mean([r.plan_time_s for r in recs]):7.3f} {lqp_s:7.3f} "
+                  f"{np.median(spread_med):10.2e} {np.max(spread_max):10.2e}"
+                  f"   ({wall:.0f} s)", flush=True)
+    if args.csv:
+        with open(args.csv, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    print(f"saccades worse than committed by more than {args.tol:g}: {bad}")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
