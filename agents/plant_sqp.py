@@ -47,7 +47,7 @@ import time
 
 import numpy as np
 
-from agents.base import OpenLoopPolicy
+from agents.base import OpenLoopPolicy, SaccadePolicy
 from agents.sqp_common import (
     C_BASIS,
     duration_cost_const,
@@ -61,10 +61,11 @@ from agents.sqp_common import (
 )
 from eye_gym import rotations as rot
 from eye_gym.cost import CostParams, CostTerms, duration_cost, get_cost
+from eye_gym.envs import kernel as EK
 from eye_gym.plant.adjoint import check_integrator, cost_grad
 
-__all__ = ["PlantProblem", "PlantSQPPolicy", "PlantSQPChainPolicy",
-           "optimal_plan", "true_cost"]
+__all__ = ["PlantMPCPolicy", "PlantProblem", "PlantSQPPolicy", "PlantSQPChainPolicy",
+           "env_episode_state", "optimal_plan", "true_cost"]
 
 START_KINDS = ("warm", "prev", "paper", "hold", "jitter")
 """Initial plans of the multi-start (see the module docstring)."""
@@ -205,7 +206,7 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
         candidates: warm starts (label, commands (n, 6) rad); each is scored as it is.
         d: number of planning durations (T_i = i T_max / d, cut to what is left of T_max).
         starts: start kinds of step 2 (:data:`START_KINDS`).
-        refine: durations that get the multi-start (None: every one).
+        refine: durations that get the multi-start (None: every one, 0: none).
         scan_maxiter, maxiter, ftol, method: inner solver limits and method
             (:func:`agents.sqp_common.solve_inner`).
         polish: the number of best plans (warm starts included) that step 3 re-solves.
@@ -279,7 +280,7 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
         prev = U
     # 2. multi-start at the most promising durations
     order = sorted(grid, key=lambda T: scan[T][1])
-    chosen = order if refine is None else order[:max(1, int(refine))]
+    chosen = order if refine is None else order[:max(0, int(refine))]
     for T in chosen:
         K = T + W
         i = grid.index(T)
@@ -453,3 +454,95 @@ class PlantSQPChainPolicy(PlantSQPPolicy):
 
     name = "plant-sqp-chain"
     continuous_start = "chain"
+
+
+def env_episode_state(env) -> dict:
+    """Where an (unwrapped) :class:`~eye_gym.envs.BioEyeEnv` episode stands now, read from its
+    step workspace: ``state`` (10,), ``u_held`` (the command of the last step, rad),
+    ``elapsed`` (control samples played), ``peak_speed`` (rad/s so far) and ``ended`` (the
+    saccade end has been declared)."""
+    w = env.unwrapped._WS[0]
+    return {"state": w[EK.W_S:EK.W_S + 10].copy(),
+            "u_held": w[EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6].copy(),
+            "elapsed": int(w[EK.W_N]), "peak_speed": float(w[EK.W_PEAK]),
+            "ended": bool(w[EK.W_ENDED])}
+
+
+class PlantMPCPolicy(SaccadePolicy):
+    """Receding horizon on the true plant: the plant-sqp plan at the start, then every
+    ``every`` control steps (until the saccade end is declared) a re-plan of the rest of the
+    episode (:func:`optimal_plan` with ``elapsed`` and ``peak_speed``) from the env's current
+    state and held command, warm-started from the shifted previous plan; in the accuracy window
+    the plan plays on.
+
+    The re-plan solves at the remaining planning duration and its neighbours (per-sample
+    commands, ``replan`` overrides the :func:`optimise` arguments). The model is the env's own
+    plant, so without disturbances the re-plans can only lower the cost still to pay; the policy
+    exists as the template for disturbed or learned-model use and for DAgger-style teachers.
+    ``plan_info`` records every re-plan's J before (shifted plan) and after, and the time per
+    control step.
+
+    Args:
+        every: control steps between re-plans (k >= 1).
+        warm_policies, search: the first plan's warm starts and :func:`optimise` arguments
+            (as :class:`PlantSQPPolicy`).
+        replan: :func:`optimise` arguments of the re-plans.
+    """
+
+    name = "plant-mpc"
+    continuous_start = "continuous"
+
+    def __init__(self, every: int = 5, warm_policies: tuple[str, ...] = ("linear-qp",),
+                 replan: dict | None = None, **search) -> None:
+        if int(every) < 1:
+            raise ValueError(f"every must be >= 1 control step, got {every}")
+        self.every = int(every)
+        self._first = PlantSQPPolicy(warm_policies=warm_policies, **search)
+        self.replan = {"starts": (), "refine": 0, "polish": 1, "max_walk": 2, "maxiter": 100,
+                       **(replan or {})}
+        self.plan_info: dict = {}
+        self._env = None
+
+    def reset(self, env, obs, info) -> None:
+        self._env = env
+        t0 = time.perf_counter()
+        self._plan = np.asarray(self._first.plan(env), float)
+        self._T = int(self._first.plan_info["T"])  # planned saccade end, samples from start
+        self._i = 0
+        self._n = 0
+        self.plan_info = {"J_first": self._first.plan_info["J"], "T_first": self._T,
+                          "first_plan_s": time.perf_counter() - t0, "replans": [],
+                          "act_s": 0.0, "steps": 0}
+
+    def act(self, obs) -> np.ndarray:
+        env = self._env
+        t0 = time.perf_counter()
+        if self._n > 0 and self._n % self.every == 0:
+            st = env_episode_state(env)
+            if not st["ended"] and st["elapsed"] < env.cost.t_max_steps(env.control_dt_ms):
+                self._replan(env, st)
+        u = self._plan[min(self._i, len(self._plan) - 1)]
+        self._i += 1
+        self._n += 1
+        self.plan_info["steps"] = self._n
+        self.plan_info["act_s"] += time.perf_counter() - t0
+        self.plan_info["act_s_per_step"] = self.plan_info["act_s"] / self._n
+        return env.command_to_action(u)
+
+    def _replan(self, env, st: dict) -> None:
+        t0 = time.perf_counter()
+        n = st["elapsed"]
+        t_left = env.cost.t_max_steps(env.control_dt_ms) - n
+        shifted = self._plan[min(self._i, len(self._plan) - 1):]
+        T_rem = int(np.clip(self._T - n, 1, t_left))
+        durs = sorted({T for T in (T_rem - 1, T_rem, T_rem + 1) if 1 <= T <= t_left})
+        res = optimal_plan(env, env.goal_azel, st["state"], st["u_held"], elapsed=n,
+                           peak_speed=st["peak_speed"], warm_starts=[shifted], durations=durs,
+                           **self.replan)
+        J_shift = res["log"][0]["J_true"]
+        self.plan_info["replans"].append({"elapsed": n, "J_shifted": J_shift, "J": res["J"],
+                                          "T": n + res["T"],
+                                          "seconds": time.perf_counter() - t0})
+        self._plan = res["commands"]
+        self._T = n + int(res["T"])
+        self._i = 0

@@ -1,0 +1,126 @@
+"""The true-plant optimum as a service (optimal_plan), plant-sqp-chain and plant-mpc."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.plant_sqp import (
+    PlantMPCPolicy,
+    PlantProblem,
+    PlantSQPChainPolicy,
+    PlantSQPPolicy,
+    env_episode_state,
+    optimal_plan,
+)
+from eye_gym.envs.bioeye import BioEyeEnv
+from eye_gym.evaluation import run_saccade, run_set
+from eye_gym.saccade_sets import Saccade
+
+FAST = dict(d=3, maxiter=30, scan_maxiter=10, refine=1, polish=1, max_walk=1)
+"""A small search: these tests check definitions and bookkeeping, not optimality."""
+
+
+@pytest.fixture
+def env():
+    e = BioEyeEnv()
+    yield e
+    e.close()
+
+
+def _action64(env, u):
+    """The env's action for command u in float64 (command_to_action rounds to float32, a
+    command error up to ~5e-8 rad; at the dead zone's edge, where optimal plans can sit, that
+    moves J by up to ~2e-4)."""
+    uh = env.u_hold
+    return np.clip((u - uh) / np.where(u >= uh, env.u_max - uh, uh), -1.0, 1.0)
+
+
+def _play(env, commands, n=None):
+    """Play commands (last row held) until the episode ends or n steps; returns reward sum."""
+    ret, k, done = 0.0, 0, False
+    while not done and (n is None or k < n):
+        u = commands[min(k, len(commands) - 1)]
+        _, r, done, _, _ = env.step(_action64(env, u))
+        ret += r
+        k += 1
+    return ret, done
+
+
+def test_mid_saccade_replan_is_the_rest_of_the_episode(env):
+    """From a mid-saccade state of a played plan: the replanned J is not worse than continuing,
+    and both are exactly what the env still charges."""
+    goal = (15.0, -5.0)
+    env.reset(options={"goal": goal, "start": "zero"})
+    pol = PlantSQPPolicy(**FAST)
+    U = pol.plan(env)
+    n0 = 6
+    _play(env, U, n0)
+    st = env_episode_state(env)
+    assert st["elapsed"] == n0 and not st["ended"] and st["peak_speed"] > 1.0
+    assert np.linalg.norm(st["state"][4:7]) > 1.0  # moving
+    rest = U[n0:]
+    prob = PlantProblem(env.plant, st["state"], st["u_held"], env.goal_rotvec, env.n_ms,
+                        env.control_dt_ms, env.cost, env.u_max, elapsed=n0,
+                        peak_speed=st["peak_speed"])
+    J_cont = prob.true_cost(rest)[0]
+    ret_cont, done = _play(env, rest)
+    assert done
+    assert -ret_cont == pytest.approx(J_cont, rel=1e-12)  # measured 2e-16 (one ulp)
+    res = optimal_plan(env, goal, st["state"], st["u_held"], elapsed=n0,
+                       peak_speed=st["peak_speed"], warm_starts=[rest], **FAST)
+    assert res["J"] <= J_cont
+    env.reset(options={"goal": goal, "start": "zero"})
+    _play(env, U, n0)
+    ret_new, done = _play(env, res["commands"])
+    assert done
+    assert -ret_new == pytest.approx(res["J"], rel=1e-12)  # measured 2e-16 (one ulp)
+
+
+def test_fresh_plan_from_a_moving_state_is_the_chain_episode(env):
+    """elapsed = 0 from the end state of a saccade: the cost of a 'chain' start there."""
+    env.reset(options={"goal": (10.0, 0.0), "start": "zero"})
+    U = PlantSQPPolicy(**FAST).plan(env)
+    _play(env, U, 9)  # stop mid-flight: the next episode starts moving
+    while True:
+        _, _, done, _, _ = env.step(env.command_to_action(U[-1]))
+        if done:
+            break
+    env.reset(options={"goal": (-5.0, 8.0), "start": "chain"})
+    s0 = env.start_state.to_vector()
+    res = optimal_plan(env, (-5.0, 8.0), s0, env.u_hold, **FAST)
+    ret, done = _play(env, res["commands"])
+    assert done
+    assert -ret == pytest.approx(res["J"], rel=1e-12)  # measured 2e-16 (one ulp)
+
+
+def test_chain_policy_sequence_pays_its_planned_cost(env):
+    pol = PlantSQPChainPolicy(**FAST)
+    assert pol.continuous_start == "chain" and PlantSQPPolicy.continuous_start == "continuous"
+    recs = run_set(env, pol, [Saccade((8.0, 0.0)), Saccade((-4.0, 6.0))], "continuous",
+                   progress=False)
+    assert np.linalg.norm(recs[1].u_hold - recs[0].commands[-1]) < 1e-9  # command carried over
+    for r in recs:
+        assert r.J == pytest.approx(r.plan_info["J"], rel=3e-10)  # measured 7e-11 (float32 actions)
+        ms = r.plan_info["multistart"]
+        assert ms["best"] <= ms["median"] <= ms["worst"]
+        assert r.plan_info["J"] <= ms["best"] + 1e-12
+
+
+def test_mpc_never_worse_than_its_first_plan(env):
+    pol = PlantMPCPolicy(every=4, **FAST)
+    rec = run_saccade(env, pol, (-11.3, 11.3))
+    info = pol.plan_info
+    assert len(info["replans"]) >= 2
+    for r in info["replans"]:
+        assert r["J"] <= r["J_shifted"] + 1e-12
+    assert rec.J <= info["J_first"] * (1 + 1e-6)
+    assert info["act_s_per_step"] > 0.0
+
+
+def test_optimal_plan_rejects_bad_state(env):
+    env.reset(options={"goal": (5.0, 0.0)})
+    with pytest.raises(ValueError, match="state"):
+        optimal_plan(env, (5.0, 0.0), np.zeros(5), env.u_hold)
+    with pytest.raises(ValueError, match="elapsed"):
+        optimal_plan(env, (5.0, 0.0), env.start_state.to_vector(), env.u_hold, elapsed=500)
