@@ -166,6 +166,20 @@ class PlantProblem:
         return ct.J - self._J_D_paid, ct.T - self.elapsed, ct
 
 
+def stretch_plan(U: np.ndarray, T_from: int, T_to: int, W: int) -> np.ndarray:
+    """A plan for saccade end ``T_to`` from one for ``T_from``: the first ``T_from`` commands
+    (the movement) linearly time-scaled onto ``T_to`` samples, then the W window commands
+    (``T_to + W`` rows). A better initial guess at a neighbouring duration than cutting or
+    holding, since the pulse of a saccade plan scales with its duration."""
+    U = resample_commands(np.asarray(U, float), T_from + W)
+    if T_from == T_to:
+        return U.copy()
+    src = (np.arange(T_to) + 0.5) * (T_from / T_to) - 0.5
+    src = np.clip(src, 0.0, T_from - 1.0)
+    move = np.stack([np.interp(src, np.arange(T_from), U[:T_from, c]) for c in range(6)], 1)
+    return np.vstack([move, U[T_from:T_from + W]])
+
+
 def _initial_plan(kind: str, K: int, prob: PlantProblem, warm: np.ndarray | None,
                   prev: np.ndarray | None, rng: np.random.Generator) -> np.ndarray | None:
     """The initial command sequence (K, 6) of one start kind, or None where it has none."""
@@ -189,7 +203,8 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
              starts: tuple[str, ...] = DEFAULT_STARTS, refine: int | None = 2,
              scan_maxiter: int = 40, maxiter: int = 150, ftol: float = 1e-10,
              method: str = "L-BFGS-B", c_basis: float = C_BASIS, polish: int = 3,
-             raw_polish: bool = True, max_walk: int = 6,
+             raw_polish: bool = True, max_walk: int = 6, walk_radius: int = 2, restarts: int = 0,
+             polish_method: str | None = None,
              durations: list[int] | None = None, seed: int = 0) -> dict:
     """Alg. 1 with multi-start on ``prob``; returns the best plan by true cost and a log.
 
@@ -211,6 +226,9 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
             (:func:`agents.sqp_common.solve_inner`).
         polish: the number of best plans (warm starts included) that step 3 re-solves.
         max_walk: the most steps of step 3's walk in T.
+        walk_radius: durations tried on each side of the best at every step of the walk.
+        restarts: restarts of an inner solve whose line search stalled (at a kink or jump).
+        polish_method: inner method of step 3 (default ``method``).
         durations: planning durations (samples from the state) instead of the grid.
         seed: generator of the ``"jitter"`` starts.
 
@@ -253,11 +271,25 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
         K = T + W
         Phi = np.eye(K) if raw else gaussian_basis(n_basis(T, c_basis), K)
         M0 = np.clip(U0, 0.0, prob.u_max).T if raw else fit_coefficients(U0, Phi, prob.u_max)
-        res = solve_inner(prob.fun_grad(T), Phi, M0, prob.u_max, maxiter=iters, ftol=ftol, T=T,
-                          method=method)
+        fg = prob.fun_grad(T)
+        meth = (polish_method or method) if kind == "polish" else method
+        res = solve_inner(fg, Phi, M0, prob.u_max, maxiter=iters, ftol=ftol, T=T, method=meth)
+        nit, secs, J0 = res.nit, res.seconds, res.J_init
+        # the cost has kinks (slack cables) and jumps (the dead zone); L-BFGS-B's line search
+        # stalls at them ("ABNORMAL"), and a restart with a fresh Hessian model often goes on
+        for _ in range(restarts):
+            if res.success or nit >= iters:
+                break
+            M1 = res.commands.T if raw else fit_coefficients(res.commands, Phi, prob.u_max)
+            r2 = solve_inner(fg, Phi, M1, prob.u_max, maxiter=iters - nit, ftol=ftol, T=T,
+                             method=meth)
+            nit, secs = nit + r2.nit, secs + r2.seconds
+            if r2.J_plan >= res.J_plan - 1e-12 * abs(res.J_plan):
+                break
+            res = r2
         J = consider(f"{label} from {kind}", kind, res.commands, T,
-                     {"J_plan": res.J_plan, "J_init": res.J_init, "nit": res.nit,
-                      "seconds": round(res.seconds, 4)})
+                     {"J_plan": res.J_plan, "J_init": J0, "nit": nit,
+                      "seconds": round(secs, 4), "message": res.message})
         if not raw:
             sols.append((J, T, res.commands))
         return res.commands, J
@@ -299,16 +331,19 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
         for _, Tp, U in top:
             for T in (Tp - 1, Tp, Tp + 1):
                 if 1 <= T <= prob.t_max_left:
-                    solve(T, resample_commands(U, T + W), True, f"raw T={T}", "polish", maxiter)
-        raw_done = {e["T_plan"] for e in log if e["source"].startswith("raw")}
+                    solve(T, stretch_plan(U, Tp, T, W), True, f"raw T={T}", "polish", maxiter)
+        done = {e["T_plan"] for e in log if e["source"].startswith("raw")}
         for _ in range(max_walk):
             before = best["J"]
-            Tc = best["T_plan"]
-            for T in (Tc - 1, Tc + 1):
-                if 1 <= T <= prob.t_max_left and T not in raw_done:
-                    raw_done.add(T)
-                    solve(T, resample_commands(best["U"], T + W), True, f"walk T={T}", "polish",
-                          maxiter)
+            Tc, Uc = best["T_plan"], best["U"]
+            for T in sorted(range(Tc - walk_radius, Tc + walk_radius + 1),
+                            key=lambda t: abs(t - Tc)):
+                if 1 <= T <= prob.t_max_left and T not in done:
+                    done.add(T)
+                    U0 = stretch_plan(Uc, Tc, T, W)
+                    Ub, _ = solve(T, U0, False, f"walk T={T}", "polish", maxiter)
+                    for U1 in (U0, Ub):
+                        solve(T, U1, True, f"walk raw T={T}", "polish", maxiter)
             if best["J"] >= before:
                 break
     kinds = [k for k in ("scan", *starts) if k in reached]
