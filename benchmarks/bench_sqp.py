@@ -1,12 +1,15 @@
 """Benchmark of narx-sqp (full 10-duration search) and plant-sqp on a few saccades.
 
-    PYTHONPATH=. python benchmarks/bench_sqp.py [--quick] [--no-plant] [--json out.json]
+    PYTHONPATH=. python benchmarks/bench_sqp.py [--quick] [--no-plant] [--no-narx]
+        [--json out.json]
 
 Prints, per saccade and configuration: planning time, planned cost, the env's true cost J
 (-return), the measured saccade end T, the final gaze error and the SLSQP iterations; then
-plant-sqp (warm-started from narx-sqp and linear-qp) and every policy's optimality gap
-(J - J_opt) / J_opt. An anchor (a fixed plant rollout and a fixed SLSQP problem) is timed in the
-same run so that figures from a loaded machine can be compared.
+plant-sqp (the full 10-duration search on exact adjoint gradients, warm-started from
+linear-qp) per configuration with its planning time beside linear-qp's on the same saccade in
+the same run (the anchor; ``ratio`` = plan s / lqp s) and linear-qp's optimality gap
+(J - J_opt) / J_opt. A further anchor (a fixed plant rollout and a fixed SLSQP problem) is timed
+at the start and end so that figures from a loaded machine can be compared.
 """
 
 from __future__ import annotations
@@ -28,6 +31,11 @@ from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
 
 GOALS = {"10 deg right": (10.0, 0.0), "22 deg right": (22.0, 0.0),
          "15 deg oblique (up-right)": (10.6, 10.6)}
+PLANT_CONFIGS = {
+    "default (L-BFGS-B)": {},
+    "SLSQP": dict(method="SLSQP"),
+    "multi-start at every T": dict(refine=None),
+}
 CONFIGS = {
     "paper: SLSQP 15 it/T": dict(maxiter=15),
     "SLSQP to ftol 1e-7": dict(maxiter=300, ftol=1e-7),
@@ -72,6 +80,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="only the paper config, one saccade")
     ap.add_argument("--no-plant", action="store_true", help="skip plant-sqp")
+    ap.add_argument("--no-narx", action="store_true", help="skip the narx-sqp configurations")
     ap.add_argument("--json", default="")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -84,7 +93,7 @@ def main() -> None:
     print(f"anchor: {out['anchor_before']}")
     print(f"{'saccade':28s} {'config':24s} {'plan s':>7s} {'J_plan':>8s} {'J_env':>8s} "
           f"{'T ms':>6s} {'err':>6s} {'iters':>6s}")
-    for gname, goal in goals.items():
+    for gname, goal in goals.items() if not args.no_narx else ():
         for cname, kw in configs.items():
             pol = NarxSQPPolicy(**kw)
             r = episode(env, pol, goal)
@@ -94,24 +103,29 @@ def main() -> None:
             print(f"{gname:28s} {cname:24s} {r['plan_s']:7.2f} {r['J_plan']:8.4f} {r['J']:8.4f} "
                   f"{r['T_ms']:6.0f} {r['err_deg']:6.2f} {r['iters']:6d}")
     if not args.no_plant:
-        print(f"\n{'saccade':28s} {'policy':12s} {'plan s':>7s} {'J_env':>8s} {'gap':>7s} "
-              f"{'T ms':>6s} {'err':>6s}")
+        from agents.linear_qp import LinearQPPolicy
+
+        # compile the adjoint outside the timings
+        episode(env, PlantSQPPolicy(d=1, maxiter=2, scan_maxiter=2), (5.0, 0.0))
+        plant_cfgs = dict(list(PLANT_CONFIGS.items())[:1]) if args.quick else PLANT_CONFIGS
+        print(f"\n{'saccade':28s} {'policy':24s} {'plan s':>7s} {'lqp s':>7s} {'ratio':>6s} "
+              f"{'J_env':>8s} {'gap':>7s} {'T ms':>6s} {'err':>6s}")
         for gname, goal in goals.items():
-            pol = PlantSQPPolicy()
-            r = episode(env, pol, goal)
-            J_opt = r["J"]
-            rows = {"plant-sqp": r}
-            for entry in pol.plan_info["log"]:
-                if entry["source"] in ("narx-sqp", "linear-qp"):
-                    rows[entry["source"]] = {"J": entry["J_true"], "plan_s": float("nan"),
-                                             "T_ms": entry["T"] * env.control_dt_ms,
-                                             "err_deg": float("nan")}
-            for name, row in rows.items():
-                row["gap"] = (row["J"] - J_opt) / J_opt
-                print(f"{gname:28s} {name:12s} {row['plan_s']:7.2f} {row['J']:8.4f} "
-                      f"{100 * row['gap']:6.2f}% {row['T_ms']:6.0f} {row['err_deg']:6.2f}")
-            out["plant"][gname] = {"rows": rows, "notes": pol.plan_info["warm_start_notes"],
-                                   "source": pol.plan_info["source"]}
+            lq = episode(env, LinearQPPolicy(), goal)  # the anchor: same saccade, same run
+            for cname, kw in plant_cfgs.items():
+                pol = PlantSQPPolicy(**kw)
+                r = episode(env, pol, goal)
+                J_opt = r["J"]
+                rows = {f"plant-sqp {cname}": r, "linear-qp": lq}
+                for name, row in rows.items():
+                    row["gap"] = (row["J"] - J_opt) / J_opt
+                    print(f"{gname:28s} {name:24s} {row['plan_s']:7.3f} {lq['plan_s']:7.3f} "
+                          f"{row['plan_s'] / lq['plan_s']:6.1f} {row['J']:8.4f} "
+                          f"{100 * row['gap']:6.2f}% {row['T_ms']:6.0f} {row['err_deg']:6.2f}")
+                out["plant"][f"{gname} | {cname}"] = {
+                    "rows": rows, "notes": pol.plan_info["warm_start_notes"],
+                    "source": pol.plan_info["source"], "multistart": pol.plan_info["multistart"],
+                    "inner_solves": len(pol.plan_info["log"])}
     out["anchor_after"] = anchor()
     print(f"anchor after: {out['anchor_after']}")
     if args.json:
