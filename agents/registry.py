@@ -72,9 +72,10 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
 )}
 
 DEFAULT_POLICIES: tuple[str, ...] = tuple(n for n, s in POLICIES.items() if s.default)
-"""What ``evaluate.py`` runs without ``--policies`` (unavailable ones are skipped); ``plant-sqp``
-and ``narx-sqp`` are left out because they take about 30 s and 2 s of CPU per saccade, which
-breaks the 2-minute default run (ask for them by name)."""
+"""What ``evaluate.py`` runs without ``--policies`` (unavailable ones are skipped). ``narx-sqp``
+(~2 s of CPU per saccade) and the plant optima (``plant-sqp`` ~1 s per saccade on an unloaded
+core, ``plant-sqp-chain``, ``plant-mpc``) are left out: the paper and held-out sets in two
+sequences are 96 saccades, which does not fit the 2-minute default run (ask for them by name)."""
 
 
 def module_available(name: str) -> bool:
