@@ -65,10 +65,15 @@ from eye_gym.envs import kernel as EK
 from eye_gym.plant.adjoint import check_integrator, cost_grad
 
 __all__ = ["PlantMPCPolicy", "PlantProblem", "PlantSQPPolicy", "PlantSQPChainPolicy",
-           "env_episode_state", "optimal_plan", "true_cost"]
+           "FAST_SEARCH", "env_episode_state", "optimal_plan", "true_cost"]
 
 START_KINDS = ("warm", "prev", "paper", "hold", "jitter")
 """Initial plans of the multi-start (see the module docstring)."""
+
+FAST_SEARCH = {"refine": 1, "starts": ("warm", "paper"), "polish": 2, "walkers": 1,
+               "walk_radius": 1}
+"""A cheaper :func:`optimise` setting (about 1/3 of the default's inner solves; re-plans,
+relabelling many states): multi-start at one duration, one walker."""
 
 DEFAULT_STARTS = ("warm", "prev", "paper", "jitter")
 """The multi-start's default kinds (``"hold"`` starts in the dead zone at rest, where the
@@ -203,7 +208,8 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
              starts: tuple[str, ...] = DEFAULT_STARTS, refine: int | None = 2,
              scan_maxiter: int = 40, maxiter: int = 150, ftol: float = 1e-10,
              method: str = "L-BFGS-B", c_basis: float = C_BASIS, polish: int = 3,
-             raw_polish: bool = True, max_walk: int = 6, walk_radius: int = 2, restarts: int = 0,
+             raw_polish: bool = True, max_walk: int = 6, walk_radius: int = 2, walkers: int = 2,
+             restarts: int = 0,
              polish_method: str | None = None,
              durations: list[int] | None = None, seed: int = 0) -> dict:
     """Alg. 1 with multi-start on ``prob``; returns the best plan by true cost and a log.
@@ -214,8 +220,9 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
        of them with ``refine=None``), one solve (``maxiter``) from each start kind in ``starts``
        plus the scan's own plan (``"scan"``).
     3. Polish (``raw_polish``): the ``polish`` best plans re-solved with one variable per
-       command at their planning T and the durations next to it; then a walk in T from the
-       best while that lowers the true cost.
+       command at their planning T and the durations next to it; then walks in T (basis and
+       per-sample solves from the plan time-stretched to the neighbouring durations) from the
+       best plan and from the best at another planning T, while that lowers the true cost.
 
     Args:
         candidates: warm starts (label, commands (n, 6) rad); each is scored as it is.
@@ -226,7 +233,9 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
             (:func:`agents.sqp_common.solve_inner`).
         polish: the number of best plans (warm starts included) that step 3 re-solves.
         max_walk: the most steps of step 3's walk in T.
-        walk_radius: durations tried on each side of the best at every step of the walk.
+        walk_radius: durations tried on each side of the walker at every step of the walk.
+        walkers: walks from the best plan and from the best ones at other planning durations
+            (at least 2 samples apart).
         restarts: restarts of an inner solve whose line search stalled (at a kink or jump).
         polish_method: inner method of step 3 (default ``method``).
         durations: planning durations (samples from the state) instead of the grid.
@@ -245,12 +254,14 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
     W = prob.cost.window
     best: dict | None = None
     log: list[dict] = []
+    plans: list[np.ndarray] = []  # the plan of each log entry
     reached: dict[str, float] = {}
 
     def consider(label: str, kind: str, U: np.ndarray, T_plan: int | None, extra: dict) -> float:
         nonlocal best
         J, T, ct = prob.true_cost(U)
         log.append({"source": label, "T_plan": T_plan, "J_true": J, "T": T, **extra})
+        plans.append(U)
         reached[kind] = min(reached.get(kind, np.inf), J)
         if best is None or J < best["J"]:
             best = {"source": label, "U": resample_commands(U, T + W), "J": J, "T": T,
@@ -332,20 +343,34 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
             for T in (Tp - 1, Tp, Tp + 1):
                 if 1 <= T <= prob.t_max_left:
                     solve(T, stretch_plan(U, Tp, T, W), True, f"raw T={T}", "polish", maxiter)
-        done = {e["T_plan"] for e in log if e["source"].startswith("raw")}
-        for _ in range(max_walk):
-            before = best["J"]
-            Tc, Uc = best["T_plan"], best["U"]
-            for T in sorted(range(Tc - walk_radius, Tc + walk_radius + 1),
-                            key=lambda t: abs(t - Tc)):
-                if 1 <= T <= prob.t_max_left and T not in done:
-                    done.add(T)
-                    U0 = stretch_plan(Uc, Tc, T, W)
-                    Ub, _ = solve(T, U0, False, f"walk T={T}", "polish", maxiter)
-                    for U1 in (U0, Ub):
-                        solve(T, U1, True, f"walk raw T={T}", "polish", maxiter)
-            if best["J"] >= before:
+        # walkers: the best plan and the best one at another planning T (a second basin)
+        ranked = sorted(((e["J_true"], e["T_plan"], i) for i, e in enumerate(log)
+                         if e["T_plan"] is not None), key=lambda r: r[0])
+        starts_walk = []
+        for J, Tp, i in ranked:
+            if all(abs(Tp - t) > 1 for _, t, _ in starts_walk):
+                starts_walk.append((J, Tp, i))
+            if len(starts_walk) >= walkers:
                 break
+        for J_w, T_w, i in starts_walk:
+            Jc, Tc, Uc = J_w, T_w, plans[i]
+            done = {Tc}
+            for _ in range(max_walk):
+                step = None
+                for T in sorted(range(Tc - walk_radius, Tc + walk_radius + 1),
+                                key=lambda t: abs(t - Tc)):
+                    if 1 <= T <= prob.t_max_left and T not in done:
+                        done.add(T)
+                        U0 = stretch_plan(Uc, Tc, T, W)
+                        Ub, Jb = solve(T, U0, False, f"walk T={T}", "polish", maxiter)
+                        for Ux, Jx in ((Ub, Jb),
+                                       solve(T, U0, True, f"walk raw T={T}", "polish", maxiter),
+                                       solve(T, Ub, True, f"walk raw T={T}", "polish", maxiter)):
+                            if Jx < Jc and (step is None or Jx < step[0]):
+                                step = (Jx, T, Ux)
+                if step is None:
+                    break
+                Jc, Tc, Uc = step
     kinds = [k for k in ("scan", *starts) if k in reached]
     vals = np.array([reached[k] for k in kinds])
     multistart = {"per_start": {k: float(reached[k]) for k in kinds},
