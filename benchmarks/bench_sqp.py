@@ -26,13 +26,14 @@ import torch  # noqa: E402
 from scipy.optimize import minimize  # noqa: E402
 
 from agents.narx_sqp import NarxSQPPolicy  # noqa: E402
-from agents.plant_sqp import PlantSQPPolicy  # noqa: E402
+from agents.plant_sqp import FAST_SEARCH, PlantSQPPolicy  # noqa: E402
 from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
 
 GOALS = {"10 deg right": (10.0, 0.0), "22 deg right": (22.0, 0.0),
          "15 deg oblique (up-right)": (10.6, 10.6)}
 PLANT_CONFIGS = {
     "default (L-BFGS-B)": {},
+    "FAST_SEARCH": FAST_SEARCH,
     "SLSQP": dict(method="SLSQP"),
     "multi-start at every T": dict(refine=None),
 }
