@@ -101,7 +101,8 @@ def test_chain_policy_sequence_pays_its_planned_cost(env):
                    progress=False)
     assert np.linalg.norm(recs[1].u_hold - recs[0].commands[-1]) < 1e-9  # command carried over
     for r in recs:
-        assert r.J == pytest.approx(r.plan_info["J"], rel=1.5e-9)  # measured 4e-10 (float32 actions)
+        # float32 actions: measured 4e-10
+        assert r.J == pytest.approx(r.plan_info["J"], rel=1.5e-9)
         ms = r.plan_info["multistart"]
         assert ms["best"] <= ms["median"] <= ms["worst"]
         assert r.plan_info["J"] <= ms["best"] + 1e-12
