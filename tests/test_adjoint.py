@@ -103,8 +103,13 @@ def test_forward_pass_is_the_env_trajectory(env):
             break
     n = len(played)
     _, _, S, _ = cost_grad(*_args(env, np.array(played), n - 5, False, s0=s0))
-    np.testing.assert_array_equal(np.array(quat), S[1:, 0:4])
+    np.testing.assert_array_equal(np.array(quat), S[1:, 0:4])  # kernels.step itself
     np.testing.assert_array_equal(np.array(omega), S[1:, 4:7])
+    # the gradient's forward pass keeps the RK4 stages (same _deriv, its own combination):
+    # equal up to rounding
+    _, _, S, _ = cost_grad(*_args(env, np.array(played), n - 5, True, s0=s0))
+    np.testing.assert_allclose(np.array(quat), S[1:, 0:4], rtol=0, atol=3.3e-16)  # meas. 1.1e-16
+    np.testing.assert_allclose(np.array(omega), S[1:, 4:7], rtol=0, atol=1.3e-15)  # meas. 4.4e-16
 
 
 def test_dead_zone_has_zero_gradient(env):

@@ -2,13 +2,16 @@
 
 :func:`cost_grad` returns ``lambda_A J_A + lambda_E J_E`` of a command sequence ``U`` (K, 6)
 (the fixed-T inner cost of the SQP controllers, :mod:`agents.sqp_common`) and its exact gradient
-``dJ/dU`` (K, 6): one forward pass that stores the plant state at the start of every physics
-step, then one backward pass that re-runs each step's RK4 stages and pulls the adjoint through
-them. Cost: about 3-4 forward rollouts, independent of the number of commands.
+``dJ/dU`` (K, 6): one forward pass that stores every physics step's RK4 stages, then one
+backward pass that pulls the adjoint through them. Cost: about 2-3 forward rollouts,
+independent of the number of commands.
 
-One source of truth for the dynamics: the forward pass calls :func:`eye_gym.plant.kernels.step`
-itself, so the stored trajectory and the cost are the env's bit for bit; the backward pass
-re-evaluates the stages with the kernels' own ``_deriv`` and differentiates the same formulas
+One source of truth for the dynamics: without the gradient the forward pass calls
+:func:`eye_gym.plant.kernels.step` itself (the env's trajectory bit for bit); with it, each
+step's four RK4 stages are evaluated by the kernels' own ``_deriv`` in ``step_rk4``'s
+combination and kept for the backward pass (equal to the env's states to ~1e-16, a test checks
+it; keeping them makes the gradient ~25 % cheaper than re-evaluating). The backward pass
+differentiates the same formulas
 (``rotation_matrix``, ``cable_geometry``, ``cable_tension``, ``total_torque``, ``_euler_acc``,
 the quaternion kinematics and the renormalisation after each substep).
 
@@ -147,18 +150,15 @@ def _deriv_vjp(P, y, u, g, gy, gu):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _rk4_step_vjp(P, s, u, nsub, lam, gu, Y, A, G, tmp):
-    """Pull the adjoint ``lam`` (7,) of the state after one RK4 physics step back to the state
-    ``s`` before it (in place) and add the command's share to ``gu`` (6,).
-
-    Y (nsub, 4, 7) and A (nsub, 4, 7) are work arrays for the stage states and derivatives,
-    G (4, 7) and tmp (7,) for their adjoints."""
+def _rk4_stages(P, s, u, nsub, Y, A):
+    """One RK4 physics step from ``s`` (its first 7 entries are replaced by the new state) in
+    the expressions of :func:`eye_gym.plant.kernels.step_rk4`, storing the stage states
+    Y (nsub, 4, 7) and derivatives A (nsub, 4, 7) for :func:`_rk4_backward`. A test asserts that
+    the states equal the env's bit for bit."""
     h = P[_DT] / nsub
     hh = 0.5 * h
     k6 = h / 6.0
-    y = tmp
-    for j in range(7):
-        y[j] = s[j]
+    y = s
     # forward, storing the stages (the same expressions as kernels.step_rk4)
     for i in range(nsub):
         for j in range(7):
@@ -185,6 +185,16 @@ def _rk4_step_vjp(P, s, u, nsub, lam, gu, Y, A, G, tmp):
         inv = 1.0 / math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2] + y[3] * y[3])
         for j in range(4):
             y[j] *= inv
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _rk4_backward(P, u, nsub, lam, gu, Y, A, G, tmp):
+    """Pull the adjoint ``lam`` (7,) of the state after one RK4 physics step back to the state
+    before it (in place) and add the command's share to ``gu`` (6,), from the stages that
+    :func:`_rk4_stages` stored; G (4, 7) and tmp (7,) are work arrays."""
+    h = P[_DT] / nsub
+    hh = 0.5 * h
+    k6 = h / 6.0
     # backward through the substeps
     for i in range(nsub - 1, -1, -1):
         # renormalisation q = p / |p|: dL/dp = (lam_q - q (q . lam_q)) / |p|
@@ -254,15 +264,19 @@ def cost_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e, o
     K = U.shape[0]
     n_hi = min(T + W, K)
     nphys = n_hi * n_ms
-    X = np.empty((nphys + 1, s0.shape[0]))
     S = np.empty((K + 1, s0.shape[0]))
     s = s0.copy()
-    X[0] = s
     S[0] = s
+    if want_grad and integ != 1:
+        raise ValueError("cost_grad: the gradient needs the rk4 integrator (id 1)")
+    YS = np.empty((nphys if want_grad else 0, nsub, 4, 7))
+    AS = np.empty((nphys if want_grad else 0, nsub, 4, 7))
     for k in range(n_hi):
         for j in range(n_ms):
-            step(P, integ, nsub, s, U[k])
-            X[k * n_ms + j + 1] = s
+            if want_grad:  # the same step, its stages kept for the backward pass
+                _rk4_stages(P, s, U[k], nsub, YS[k * n_ms + j], AS[k * n_ms + j])
+            else:
+                step(P, integ, nsub, s, U[k])
         S[k + 1] = s
     for k in range(n_hi, K):  # states past the window do not enter the cost
         for _ in range(n_ms):
@@ -289,8 +303,6 @@ def cost_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e, o
                 g -= 2.0 * lam_e * (U[k + 1, c] - U[k, c])
             G[k, c] = g
     lam = np.zeros(7)
-    Y = np.empty((nsub, 4, 7))
-    A = np.empty((nsub, 4, 7))
     Gs = np.empty((4, 7))
     tmp = np.empty(7)
     gu = np.zeros(6)
@@ -313,7 +325,7 @@ def cost_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e, o
         for c in range(6):
             gu[c] = 0.0
         for j in range(n_ms - 1, -1, -1):
-            _rk4_step_vjp(P, X[k * n_ms + j], U[k], nsub, lam, gu, Y, A, Gs, tmp)
+            _rk4_backward(P, U[k], nsub, lam, gu, YS[k * n_ms + j], AS[k * n_ms + j], Gs, tmp)
         for c in range(6):
             G[k, c] += gu[c]
     return ja, je, S, G
