@@ -1,10 +1,15 @@
 """Evaluate controllers of the biomimetic eye on fixed saccade sets, score them with the analysis
 suite and print the paper's tables beside the paper's own numbers.
 
+This script is the command line; :mod:`eye_gym.evaluation` is the runner it drives. Here:
+choosing policies, sets and sequences, running each (policy, set, sequence) group through
+:func:`eye_gym.evaluation.run_group` (in ``--jobs`` worker processes), reusing earlier records,
+scoring with :mod:`eye_gym.analysis` and writing the output folder. No episode is played here.
+
 Usage (flags in the style of rl-baselines3-zoo's ``enjoy.py``)::
 
     python evaluate.py                                  # paper set, both sequences, every
-                                                        # available policy
+                                                        # available default policy
     python evaluate.py --policies linear-qp zero --sets paper oculomotor
     python evaluate.py --algo ppo --exp-id 0 --load-best    # latest logs/ppo/BioEye-v0_N run
     python evaluate.py --quick --no-figures -f /tmp/out
@@ -14,19 +19,30 @@ training runs is ``--log-folder`` (default ``logs/``).
 
 Writes into the output folder: ``report.txt`` (what is printed), ``saccades.csv`` /
 ``saccades.json`` (one row per saccade and policy), ``tables/*.csv`` and ``analysis.json``
-(every table, the paper's numbers beside), ``records/*.json`` (full trajectories, commands,
-tensions, rewards, plan info), ``figures/*.png`` and ``run.json`` (command, timing, versions).
+(every table, the paper's numbers beside; ``tables/optimality_gap.csv`` when plant-sqp ran),
+``records/*.json`` (full trajectories, commands, tensions, rewards, plan info and the group's
+fingerprint), ``figures/*.png`` and ``run.json`` (command, timing, versions).
+
+The output folder only ever holds one whole run: the run is written into a new hidden folder
+beside it (``.<name>.new-*``) and swapped in at the end, replacing an earlier run there. A folder
+that holds anything ``evaluate.py`` does not write is refused, so nothing else is deleted. A run
+that fails leaves the records of its finished groups in ``<name>.incomplete`` (for ``--reuse``).
 """
 
 from __future__ import annotations
 
 import argparse
 import ast
-import csv
-import json
+import inspect
+import multiprocessing
+import os
 import re
+import shutil
 import sys
+import tempfile
 import time
+from concurrent.futures import Future, ProcessPoolExecutor
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -47,27 +63,67 @@ from eye_gym.analysis.tables import (  # noqa: E402
     flat_tables,
     format_overview,
     format_policy_report,
+    optimality_gaps,
 )
-from eye_gym.evaluation import SaccadeRecord, run_saccade, run_set, to_jsonable  # noqa: E402
+from eye_gym.envs import BioEyeEnv  # noqa: E402
+from eye_gym.evaluation import (  # noqa: E402
+    GroupTask,
+    RecordFileError,
+    atomic_write,
+    fingerprint_differences,
+    group_fingerprint,
+    load_records,
+    run_group_timed,
+    run_saccade,
+    save_records,
+    timed_call,
+    write_csv,
+    write_json,
+)
+from eye_gym.models.linear import table1  # noqa: E402
 from eye_gym.saccade_sets import SETS, SaccadeSet, get_set  # noqa: E402
+
+PROG = "evaluate.py"
 
 QUICK_LABELS = ("R5", "U11.3", "RU11.3", "R22.6", "U22.6", "RU22.6")
 """The paper-set saccades of ``--quick`` (other sets: their first 6)."""
 
-FIG14_LABELS = ("R22.6", "U22.6", "RU22.6")
-"""Figs. 14-15: 22.6 deg rightward, upward and the [22.6, 22.6] deg oblique saccade."""
-
 FIG7_GOAL = (22.6, 0.0)
+
+DEFAULT_JOBS = max(1, min(2, os.cpu_count() or 1))
+"""``--jobs`` default: the cores there are, at most 2 (the CI and the reference machine have 2;
+more processes than cores only add start-up cost, about 1-5 s each for numba and torch)."""
+
+OUTPUT_NAMES = frozenset({"report.txt", "saccades.csv", "saccades.json", "analysis.json",
+                          "run.json", "tables", "records", "figures"})
+"""Everything ``evaluate.py`` writes into its output folder: a folder holding only these (or
+nothing) may be replaced by a new run."""
+
+COST_WEIGHT = {"plant-sqp": 100.0, "narx-sqp": 30.0, "linear-qp": 5.0, "rl": 2.0}
+"""Rough relative run time per saccade, to start the longest groups first (balances the
+workers; it does not change any result)."""
+
+
+class UsageError(Exception):
+    """A bad command line: printed as one ``evaluate.py: error: ...`` line, exit status 2."""
 
 
 def parse_kwargs(items: list[str] | None) -> dict:
     """``key:value`` pairs (the zoo's StoreDict); values are Python literals when they parse,
-    strings otherwise."""
+    strings otherwise. Keys must be keyword arguments of :class:`eye_gym.envs.BioEyeEnv`.
+
+    Raises:
+        UsageError: an item without a colon, or an unknown key.
+    """
+    allowed = [k for k in inspect.signature(BioEyeEnv).parameters if k != "render_mode"]
     out: dict = {}
     for item in items or []:
         if ":" not in item:
-            raise argparse.ArgumentTypeError(f"--env-kwargs expects key:value, got {item!r}")
+            raise UsageError(f"--env-kwargs: expected KEY:VALUE, got {item!r} (no colon)")
         k, v = item.split(":", 1)
+        if k not in allowed:
+            raise UsageError(f"--env-kwargs: {k!r} is not a BioEye-v0 keyword argument; "
+                             f"allowed: {', '.join(allowed)}")
         try:
             out[k] = ast.literal_eval(v)
         except (ValueError, SyntaxError):
@@ -75,8 +131,18 @@ def parse_kwargs(items: list[str] | None) -> dict:
     return out
 
 
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+    return n
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+    p = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--policies", nargs="+", default=None,
                    help=f"policies to run (default: every available one of "
@@ -90,9 +156,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0,
                    help="seed of the env, the random policy and the oculomotor grid")
     p.add_argument("-f", "--output-folder", type=Path, default=Path("results"),
-                   help="output folder")
+                   help="output folder. It only ever holds one whole run: the run is written "
+                        "beside it and swapped in at the end, replacing an earlier run there "
+                        "(so running the same command twice works). A folder holding files "
+                        "evaluate.py does not write is refused")
     p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY:VALUE",
                    help="BioEye-v0 keyword arguments, e.g. cost:'paper-linear' lambda_energy:0.2")
+    p.add_argument("--jobs", "-j", type=_positive_int, default=DEFAULT_JOBS, metavar="N",
+                   help="worker processes; each (policy, set, sequence) group runs in one, with "
+                        "its own env and policy, so the results equal a serial run (--jobs 1) "
+                        "exactly. Default: the number of cores, at most 2")
     p.add_argument("--algo", choices=["ppo", "sac"], default=None,
                    help="RL agent the loading flags apply to (added to --policies)")
     p.add_argument("--log-folder", type=Path, default=Path("logs"),
@@ -112,56 +185,53 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"6 saccades per set ({', '.join(QUICK_LABELS)} of the paper set)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("--reuse", type=Path, default=None, metavar="DIR",
-                   help="load the records of every policy found in DIR/records (an earlier run "
-                        "with the same sets, e.g. the slow plant-sqp) instead of re-running it")
+                   help="take a group's records from DIR/records (an earlier run, e.g. of the "
+                        "slow narx-sqp) instead of running it, when their fingerprint (policy "
+                        "and version, cost, env arguments, plant, saccades) equals this run's; "
+                        "a group whose fingerprint differs is run again, saying which field "
+                        "differs")
     return p
-
-
-def load_group(folder: Path | None, name: str, s: SaccadeSet, seq: str) -> list | None:
-    """Records of ``name`` on set ``s`` / sequence ``seq`` saved by an earlier run in
-    ``folder`` (None if absent or of another length)."""
-    if folder is None:
-        return None
-    path = folder / "records" / f"{name}_{s.name}_{seq}.json"
-    if not path.is_file():
-        return None
-    rows = json.loads(path.read_text())
-    if len(rows) != len(s):
-        return None
-    return [SaccadeRecord.from_dict(r) for r in rows]
 
 
 # --- RL loading flags -------------------------------------------------------------------------
 
 def run_folder(log_folder: Path, algo: str, exp_id: int) -> Path:
-    """``<log_folder>/<algo>/BioEye-v0_<exp_id>``; exp_id 0 is the highest N present."""
+    """``<log_folder>/<algo>/BioEye-v0_<exp_id>``; exp_id 0 is the highest N present.
+
+    Raises:
+        UsageError: no such run.
+    """
     base = log_folder / algo
+    ids = sorted(int(m.group(1)) for d in base.glob("BioEye-v0_*")
+                 if (m := re.fullmatch(r"BioEye-v0_(\d+)", d.name)) and d.is_dir())
     if exp_id == 0:
-        ids = [int(m.group(1)) for d in base.glob("BioEye-v0_*")
-               if (m := re.fullmatch(r"BioEye-v0_(\d+)", d.name)) and d.is_dir()]
         if not ids:
-            raise registry.PolicyUnavailable(f"no {algo} runs in {base}")
-        exp_id = max(ids)
+            raise UsageError(f"--exp-id 0: no {algo} runs in {base}")
+        exp_id = ids[-1]
     d = base / f"BioEye-v0_{exp_id}"
     if not d.is_dir():
-        raise registry.PolicyUnavailable(f"no run folder {d}")
+        have = ", ".join(map(str, ids)) if ids else "none"
+        raise UsageError(f"--exp-id {exp_id}: no run folder {d} (runs of {algo} there: {have})")
     return d
 
 
 def rl_kwargs(args, algo: str) -> dict:
+    """:func:`agents.rl.load_policy` arguments of ``algo`` from the loading flags."""
     kw: dict = {"deterministic": args.deterministic}
     if args.algo not in (None, algo) or args.exp_id is None:
         return kw  # the shipped agent
     d = run_folder(args.log_folder, algo, args.exp_id)
     if args.load_checkpoint is not None:
         kw["path"] = d / f"rl_model_{args.load_checkpoint}_steps.zip"
+        if not kw["path"].is_file():
+            raise UsageError(f"--load-checkpoint {args.load_checkpoint}: no {kw['path']}")
     else:
         kw["path"] = d
         kw["which"] = "best" if args.load_best else "final"
     return kw
 
 
-# --- running ----------------------------------------------------------------------------------
+# --- what to run ------------------------------------------------------------------------------
 
 def quick_subset(s: SaccadeSet) -> SaccadeSet:
     if s.name == "paper":
@@ -185,13 +255,29 @@ def sequences_for(s: SaccadeSet, requested: list[str]) -> list[str]:
     return [q for q in requested if q in s.sequences]
 
 
-def resolve_policies(args) -> list[tuple[str, object]]:
-    """(name, policy) pairs; unavailable defaults are skipped with a note, an unavailable
-    explicitly requested policy is an error."""
+def make_env(env_kwargs: dict):
+    """A fresh BioEye-v0."""
+    return gym.make("BioEye-v0", **env_kwargs)
+
+
+def requested_policies(args) -> set[str]:
+    return set(args.policies or []) | ({args.algo} if args.algo else set())
+
+
+def resolve_policies(args) -> list[tuple[str, partial]]:
+    """(name, factory) pairs; the factory builds a fresh policy (in a worker process).
+
+    A default policy whose module is missing is skipped with a note; one asked for by name is
+    an error. (A missing trained agent shows only when it is built; :func:`main` then skips a
+    default policy and stops for one asked for.)
+
+    Raises:
+        UsageError: unknown policy, an unavailable requested one, a missing ``--exp-id`` run.
+    """
     names = list(args.policies) if args.policies is not None else list(registry.DEFAULT_POLICIES)
     if args.algo and args.algo not in names:
         names.append(args.algo)
-    requested = set(args.policies or []) | ({args.algo} if args.algo else set())
+    requested = requested_policies(args)
     if args.policies is None:
         slow = [n for n in registry.POLICIES if not registry.POLICIES[n].default
                 and registry.module_available(n)]
@@ -199,77 +285,197 @@ def resolve_policies(args) -> list[tuple[str, object]]:
             print(f"note: not run by default (slow): {', '.join(slow)}; add them with "
                   f"--policies {' '.join(names + slow)}")
     out = []
-    for name in names:
-        try:
-            spec = registry.POLICIES.get(name)
-            rl = rl_kwargs(args, name) if spec is not None and spec.kind == "rl" else None
-            out.append((name, registry.make_policy(name, seed=args.seed, rl=rl)))
-        except registry.PolicyUnavailable as e:
+    for name in dict.fromkeys(names):
+        spec = registry.POLICIES.get(name)
+        if spec is None:
+            raise UsageError(f"--policies: unknown policy {name!r}; known policies: "
+                             f"{', '.join(registry.POLICIES)}")
+        if not registry.module_available(name):
+            msg = (f"policy {name!r} needs module {spec.module}, which is not available here; "
+                   f"available policies: {', '.join(registry.available_policies())}")
             if name in requested:
-                raise SystemExit(f"error: {e}") from e
-            print(f"note: skipping {name}: {e}")
-        except ValueError as e:  # unknown name
-            raise SystemExit(f"error: {e}") from e
+                raise UsageError(msg)
+            print(f"note: skipping {name}: {msg}")
+            continue
+        rl = rl_kwargs(args, name) if spec.kind == "rl" else None
+        out.append((name, partial(registry.make_policy, name, seed=args.seed, rl=rl)))
     if not out:
-        raise SystemExit("error: no policy could be built")
+        raise UsageError("no policy could be built")
     return out
 
 
-def make_env(env_kwargs: dict):
-    return gym.make("BioEye-v0", **env_kwargs)
+def _weight(name: str, n: int) -> float:
+    spec = registry.POLICIES.get(name)
+    w = COST_WEIGHT.get(name, COST_WEIGHT["rl"] if spec is not None and spec.kind == "rl"
+                        else 1.0)
+    return w * n
 
 
-# --- writing ----------------------------------------------------------------------------------
+# --- reuse ------------------------------------------------------------------------------------
 
-def write_csv(path: Path, rows: list[dict]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: r.get(k, "") for k in keys})
+def record_path(folder: Path, name: str, set_name: str, seq: str) -> Path:
+    return folder / "records" / f"{name}_{set_name}_{seq}.json"
 
 
-def write_json(path: Path, obj) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(to_jsonable(obj, max_size=10**9), indent=1, allow_nan=True))
+def check_reuse_folder(folder: Path | None) -> None:
+    """Raises UsageError unless ``folder`` is None or an earlier run's output folder."""
+    if folder is None:
+        return
+    if not folder.is_dir():
+        raise UsageError(f"--reuse: {folder} is not a folder")
+    if not (folder / "records").is_dir():
+        raise UsageError(f"--reuse: {folder} has no records/ folder (not an evaluate.py "
+                         "output folder)")
 
 
-def strip_group(g: dict) -> dict:
-    return {k: v for k, v in g.items() if k not in ("metrics", "pulses")}
+def reusable(folder: Path | None, task: GroupTask, env, say) -> list | None:
+    """The records of ``task`` in ``folder`` if their fingerprint equals this run's; None (and
+    a note saying why) otherwise.
+
+    Raises:
+        UsageError: a record file that cannot be read (e.g. truncated).
+    """
+    if folder is None:
+        return None
+    key = f"{task.policy_name} {task.saccades.name}/{task.sequence}"
+    path = record_path(folder, task.policy_name, task.saccades.name, task.sequence)
+    if not path.is_file():
+        say(f"note: {key}: nothing to reuse ({path} does not exist)")
+        return None
+    try:
+        records = load_records(path)
+    except RecordFileError as e:
+        raise UsageError(f"--reuse: {e}") from e
+    stored = [r.fingerprint for r in records]
+    if not records or not stored[0]:
+        say(f"note: not reusing {path}: its records carry no fingerprint (written by an "
+            f"older evaluate.py); running {key} again")
+        return None
+    if any(f != stored[0] for f in stored):
+        say(f"note: not reusing {path}: its records carry different fingerprints; running "
+            f"{key} again")
+        return None
+    try:
+        expected = group_fingerprint(env, task.make_policy(), task.saccades, task.sequence,
+                                     task.seed, policy_name=task.policy_name)
+    except (ValueError, OSError, ImportError, registry.PolicyUnavailable) as e:
+        say(f"note: not reusing {path}: {task.policy_name} cannot be built here to check the "
+            f"fingerprint ({type(e).__name__}: {e})")
+        return None
+    diff = fingerprint_differences(stored[0], expected)
+    if diff:
+        say(f"note: not reusing {path}: fingerprint differs (records != this run): "
+            f"{'; '.join(diff)}; running {key} again")
+        return None
+    say(f"reused {len(records)} records of {key} from {path}")
+    return records
 
 
-def policy_figures(out: Path, name: str, records: list, analysis: dict) -> list[Path]:
-    paths = []
-    fdir = out / "figures" / name
-    set_names = list(dict.fromkeys(r.set_name for r in records))
-    for s in set_names:
-        groups = [(g["sequence"], [r for r in records if r.set_name == s
-                                   and r.sequence == g["sequence"]], g["listing"])
-                  for g in analysis["groups"].values() if g["set"] == s]
-        paths.append(F.listing_planes(groups, fdir / f"fig10_listing_{s}.png",
-                                      f"{name}: Listing's plane, {s} set"))
-        metrics = [m for g in analysis["groups"].values() if g["set"] == s for m in g["metrics"]]
-        paths.append(F.error_figure(metrics, fdir / f"fig11_errors_{s}.png",
-                                    f"{name}: gaze error, {s} set"))
-        seqs = [g for g, _, _ in groups]
-        seq = "zero" if "zero" in seqs else seqs[0]
-        recs = [r for r in records if r.set_name == s and r.sequence == seq]
-        paths.append(F.velocity_profiles(recs, fdir / f"fig12_velocity_{s}_{seq}.png",
-                                         f"{name}: velocity profiles, {s} / {seq}"))
-        paths.append(F.main_sequence_figure(metrics, analysis["pooled"][s]["main_sequence"],
-                                            fdir / f"fig13_main_sequence_{s}.png",
-                                            f"{name}: main sequence, {s} set"))
-        sel = [r for r in recs if r.label in FIG14_LABELS]
-        sel.sort(key=lambda r: FIG14_LABELS.index(r.label))
-        if sel:
-            paths.append(F.motor_commands(sel, fdir / f"fig14_15_commands_{s}_{seq}.png",
-                                          f"{name}: motor commands minus pretension"))
-    return paths
+# --- output folder ----------------------------------------------------------------------------
 
+def foreign_entries(folder: Path) -> list[str]:
+    """Entries of ``folder`` that evaluate.py does not write (empty if it does not exist)."""
+    if not folder.exists():
+        return []
+    if not folder.is_dir():
+        return [folder.name]
+    return sorted(p.name for p in folder.iterdir() if p.name not in OUTPUT_NAMES)
+
+
+def new_run_folder(out: Path) -> Path:
+    """A fresh hidden folder beside ``out`` for this run (swapped in by :func:`swap_in`).
+
+    Raises:
+        UsageError: ``out`` is a file, holds other files, or its parent is not writable.
+    """
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"-f: {out} is a file, not a folder")
+    other = foreign_entries(out)
+    if other:
+        shown = ", ".join(other[:5]) + (", ..." if len(other) > 5 else "")
+        raise UsageError(f"-f: {out} holds files evaluate.py does not write ({shown}); choose "
+                         "an empty or new folder, or one of an earlier run")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        return Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.new-"))
+    except OSError as e:
+        raise UsageError(f"-f: cannot write {out}: {e.strerror or e}") from e
+
+
+def swap_in(tmp: Path, out: Path) -> None:
+    """Replace ``out`` (an earlier run, or nothing) by the finished run in ``tmp``: two renames
+    in one folder, so ``out`` is at no time a mix of both runs."""
+    old = None
+    if out.exists():
+        other = foreign_entries(out)  # checked again: something may have appeared meanwhile
+        if other:
+            raise RuntimeError(f"{out} now holds files evaluate.py does not write "
+                               f"({', '.join(other)}); this run is in {tmp}")
+        old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
+        os.replace(out, old / "run")
+    os.replace(tmp, out)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def keep_incomplete(tmp: Path, out: Path) -> Path | None:
+    """After a failure: the finished groups' records of ``tmp`` go to ``<out>.incomplete``
+    (replacing an earlier one); nothing is kept when no group finished."""
+    if not any((tmp / "records").glob("*.json")):
+        shutil.rmtree(tmp, ignore_errors=True)
+        return None
+    dest = out.with_name(out.name + ".incomplete")
+    try:
+        if dest.exists() and not foreign_entries(dest):
+            shutil.rmtree(dest)
+        os.replace(tmp, dest)
+        return dest
+    except OSError:
+        return tmp
+
+
+# --- workers ----------------------------------------------------------------------------------
+
+class SerialExecutor:
+    """``submit`` runs the call at once, in this process (``--jobs 1``); same interface as
+    :class:`concurrent.futures.ProcessPoolExecutor` for what :func:`main` uses."""
+
+    def submit(self, fn, *args, **kwargs) -> Future:
+        fut: Future = Future()
+        try:
+            fut.set_result(fn(*args, **kwargs))
+        except Exception as e:  # re-raised by fut.result(), as a pool would
+            fut.set_exception(e)
+        return fut
+
+    def shutdown(self, wait: bool = True, cancel_futures: bool = False) -> None:
+        pass
+
+
+WORKER_PRELOAD = ("numpy", "scipy.stats", "scipy.optimize", "scipy.sparse", "numba",
+                  "gymnasium", "matplotlib.figure", "matplotlib.backends.backend_agg", "tqdm.auto")
+"""Imported once by the fork server, so that every worker is forked with them loaded. Only
+third-party modules: the server does not get this process's ``sys.path`` (CPython passes it
+under a key the server ignores), so it would import the installed ``eye_gym`` and ``agents``
+instead of this checkout's; each worker imports those itself."""
+
+RL_PRELOAD = ("torch", "stable_baselines3")
+"""Added to :data:`WORKER_PRELOAD` when an RL agent is run (torch alone takes 4-6 s to import)."""
+
+
+def worker_context(rl: bool = False):
+    """The start method of the workers: ``forkserver`` where there is one (a clean server
+    process, so no lock or thread of this process is inherited, that imports
+    :data:`WORKER_PRELOAD`, plus :data:`RL_PRELOAD` with ``rl``, once for all workers), else
+    ``spawn``."""
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(list(WORKER_PRELOAD + (RL_PRELOAD if rl else ())))
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+# --- report pieces ----------------------------------------------------------------------------
 
 def fig7(out: Path, env_kwargs: dict, records: list) -> Path | None:
     """Fig. 7 bottom from linear-qp: replan the 22.6 deg rightward saccade with every horizon
@@ -294,12 +500,9 @@ def fig7(out: Path, env_kwargs: dict, records: list) -> Path | None:
                        PAPER["fig7"]["optimal_T_ms"])
 
 
-def table_one(plant, say) -> list[dict]:
-    """The paper's Table I (validity of the linearisation) on our plant, beside the paper's."""
-    from eye_gym.models.linear import table1
-
-    t0 = time.perf_counter()
-    t1 = table1(plant)
+def table_one(t1: dict, seconds: float, say) -> list[dict]:
+    """Print the paper's Table I (validity of the linearisation) on our plant beside the
+    paper's; returns its rows."""
     say("")
     say("== Table I: largest perturbation with linear-model error < 5% "
         "(definition: docs/calibration.md) ==")
@@ -318,18 +521,62 @@ def table_one(plant, say) -> list[dict]:
             say(f"  {kind:14s} {label:14s} {ours_s:>18s} {med:8.2f} {pap!s:>8s}")
             rows.append({"perturbation": kind, "site": label, "ours_worst": ours_s,
                          "ours_median": med, "paper": pap})
-    say(f"  ({time.perf_counter() - t0:.1f} s)")
+    say(f"  ({seconds:.1f} s)")
     return rows
 
 
+def strip_group(g: dict) -> dict:
+    return {k: v for k, v in g.items() if k not in ("metrics", "pulses")}
+
+
+# --- main -------------------------------------------------------------------------------------
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; a bad one prints one ``evaluate.py: error: ...`` line and raises
+    ``SystemExit(2)``."""
     args = build_parser().parse_args(argv)
-    t_start = time.perf_counter()
+    try:
+        return _main(args, argv)
+    except UsageError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
+def _check_inputs(args) -> tuple[dict, object]:
+    """Validated env kwargs and a BioEye-v0 built with them."""
     env_kwargs = parse_kwargs(args.env_kwargs)
-    out: Path = args.output_folder
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        env = make_env(env_kwargs)
+    except (ValueError, TypeError) as e:
+        raise UsageError(f"--env-kwargs: {e}") from e
+    check_reuse_folder(args.reuse)
+    return env_kwargs, env
+
+
+def _main(args, argv: list[str] | None) -> int:
+    t_start = time.perf_counter()
+    env_kwargs, env = _check_inputs(args)
     sets = sets_to_run(args)
     policies = resolve_policies(args)
+    out: Path = args.output_folder
+    tmp = new_run_folder(out)
+    try:
+        code = _run(args, argv, env_kwargs, env, sets, policies, tmp, t_start)
+    except UsageError:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    except BaseException:
+        kept = keep_incomplete(tmp, out)
+        if kept is not None:
+            print(f"note: the records of the groups that finished are in {kept} (use --reuse "
+                  f"{kept})", file=sys.stderr)
+        raise
+    swap_in(tmp, out)
+    return code
+
+
+def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: list, tmp: Path,
+         t_start: float) -> int:
     report: list[str] = []
 
     def say(text: str) -> None:
@@ -337,97 +584,136 @@ def main(argv: list[str] | None = None) -> int:
         report.append(text)
 
     say(f"eye_gym evaluate: policies {', '.join(n for n, _ in policies)}; sets "
-        f"{', '.join(f'{s.name} ({len(s)})' for s in sets)}; env kwargs {env_kwargs or '{}'}")
-    all_records: dict[str, list] = {}
-    analyses: dict[str, dict] = {}
-    timings: dict[str, float] = {}
-    requested = set(args.policies or []) | ({args.algo} if args.algo else set())
-    for name, policy in policies:
-        env = make_env(env_kwargs)
-        t0 = time.perf_counter()
-        recs = []
-        n_reused = 0
-        try:
-            for s in sets:
-                for seq in sequences_for(s, args.sequences):
-                    group = load_group(args.reuse, name, s, seq)
-                    if group is not None:
-                        n_reused += len(group)
-                    else:
-                        group = run_set(env, policy, s, seq, progress=not args.no_progress,
-                                        policy_name=name, seed=args.seed)
-                    # written at once, so that a later failure loses nothing (see --reuse)
-                    write_json(out / "records" / f"{name}_{s.name}_{seq}.json",
-                               [r.to_dict() for r in group])
-                    recs += group
-        except (ValueError, OSError, registry.PolicyUnavailable) as e:
-            # a default policy whose artefacts (e.g. trained weights) are missing is skipped;
-            # one asked for by name is an error
-            if name in requested:
-                raise
-            say(f"note: skipping {name}: {type(e).__name__}: {e}")
-            continue
-        finally:
-            env.close()
-        timings[name] = time.perf_counter() - t0
-        all_records[name] = recs
-        analyses[name] = analyse_records(recs)
+        f"{', '.join(f'{s.name} ({len(s)})' for s in sets)}; env kwargs {env_kwargs or '{}'}; "
+        f"{args.jobs} job{'s' if args.jobs > 1 else ''}")
+    requested = requested_policies(args)
+    progress = not args.no_progress
+
+    # every group, reused or to run; the longest first so that the workers finish together
+    tasks: dict[tuple[str, str, str], GroupTask] = {}
+    for name, factory in policies:
+        for s in sets:
+            for seq in sequences_for(s, args.sequences):
+                make = partial(gym.make, "BioEye-v0", **env_kwargs)
+                tasks[(name, s.name, seq)] = GroupTask(make, factory, name, s, seq, args.seed)
+    results: dict[tuple[str, str, str], list] = {}
+    reused: dict[str, int] = {}
+    for key, task in tasks.items():
+        recs = reusable(args.reuse, task, env, say)
+        if recs is not None:
+            results[key] = recs
+            reused[key[0]] = reused.get(key[0], 0) + len(recs)
+            save_records(record_path(tmp, *key), recs)
+    todo = sorted((k for k in tasks if k not in results),
+                  key=lambda k: -_weight(k[0], len(tasks[k].saccades)))
+    want_table1 = any(n == "linear-qp" for n, _ in policies) and not args.quick
+
+    n_workers = min(args.jobs, max(1, len(todo) + want_table1))
+    pool = SerialExecutor() if n_workers == 1 else ProcessPoolExecutor(
+        n_workers, mp_context=worker_context(
+            rl=any(registry.POLICIES[k[0]].kind == "rl" for k in todo)))
+    try:
+        futures = {k: pool.submit(run_group_timed, tasks[k], progress and n_workers == 1)
+                   for k in todo}
+        t1_fut = pool.submit(timed_call, table1, env.unwrapped.plant) if want_table1 \
+            else None
+        timings: dict[str, float] = {}
+        skipped: set[str] = set()
+        for i, k in enumerate(todo):
+            try:
+                recs, seconds = futures[k].result()
+            except (ValueError, OSError, ImportError, registry.PolicyUnavailable) as e:
+                # a default policy whose artefacts (e.g. trained weights) are missing is
+                # skipped; one asked for by name is an error
+                if k[0] in requested:
+                    raise
+                if k[0] not in skipped:
+                    say(f"note: skipping {k[0]}: {type(e).__name__}: {e}")
+                skipped.add(k[0])
+                continue
+            timings[k[0]] = timings.get(k[0], 0.0) + seconds
+            results[k] = recs
+            # written at once, so that a later failure loses nothing (see keep_incomplete)
+            save_records(record_path(tmp, *k), recs)
+            if progress and n_workers > 1:
+                print(f"  [{i + 1}/{len(todo)}] {k[0]} {k[1]}/{k[2]}: {len(recs)} saccades in "
+                      f"{seconds:.1f} s", file=sys.stderr, flush=True)
+
+        all_records: dict[str, list] = {}
+        analyses: dict[str, dict] = {}
+        fig_futures: list[Future] = []
+        for name, _ in policies:
+            if name in skipped:
+                continue
+            recs = [r for k, v in results.items() if k[0] == name for r in v]
+            if not recs:
+                continue
+            all_records[name] = recs
+            analyses[name] = analyse_records(recs)
+            if not args.no_figures:
+                fig_futures.append(pool.submit(F.policy_figures, tmp, name, recs,
+                                               analyses[name]))
+            say("")
+            say(format_policy_report(analyses[name], name))
+            n_re = reused.get(name, 0)
+            say(f"  ({len(recs)} saccades in {timings.get(name, 0.0):.1f} s"
+                + (f"; {n_re} reused from {args.reuse})" if n_re else ")"))
+        table1_rows: list[dict] = []
+        if t1_fut is not None and "linear-qp" in analyses:
+            t1, seconds = t1_fut.result()
+            table1_rows = table_one(t1, seconds, say)
+        gap_rows = optimality_gaps(analyses)
         say("")
-        say(format_policy_report(analyses[name], name))
-        say(f"  ({len(recs)} saccades in {timings[name]:.1f} s"
-            + (f"; {n_reused} reused from {args.reuse})" if n_reused else ")"))
-    table1_rows: list[dict] = []
-    if "linear-qp" in analyses and not args.quick:
-        table1_rows = table_one(make_env(env_kwargs).unwrapped.plant, say)
-    say("")
-    say(format_overview(analyses))
-    if "plant-sqp" not in analyses:
-        say("(optimality gap: plant-sqp was not run; it is slow, ask for it with --policies "
-            "... plant-sqp)")
+        say(format_overview(analyses, gap_rows))
+        if "plant-sqp" not in analyses:
+            say("(optimality gap: plant-sqp was not run; ask for it with --policies ... "
+                "plant-sqp)")
 
-    # -- files --
-    saccade_rows = [m for an in analyses.values() for g in an["groups"].values()
-                    for m in g["metrics"]]
-    write_csv(out / "saccades.csv", saccade_rows)
-    write_json(out / "saccades.json", saccade_rows)
-    tables = flat_tables(analyses)
-    if table1_rows:
-        tables["table1"] = table1_rows
-    for tname, rows in tables.items():
-        if rows:
-            write_csv(out / "tables" / f"{tname}.csv", rows)
-    write_json(out / "analysis.json", {
-        "paper": PAPER, "tables": tables,
-        "policies": {n: {"groups": {k: strip_group(g) for k, g in an["groups"].items()},
-                         "pooled": an["pooled"]} for n, an in analyses.items()}})
+        # -- files --
+        saccade_rows = [m for an in analyses.values() for g in an["groups"].values()
+                        for m in g["metrics"]]
+        write_csv(tmp / "saccades.csv", saccade_rows)
+        write_json(tmp / "saccades.json", saccade_rows)
+        tables = flat_tables(analyses, gap_rows)
+        if table1_rows:
+            tables["table1"] = table1_rows
+        for tname, rows in tables.items():
+            if rows:
+                write_csv(tmp / "tables" / f"{tname}.csv", rows)
+        write_json(tmp / "analysis.json", {
+            "paper": PAPER, "tables": tables,
+            "policies": {n: {"groups": {k: strip_group(g) for k, g in an["groups"].items()},
+                             "pooled": an["pooled"]} for n, an in analyses.items()}})
 
-    fig_paths: list[Path] = []
-    if not args.no_figures:
-        t0 = time.perf_counter()
-        for name, recs in all_records.items():
-            fig_paths += policy_figures(out, name, recs, analyses[name])
-        if "linear-qp" in all_records:
-            p = fig7(out, env_kwargs, all_records["linear-qp"])
-            if p is not None:
-                fig_paths.append(p)
-        plant = make_env(env_kwargs).unwrapped.plant
-        pd = pulling_directions(plant)
-        write_json(out / "tables" / "pulling_directions.json", pd)
-        fig_paths.append(F.pulling_directions_figure(pd, out / "figures" /
-                                                     "fig16_pulling_directions.png"))
-        timings["figures"] = time.perf_counter() - t0
+        fig_paths: list[Path] = []
+        if not args.no_figures:
+            t0 = time.perf_counter()
+            if "linear-qp" in all_records:
+                p = fig7(tmp, env_kwargs, all_records["linear-qp"])
+                if p is not None:
+                    fig_paths.append(p)
+            pd = pulling_directions(env.unwrapped.plant)
+            write_json(tmp / "tables" / "pulling_directions.json", pd)
+            fig_paths.append(F.pulling_directions_figure(pd, tmp / "figures" /
+                                                         "fig16_pulling_directions.png"))
+            for fut in fig_futures:
+                fig_paths += fut.result()
+            timings["figures"] = time.perf_counter() - t0
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
     elapsed = time.perf_counter() - t_start
     say("")
-    say(f"wrote {out}/: saccades.csv/json, tables/*.csv, analysis.json, records/*.json, "
-        f"{len(fig_paths)} figures; total {elapsed:.1f} s")
-    (out / "report.txt").write_text("\n".join(report) + "\n")
-    write_json(out / "run.json", {
-        "argv": sys.argv if argv is None else ["evaluate.py", *argv],
-        "elapsed_s": elapsed, "timings_s": timings, "env_kwargs": env_kwargs,
-        "policies": list(analyses), "sets": [s.name for s in sets],
+    say(f"wrote {args.output_folder}/: saccades.csv/json, tables/*.csv, analysis.json, "
+        f"records/*.json, {len(fig_paths)} figures; total {elapsed:.1f} s")
+    atomic_write(tmp / "report.txt", "\n".join(report) + "\n")
+    write_json(tmp / "run.json", {
+        "argv": sys.argv if argv is None else [PROG, *argv],
+        "elapsed_s": elapsed, "jobs": args.jobs, "timings_s": timings,
+        "env_kwargs": env_kwargs, "policies": list(analyses), "sets": [s.name for s in sets],
+        "reused": reused, "reuse_folder": str(args.reuse) if args.reuse else None,
         "versions": {"eye_gym": eye_gym.__version__, "numpy": np.__version__,
                      "gymnasium": gym.__version__, "python": sys.version.split()[0]},
-        "figures": [str(p.relative_to(out)) for p in fig_paths]})
+        "figures": [str(p.relative_to(tmp)) for p in fig_paths]})
     return 0
 
 

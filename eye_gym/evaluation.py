@@ -1,5 +1,20 @@
 """The episode runner: plays any :class:`agents.base.SaccadePolicy` through the Gymnasium env on
-fixed saccades and records everything the analysis suite needs.
+fixed saccades, records everything the analysis suite needs, and reads and writes the records.
+
+There are two "evaluate" things, with one job each:
+
+* this module, the **runner** (a library): :func:`run_saccade` plays one episode, :func:`run_set`
+  a saccade set in one sequence, :func:`run_group` one (policy, set, sequence) group from
+  picklable factories (what ``evaluate.py`` sends to its worker processes). Every caller that
+  plays episodes for scoring (``evaluate.py``, the tests, the training callbacks, the learning
+  curves) uses these; there is no other episode loop. It also owns the record files: their
+  fingerprint (:func:`group_fingerprint`, :func:`fingerprint_differences`) and their atomic
+  writing and checked reading (:func:`atomic_write`, :func:`save_records`,
+  :func:`load_records`).
+* ``evaluate.py``, the **command line** (a script): chooses policies, sets and sequences, runs
+  the groups through :func:`run_group` (serially or in ``--jobs`` processes), scores them with
+  :mod:`eye_gym.analysis`, and writes the report, tables, records and figures into its output
+  folder. It plays no episode itself.
 
 Every policy, RL or optimal control, runs the same way: ``env.reset(options={"goal": ...,
 "start": ...})``, ``policy.reset(env.unwrapped, obs, info)``, then ``policy.act(obs)`` per control
@@ -10,15 +25,24 @@ commands and tensions, the rewards, and the paper cost recomputed from the traje
 
 from __future__ import annotations
 
+import csv
+import hashlib
+import inspect
+import io
+import json
+import os
+import tempfile
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from eye_gym import rotations as rot
-from eye_gym.cost import episode_cost
+from eye_gym.cost import CostParams, episode_cost
+from eye_gym.params import PlantParams
 from eye_gym.saccade_sets import SEQUENCES, Saccade, SaccadeSet
 
 MAX_STEPS = 100_000
@@ -76,6 +100,7 @@ class SaccadeRecord:
     | ``plan_time_s`` / ``act_time_s`` | float | s in ``policy.reset`` / in all ``policy.act`` |
     | ``info`` | dict | the env's info at termination (gaze_error_deg, is_success, ...) |
     | ``plan_info`` | dict | the policy's ``plan_info`` (if any), JSON-safe |
+    | ``fingerprint`` | dict | :func:`group_fingerprint` of the group (set by :func:`run_set`) |
     """
 
     policy: str
@@ -103,6 +128,9 @@ class SaccadeRecord:
     act_time_s: float
     info: dict = field(default_factory=dict)
     plan_info: dict = field(default_factory=dict)
+    fingerprint: dict = field(default_factory=dict)
+    """What produced the record (:func:`group_fingerprint`); empty for a bare
+    :func:`run_saccade` and in records written before fingerprints existed."""
 
     @property
     def n_steps(self) -> int:
@@ -224,6 +252,9 @@ def run_set(env, policy, saccades: SaccadeSet | Sequence[Saccade], sequence: str
             or the policy's ``continuous_start``, e.g. ``"chain"`` for NARX-SQP) or ``"given"``
             (each from its own start).
         seed: passed to the first ``env.reset`` of the set (None: leave the env's generator).
+
+    Returns:
+        One record per saccade, each carrying the group's :func:`group_fingerprint`.
     """
     if sequence not in SEQUENCES:
         raise ValueError(f"sequence must be one of {SEQUENCES}, got {sequence!r}")
@@ -232,6 +263,9 @@ def run_set(env, policy, saccades: SaccadeSet | Sequence[Saccade], sequence: str
     if set_name is None:
         set_name = saccades.name if isinstance(saccades, SaccadeSet) else ""
     name = policy_name or getattr(policy, "name", type(policy).__name__)
+    # taken before the first episode, while the policy is as it was built
+    fingerprint = group_fingerprint(env, policy, items, sequence, seed, policy_name=name,
+                                    set_name=set_name)
     out: list[SaccadeRecord] = []
     bar = tqdm(items, desc=f"{name} {set_name}/{sequence}", disable=not progress, leave=False,
                unit="sacc")
@@ -254,5 +288,276 @@ def run_set(env, policy, saccades: SaccadeSet | Sequence[Saccade], sequence: str
                 raise
             rec = run_saccade(env, policy, s.goal_azel, "zero", **kw)
             rec.info["restarted_from_primary"] = str(e)
+        rec.fingerprint = fingerprint
         out.append(rec)
     return out
+
+
+# --- fingerprints -----------------------------------------------------------------------------
+
+FINGERPRINT_FORMAT = 1
+"""Version of the :func:`group_fingerprint` layout (a record of another format is not reused)."""
+
+_COST_KWARGS = ("cost", "lambda_accuracy", "lambda_duration", "lambda_energy", "beta",
+                "omega_scale")
+"""Env arguments that only set the cost: the fingerprint keeps the resulting cost parameters
+instead, so that ``cost:"paper-linear"`` and the same weights given one by one agree."""
+
+_NOT_RESULTS = ("render_mode",)
+"""Env arguments that cannot change a result."""
+
+
+def _digest(obj) -> str:
+    """Short SHA-256 of a JSON-able object (keys sorted) or of bytes."""
+    blob = obj if isinstance(obj, bytes) else json.dumps(to_jsonable(obj, max_size=10**9),
+                                                          sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def _canonical(obj):
+    """JSON round trip, so that a fingerprint compares equal to the one read from a file."""
+    return json.loads(json.dumps(to_jsonable(obj, max_size=10**9), sort_keys=True))
+
+
+def env_settings(env) -> dict:
+    """Every constructor argument of the env that can change a result, defaults included.
+
+    Read from the arguments the env was built with (``EzPickle``, else ``env.spec.kwargs``) and
+    bound to its signature, so a new keyword of :class:`eye_gym.envs.BioEyeEnv` is covered
+    without a change here. The plant parameters and cost arguments are left out: the plant
+    digest and the cost parameters in :func:`group_fingerprint` stand for them.
+    """
+    base = getattr(env, "unwrapped", env)
+    args = getattr(base, "_ezpickle_args", None)
+    kwargs = getattr(base, "_ezpickle_kwargs", None)
+    if args is None and kwargs is None:
+        spec = getattr(env, "spec", None)
+        args, kwargs = (), dict(getattr(spec, "kwargs", None) or {})
+    try:
+        bound = inspect.signature(type(base)).bind_partial(*(args or ()), **(kwargs or {}))
+        bound.apply_defaults()
+        values = dict(bound.arguments)
+    except (TypeError, ValueError):  # not introspectable: what was given
+        values = dict(kwargs or {})
+    skip = set(_COST_KWARGS) | set(_NOT_RESULTS) | {"plant_params"}
+    return {k: v for k, v in values.items() if k not in skip}
+
+
+def policy_fingerprint(policy, name: str | None = None) -> dict:
+    """Name and version of a policy.
+
+    ``package_version`` is ``eye_gym.__version__``; ``version`` the policy's own ``version``
+    attribute (None where it has none); ``settings`` its public scalar attributes (e.g.
+    ``n_durations`` of linear-qp, ``deterministic`` of an RL agent). A trained agent (an object
+    with ``model.policy.state_dict()``, i.e. Stable-Baselines3) adds ``model_digest``, a hash of
+    its network weights and observation-normalisation statistics, and ``metadata_digest``, a
+    hash of its training metadata, so a retrained agent with the same name is told apart.
+    """
+    from eye_gym import __version__
+
+    settings = {}
+    for k, v in sorted(vars(policy).items()) if hasattr(policy, "__dict__") else ():
+        if k.startswith("_") or k == "name":
+            continue
+        if isinstance(v, (bool, int, float, str, type(None))) or (
+                isinstance(v, tuple) and all(isinstance(x, (bool, int, float, str)) for x in v)):
+            settings[k] = v
+        elif isinstance(v, CostParams):  # e.g. planning weights other than the env's
+            settings[k] = v.to_dict()
+        elif isinstance(v, PlantParams):
+            settings[k] = v.digest()
+    fp = {"name": name or getattr(policy, "name", type(policy).__name__),
+          "class": f"{type(policy).__module__}.{type(policy).__qualname__}",
+          "package_version": __version__, "version": getattr(policy, "version", None),
+          "settings": settings}
+    model = getattr(policy, "model", None)
+    state_dict = getattr(getattr(model, "policy", None), "state_dict", None)
+    if callable(state_dict):
+        h = hashlib.sha256()
+        for k, t in state_dict().items():
+            h.update(k.encode())
+            h.update(np.ascontiguousarray(t.detach().cpu().numpy()).tobytes())
+        for attr in ("_mean", "_std"):  # VecNormalize statistics, if any
+            a = getattr(policy, attr, None)
+            if a is not None:
+                h.update(np.ascontiguousarray(a, np.float64).tobytes())
+        fp["model_digest"] = h.hexdigest()[:16]
+    metadata = getattr(policy, "metadata", None)
+    if isinstance(metadata, dict):
+        fp["metadata_digest"] = _digest(metadata)
+    return fp
+
+
+def saccades_fingerprint(saccades: SaccadeSet | Sequence[Saccade], sequence: str,
+                         seed: int | None, set_name: str | None = None) -> dict:
+    """Name, size and content (goals, starts, labels) of a saccade list and how it is run."""
+    items = list(saccades.saccades if isinstance(saccades, SaccadeSet) else saccades)
+    if set_name is None:
+        set_name = saccades.name if isinstance(saccades, SaccadeSet) else ""
+    return {"set": set_name, "sequence": sequence, "seed": seed, "n": len(items),
+            "content_digest": _digest([s.to_dict() for s in items])}
+
+
+def group_fingerprint(env, policy, saccades: SaccadeSet | Sequence[Saccade], sequence: str,
+                      seed: int | None = 0, *, policy_name: str | None = None,
+                      set_name: str | None = None) -> dict:
+    """What determines the records of one (policy, set, sequence) group.
+
+    Returns:
+        A JSON-safe dict: ``format``, ``policy`` (:func:`policy_fingerprint`), ``cost`` (the
+        env's :class:`eye_gym.cost.CostParams` fields), ``env`` (:func:`env_settings`),
+        ``plant_digest`` (:meth:`eye_gym.params.PlantParams.digest`) and ``saccades``
+        (:func:`saccades_fingerprint`). Two runs with equal fingerprints give equal records.
+    """
+    base = getattr(env, "unwrapped", env)
+    plant = getattr(base, "plant", None)
+    cost = getattr(base, "cost", None)
+    return _canonical({
+        "format": FINGERPRINT_FORMAT,
+        "policy": policy_fingerprint(policy, policy_name),
+        "cost": cost.to_dict() if hasattr(cost, "to_dict") else None,
+        "env": env_settings(env),
+        "plant_digest": plant.params.digest() if plant is not None else None,
+        "saccades": saccades_fingerprint(saccades, sequence, seed, set_name),
+    })
+
+
+def fingerprint_differences(stored: dict, expected: dict, prefix: str = "") -> list[str]:
+    """Fields that differ between two fingerprints, as ``"path: stored value != expected"``
+    lines (dotted paths, e.g. ``"cost.lambda_energy: 0.67 != 1.0"``); empty when equal."""
+    out = []
+    for k in sorted(set(stored) | set(expected), key=str):
+        path = f"{prefix}{k}"
+        a, b = stored.get(k, "<missing>"), expected.get(k, "<missing>")
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += fingerprint_differences(a, b, path + ".")
+        elif a != b:
+            out.append(f"{path}: {a!r} != {b!r}")
+    return out
+
+
+# --- files ------------------------------------------------------------------------------------
+
+class RecordFileError(ValueError):
+    """A record file that cannot be read back (truncated, not JSON, not records)."""
+
+
+def atomic_write(path: str | Path, data: bytes | str) -> Path:
+    """Write ``data`` to ``path`` so that readers see the old file or the whole new one, never
+    a part: a temporary file in the same folder (so the rename stays on one file system),
+    flushed to disk, then ``os.replace``. Folders are created."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    blob = data.encode() if isinstance(data, str) else data
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(blob)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_json(path: str | Path, obj) -> Path:
+    """``obj`` as indented JSON (numpy converted, NaN allowed), written atomically."""
+    return atomic_write(path, json.dumps(to_jsonable(obj, max_size=10**9), indent=1,
+                                         allow_nan=True))
+
+
+def write_csv(path: str | Path, rows: Sequence[dict]) -> Path:
+    """Rows of dicts as CSV (columns: every key, in order of first appearance), atomically."""
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=keys)
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: r.get(k, "") for k in keys})
+    return atomic_write(path, buf.getvalue())
+
+
+def save_records(path: str | Path, records: Sequence[SaccadeRecord]) -> Path:
+    """A group's records as one JSON list (full arrays), written atomically."""
+    return write_json(path, [r.to_dict() for r in records])
+
+
+def load_records(path: str | Path) -> list[SaccadeRecord]:
+    """Records written by :func:`save_records`.
+
+    Raises:
+        FileNotFoundError: no such file.
+        RecordFileError: the file is truncated, not JSON, or not a list of records; the message
+            names the file.
+    """
+    path = Path(path)
+    text = path.read_text()
+    try:
+        rows = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise RecordFileError(
+            f"{path} is not a complete record file ({len(text)} bytes; JSON error at char "
+            f"{e.pos}: {e.msg}); delete it to run the group again") from e
+    if not isinstance(rows, list):
+        raise RecordFileError(f"{path} holds a {type(rows).__name__}, not a list of records")
+    try:
+        return [SaccadeRecord.from_dict(r) for r in rows]
+    except (TypeError, KeyError, ValueError) as e:
+        raise RecordFileError(f"{path} does not hold saccade records: {e}") from e
+
+
+# --- groups -----------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class GroupTask:
+    """One (policy, set, sequence) group, described by picklable factories so that it can run
+    in a worker process (``concurrent.futures.ProcessPoolExecutor``).
+
+    Attributes:
+        make_env: builds a fresh env, e.g. ``functools.partial(gym.make, "BioEye-v0", ...)``.
+        make_policy: builds a fresh policy, e.g. ``functools.partial(registry.make_policy,
+            "linear-qp")``.
+        policy_name: name written into the records.
+        saccades: the set (or list) to play.
+        sequence: ``"zero"``, ``"continuous"`` or ``"given"``.
+        seed: seed of the group's first ``env.reset`` (:func:`run_set`).
+    """
+
+    make_env: Callable
+    make_policy: Callable
+    policy_name: str
+    saccades: SaccadeSet | tuple[Saccade, ...]
+    sequence: str
+    seed: int | None = 0
+
+
+def run_group(task: GroupTask, progress: bool = False) -> list[SaccadeRecord]:
+    """Play one group with a fresh env and a fresh policy (:func:`run_set`).
+
+    Nothing is shared with any other group, so the records are the same whether the groups run
+    one after another or in parallel processes, and in any order.
+    """
+    env = task.make_env()
+    try:
+        policy = task.make_policy()
+        return run_set(env, policy, task.saccades, task.sequence, progress,
+                       policy_name=task.policy_name, seed=task.seed)
+    finally:
+        env.close()
+
+
+def run_group_timed(task: GroupTask, progress: bool = False) -> tuple[list[SaccadeRecord], float]:
+    """(records, wall seconds) of :func:`run_group`."""
+    records, seconds = timed_call(run_group, task, progress)
+    return records, seconds
+
+
+def timed_call(fn: Callable, *args, **kwargs) -> tuple[object, float]:
+    """(``fn(*args, **kwargs)``, wall seconds): a picklable wrapper for worker processes."""
+    t0 = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - t0

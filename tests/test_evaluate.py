@@ -135,7 +135,8 @@ def _load_evaluate():
 def test_evaluate_quick_writes_outputs(tmp_path, capsys):
     ev = _load_evaluate()
     out = tmp_path / "res"
-    assert ev.main(["--quick", "--policies", "zero", "--no-progress", "-f", str(out)]) == 0
+    assert ev.main(["--quick", "--policies", "zero", "--no-progress", "-f", str(out),
+                    "--jobs", "1"]) == 0
     text = capsys.readouterr().out
     assert "Table III" in text and "paper linear" in text and "overview" in text
     rows = list(csv.DictReader(open(out / "saccades.csv")))
@@ -158,22 +159,28 @@ def test_evaluate_quick_writes_outputs(tmp_path, capsys):
 def test_evaluate_reuses_saved_records(tmp_path, capsys):
     ev = _load_evaluate()
     first, second = tmp_path / "a", tmp_path / "b"
-    args = ["--quick", "--policies", "zero", "--no-progress", "--no-figures", "--sequences", "zero"]
+    args = ["--quick", "--policies", "zero", "--no-progress", "--no-figures", "--sequences", "zero",
+            "--jobs", "1"]
     assert ev.main([*args, "-f", str(first)]) == 0
     capsys.readouterr()
     assert ev.main([*args, "-f", str(second), "--reuse", str(first)]) == 0
-    assert "reused from" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "reused from" in text
+    assert f"reused 6 records of zero paper/zero from {first / 'records'}" in text
     a = list(csv.DictReader(open(first / "saccades.csv")))
     b = list(csv.DictReader(open(second / "saccades.csv")))
     assert [r["J"] for r in a] == [r["J"] for r in b]
 
 
-def test_evaluate_explicit_unavailable_policy_is_an_error(tmp_path, monkeypatch):
+def test_evaluate_explicit_unavailable_policy_is_an_error(tmp_path, monkeypatch, capsys):
     ev = _load_evaluate()
     spec = registry.PolicySpec("ghost", "agents.no_such_module", "X", "optimal-control", "")
     monkeypatch.setitem(registry.POLICIES, "ghost", spec)
-    with pytest.raises(SystemExit, match="not available"):
-        ev.main(["--quick", "--policies", "ghost", "--no-figures", "-f", str(tmp_path)])
+    with pytest.raises(SystemExit) as e:
+        ev.main(["--quick", "--policies", "ghost", "--no-figures", "-f", str(tmp_path / "o")])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("evaluate.py: error:") and "not available" in err[0]
 
 
 def test_optimality_gap_and_rl_flags(env, tmp_path):
@@ -186,8 +193,13 @@ def test_optimality_gap_and_rl_flags(env, tmp_path):
     rows = {r["policy"]: r for r in optimality_gaps({"plant-sqp": ref, "zero": other})}
     jr = ref["groups"]["t/zero"]["summary"]["J"]["mean"]
     jz = other["groups"]["t/zero"]["summary"]["J"]["mean"]
-    assert rows["zero"]["gap_of_means"] == pytest.approx((jz - jr) / jr)
-    assert rows["plant-sqp"]["gap_of_means"] == 0.0 and rows["plant-sqp"]["median_gap"] == 0.0
+    z = rows["zero"]
+    assert z["gap_of_means"] == pytest.approx((jz - jr) / jr, rel=1e-12)
+    assert z["gap_ci_low"] <= z["gap_of_means"] <= z["gap_ci_high"] and z["starts"] == "same"
+    assert z["n"] == 2 and z["J_iqm"] == pytest.approx(jz, rel=1e-12)  # IQM of 2 = their mean
+    r = rows["plant-sqp"]  # the reference against itself: no gap, no spread
+    assert r["gap_of_means"] == 0.0 and r["median_gap"] == 0.0
+    assert r["gap_ci_low"] == 0.0 and r["gap_ci_high"] == 0.0
     assert optimality_gaps({"zero": other}) == []
 
     ev = _load_evaluate()
@@ -199,6 +211,7 @@ def test_optimality_gap_and_rl_flags(env, tmp_path):
     assert kw["path"] == tmp_path / "ppo" / "BioEye-v0_12" and kw["which"] == "best"
     assert kw["deterministic"] is True
     assert "path" not in ev.rl_kwargs(args, "sac")  # the other agent: shipped
+    (tmp_path / "ppo" / "BioEye-v0_3" / "rl_model_5000_steps.zip").write_bytes(b"")
     args = ev.build_parser().parse_args(["--exp-id", "3", "--load-checkpoint", "5000",
                                          "--stochastic", "--log-folder", str(tmp_path)])
     kw = ev.rl_kwargs(args, "ppo")
@@ -229,3 +242,270 @@ def test_continuous_sequence_restarts_when_the_eye_leaves_the_range():
     assert "restarted_from_primary" not in recs[0].info
     assert "oculomotor range" in recs[1].info["restarted_from_primary"]
     np.testing.assert_allclose(recs[1].start_quat, [1, 0, 0, 0])
+
+
+# --- fingerprints, reuse, files, output folder, CLI errors, jobs, gap statistics ---------------
+
+QUICK = ["--quick", "--no-figures", "--no-progress", "--jobs", "1"]
+
+
+def _saccade_J(folder: Path) -> dict:
+    return {(r["policy"], r["sequence"], r["label"]): float(r["J"])
+            for r in csv.DictReader(open(folder / "saccades.csv"))}
+
+
+def test_fingerprint_names_what_differs(env):
+    from agents.linear_qp import LinearQPPolicy
+    from eye_gym.evaluation import fingerprint_differences, group_fingerprint, policy_fingerprint
+
+    fp = group_fingerprint(env, ZeroPolicy(), SACCADES, "zero", 0)
+    assert fp["plant_digest"] == env.unwrapped.plant.params.digest()
+    assert fp["cost"] == json.loads(json.dumps(env.unwrapped.cost.to_dict()))
+    assert fp["env"]["control_dt_ms"] == 3 and "cost" not in fp["env"]
+    assert fp["saccades"]["n"] == 2 and fp["policy"]["name"] == "zero"
+    assert fingerprint_differences(fp, fp) == []
+    # the repro of the bug: records of another cost were reused as the default-cost result
+    e2 = gym.make("BioEye-v0", cost="paper-linear")
+    diff = fingerprint_differences(group_fingerprint(e2, ZeroPolicy(), SACCADES, "zero", 0), fp)
+    assert diff == ["cost.lambda_accuracy: 0.33 != 100.0", "cost.lambda_energy: 0.67 != 0.04"]
+    e3 = gym.make("BioEye-v0", control_dt_ms=2)
+    assert fingerprint_differences(group_fingerprint(e3, ZeroPolicy(), SACCADES, "zero", 0),
+                                   fp) == ["env.control_dt_ms: 2 != 3"]
+    other_goal = [SACCADES[0], Saccade((10.0, 9.0), "zero", "RU")]
+    assert fingerprint_differences(group_fingerprint(env, ZeroPolicy(), other_goal, "zero", 0),
+                                   fp)[0].startswith("saccades.content_digest")
+    # controllers: settings and an optional version attribute
+    a, b = policy_fingerprint(LinearQPPolicy()), policy_fingerprint(LinearQPPolicy(n_durations=5))
+    assert fingerprint_differences(a, b) == ["settings.n_durations: 10 != 5"]
+    p = ZeroPolicy()
+    p.version = "2"
+    assert policy_fingerprint(p)["version"] == "2" and policy_fingerprint(ZeroPolicy())["version"] \
+        is None
+
+    class Tensor:  # what policy_fingerprint reads of a torch tensor
+        def __init__(self, a):
+            self.a = np.asarray(a, np.float32)
+
+        def detach(self):
+            return self
+
+        def cpu(self):
+            return self
+
+        def numpy(self):
+            return self.a
+
+    class Agent(ZeroPolicy):  # an SB3-like agent: model.policy.state_dict(), metadata
+        def __init__(self, w):
+            self.model = type("M", (), {})()
+            self.model.policy = type("P", (), {"state_dict": lambda _s: {"w": Tensor(w)}})()
+            self.metadata = {"algo": "ppo", "n_timesteps": 10}
+
+    fa, fb = policy_fingerprint(Agent([1.0, 2.0])), policy_fingerprint(Agent([1.0, 2.5]))
+    assert fa["model_digest"] != fb["model_digest"] and fa["metadata_digest"] == \
+        fb["metadata_digest"]
+    # run_set stamps every record with the group's fingerprint; it survives the JSON round trip
+    recs = run_set(env, ZeroPolicy(), SACCADES, "zero", progress=False, set_name="t")
+    assert all(r.fingerprint == recs[0].fingerprint for r in recs)
+    back = SaccadeRecord.from_dict(json.loads(json.dumps(recs[0].to_dict())))
+    assert back.fingerprint == recs[0].fingerprint and back.fingerprint["saccades"]["set"] == "t"
+
+
+def test_reuse_refuses_records_of_another_cost(tmp_path, capsys):
+    ev = _load_evaluate()
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    args = [*QUICK, "--policies", "zero", "--sequences", "zero"]
+    assert ev.main([*args, "-f", str(a), "--env-kwargs", "cost:'paper-linear'"]) == 0
+    assert ev.main([*args, "-f", str(b)]) == 0
+    capsys.readouterr()
+    assert ev.main([*args, "-f", str(c), "--reuse", str(a)]) == 0
+    text = capsys.readouterr().out
+    assert f"not reusing {a / 'records' / 'zero_paper_zero.json'}: fingerprint differs" in text
+    assert "cost.lambda_energy: 0.67 != 0.04" in text and "reused from" not in text
+    # the result is the default-cost one, not the reused paper-linear one
+    assert _saccade_J(c) == _saccade_J(b) != _saccade_J(a)
+
+
+def test_reuse_errors(tmp_path, capsys):
+    from eye_gym.evaluation import RecordFileError, load_records, save_records
+
+    ev = _load_evaluate()
+    with pytest.raises(SystemExit) as e:
+        ev.main([*QUICK, "--policies", "zero", "-f", str(tmp_path / "o"),
+                 "--reuse", str(tmp_path / "nonexistent")])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"evaluate.py: error: --reuse: {tmp_path / 'nonexistent'} is not a folder"]
+    # a truncated record file: a clear error naming the file, no JSONDecodeError traceback
+    a = tmp_path / "a"
+    assert ev.main([*QUICK, "--policies", "zero", "--sequences", "zero", "-f", str(a)]) == 0
+    path = a / "records" / "zero_paper_zero.json"
+    path.write_text(path.read_text()[:5000])
+    with pytest.raises(RecordFileError, match="zero_paper_zero.json is not a complete record"):
+        load_records(path)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        ev.main([*QUICK, "--policies", "zero", "--sequences", "zero", "-f", str(tmp_path / "b"),
+                 "--reuse", str(a)])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(path) in err[0] and "not a complete record file" in err[0]
+    assert not (tmp_path / "b").exists()  # nothing half-written
+    # records without a fingerprint (an older evaluate.py) are not trusted
+    old = run_set(gym.make("BioEye-v0"), ZeroPolicy(), SACCADES, "zero", progress=False)
+    for r in old:
+        r.fingerprint = {}
+    save_records(path, old)
+    assert ev.main([*QUICK, "--policies", "zero", "--sequences", "zero", "-f", str(tmp_path / "b"),
+                    "--reuse", str(a)]) == 0
+    assert "carry no fingerprint" in capsys.readouterr().out
+
+
+def test_atomic_writes_keep_the_old_file(tmp_path, monkeypatch):
+    import os
+
+    from eye_gym.analysis.figures import _new, save_figure
+    from eye_gym.evaluation import atomic_write
+
+    p = tmp_path / "x.json"
+    atomic_write(p, "old")
+
+    def broken_replace(src, dst):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", broken_replace)
+    with pytest.raises(OSError, match="No space"):
+        atomic_write(p, "new" * 1000)
+    assert p.read_text() == "old" and sorted(q.name for q in tmp_path.iterdir()) == ["x.json"]
+    monkeypatch.undo()
+    fig, _ = _new(2, 2)
+    png = save_figure(fig, tmp_path / "f" / "a.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert [q.name for q in png.parent.iterdir()] == ["a.png"]  # no temporary file left
+
+
+def test_output_folder_holds_one_run(tmp_path, capsys, monkeypatch):
+    ev = _load_evaluate()
+    out = tmp_path / "res"
+    assert ev.main([*QUICK, "--policies", "zero", "random", "--sequences", "zero",
+                    "-f", str(out)]) == 0
+    first = _saccade_J(out)
+    # the same command twice works; a smaller second run leaves nothing of the first
+    assert ev.main([*QUICK, "--policies", "zero", "--sequences", "zero", "-f", str(out)]) == 0
+    assert sorted(p.name for p in (out / "records").iterdir()) == ["zero_paper_zero.json"]
+    assert {k[0] for k in _saccade_J(out)} == {"zero"}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]  # no temporary folder left
+    # a run that fails leaves the earlier run whole, and its finished records aside
+    monkeypatch.setattr(ev, "analyse_records", lambda recs: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        ev.main([*QUICK, "--policies", "random", "--sequences", "zero", "-f", str(out)])
+    monkeypatch.undo()
+    assert sorted(p.name for p in (out / "records").iterdir()) == ["zero_paper_zero.json"]
+    assert (tmp_path / "res.incomplete" / "records" / "random_paper_zero.json").is_file()
+    assert first[("random", "zero", "R5")] == pytest.approx(
+        load_records_J(tmp_path / "res.incomplete" / "records" / "random_paper_zero.json"),
+        rel=0, abs=0)
+    # a folder with other files is refused, untouched
+    other = tmp_path / "mine"
+    other.mkdir()
+    (other / "notes.txt").write_text("keep")
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        ev.main([*QUICK, "--policies", "zero", "-f", str(other)])
+    assert e.value.code == 2 and (other / "notes.txt").read_text() == "keep"
+    assert "notes.txt" in capsys.readouterr().err
+
+
+def load_records_J(path: Path) -> float:
+    from eye_gym.evaluation import load_records
+
+    return next(r.J for r in load_records(path) if r.label == "R5")
+
+
+@pytest.mark.parametrize("argv, names", [
+    (["--env-kwargs", "badkey"], "--env-kwargs: expected KEY:VALUE, got 'badkey'"),
+    (["--env-kwargs", "foo:1"], "'foo' is not a BioEye-v0 keyword argument; allowed: "
+                                "control_dt_ms"),
+    (["--env-kwargs", "cost:nope"], "--env-kwargs: unknown cost preset 'nope'"),
+    (["--exp-id", "7", "--algo", "ppo"], "--exp-id 7: no run folder"),
+    (["--jobs", "0"], "argument --jobs/-j: must be a whole number >= 1, got '0'"),
+], ids=["no-colon", "unknown-key", "bad-cost", "missing-run", "jobs-0"])
+def test_cli_errors_are_one_line(tmp_path, capsys, argv, names):
+    ev = _load_evaluate()
+    with pytest.raises(SystemExit) as e:
+        ev.main([*QUICK, "--policies", "zero", "-f", str(tmp_path / "o"), "--log-folder",
+                 str(tmp_path), *argv])
+    assert e.value.code == 2
+    err = [x for x in capsys.readouterr().err.strip().splitlines() if not x.startswith("usage")
+           and not x.startswith(" ")]
+    assert len(err) == 1 and err[0].startswith("evaluate.py: error:") and names in err[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_unwritable_output_folder(tmp_path, capsys):
+    ev = _load_evaluate()
+    (tmp_path / "file").write_text("")
+    with pytest.raises(SystemExit) as e:
+        ev.main([*QUICK, "--policies", "zero", "-f", str(tmp_path / "file" / "out")])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"evaluate.py: error: -f: cannot write "
+                                               f"{tmp_path / 'file' / 'out'}")
+
+
+def test_jobs_2_equals_serial(tmp_path):
+    import subprocess
+    import sys
+
+    # as users run it, one process per run: the plant's last bits depend on what ran before
+    # in the same process, so an in-process serial run is not a fair reference
+    args = [sys.executable, str(ROOT / "evaluate.py"), "--quick", "--no-figures", "--no-progress",
+            "--policies", "zero", "random", "linear-qp"]
+    for jobs, name in (("1", "s"), ("2", "p")):
+        subprocess.run([*args, "--jobs", jobs, "-f", str(tmp_path / name)], check=True,
+                       capture_output=True, cwd=tmp_path)
+    s, p = _saccade_J(tmp_path / "s"), _saccade_J(tmp_path / "p")
+    # 3 policies x 2 sequences x 6 saccades, bit for bit; random is stateful, so this also
+    # shows that every group gets a fresh policy in both modes
+    assert len(s) == 36 and s == p
+
+
+def test_gap_table_in_the_report(tmp_path, capsys, monkeypatch):
+    ev = _load_evaluate()
+    # a stand-in reference (the real plant-sqp takes seconds per saccade): the zero policy
+    monkeypatch.setitem(registry.POLICIES, "plant-sqp", registry.PolicySpec(
+        "plant-sqp", "agents.base", "ZeroPolicy", "optimal-control", ""))
+    out = tmp_path / "o"
+    assert ev.main([*QUICK, "--policies", "plant-sqp", "random", "-f", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "== optimality gap to plant-sqp" in text and "95% paired bootstrap CI" in text
+    rows = list(csv.DictReader(open(out / "tables" / "optimality_gap.csv")))
+    assert len(rows) == 4 and {r["starts"] for r in rows} == {"same", "own"}
+    J = _saccade_J(out)
+    for r in rows:
+        j = [v for k, v in J.items() if k[0] == r["policy"] and k[1] == r["sequence"]]
+        jr = [v for k, v in J.items() if k[0] == "plant-sqp" and k[1] == r["sequence"]]
+        assert float(r["gap_of_means"]) == pytest.approx(np.mean(j) / np.mean(jr) - 1, rel=1e-9)
+        assert float(r["gap_ci_low"]) <= float(r["gap_of_means"]) <= float(r["gap_ci_high"])
+
+
+def test_bootstrap_intervals():
+    from eye_gym.analysis.stats import bootstrap_ci, gap_ci, iqm, iqm_ci, relative_gap
+
+    rng = np.random.default_rng(5)
+    j_ref = rng.lognormal(0.0, 0.6, 24)  # spread over goals, as J over a saccade set
+    j = j_ref * (1.1 + 0.03 * rng.standard_normal(24))
+    gap, lo, hi = gap_ci(j, j_ref)
+    assert gap == pytest.approx(np.mean(j) / np.mean(j_ref) - 1, rel=1e-12)
+    assert lo < gap < hi and lo > 0.05 and hi < 0.15
+    # pairing removes the goal-to-goal spread: far narrower than the unpaired interval
+    _, ulo, uhi = bootstrap_ci((j, j_ref), relative_gap, paired=False)
+    assert (hi - lo) < 0.2 * (uhi - ulo)  # measured 0.036 vs 0.57 (ratio 0.06)
+    assert gap_ci(j, j_ref) == (gap, lo, hi)  # seeded: reproducible
+    assert gap_ci(j_ref * 1.25, j_ref)[1:] == pytest.approx((0.25, 0.25), abs=1e-12)
+    x = np.array([100.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, -50.0])
+    assert iqm(x) == pytest.approx(np.mean([2.0, 3.0, 4.0, 5.0]))  # the middle half
+    q, qlo, qhi = iqm_ci(j)
+    assert qlo < q < qhi and q == pytest.approx(iqm(j))
+    with pytest.raises(ValueError, match="equal lengths"):
+        gap_ci(j, j_ref[:10])

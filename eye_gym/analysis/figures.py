@@ -6,6 +6,7 @@ Rotation-vector components are shown in degrees, 2 atan(r) 180/pi, as in the pap
 
 from __future__ import annotations
 
+import io
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -32,10 +33,14 @@ def _new(w: float, h: float, nrows: int = 1, ncols: int = 1, **kw):
 
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
-    """Write ``fig`` as PNG (folders created); a pyplot figure is closed afterwards."""
+    """Write ``fig`` as PNG (folders created, :func:`eye_gym.evaluation.atomic_write`: a reader
+    never sees half a file); a pyplot figure is closed afterwards."""
+    from eye_gym.evaluation import atomic_write
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=dpi, format="png")
+    atomic_write(path, buf.getvalue())
     if fig.canvas.manager is not None:  # made by pyplot: release it
         import matplotlib.pyplot as plt
 
@@ -260,3 +265,47 @@ def pulling_directions_figure(pd: dict, path) -> Path:
     fig.suptitle(f"single-motor pulling directions (+{pd['delta_rad']} rad, "
                  f"{pd['duration_ms']} ms, others at pretension, primary position)")
     return save_figure(fig, path)
+
+
+FIG14_LABELS = ("R22.6", "U22.6", "RU22.6")
+"""Figs. 14-15: 22.6 deg rightward, upward and the [22.6, 22.6] deg oblique saccade."""
+
+
+def policy_figures(out: str | Path, name: str, records: Sequence, analysis: dict) -> list[Path]:
+    """Figs. 10-15 of one policy into ``out/figures/<name>/``, one set at a time.
+
+    Args:
+        out: output folder.
+        name: policy name (folder and titles).
+        records: the policy's :class:`eye_gym.evaluation.SaccadeRecord` list.
+        analysis: :func:`eye_gym.analysis.tables.analyse_records` of ``records``.
+
+    Returns:
+        The PNG paths written.
+    """
+    paths = []
+    fdir = Path(out) / "figures" / name
+    set_names = list(dict.fromkeys(r.set_name for r in records))
+    for s in set_names:
+        groups = [(g["sequence"], [r for r in records if r.set_name == s
+                                   and r.sequence == g["sequence"]], g["listing"])
+                  for g in analysis["groups"].values() if g["set"] == s]
+        paths.append(listing_planes(groups, fdir / f"fig10_listing_{s}.png",
+                                    f"{name}: Listing's plane, {s} set"))
+        metrics = [m for g in analysis["groups"].values() if g["set"] == s for m in g["metrics"]]
+        paths.append(error_figure(metrics, fdir / f"fig11_errors_{s}.png",
+                                  f"{name}: gaze error, {s} set"))
+        seqs = [g for g, _, _ in groups]
+        seq = "zero" if "zero" in seqs else seqs[0]
+        recs = [r for r in records if r.set_name == s and r.sequence == seq]
+        paths.append(velocity_profiles(recs, fdir / f"fig12_velocity_{s}_{seq}.png",
+                                       f"{name}: velocity profiles, {s} / {seq}"))
+        paths.append(main_sequence_figure(metrics, analysis["pooled"][s]["main_sequence"],
+                                          fdir / f"fig13_main_sequence_{s}.png",
+                                          f"{name}: main sequence, {s} set"))
+        sel = [r for r in recs if r.label in FIG14_LABELS]
+        sel.sort(key=lambda r: FIG14_LABELS.index(r.label))
+        if sel:
+            paths.append(motor_commands(sel, fdir / f"fig14_15_commands_{s}_{seq}.png",
+                                        f"{name}: motor commands minus pretension"))
+    return paths

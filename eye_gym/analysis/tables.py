@@ -18,6 +18,7 @@ from eye_gym.analysis.listing import AMPLITUDE_BINS_DEG, bin_label, fit_listing_
 from eye_gym.analysis.main_sequence import HUMAN_MAIN_SEQUENCE, main_sequence
 from eye_gym.analysis.metrics import saccade_metrics, with_start
 from eye_gym.analysis.pairing import pairing_by_direction, pulse_step
+from eye_gym.analysis.stats import CONFIDENCE, SEED, gap_ci, iqm, iqm_ci
 
 SOURCE = "Javanmard Alitappeh et al., arXiv 2203.00488 (shared/seeds/000_f144de467d1bc67d.txt)"
 
@@ -170,10 +171,25 @@ def analyse_records(records: Sequence) -> dict:
     return out
 
 
-def optimality_gaps(analyses: dict[str, dict], reference: str = "plant-sqp") -> list[dict]:
-    """Per policy and group: (mean J - mean J_ref) / mean J_ref, and for groups where the
-    starts coincide (zero / given sequences) the median of per-saccade gaps. Empty when the
-    reference policy was not run."""
+STARTS = {"zero": "same", "given": "same", "continuous": "own"}
+"""Whether a group's saccades start where the reference's do: ``"same"`` (zero / given
+sequences), or ``"own"`` (continuous: each policy starts where its own previous saccade ended,
+so the gap compares the policy's whole sequence with the reference's, protocol against
+protocol)."""
+
+
+def optimality_gaps(analyses: dict[str, dict], reference: str = "plant-sqp",
+                    seed: int = SEED) -> list[dict]:
+    """Each policy's gap to the reference (default ``plant-sqp``, the true-plant optimum), per
+    (set, sequence) group, with 95 % paired-bootstrap intervals over saccades
+    (:mod:`eye_gym.analysis.stats`).
+
+    Saccades are paired by their index in the set (the same goal). Columns: ``gap_of_means`` =
+    mean J / mean J_ref - 1 and its interval ``gap_ci_low`` / ``gap_ci_high``; ``median_gap``,
+    the median of the per-saccade gaps (J_i - J_ref,i) / J_ref,i; ``J_iqm`` (interquartile
+    mean) with ``J_iqm_ci_low`` / ``J_iqm_ci_high``, and ``J_ref_iqm``; ``starts``
+    (:data:`STARTS`). Empty when the reference policy was not run.
+    """
     if reference not in analyses:
         return []
     ref = analyses[reference]["groups"]
@@ -182,19 +198,45 @@ def optimality_gaps(analyses: dict[str, dict], reference: str = "plant-sqp") -> 
         for key, g in an["groups"].items():
             if key not in ref:
                 continue
-            jr = ref[key]["summary"]["J"]["mean"]
-            j = g["summary"]["J"]["mean"]
-            row = {"policy": pol, "group": key, "J_mean": j, "J_ref_mean": jr,
-                   "gap_of_means": (j - jr) / jr if jr else float("nan"),
-                   "median_gap": float("nan")}
-            if g["sequence"] != "continuous":
-                ref_j = {m["index"]: m["J"] for m in ref[key]["metrics"]}
-                gaps = [(m["J"] - ref_j[m["index"]]) / ref_j[m["index"]] for m in g["metrics"]
-                        if m["index"] in ref_j and ref_j[m["index"]]]
-                if gaps:
-                    row["median_gap"] = float(np.median(gaps))
-            rows.append(row)
+            ref_j = {m["index"]: m["J"] for m in ref[key]["metrics"]}
+            pairs = [(m["J"], ref_j[m["index"]]) for m in g["metrics"] if m["index"] in ref_j]
+            if not pairs:
+                continue
+            j, jr = (np.array(x, float) for x in zip(*pairs, strict=True))
+            gap, lo, hi = gap_ci(j, jr, seed=seed)
+            q, qlo, qhi = iqm_ci(j, seed=seed)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                per = (j - jr) / jr
+            per = per[np.isfinite(per)]
+            rows.append({"policy": pol, "reference": reference, "group": key, "set": g["set"],
+                         "sequence": g["sequence"],
+                         "starts": STARTS.get(g["sequence"], "own"), "n": len(j),
+                         "J_mean": float(j.mean()), "J_ref_mean": float(jr.mean()),
+                         "gap_of_means": gap, "gap_ci_low": lo, "gap_ci_high": hi,
+                         "median_gap": float(np.median(per)) if len(per) else float("nan"),
+                         "J_iqm": q, "J_iqm_ci_low": qlo, "J_iqm_ci_high": qhi,
+                         "J_ref_iqm": float(iqm(jr)), "confidence": CONFIDENCE})
     return rows
+
+
+def format_gaps(rows: Sequence[dict]) -> str:
+    """The optimality-gap table as text (rows of :func:`optimality_gaps`)."""
+    if not rows:
+        return ""
+    ref = rows[0]["reference"]
+    conf = f"{rows[0]['confidence']:.0%}"
+    lines = [f"== optimality gap to {ref}: mean J / mean J_ref - 1 and IQM of J, {conf} paired "
+             "bootstrap CI over saccades ==",
+             f"{'policy':12s} {'group':22s} {'starts':6s} {'n':>3s} {'gap [CI]':>26s} "
+             f"{'median gap':>10s} {'IQM J [CI]':>26s}"]
+    for r in rows:
+        gap = f"{r['gap_of_means']:+.1%} [{r['gap_ci_low']:+.1%}, {r['gap_ci_high']:+.1%}]"
+        q = f"{r['J_iqm']:.4g} [{r['J_iqm_ci_low']:.4g}, {r['J_iqm_ci_high']:.4g}]"
+        lines.append(f"{r['policy']:12s} {r['group']:22s} {r['starts']:6s} {r['n']:3d} "
+                     f"{gap:>26s} {r['median_gap']:+10.1%} {q:>26s}")
+    lines.append("  starts: same = from the reference's starts; own = continuous sequence, "
+                 "each policy from where its own previous saccade ended")
+    return "\n".join(lines)
 
 
 # --- flat tables (CSV/JSON) ---------------------------------------------------------------------
@@ -207,8 +249,10 @@ def _paper_iii(seq: str, bin_name: str) -> dict:
             "paper_nonlinear_std": t["nonlinear"][0], "paper_nonlinear_max": t["nonlinear"][1]}
 
 
-def flat_tables(analyses: dict[str, dict]) -> dict[str, list[dict]]:
-    """Every table as a list of flat rows (one CSV each), with the paper's numbers beside."""
+def flat_tables(analyses: dict[str, dict],
+                gap_rows: Sequence[dict] | None = None) -> dict[str, list[dict]]:
+    """Every table as a list of flat rows (one CSV each), with the paper's numbers beside;
+    ``gap_rows``: :func:`optimality_gaps` of ``analyses`` if already computed."""
     t3, t4, summ, listing, ms, pair = [], [], [], [], [], []
     for pol, an in analyses.items():
         for key, g in an["groups"].items():
@@ -259,7 +303,8 @@ def flat_tables(analyses: dict[str, dict]) -> dict[str, list[dict]]:
                        "human_Vpk_dai": "600 (1 - exp(-A/6))"})
     return {"table_III": t3, "table_IV": t4, "summary": summ, "listing": listing,
             "main_sequence": ms, "pairing": pair,
-            "optimality_gap": optimality_gaps(analyses)}
+            "optimality_gap": list(optimality_gaps(analyses) if gap_rows is None
+                                   else gap_rows)}
 
 
 # --- text report --------------------------------------------------------------------------------
@@ -341,9 +386,17 @@ def format_policy_report(analysis: dict, policy: str) -> str:
     return "\n".join(parts)
 
 
-def format_overview(analyses: dict[str, dict]) -> str:
-    """One line per policy and group: J, gap to plant-sqp, accuracy, kinematics, slack."""
-    gaps = {(r["policy"], r["group"]): r for r in optimality_gaps(analyses)}
+def format_overview(analyses: dict[str, dict], gap_rows: Sequence[dict] | None = None) -> str:
+    """One line per policy and group (J, gap to plant-sqp, accuracy, kinematics, slack), then
+    the optimality-gap table with its intervals (:func:`format_gaps`) when plant-sqp was run.
+
+    Args:
+        analyses: policy name -> :func:`analyse_records`.
+        gap_rows: :func:`optimality_gaps` of ``analyses`` if already computed.
+    """
+    if gap_rows is None:
+        gap_rows = optimality_gaps(analyses)
+    gaps = {(r["policy"], r["group"]): r for r in gap_rows}
     head = (f"{'policy':12s} {'group':22s} {'J mean+/-std':>20s} {'gap':>7s} {'err deg':>7s} "
             f"{'rel':>6s} {'dur ms':>7s} {'Vpk':>6s} {'straight':>8s} {'slack':>5s} "
             f"{'minF N':>7s}")
@@ -359,9 +412,12 @@ def format_overview(analyses: dict[str, dict]) -> str:
                 f"{s['duration_ms']['mean']:7.1f} {s['peak_velocity_deg_s']['mean']:6.0f} "
                 f"{s['straightness']['mean']:8.3f} {s['slack_events']:5d} "
                 f"{s['min_tension_N']:7.2f}")
+    if gap_rows:
+        lines += ["", format_gaps(gap_rows)]
     return "\n".join(lines)
 
 
 __all__ = ["PAPER", "AMPLITUDE_BINS_DEG", "bin_label", "analyse_records", "analyse_group",
-           "flat_tables", "format_policy_report", "format_overview", "optimality_gaps",
+           "flat_tables", "format_policy_report", "format_overview", "format_gaps",
+           "optimality_gaps", "STARTS",
            "record_metrics"]
