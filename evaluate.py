@@ -4,7 +4,8 @@ suite and print the paper's tables beside the paper's own numbers.
 This script is the command line; :mod:`eye_gym.evaluation` is the runner it drives. Here:
 choosing policies, sets and sequences, running each (policy, set, sequence) group through
 :func:`eye_gym.evaluation.run_group` (in ``--jobs`` worker processes), reusing earlier records,
-scoring with :mod:`eye_gym.analysis` and writing the output folder. No episode is played here.
+scoring with :mod:`eye_gym.analysis` and writing the output folder. It has no episode loop of its
+own (Fig. 7's extra saccade is played by :func:`eye_gym.evaluation.run_saccade` too).
 
 Usage (flags in the style of rl-baselines3-zoo's ``enjoy.py``)::
 
@@ -413,7 +414,12 @@ def swap_in(tmp: Path, out: Path) -> None:
                                f"({', '.join(other)}); this run is in {tmp}")
         old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
         os.replace(out, old / "run")
-    os.replace(tmp, out)
+    try:
+        os.replace(tmp, out)
+    except OSError:
+        if old is not None:  # put the earlier run back
+            os.replace(old / "run", out)
+        raise
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
 
@@ -608,6 +614,7 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
                   key=lambda k: -_weight(k[0], len(tasks[k].saccades)))
     want_table1 = any(n == "linear-qp" for n, _ in policies) and not args.quick
 
+    wall = {"setup": time.perf_counter() - t_start}  # seconds since the start, per phase
     n_workers = min(args.jobs, max(1, len(todo) + want_table1))
     pool = SerialExecutor() if n_workers == 1 else ProcessPoolExecutor(
         n_workers, mp_context=worker_context(
@@ -618,6 +625,8 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
         t1_fut = pool.submit(timed_call, table1, env.unwrapped.plant) if want_table1 \
             else None
         timings: dict[str, float] = {}
+        if t1_fut is not None:
+            timings["table_I"] = 0.0
         skipped: set[str] = set()
         for i, k in enumerate(todo):
             try:
@@ -635,6 +644,7 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
             results[k] = recs
             # written at once, so that a later failure loses nothing (see keep_incomplete)
             save_records(record_path(tmp, *k), recs)
+            wall["groups_done"] = time.perf_counter() - t_start
             if progress and n_workers > 1:
                 print(f"  [{i + 1}/{len(todo)}] {k[0]} {k[1]}/{k[2]}: {len(recs)} saccades in "
                       f"{seconds:.1f} s", file=sys.stderr, flush=True)
@@ -651,7 +661,7 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
             all_records[name] = recs
             analyses[name] = analyse_records(recs)
             if not args.no_figures:
-                fig_futures.append(pool.submit(F.policy_figures, tmp, name, recs,
+                fig_futures.append(pool.submit(timed_call, F.policy_figures, tmp, name, recs,
                                                analyses[name]))
             say("")
             say(format_policy_report(analyses[name], name))
@@ -661,6 +671,7 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
         table1_rows: list[dict] = []
         if t1_fut is not None and "linear-qp" in analyses:
             t1, seconds = t1_fut.result()
+            timings["table_I"] = seconds
             table1_rows = table_one(t1, seconds, say)
         gap_rows = optimality_gaps(analyses)
         say("")
@@ -696,9 +707,12 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
             write_json(tmp / "tables" / "pulling_directions.json", pd)
             fig_paths.append(F.pulling_directions_figure(pd, tmp / "figures" /
                                                          "fig16_pulling_directions.png"))
+            timings["figures"] = time.perf_counter() - t0  # those drawn here
             for fut in fig_futures:
-                fig_paths += fut.result()
-            timings["figures"] = time.perf_counter() - t0
+                paths, seconds = fut.result()
+                fig_paths += paths
+                timings["figures"] += seconds
+        wall["figures_done"] = time.perf_counter() - t_start
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
     elapsed = time.perf_counter() - t_start
@@ -708,7 +722,7 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
     atomic_write(tmp / "report.txt", "\n".join(report) + "\n")
     write_json(tmp / "run.json", {
         "argv": sys.argv if argv is None else [PROG, *argv],
-        "elapsed_s": elapsed, "jobs": args.jobs, "timings_s": timings,
+        "elapsed_s": elapsed, "jobs": args.jobs, "timings_s": timings, "wall_s": wall,
         "env_kwargs": env_kwargs, "policies": list(analyses), "sets": [s.name for s in sets],
         "reused": reused, "reuse_folder": str(args.reuse) if args.reuse else None,
         "versions": {"eye_gym": eye_gym.__version__, "numpy": np.__version__,

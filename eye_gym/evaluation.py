@@ -187,6 +187,13 @@ def run_saccade(env, policy, goal, start="zero", *, policy_name: str | None = No
             quaternion (passed to ``env.reset`` as ``options["start"]``).
         seed: passed to ``env.reset`` (only matters for random starts / goals).
         check_reward: raise ``RuntimeError`` unless sum(rewards) == -J (relative 1e-9).
+
+    Returns:
+        The :class:`SaccadeRecord` (its ``fingerprint`` is left empty: :func:`run_set` sets it).
+
+    Raises:
+        ValueError: a goal or start the env rejects.
+        RuntimeError: the reward check fails, or the episode does not end.
     """
     base = env.unwrapped
     obs, info = env.reset(seed=seed, options={"goal": tuple(float(g) for g in goal),
@@ -244,7 +251,7 @@ def run_saccade(env, policy, goal, start="zero", *, policy_name: str | None = No
 def run_set(env, policy, saccades: SaccadeSet | Sequence[Saccade], sequence: str = "zero",
             progress: bool = True, *, policy_name: str | None = None, set_name: str | None = None,
             seed: int | None = 0, check_reward: bool = True) -> list[SaccadeRecord]:
-    """Play a set of saccades in a sequence.
+    """Play a set of saccades in a sequence (one env and one policy, in order).
 
     Args:
         sequence: ``"zero"`` (each from primary), ``"continuous"`` (the first from its own

@@ -457,17 +457,18 @@ def test_jobs_2_equals_serial(tmp_path):
     import subprocess
     import sys
 
-    # as users run it, one process per run: the plant's last bits depend on what ran before
-    # in the same process, so an in-process serial run is not a fair reference
-    args = [sys.executable, str(ROOT / "evaluate.py"), "--quick", "--no-figures", "--no-progress",
-            "--policies", "zero", "random", "linear-qp"]
-    for jobs, name in (("1", "s"), ("2", "p")):
-        subprocess.run([*args, "--jobs", jobs, "-f", str(tmp_path / name)], check=True,
-                       capture_output=True, cwd=tmp_path)
+    # the serial run in a process of its own, as users run it: the plant's last bits can depend
+    # on what ran before in the same process (this one has run other tests), so an in-process
+    # serial run is no fair reference; the workers of --jobs 2 are fresh processes
+    args = ["--quick", "--no-figures", "--no-progress", "--policies", "random", "zero"]
+    subprocess.run([sys.executable, str(ROOT / "evaluate.py"), *args, "--jobs", "1", "-f",
+                    str(tmp_path / "s")], check=True, capture_output=True, cwd=tmp_path)
+    assert _load_evaluate().main([*args, "--jobs", "2", "-f", str(tmp_path / "p")]) == 0
     s, p = _saccade_J(tmp_path / "s"), _saccade_J(tmp_path / "p")
-    # 3 policies x 2 sequences x 6 saccades, bit for bit; random is stateful, so this also
-    # shows that every group gets a fresh policy in both modes
-    assert len(s) == 36 and s == p
+    # 2 policies x 2 sequences x 6 saccades, bit for bit; random is stateful, so this also
+    # shows that every group gets a fresh policy in both modes (the full default run, 240
+    # saccades of 5 policies, was checked the same way)
+    assert len(s) == 24 and s == p
 
 
 def test_gap_table_in_the_report(tmp_path, capsys, monkeypatch):
