@@ -105,6 +105,11 @@ COST_WEIGHT = {"plant-sqp": 100.0, "narx-sqp": 30.0, "linear-qp": 5.0, "rl": 2.0
 workers; it does not change any result)."""
 
 
+TABLE1_WEIGHT = 200.0
+"""Table I's run time on the scale of :data:`COST_WEIGHT` x saccades (about 40 linear-qp
+saccades)."""
+
+
 class UsageError(Exception):
     """A bad command line: printed as one ``evaluate.py: error: ...`` line, exit status 2."""
 
@@ -620,10 +625,16 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
         n_workers, mp_context=worker_context(
             rl=any(registry.POLICIES[k[0]].kind == "rl" for k in todo)))
     try:
-        futures = {k: pool.submit(run_group_timed, tasks[k], progress and n_workers == 1)
-                   for k in todo}
-        t1_fut = pool.submit(timed_call, table1, env.unwrapped.plant) if want_table1 \
-            else None
+        # Table I (about 8 s of one core) goes in where its length puts it
+        t1_fut = None
+        futures = {}
+        for k in todo:
+            if want_table1 and t1_fut is None and _weight(k[0], len(tasks[k].saccades)) < \
+                    TABLE1_WEIGHT:
+                t1_fut = pool.submit(timed_call, table1, env.unwrapped.plant)
+            futures[k] = pool.submit(run_group_timed, tasks[k], progress and n_workers == 1)
+        if want_table1 and t1_fut is None:
+            t1_fut = pool.submit(timed_call, table1, env.unwrapped.plant)
         timings: dict[str, float] = {}
         if t1_fut is not None:
             timings["table_I"] = 0.0

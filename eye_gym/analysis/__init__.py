@@ -9,7 +9,10 @@ Modules (each works on plain arrays, so it can score any trajectory, recorded or
 * :mod:`~eye_gym.analysis.main_sequence`: D = a A + b and Vpk = eta (1 - exp(-A / c)) fits;
 * :mod:`~eye_gym.analysis.pairing`: agonist/antagonist pairing and pulse-step shape of the
   motor commands, single-muscle pulling directions (Fig. 16);
-* :mod:`~eye_gym.analysis.tables`: the paper's numbers with their source, and table assembly;
+* :mod:`~eye_gym.analysis.stats`: bootstrap intervals over saccades (the optimality gap to
+  plant-sqp, paired per saccade; the interquartile mean of J);
+* :mod:`~eye_gym.analysis.tables`: the paper's numbers with their source, and table assembly
+  (including the optimality-gap table);
 * :mod:`~eye_gym.analysis.figures`: the paper's figures as PNG (matplotlib, Agg).
 
 Sample convention (as :mod:`eye_gym.cost`): trajectories are given as the state after each
