@@ -497,3 +497,26 @@ def test_carried_start_problem_predicts_the_fallback():
     run_episode(env, lambda k, o: np.zeros(6, np.float32), seed=1)  # holds still: valid end
     assert env.carried_start_problem() is None
     assert env.reset()[1]["start_fallback"] == ""
+
+
+def test_copied_batched_env_continues():
+    import copy
+
+    from gymnasium.vector import AutoresetMode
+
+    venv = gym.make_vec("BioEye-v0", num_envs=3, vectorization_mode="vector_entry_point",
+                        autoreset_mode=AutoresetMode.SAME_STEP, start_mode="chain")
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    venv.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        venv.step(rng.uniform(-1, 1, (3, 6)).astype(np.float32))
+    twins = [copy.deepcopy(venv), pickle.loads(pickle.dumps(venv))]
+    for _ in range(100):  # autoresets included: the generators were copied too
+        a = rng.uniform(-1, 1, (3, 6)).astype(np.float32)
+        o, r, t, _, _ = venv.step(a)
+        for twin in twins:
+            o2, r2, t2, _, _ = twin.step(a)
+            np.testing.assert_array_equal(o, o2)
+            np.testing.assert_array_equal(r, r2)
+            np.testing.assert_array_equal(t, t2)
