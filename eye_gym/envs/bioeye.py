@@ -19,6 +19,10 @@ from eye_gym.params import MOTOR_MAX, PlantParams
 from eye_gym.plant import EyePlant, NoEquilibriumError, PlantState
 from eye_gym.plant.plant import DEFAULT_INTEGRATOR
 
+# info block slices (the layout's; bound once: the single env builds an info dict per step)
+_I_ROT, _I_QUAT, _I_OMEGA, _I_U, _I_TEN = (
+    L.INFO[k] for k in ("rotvec", "quat", "omega", "motor_angles", "tension"))
+
 MAX_CONTROL_DT_MS = 1000
 """Largest control period (ms): one step then integrates 1000 physics steps (about 1 ms of
 compute); longer periods would make a single step hang for no use (T_max is 210 ms)."""
@@ -373,8 +377,11 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         w = self._WS[0]
         ended = bool(w[EK.W_ENDED])
         buf = w[EK.W_INFO:].copy()  # one copy; the arrays below are views of it
+        ten = buf[_I_TEN]
         info = {"reward_duration": r_d, "reward_accuracy": r_a, "reward_energy": r_e,
-                **L.info_arrays(buf), "saccade_ended": ended,
+                "rotvec": buf[_I_ROT], "quat": buf[_I_QUAT], "omega": buf[_I_OMEGA],
+                "motor_angles": buf[_I_U], "tension": ten, "slack": ten <= 0.0,
+                "saccade_ended": ended,
                 "saccade_end_ms": float(w[EK.W_T] * self.control_dt_ms) if ended else None}
         return info
 

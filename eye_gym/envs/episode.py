@@ -218,19 +218,26 @@ def parse_start(start: Any, range_deg: float) -> str | np.ndarray:
     return q
 
 
-def _gaze_rows(q: np.ndarray) -> np.ndarray:
-    """Gaze directions (k, 3) of quaternion rows (k, 4): the first column of R(q), unit."""
-    w, x, y, z = (q[:, j] for j in range(4))
-    n2 = w * w + x * x + y * y + z * z
-    return np.stack([n2 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)],
-                    axis=1) / n2[:, None]
-
-
-def _angle_rows_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angles (deg) between the rows of two (k, 3) arrays, accurate for small angles."""
-    c = np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                  a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
-    return np.degrees(np.arctan2(np.sqrt((c * c).sum(axis=1)), (a * b).sum(axis=1)))
+@njit(cache=True)
+def _end_metrics_kernel(end_quat, start_quat, goal_azel, err, ok):
+    """Row-wise kernel of :func:`end_metrics` (compiled: the single env calls it at every
+    episode end, the batched env for all eyes that finished in a step)."""
+    for i in range(end_quat.shape[0]):
+        az, el = math.radians(goal_azel[i, 0]), math.radians(goal_azel[i, 1])
+        g = (math.cos(el) * math.cos(az), -math.cos(el) * math.sin(az), math.sin(el))
+        ang = np.empty(2)
+        for j in range(2):
+            q = end_quat[i] if j == 0 else start_quat[i]
+            w, x, y, z = q[0], q[1], q[2], q[3]
+            n2 = w * w + x * x + y * y + z * z
+            # gaze: first column of R(q)
+            a0, a1, a2 = (n2 - 2 * (y * y + z * z)) / n2, 2 * (x * y + w * z) / n2, \
+                2 * (x * z - w * y) / n2
+            c0, c1, c2 = a1 * g[2] - a2 * g[1], a2 * g[0] - a0 * g[2], a0 * g[1] - a1 * g[0]
+            ang[j] = math.degrees(math.atan2(math.sqrt(c0 * c0 + c1 * c1 + c2 * c2),
+                                             a0 * g[0] + a1 * g[1] + a2 * g[2]))
+        err[i] = ang[0]
+        ok[i] = ang[0] <= max(1.0, 0.15 * ang[1])
 
 
 def end_metrics(end_quat: np.ndarray, start_quat: np.ndarray,
@@ -238,10 +245,12 @@ def end_metrics(end_quat: np.ndarray, start_quat: np.ndarray,
     """``(gaze_error_deg, is_success)`` of finished saccades (rows of the (k, 4), (k, 4) and
     (k, 2) arrays): the angle between the final gaze and the goal; success = within 15% of the
     amplitude (humans undershoot by about 10%) or 1 deg."""
-    goal = rot.azel_to_gaze(goal_azel[:, 0], goal_azel[:, 1])
-    err = _angle_rows_deg(_gaze_rows(end_quat), goal)
-    amp = _angle_rows_deg(_gaze_rows(start_quat), goal)
-    return err, err <= np.maximum(1.0, 0.15 * amp)
+    k = end_quat.shape[0]
+    err, ok = np.empty(k), np.empty(k, np.bool_)
+    _end_metrics_kernel(np.ascontiguousarray(end_quat, float),
+                        np.ascontiguousarray(start_quat, float),
+                        np.ascontiguousarray(goal_azel, float), err, ok)
+    return err, ok
 
 
 class EyeRows:
