@@ -257,9 +257,9 @@ class EyeRows:
     """Workspace rows of N eyes and the one reset path of the single and the batched env.
 
     Row ``i`` holds eye ``i``'s plant state, pretension, goal and episode status (columns of
-    :mod:`eye_gym.envs.step_kernel`); ``OBS[i]`` its observation. :meth:`end_episode` stores what
-    a finished episode leaves for the next start ("continuous", "chain"); :meth:`reset` starts
-    the next episode.
+    :mod:`eye_gym.envs.step_kernel`); ``OBS[i]`` its observation. :meth:`end_episodes` stores
+    what a finished episode leaves for the next start ("continuous", "chain"); :meth:`reset`
+    starts the next episode.
 
     Fallback: a drawn or carried start ("random", "continuous", "chain") that is not a valid
     start (gaze beyond the oculomotor range, a rotation beyond :data:`MAX_START_ROTATION_DEG`,
@@ -270,6 +270,16 @@ class EyeRows:
     ``start_fallback[i]`` says which (:data:`START_FALLBACKS`). An explicit
     ``options["start"]`` is never replaced: it is validated by :func:`parse_start` and an
     infeasible one raises ``ValueError``.
+
+    Args:
+        plant: the eye plant (its packed parameters are used by the kernels).
+        cost_vector: the cost constants of :func:`step_kernel.cost_vector`.
+        n: number of rows (eyes).
+        pretension: the Eq. (22) solver with its primary-position cache.
+        start_mode: the default start, one of :data:`START_MODES`.
+        random_start_max_deg: eccentricity limit (deg) of "random" starts.
+        goal_amplitude_deg: (low, high) deg amplitude range of drawn goals.
+        oculomotor_range_deg: largest gaze eccentricity (deg) of starts and goals.
     """
 
     def __init__(self, plant: EyePlant, cost_vector: np.ndarray, n: int, pretension:
@@ -379,9 +389,18 @@ class EyeRows:
 
     def reset(self, i: int, rng: np.random.Generator, start: str | np.ndarray | None = None,
               goal: np.ndarray | None = None) -> None:
-        """Start row ``i``'s next episode: start (mode name or validated quaternion from
-        :meth:`check_options`; None: ``start_mode``), goal (validated; None: drawn from
-        ``rng``), pretension, workspace and observation rows."""
+        """Start row ``i``'s next episode: start, goal, pretension, workspace and observation.
+
+        Args:
+            i: the row.
+            rng: the eye's generator (random starts and goals).
+            start: a mode name or a quaternion validated by :meth:`check_options`; None:
+                ``start_mode``.
+            goal: (azimuth, elevation) deg validated by :meth:`check_options`; None: drawn.
+
+        Raises:
+            ValueError: an explicit ``start`` quaternion without a tensioned equilibrium.
+        """
         start = self.start_mode if start is None else start
         chain = False
         fallback = 0
