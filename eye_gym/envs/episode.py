@@ -351,10 +351,9 @@ class EyeRows:
         if mode not in ("continuous", "chain") or not self.has_carry[i]:
             return None
         q = self.carry_state[i, :4]
-        n = math.sqrt(float(q @ q))
-        if not (n > 0 and math.isfinite(n)) or not np.all(np.isfinite(self.carry_state[i])):
-            return f"the last episode ended in a non-finite state {self.carry_state[i].tolist()}"
-        q = q / (n if q[0] >= 0 else -n)
+        if not np.any(q != 0.0) or not np.all(np.isfinite(self.carry_state[i])):
+            return f"the last episode ended in an invalid state {self.carry_state[i].tolist()}"
+        q = rot.quat_canonical(q)
         why = start_problem(q, self.oculomotor_range_deg)
         if why is None and mode == "continuous" and self._solve(q) is None:
             why = "there is no tensioned equilibrium there (Eq. 22)"
@@ -410,8 +409,7 @@ class EyeRows:
                 q0 = sample_start(rng, self.random_start_max_deg)
             elif carried:
                 q0 = self.carry_state[i, :4]
-                n = math.sqrt(float(q0 @ q0))
-                q0 = q0 / (n if q0[0] >= 0 else -n) if n > 0 else np.full(4, np.nan)
+                q0 = rot.quat_canonical(q0) if np.any(q0 != 0.0) else np.full(4, np.nan)
                 chain = start == "chain"
             else:  # "zero", or nothing carried yet
                 q0 = PRIMARY_QUAT
