@@ -218,19 +218,26 @@ def parse_start(start: Any, range_deg: float) -> str | np.ndarray:
     return q
 
 
-def _gaze_rows(q: np.ndarray) -> np.ndarray:
-    """Gaze directions (k, 3) of quaternion rows (k, 4): the first column of R(q), unit."""
-    w, x, y, z = (q[:, j] for j in range(4))
-    n2 = w * w + x * x + y * y + z * z
-    return np.stack([n2 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)],
-                    axis=1) / n2[:, None]
-
-
-def _angle_rows_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angles (deg) between the rows of two (k, 3) arrays, accurate for small angles."""
-    c = np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                  a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
-    return np.degrees(np.arctan2(np.sqrt((c * c).sum(axis=1)), (a * b).sum(axis=1)))
+@njit(cache=True)
+def _end_metrics_kernel(end_quat, start_quat, goal_azel, err, ok):
+    """Row-wise kernel of :func:`end_metrics` (compiled: the single env calls it at every
+    episode end, the batched env for all eyes that finished in a step)."""
+    for i in range(end_quat.shape[0]):
+        az, el = math.radians(goal_azel[i, 0]), math.radians(goal_azel[i, 1])
+        g = (math.cos(el) * math.cos(az), -math.cos(el) * math.sin(az), math.sin(el))
+        ang = np.empty(2)
+        for j in range(2):
+            q = end_quat[i] if j == 0 else start_quat[i]
+            w, x, y, z = q[0], q[1], q[2], q[3]
+            n2 = w * w + x * x + y * y + z * z
+            # gaze: first column of R(q)
+            a0, a1, a2 = (n2 - 2 * (y * y + z * z)) / n2, 2 * (x * y + w * z) / n2, \
+                2 * (x * z - w * y) / n2
+            c0, c1, c2 = a1 * g[2] - a2 * g[1], a2 * g[0] - a0 * g[2], a0 * g[1] - a1 * g[0]
+            ang[j] = math.degrees(math.atan2(math.sqrt(c0 * c0 + c1 * c1 + c2 * c2),
+                                             a0 * g[0] + a1 * g[1] + a2 * g[2]))
+        err[i] = ang[0]
+        ok[i] = ang[0] <= max(1.0, 0.15 * ang[1])
 
 
 def end_metrics(end_quat: np.ndarray, start_quat: np.ndarray,
@@ -238,19 +245,21 @@ def end_metrics(end_quat: np.ndarray, start_quat: np.ndarray,
     """``(gaze_error_deg, is_success)`` of finished saccades (rows of the (k, 4), (k, 4) and
     (k, 2) arrays): the angle between the final gaze and the goal; success = within 15% of the
     amplitude (humans undershoot by about 10%) or 1 deg."""
-    goal = rot.azel_to_gaze(goal_azel[:, 0], goal_azel[:, 1])
-    err = _angle_rows_deg(_gaze_rows(end_quat), goal)
-    amp = _angle_rows_deg(_gaze_rows(start_quat), goal)
-    return err, err <= np.maximum(1.0, 0.15 * amp)
+    k = end_quat.shape[0]
+    err, ok = np.empty(k), np.empty(k, np.bool_)
+    _end_metrics_kernel(np.ascontiguousarray(end_quat, float),
+                        np.ascontiguousarray(start_quat, float),
+                        np.ascontiguousarray(goal_azel, float), err, ok)
+    return err, ok
 
 
 class EyeRows:
     """Workspace rows of N eyes and the one reset path of the single and the batched env.
 
     Row ``i`` holds eye ``i``'s plant state, pretension, goal and episode status (columns of
-    :mod:`eye_gym.envs.step_kernel`); ``OBS[i]`` its observation. :meth:`end_episode` stores what
-    a finished episode leaves for the next start ("continuous", "chain"); :meth:`reset` starts
-    the next episode.
+    :mod:`eye_gym.envs.step_kernel`); ``OBS[i]`` its observation. :meth:`end_episodes` stores
+    what a finished episode leaves for the next start ("continuous", "chain"); :meth:`reset`
+    starts the next episode.
 
     Fallback: a drawn or carried start ("random", "continuous", "chain") that is not a valid
     start (gaze beyond the oculomotor range, a rotation beyond :data:`MAX_START_ROTATION_DEG`,
@@ -261,6 +270,16 @@ class EyeRows:
     ``start_fallback[i]`` says which (:data:`START_FALLBACKS`). An explicit
     ``options["start"]`` is never replaced: it is validated by :func:`parse_start` and an
     infeasible one raises ``ValueError``.
+
+    Args:
+        plant: the eye plant (its packed parameters are used by the kernels).
+        cost_vector: the cost constants of :func:`step_kernel.cost_vector`.
+        n: number of rows (eyes).
+        pretension: the Eq. (22) solver with its primary-position cache.
+        start_mode: the default start, one of :data:`START_MODES`.
+        random_start_max_deg: eccentricity limit (deg) of "random" starts.
+        goal_amplitude_deg: (low, high) deg amplitude range of drawn goals.
+        oculomotor_range_deg: largest gaze eccentricity (deg) of starts and goals.
     """
 
     def __init__(self, plant: EyePlant, cost_vector: np.ndarray, n: int, pretension:
@@ -332,10 +351,9 @@ class EyeRows:
         if mode not in ("continuous", "chain") or not self.has_carry[i]:
             return None
         q = self.carry_state[i, :4]
-        n = math.sqrt(float(q @ q))
-        if not (n > 0 and math.isfinite(n)) or not np.all(np.isfinite(self.carry_state[i])):
-            return f"the last episode ended in a non-finite state {self.carry_state[i].tolist()}"
-        q = q / (n if q[0] >= 0 else -n)
+        if not np.any(q != 0.0) or not np.all(np.isfinite(self.carry_state[i])):
+            return f"the last episode ended in an invalid state {self.carry_state[i].tolist()}"
+        q = rot.quat_canonical(q)
         why = start_problem(q, self.oculomotor_range_deg)
         if why is None and mode == "continuous" and self._solve(q) is None:
             why = "there is no tensioned equilibrium there (Eq. 22)"
@@ -370,9 +388,18 @@ class EyeRows:
 
     def reset(self, i: int, rng: np.random.Generator, start: str | np.ndarray | None = None,
               goal: np.ndarray | None = None) -> None:
-        """Start row ``i``'s next episode: start (mode name or validated quaternion from
-        :meth:`check_options`; None: ``start_mode``), goal (validated; None: drawn from
-        ``rng``), pretension, workspace and observation rows."""
+        """Start row ``i``'s next episode: start, goal, pretension, workspace and observation.
+
+        Args:
+            i: the row.
+            rng: the eye's generator (random starts and goals).
+            start: a mode name or a quaternion validated by :meth:`check_options`; None:
+                ``start_mode``.
+            goal: (azimuth, elevation) deg validated by :meth:`check_options`; None: drawn.
+
+        Raises:
+            ValueError: an explicit ``start`` quaternion without a tensioned equilibrium.
+        """
         start = self.start_mode if start is None else start
         chain = False
         fallback = 0
@@ -382,8 +409,7 @@ class EyeRows:
                 q0 = sample_start(rng, self.random_start_max_deg)
             elif carried:
                 q0 = self.carry_state[i, :4]
-                n = math.sqrt(float(q0 @ q0))
-                q0 = q0 / (n if q0[0] >= 0 else -n) if n > 0 else np.full(4, np.nan)
+                q0 = rot.quat_canonical(q0) if np.any(q0 != 0.0) else np.full(4, np.nan)
                 chain = start == "chain"
             else:  # "zero", or nothing carried yet
                 q0 = PRIMARY_QUAT
