@@ -325,6 +325,14 @@ class LinearQPPolicy(OpenLoopPolicy):
                 "plant_J_D": at_T.J_duration, "rule_J": rule.J, "rule_T": rule.T,
                 "rule_T_ms": rule.T_ms}
 
+    def solve_horizon(self, env, model: LinearModel, T: int, cost: CostParams,
+                      xi0: np.ndarray) -> QPSolution:
+        """The fixed-horizon problem of horizon ``T`` for the env's current goal; its ``J`` is
+        what the outer loop minimises over T (a hook: :mod:`agents.minvar_qp` overrides it)."""
+        return solve_fixed_horizon(model, self.qp_for(model, T, cost), env.goal_rotvec,
+                                   env.u_hold, cost, float(env.control_dt_ms), env.u_max, xi0,
+                                   self._settings, self.goal_mapping)
+
     def plan(self, env) -> np.ndarray:
         cost = env.cost if self.cost is None else self.cost
         dt_ms = float(env.control_dt_ms)
@@ -334,10 +342,7 @@ class LinearQPPolicy(OpenLoopPolicy):
 
         def total(T: int) -> float:
             if T not in sols:
-                sols[T] = solve_fixed_horizon(model, self.qp_for(model, T, cost),
-                                              env.goal_rotvec, env.u_hold, cost, dt_ms,
-                                              env.u_max, xi0, self._settings,
-                                              self.goal_mapping)
+                sols[T] = self.solve_horizon(env, model, T, cost, xi0)
             return sols[T].J
 
         grid = self.grid(cost, dt_ms)

@@ -6,6 +6,7 @@ name                    object                                      kind
 ``zero``                :class:`agents.base.ZeroPolicy`             floor baseline
 ``random``              :class:`agents.base.RandomPolicy`           floor baseline
 ``linear-qp``           ``agents.linear_qp:LinearQPPolicy``         optimal control
+``minvar-qp``           ``agents.minvar_qp:MinVarQPPolicy``         optimal control
 ``narx-sqp``            ``agents.narx_sqp:NarxSQPPolicy``           optimal control
 ``plant-sqp``           ``agents.plant_sqp:PlantSQPPolicy``         optimal control
 ``ppo`` / ``sac``       ``agents.rl.load_policy(algo, ...)``        RL (trained agent)
@@ -43,6 +44,8 @@ class PolicySpec:
 POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
     PolicySpec("linear-qp", "agents.linear_qp", "LinearQPPolicy", "optimal-control",
                "the paper's linearised model + QP over durations (Section V-A, Alg. 1)"),
+    PolicySpec("minvar-qp", "agents.minvar_qp", "MinVarQPPolicy", "optimal-control",
+               "linear-qp on the expected cost under the env's motor_noise", default=False),
     PolicySpec("narx-sqp", "agents.narx_sqp", "NarxSQPPolicy", "optimal-control",
                "the paper's NARX network model + SQP (Section V-B; ~2 s per saccade on one "
                "core, so not in the default list)", default=False),

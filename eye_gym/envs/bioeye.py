@@ -15,6 +15,7 @@ from eye_gym.cost import CostParams, get_cost
 from eye_gym.envs import layout as L
 from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.episode import START_MODES, EyeRows, PretensionCache, end_metrics
+from eye_gym.noise import motor_noise_coefficient
 from eye_gym.params import MOTOR_MAX, PlantParams
 from eye_gym.plant import EyePlant, NoEquilibriumError, PlantState
 from eye_gym.plant.plant import DEFAULT_INTEGRATOR
@@ -152,6 +153,8 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     | ``pretension_theta`` | 2 | theta of Eq. (22) (rad), > 0, feasible at primary |
     | ``u_max`` | 4 | largest motor angle (rad), finite, > 0 |
     | ``render_mode`` | None | "rgb_array" or "human" |
+    | ``motor_noise`` | 0 | signal-dependent motor noise (:mod:`eye_gym.noise`): coefficient >= 0 |
+    |  |  | or "human"; drawn from ``self.np_random``; the plant plays the noisy command |
 
     ## Version History
     - v0: initial release.
@@ -177,11 +180,12 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         pretension_theta: float = 2.0,
         u_max: float = MOTOR_MAX,
         render_mode: str | None = None,
+        motor_noise: float | str = 0.0,
     ) -> None:
         EzPickle.__init__(self, control_dt_ms, integrator, plant_params, cost, lambda_accuracy,
                           lambda_duration, lambda_energy, beta, omega_scale, start_mode,
                           random_start_max_deg, goal_amplitude_deg, oculomotor_range_deg,
-                          pretension_theta, u_max, render_mode)
+                          pretension_theta, u_max, render_mode, motor_noise)
         dt = real_arg("control_dt_ms", control_dt_ms,
                       f"a whole number of ms in [1, {MAX_CONTROL_DT_MS}]",
                       lambda v: 1 <= v <= MAX_CONTROL_DT_MS and abs(v - round(v)) <= 1e-9)
@@ -212,6 +216,8 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         theta = real_arg("pretension_theta", pretension_theta, "finite and > 0 (rad)",
                          lambda v: v > 0)
         u_max = real_arg("u_max", u_max, "finite and > 0 (rad)", lambda v: v > 0)
+        # coefficient s of the signal-dependent motor noise (eye_gym.noise); 0: none
+        self.motor_noise = motor_noise_coefficient(motor_noise)
         self.plant = EyePlant(plant_params, integrator=integrator)
         self.n_ms = n_ms
         self.control_dt_ms = float(n_ms * self.plant.dt * 1000.0)
@@ -248,6 +254,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self._A = np.zeros((1, 6))
         self._DONE = np.zeros(1, np.bool_)
         self._SKIP = np.zeros(1, np.bool_)
+        self._Z = np.zeros((1, 6 if self.motor_noise > 0 else 0))  # noise draws s * eps
         self._needs_reset = True
         self.goal_azel = np.zeros(2)
         self.goal_rotvec = np.zeros(3)
@@ -308,9 +315,11 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
             raise TypeError(f"action must be real numbers (float32 in [-1, 1]), got dtype "
                             f"{a.dtype}: {a.tolist()}")
         self._A[0] = a
+        if self.motor_noise > 0:
+            self._Z[0] = self.motor_noise * self.np_random.standard_normal(6)
         bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
                                  self.n_ms, self.u_max, self.cost_vector, self._A, self._WS,
-                                 self._OBS, self._DONE, self._SKIP)
+                                 self._OBS, self._DONE, self._SKIP, self._Z)
         if bad >= 0:
             raise ValueError(f"action contains NaN or inf: {a.tolist()}")
         r_d, r_a, r_e = self._WS[0, EK.W_REW:EK.W_REW + 3].tolist()

@@ -16,6 +16,7 @@ from numba import njit
 from eye_gym.cost import accuracy_sample, duration_cost, end_update, energy_sample
 from eye_gym.envs import layout as L
 from eye_gym.envs.layout import OBS_SIZE, OMEGA_BOUND, OMEGA_OBS_SCALE, ROTVEC_BOUND
+from eye_gym.noise import played_command
 from eye_gym.plant.kernels import FASTMATH, step, tensions
 
 __all__ = ["OBS_SIZE", "OMEGA_OBS_SCALE", "ROTVEC_BOUND", "OMEGA_BOUND", "env_step_kernel",
@@ -91,9 +92,11 @@ def write_outputs(w, u, C, obs):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
+def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP, Z):
     """Step N eyes (rows of WS) with actions A (N, 6); rows with SKIP[i] are left untouched
-    (the batched env resets them instead).
+    (the batched env resets them instead). ``Z`` (N, 6) holds the scaled motor-noise draws
+    ``s * eps`` of :mod:`eye_gym.noise` (overwritten by the played commands), or is (N, 0) for
+    no noise.
 
     Returns the index of the first eye whose action is not finite (then nothing is stepped),
     or -1."""
@@ -110,9 +113,13 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
         s = w[W_S:W_S + 10]
         u = w[W_INFO + I_U:W_INFO + I_U + 6]
         action_to_command(A[i], w[W_UH:W_UH + 6], u_max, u)
+        up = u
+        if Z.shape[1] > 0:  # motor noise (eye_gym.noise): the plant plays u~, J_E prices u
+            up = Z[i]
+            played_command(u, w[W_UH:W_UH + 6], up, u_max)
         for _ in range(n_ms):
-            step(P, integ, nsub, s, u)
-        tensions(P, s, u, w[W_INFO + I_TEN:W_INFO + I_TEN + 6])
+            step(P, integ, nsub, s, up)
+        tensions(P, s, up, w[W_INFO + I_TEN:W_INFO + I_TEN + 6])
         n = w[W_N] + 1.0
         w[W_N] = n
         r_e = -C[C_LE] * energy_sample(u, w[W_UPREV:W_UPREV + 6])
