@@ -157,3 +157,23 @@ def test_minvar_qp():
     # minvar's expected cost is the lower one, analytically and by Monte Carlo
     assert out["mv"][0] < out["lin"][0]
     assert out["mv"][1] + 3 * out["mv"][2] < out["lin"][1] - 3 * out["lin"][2]
+
+
+def test_monte_carlo_stats_and_cli(capsys):
+    """Noise-free repeats have zero scatter and the undershoot of the metrics' amplitude; the
+    CLI rejects a bad level with exit status 2."""
+    from eye_gym.analysis import noise as N
+    from eye_gym.saccade_sets import paper_set
+
+    sacc = paper_set().saccades[:1]
+    rows, ms, _ = N.run_controller("linear-qp", 0.0, 3, saccades=sacc)
+    r = rows[0]
+    assert r["sd_along_pct"] < 1e-9 and r["sd_across_pct"] < 1e-9  # measured 0 and 1.4e-15
+    m = ms[0]
+    assert r["undershoot_pct"] == pytest.approx(
+        100 * (1 - m["amplitude_deg"] / m["target_amplitude_deg"]), rel=1e-12)
+    noisy, _, _ = N.run_controller("linear-qp", 0.39, 4, saccades=sacc)
+    assert noisy[0]["sd_along_pct"] > 0.0
+    with pytest.raises(SystemExit) as e:
+        N.main(["--noise", "-1"])
+    assert e.value.code == 2

@@ -1,7 +1,7 @@
 """Monte Carlo evaluation of open-loop plans under signal-dependent motor noise (issue 12).
 
     python -m eye_gym.analysis.noise [--repeats 50] [--noise human] [--out docs/results/noise]
-    python -m eye_gym.analysis.noise --calibrate [--repeats 30]
+    python -m eye_gym.analysis.noise --calibrate --noise 0.3 [--repeats 20]
 
 For every saccade of the paper set (zero-initial) each controller plans once (its plan does not
 depend on the noise draws: the plan is made at reset) and the plan is played ``repeats`` times in
@@ -328,20 +328,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--noise", default="human", help='motor_noise: a number >= 0 or "human"')
     ap.add_argument("--out", default="docs/results/noise", help="output folder")
     ap.add_argument("--calibrate", action="store_true",
-                    help="measure linear-qp's scatter and the coefficient of the human level")
+                    help="measure linear-qp's scatter at --noise and the coefficient of the "
+                         "human level; writes calibration.json")
     args = ap.parse_args(argv)
     try:
-        s = motor_noise_coefficient(float(args.noise) if args.noise[:1].isdigit()
-                                    else args.noise)
+        try:
+            level: float | str = float(args.noise)
+        except ValueError:
+            level = args.noise  # a name such as "human"
+        s = motor_noise_coefficient(level)
     except (TypeError, ValueError) as e:
         ap.error(f"argument --noise: {e}")
+    if args.calibrate and s <= 0:
+        ap.error("argument --noise: --calibrate needs a coefficient > 0")
     if args.repeats < 2:
         ap.error(f"argument --repeats: must be >= 2, got {args.repeats}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    if args.calibrate:
-        cal = calibrate(args.repeats)
+    if args.calibrate:  # --noise is the starting coefficient s0
+        cal = calibrate(args.repeats, s)
         print(json.dumps(cal, indent=1))
         (out / "calibration.json").write_text(json.dumps(cal, indent=1))
         return 0
