@@ -14,7 +14,7 @@ from eye_gym import rotations as rot
 from eye_gym.cost import CostParams, get_cost
 from eye_gym.envs import layout as L
 from eye_gym.envs import step_kernel as EK
-from eye_gym.envs.episode import START_MODES, EyeRows, PretensionCache, end_metrics
+from eye_gym.envs.episode import START_FALLBACKS, START_MODES, EyeRows, PretensionCache
 from eye_gym.noise import motor_noise_coefficient
 from eye_gym.params import MOTOR_MAX, PlantParams
 from eye_gym.plant import EyePlant, NoEquilibriumError, PlantState
@@ -23,6 +23,8 @@ from eye_gym.plant.plant import DEFAULT_INTEGRATOR
 MAX_CONTROL_DT_MS = 1000
 """Largest control period (ms): one step then integrates 1000 physics steps (about 1 ms of
 compute); longer periods would make a single step hang for no use (T_max is 210 ms)."""
+MAX_U_MAX = 100.0
+"""Largest ``u_max`` (rad, 16 turns of the spindle; the paper's motors use [0, 3] rad)."""
 MAX_OCULOMOTOR_RANGE_DEG = 90.0
 """Largest oculomotor range (deg): keeps the goal entries tan(rho/2) inside +/-1."""
 
@@ -150,8 +152,8 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     | ``random_start_max_deg`` | 20 | eccentricity limit of random starts (deg), <= range |
     | ``goal_amplitude_deg`` | (5, 33) | amplitude range of random goals (deg), low < range |
     | ``oculomotor_range_deg`` | 40 | largest allowed gaze eccentricity (deg), in (0, 90] |
-    | ``pretension_theta`` | 2 | theta of Eq. (22) (rad), > 0, feasible at primary |
-    | ``u_max`` | 4 | largest motor angle (rad), finite, > 0 |
+    | ``pretension_theta`` | 2 | theta of Eq. (22) (rad), in (0, u_max], feasible at primary |
+    | ``u_max`` | 4 | largest motor angle (rad), in (0, 100] |
     | ``render_mode`` | None | "rgb_array" or "human" |
     | ``motor_noise`` | 0 | signal-dependent motor noise (:mod:`eye_gym.noise`): coefficient >= 0 |
     |  |  | or "human"; drawn from ``self.np_random``; the plant plays the noisy command |
@@ -213,9 +215,9 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         max_start = real_arg("random_start_max_deg", random_start_max_deg,
                              f"in [0, oculomotor_range_deg = {rng_deg:g}] deg",
                              lambda v: 0 <= v <= rng_deg)
-        theta = real_arg("pretension_theta", pretension_theta, "finite and > 0 (rad)",
-                         lambda v: v > 0)
-        u_max = real_arg("u_max", u_max, "finite and > 0 (rad)", lambda v: v > 0)
+        u_max = real_arg("u_max", u_max, f"in (0, {MAX_U_MAX:g}] rad", lambda v: 0 < v <= MAX_U_MAX)
+        theta = real_arg("pretension_theta", pretension_theta, f"in (0, u_max = {u_max:g}] rad",
+                         lambda v: 0 < v <= u_max)
         # coefficient s of the signal-dependent motor noise (eye_gym.noise); 0: none
         self.motor_noise = motor_noise_coefficient(motor_noise)
         self.plant = EyePlant(plant_params, integrator=integrator)
@@ -237,8 +239,10 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         except NoEquilibriumError:
             raise ValueError(
                 f"pretension_theta={pretension_theta!r} with u_max={u_max!r} has no tensioned "
-                "equilibrium at primary position (Eq. 22); allowed: 2 * pretension_theta within "
-                "reach of two motors in [0, u_max], e.g. the defaults 2 and 4") from None
+                "equilibrium at primary position (Eq. 22: no motor angles in [0, u_max] keep "
+                "every cable taut with each antagonist pair summing to >= 2 pretension_theta); "
+                "allowed: a pretension_theta below u_max by a margin, e.g. the defaults 2 and 4"
+            ) from None
         # the cost constants as the step kernel reads them (public: the batched env shares it)
         self.cost_vector = EK.cost_vector(self.cost, self.control_dt_ms)
 
@@ -285,6 +289,12 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         safe = np.where(scale > 0.0, scale, 1.0)  # scale 0 only where u == uh
         return np.clip(np.where(scale > 0.0, (u - uh) / safe, 0.0), -1.0, 1.0).astype(np.float32)
 
+    def carried_start_problem(self, start: str | None = None) -> str | None:
+        """Why the next ``start`` ("continuous" or "chain"; None: ``start_mode``) would not
+        start where the last episode ended but fall back (``info["start_fallback"]``), or None.
+        """
+        return self.rows.carried_start_problem(0, self.start_mode if start is None else start)
+
     @property
     def state_vector(self) -> np.ndarray:
         return self._WS[0, EK.W_S:EK.W_S + 10].copy()
@@ -302,7 +312,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         if self.render_mode == "human":
             self.render()
         info = self._info(0.0, 0.0, 0.0)
-        info["start_fallback"] = str(self.rows.start_fallback[0])
+        info["start_fallback"] = START_FALLBACKS[self.rows.fallback_code[0]]
         return self._OBS[0].copy(), info
 
     def step(self, action):
@@ -325,13 +335,14 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         r_d, r_a, r_e = self._WS[0, EK.W_REW:EK.W_REW + 3].tolist()
         reward = r_d + r_a + r_e
         terminated = bool(self._DONE[0])
+        info = self._info(r_d, r_a, r_e)
         if terminated:
             self._needs_reset = True
-            self.rows.end_episode(0)
+            err, ok = self.rows.end_episodes(0)
+            info["gaze_error_deg"], info["is_success"] = float(err[0]), bool(ok[0])
         if self.render_mode == "human":
             self.render()
-        return self._OBS[0].copy(), reward, terminated, False, \
-            self._info(r_d, r_a, r_e, terminated)
+        return self._OBS[0].copy(), reward, terminated, False, info
 
     # -- pickling (also copy.deepcopy): the episode in progress carries over ------------------
     def __getstate__(self) -> dict:
@@ -341,7 +352,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
             "carry": (self.rows.carry_state.copy(), self.rows.carry_command.copy(),
                       self.rows.has_carry.copy()),
             "rows": (self.rows.goal_azel.copy(), self.rows.start_quat.copy(),
-                     self.rows.start_fallback.copy()),
+                     self.rows.fallback_code.copy()),
             "goal_azel": self.goal_azel.copy(), "goal_rotvec": self.goal_rotvec.copy(),
             "start_state": self.start_state,
             "np_random": None if self._np_random is None else self._np_random.bit_generator.state,
@@ -359,7 +370,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self._needs_reset = ep["needs_reset"]
         r = self.rows
         r.carry_state[:], r.carry_command[:], r.has_carry[:] = ep["carry"]
-        r.goal_azel[:], r.start_quat[:], r.start_fallback[:] = ep["rows"]
+        r.goal_azel[:], r.start_quat[:], r.fallback_code[:] = ep["rows"]
         self.goal_azel, self.goal_rotvec = ep["goal_azel"], ep["goal_rotvec"]
         self.start_state = ep["start_state"]
         if ep["np_random"] is not None:
@@ -367,16 +378,13 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
             rng.bit_generator.state = ep["np_random"]
             self._np_random, self._np_random_seed = rng, ep["np_random_seed"]
 
-    def _info(self, r_d: float, r_a: float, r_e: float, terminated: bool = False) -> dict:
+    def _info(self, r_d: float, r_a: float, r_e: float) -> dict:
         w = self._WS[0]
         ended = bool(w[EK.W_ENDED])
         buf = w[EK.W_INFO:].copy()  # one copy; the arrays below are views of it
         info = {"reward_duration": r_d, "reward_accuracy": r_a, "reward_energy": r_e,
                 **L.info_arrays(buf), "saccade_ended": ended,
                 "saccade_end_ms": float(w[EK.W_T] * self.control_dt_ms) if ended else None}
-        if terminated:
-            info["gaze_error_deg"], info["is_success"] = end_metrics(
-                buf[L.INFO["quat"]], self.start_state.quat, self.goal_azel)
         return info
 
     def render(self):
