@@ -99,6 +99,9 @@ class CondensedQP:
         M = np.zeros((6, 6))
         M[:3, :3] = model.dr_deta
         M[3:, 3:] = cost.omega_scale * np.eye(3)
+        self.torsion_weight = cost.torsion_weight
+        if cost.torsion_weight != 1.0:  # the r_x error weighted (the "gaze-2d" preset: 0)
+            M[0] *= np.sqrt(cost.torsion_weight)
         Phi = np.zeros((W, 6, 6 * N))  # xi_n = Phi[n - T - 1] du + Apow[n] xi0 + csum[n]
         for i, n in enumerate(range(T + 1, N + 1)):
             for k in range(n):
@@ -163,6 +166,8 @@ class CondensedQP:
             m0[:3] = -model.dr_deta @ eta_goal
         else:
             raise ValueError(f"goal_mapping must be 'linear' or 'local', got {goal_mapping!r}")
+        if self.torsion_weight != 1.0:
+            m0[0] *= np.sqrt(self.torsion_weight)
         free = np.einsum("wij,j->wi", self.Apow_out, xi0) + self.csum_out
         return (free @ self.M.T + m0).ravel()
 
@@ -294,7 +299,7 @@ class LinearQPPolicy(OpenLoopPolicy):
     def qp_for(self, model: LinearModel, T: int, cost: CostParams) -> CondensedQP:
         key = (model.A.tobytes(), model.B.tobytes(), model.cd.tobytes(), model.dr_deta.tobytes(),
                model.dt_s, T, cost.lambda_accuracy, cost.lambda_energy, cost.omega_scale,
-               cost.window)
+               cost.window, cost.torsion_weight)
         if key not in self._qps:
             if len(self._qps) >= _MAX_QPS:  # about 0.4 MB each at T = T_max
                 self._qps.pop(next(iter(self._qps)))

@@ -15,7 +15,11 @@ state ``x_k`` and yields state ``x_{k+1}``; sample n = k + 1 is the state after 
 * ``J_D(T) = 1 - 1 / (1 + beta T)``, T in ms, beta in 1/ms.
 * ``J_A = sum_{n=T+1..T+W} |x_G - x_n|^2`` with ``x = (r, omega_scale * omega)``, r the rotation
   vector (rad/2) and ``x_G = (0, G_y, G_z, 0, 0, 0)``. The paper adds rad/2 and rad/s
-  unweighted; ``omega_scale`` (s) makes that relative weight explicit.
+  unweighted; ``omega_scale`` (s) makes that relative weight explicit. ``torsion_weight``
+  weighs the torsion component r_x of the error: 1 (default) is the paper's 3-D zero-torsion
+  goal, 0 a 2-D gaze-direction accuracy with torsion free (preset ``"gaze-2d"``, the accuracy
+  of the authors' earlier work, Akhil 2021; to first order about the start the gaze direction
+  depends on (r_y, r_z) only).
 * ``J_E = sum_{k=0..T+W-1} |u_k - u_{k-1}|^2`` (rad^2). The paper writes the sum to T; the W
   window commands are counted too, so that nothing the controller does goes unpriced and the
   env's per-step energy reward sums to exactly this.
@@ -46,6 +50,7 @@ class CostParams:
     | ``t_max_ms`` | 210 | ms | T_max (paper: 210 ms) |
     | ``end_fraction`` | 0.1 | | saccade ends below this fraction of the peak speed |
     | ``min_peak_speed`` | 0.5 | rad/s | peak speed below which no saccade end is declared |
+    | ``torsion_weight`` | 1.0 | | weight of the torsion r_x in J_A (0: 2-D, torsion free) |
 
     The defaults are the calibration of ``docs/calibration.md``: with them the linear-QP
     controller played on our plant gives a human main sequence (D = 2.28 A + 23 ms, peak
@@ -66,10 +71,11 @@ class CostParams:
     t_max_ms: float = 210.0
     end_fraction: float = 0.1
     min_peak_speed: float = 0.5
+    torsion_weight: float = 1.0
 
     def __post_init__(self) -> None:
         for f in ("lambda_accuracy", "lambda_duration", "lambda_energy", "beta", "omega_scale",
-                  "t_max_ms", "end_fraction", "min_peak_speed"):
+                  "t_max_ms", "end_fraction", "min_peak_speed", "torsion_weight"):
             v = float(getattr(self, f))
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"CostParams.{f} must be finite and >= 0, got {v}")
@@ -100,6 +106,8 @@ PRESETS: dict[str, CostParams] = {
     "paper-nonlinear": CostParams(lambda_accuracy=1.00, lambda_duration=0.04, lambda_energy=0.002),
     # reproduces the 147 ms cost minimum of the 22 deg saccade (Fig. 7 bottom), docs/calibration.md
     "paper-fig7": CostParams(lambda_energy=0.55, beta=0.004),
+    # 2-D gaze-direction accuracy, torsion free (issue 12; docs/noise.md)
+    "gaze-2d": CostParams(torsion_weight=0.0),
 }
 
 
@@ -131,6 +139,15 @@ def accuracy_sample(rx, ry, rz, wx, wy, wz, gy, gz, omega_scale):
     """|x_G - x|^2 for one sample, x = (r, omega_scale * omega)."""
     s2 = omega_scale * omega_scale
     return (rx * rx + (ry - gy) * (ry - gy) + (rz - gz) * (rz - gz)
+            + s2 * (wx * wx + wy * wy + wz * wz))
+
+
+@njit(cache=True, inline="always")
+def weighted_accuracy_sample(rx, ry, rz, wx, wy, wz, gy, gz, omega_scale, torsion_weight):
+    """:func:`accuracy_sample` with the torsion term r_x^2 weighted by ``torsion_weight``
+    (1: equal to it exactly)."""
+    s2 = omega_scale * omega_scale
+    return (torsion_weight * (rx * rx) + (ry - gy) * (ry - gy) + (rz - gz) * (rz - gz)
             + s2 * (wx * wx + wy * wy + wz * wz))
 
 
@@ -223,7 +240,8 @@ def episode_cost(rotvec: np.ndarray, omega: np.ndarray, commands: np.ndarray,
     J_A = 0.0
     for n in range(T + 1, T + W + 1):
         r, w = rotvec[n - 1], omega[n - 1]
-        J_A += accuracy_sample(r[0], r[1], r[2], w[0], w[1], w[2], gy, gz, cost.omega_scale)
+        J_A += weighted_accuracy_sample(r[0], r[1], r[2], w[0], w[1], w[2], gy, gz,
+                                        cost.omega_scale, cost.torsion_weight)
     J_E = 0.0
     prev = np.asarray(u_prev, float)
     for k in range(T + W):

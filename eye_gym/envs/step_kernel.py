@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from eye_gym.cost import accuracy_sample, duration_cost, end_update, energy_sample
+from eye_gym.cost import duration_cost, end_update, energy_sample, weighted_accuracy_sample
 from eye_gym.envs import layout as L
 from eye_gym.envs.layout import OBS_SIZE, OMEGA_BOUND, OMEGA_OBS_SCALE, ROTVEC_BOUND
 from eye_gym.noise import played_command
@@ -41,13 +41,13 @@ I_ROTVEC, I_QUAT, I_OMEGA = L.INFO["rotvec"].start, L.INFO["quat"].start, L.INFO
 I_U, I_TEN = L.INFO["motor_angles"].start, L.INFO["tension"].start
 
 # cost vector entries
-C_LA, C_LD, C_LE, C_BETA, C_OS, C_W, C_TMAX, C_FRAC, C_MINPK, C_DT = range(10)
+C_LA, C_LD, C_LE, C_BETA, C_OS, C_W, C_TMAX, C_FRAC, C_MINPK, C_DT, C_TW = range(11)
 
 
 def cost_vector(cost, dt_ms: float) -> np.ndarray:
     return np.array([cost.lambda_accuracy, cost.lambda_duration, cost.lambda_energy, cost.beta,
                      cost.omega_scale, cost.window, cost.t_max_steps(dt_ms), cost.end_fraction,
-                     cost.min_peak_speed, dt_ms])
+                     cost.min_peak_speed, dt_ms, cost.torsion_weight])
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -139,8 +139,9 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP, Z):
                 w[W_WLEFT] = C[C_W]
         else:
             qw = s[0]
-            r_a = -C[C_LA] * accuracy_sample(s[1] / qw, s[2] / qw, s[3] / qw, s[4], s[5], s[6],
-                                             w[W_GOAL], w[W_GOAL + 1], C[C_OS])
+            r_a = -C[C_LA] * weighted_accuracy_sample(s[1] / qw, s[2] / qw, s[3] / qw, s[4],
+                                                      s[5], s[6], w[W_GOAL], w[W_GOAL + 1],
+                                                      C[C_OS], C[C_TW])
             w[W_WLEFT] -= 1.0
             if w[W_WLEFT] <= 0.0:
                 done = True
