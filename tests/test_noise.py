@@ -80,11 +80,13 @@ def test_played_command_model(actions):
     assert err < 1e-12  # measured 0.0: the same compiled integrator
 
 
-def test_batched_equals_single(actions):
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_batched_equals_single(actions, mode):
     """Eye i of the batched env (seed + i) replays a single env seeded seed + i, through
-    next-step autoresets."""
+    next-step and same-step autoresets."""
     N, seed = 3, 5
-    venv = BioEyeVectorEnv(num_envs=N, motor_noise=0.3, goal_amplitude_deg=(5.0, 8.0))
+    venv = BioEyeVectorEnv(num_envs=N, autoreset_mode=mode, motor_noise=0.3,
+                           goal_amplitude_deg=(5.0, 8.0))
     obs_v = [venv.reset(seed=seed)[0]]
     for k in range(60):
         obs_v.append(venv.step(np.tile(actions[k % 40], (N, 1)))[0])
@@ -94,11 +96,14 @@ def test_batched_equals_single(actions):
         assert np.array_equal(obs, obs_v[0][i])
         done = False
         for k in range(60):
-            if done:
+            if done and mode == "NextStep":
                 obs, _ = env.reset()
                 done = False
             else:
                 obs, _, done, _, _ = env.step(actions[k % 40])
+                if done and mode == "SameStep":
+                    obs, _ = env.reset()
+                    done = False
             assert np.array_equal(obs, obs_v[k + 1][i]), (i, k)
 
 
