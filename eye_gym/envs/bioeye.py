@@ -259,10 +259,9 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
                             (lo, hi), rng_deg)
         self._WS = self.rows.WS
         self._OBS = self.rows.OBS
-        self._A = np.zeros((1, 6))
+        self._A = np.zeros((1, 12 if self.motor_noise > 0 else 6))  # action, noise draws
         self._DONE = np.zeros(1, np.bool_)
         self._SKIP = np.zeros(1, np.bool_)
-        self._Z = np.zeros((1, 6 if self.motor_noise > 0 else 0))  # noise draws s * eps
         self._needs_reset = True
         self.goal_azel = np.zeros(2)
         self.goal_rotvec = np.zeros(3)
@@ -328,12 +327,12 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         if a.dtype.kind not in "biuf":
             raise TypeError(f"action must be real numbers (float32 in [-1, 1]), got dtype "
                             f"{a.dtype}: {a.tolist()}")
-        self._A[0] = a
+        self._A[0, :6] = a
         if self.motor_noise > 0:
-            self._Z[0] = self.motor_noise * self.np_random.standard_normal(6)
+            self._A[0, 6:] = self.motor_noise * self.np_random.standard_normal(6)
         bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
                                  self.n_ms, self.u_max, self.cost_vector, self._A, self._WS,
-                                 self._OBS, self._DONE, self._SKIP, self._Z)
+                                 self._OBS, self._DONE, self._SKIP)
         if bad >= 0:
             raise ValueError(f"action contains NaN or inf: {a.tolist()}")
         r_d, r_a, r_e = self._WS[0, EK.W_REW:EK.W_REW + 3].tolist()

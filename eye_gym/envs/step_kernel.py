@@ -92,11 +92,11 @@ def write_outputs(w, u, C, obs):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP, Z):
+def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
     """Step N eyes (rows of WS) with actions A (N, 6); rows with SKIP[i] are left untouched
-    (the batched env resets them instead). ``Z`` (N, 6) holds the scaled motor-noise draws
-    ``s * eps`` of :mod:`eye_gym.noise` (overwritten by the played commands), or is (N, 0) for
-    no noise.
+    (the batched env resets them instead). With motor noise A is (N, 12): columns 6-11 hold the
+    scaled draws ``s * eps`` of :mod:`eye_gym.noise`, overwritten by the played commands (in A,
+    not an extra argument: numba's per-argument dispatch cost shows in a 1-eye step).
 
     Returns the index of the first eye whose action is not finite (then nothing is stepped),
     or -1."""
@@ -114,8 +114,8 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP, Z):
         u = w[W_INFO + I_U:W_INFO + I_U + 6]
         action_to_command(A[i], w[W_UH:W_UH + 6], u_max, u)
         up = u
-        if Z.shape[1] > 0:  # motor noise (eye_gym.noise): the plant plays u~, J_E prices u
-            up = Z[i]
+        if A.shape[1] > 6:  # motor noise (eye_gym.noise): the plant plays u~, J_E prices u
+            up = A[i, 6:12]
             played_command(u, w[W_UH:W_UH + 6], up, u_max)
         for _ in range(n_ms):
             step(P, integ, nsub, s, up)

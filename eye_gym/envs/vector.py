@@ -75,7 +75,6 @@ class BioEyeVectorEnv(VectorEnv):
         self.n_ms, self.u_max, self.control_dt_ms = t.n_ms, t.u_max, t.control_dt_ms
         self.start_mode = t.start_mode
         self.motor_noise = t.motor_noise
-        self._Z = np.zeros((N, 6 if self.motor_noise > 0 else 0))  # eye i draws from _rngs[i]
         self.single_observation_space = t.observation_space
         self.single_action_space = t.action_space
         self.observation_structure = t.observation_structure
@@ -83,7 +82,7 @@ class BioEyeVectorEnv(VectorEnv):
         self.action_space = batch_space(t.action_space, N)
         self.rows = t.rows.with_rows(N)
         self._WS, self._OBS = self.rows.WS, self.rows.OBS
-        self._A = np.zeros((N, 6))
+        self._A = np.zeros((N, 12 if self.motor_noise > 0 else 6))  # actions, noise draws
         self._DONE = np.zeros(N, np.bool_)
         self._needs_reset = np.zeros(N, np.bool_)
         self._no_skip = np.zeros(N, np.bool_)
@@ -138,16 +137,16 @@ class BioEyeVectorEnv(VectorEnv):
         if a.dtype.kind not in "biuf":
             raise TypeError(f"actions must be real numbers (float32 in [-1, 1]), got dtype "
                             f"{a.dtype}")
-        self._A[:] = a
+        self._A[:, :6] = a
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         # next-step: eyes that terminated last step are reset now instead of stepped
         resetting = self._no_skip if same_step else self._needs_reset.copy()
         if self.motor_noise > 0:  # stepped eyes only, so that eye i replays a single env
             for i in np.flatnonzero(~resetting):
-                self._Z[i] = self.motor_noise * self._rngs[i].standard_normal(6)
+                self._A[i, 6:] = self.motor_noise * self._rngs[i].standard_normal(6)
         bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
                                  self.n_ms, self.u_max, self.cost_vector, self._A, self._WS,
-                                 self._OBS, self._DONE, resetting, self._Z)
+                                 self._OBS, self._DONE, resetting)
         if bad >= 0:
             raise ValueError(f"actions of eye {bad} contain NaN or inf: {a[bad].tolist()}")
         rew = self._WS[:, EK.W_REW:EK.W_REW + 3].copy()
