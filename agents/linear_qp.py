@@ -99,6 +99,9 @@ class CondensedQP:
         M = np.zeros((6, 6))
         M[:3, :3] = model.dr_deta
         M[3:, 3:] = cost.omega_scale * np.eye(3)
+        self.torsion_weight = cost.torsion_weight
+        if cost.torsion_weight != 1.0:  # the r_x error weighted (the "gaze-2d" preset: 0)
+            M[0] *= np.sqrt(cost.torsion_weight)
         Phi = np.zeros((W, 6, 6 * N))  # xi_n = Phi[n - T - 1] du + Apow[n] xi0 + csum[n]
         for i, n in enumerate(range(T + 1, N + 1)):
             for k in range(n):
@@ -163,6 +166,8 @@ class CondensedQP:
             m0[:3] = -model.dr_deta @ eta_goal
         else:
             raise ValueError(f"goal_mapping must be 'linear' or 'local', got {goal_mapping!r}")
+        if self.torsion_weight != 1.0:
+            m0[0] *= np.sqrt(self.torsion_weight)
         free = np.einsum("wij,j->wi", self.Apow_out, xi0) + self.csum_out
         return (free @ self.M.T + m0).ravel()
 
@@ -294,7 +299,7 @@ class LinearQPPolicy(OpenLoopPolicy):
     def qp_for(self, model: LinearModel, T: int, cost: CostParams) -> CondensedQP:
         key = (model.A.tobytes(), model.B.tobytes(), model.cd.tobytes(), model.dr_deta.tobytes(),
                model.dt_s, T, cost.lambda_accuracy, cost.lambda_energy, cost.omega_scale,
-               cost.window)
+               cost.window, cost.torsion_weight)
         if key not in self._qps:
             if len(self._qps) >= _MAX_QPS:  # about 0.4 MB each at T = T_max
                 self._qps.pop(next(iter(self._qps)))
@@ -325,6 +330,14 @@ class LinearQPPolicy(OpenLoopPolicy):
                 "plant_J_D": at_T.J_duration, "rule_J": rule.J, "rule_T": rule.T,
                 "rule_T_ms": rule.T_ms}
 
+    def solve_horizon(self, env, model: LinearModel, T: int, cost: CostParams,
+                      xi0: np.ndarray) -> QPSolution:
+        """The fixed-horizon problem of horizon ``T`` for the env's current goal; its ``J`` is
+        what the outer loop minimises over T (a hook: :mod:`agents.minvar_qp` overrides it)."""
+        return solve_fixed_horizon(model, self.qp_for(model, T, cost), env.goal_rotvec,
+                                   env.u_hold, cost, float(env.control_dt_ms), env.u_max, xi0,
+                                   self._settings, self.goal_mapping)
+
     def plan(self, env) -> np.ndarray:
         cost = env.cost if self.cost is None else self.cost
         dt_ms = float(env.control_dt_ms)
@@ -334,10 +347,7 @@ class LinearQPPolicy(OpenLoopPolicy):
 
         def total(T: int) -> float:
             if T not in sols:
-                sols[T] = solve_fixed_horizon(model, self.qp_for(model, T, cost),
-                                              env.goal_rotvec, env.u_hold, cost, dt_ms,
-                                              env.u_max, xi0, self._settings,
-                                              self.goal_mapping)
+                sols[T] = self.solve_horizon(env, model, T, cost, xi0)
             return sols[T].J
 
         grid = self.grid(cost, dt_ms)

@@ -13,9 +13,10 @@ import math
 import numpy as np
 from numba import njit
 
-from eye_gym.cost import accuracy_sample, duration_cost, end_update, energy_sample
+from eye_gym.cost import duration_cost, end_update, energy_sample, weighted_accuracy_sample
 from eye_gym.envs import layout as L
 from eye_gym.envs.layout import OBS_SIZE, OMEGA_BOUND, OMEGA_OBS_SCALE, ROTVEC_BOUND
+from eye_gym.noise import played_command
 from eye_gym.plant.kernels import FASTMATH, step, tensions
 
 __all__ = ["OBS_SIZE", "OMEGA_OBS_SCALE", "ROTVEC_BOUND", "OMEGA_BOUND", "env_step_kernel",
@@ -40,13 +41,13 @@ I_ROTVEC, I_QUAT, I_OMEGA = L.INFO["rotvec"].start, L.INFO["quat"].start, L.INFO
 I_U, I_TEN = L.INFO["motor_angles"].start, L.INFO["tension"].start
 
 # cost vector entries
-C_LA, C_LD, C_LE, C_BETA, C_OS, C_W, C_TMAX, C_FRAC, C_MINPK, C_DT = range(10)
+C_LA, C_LD, C_LE, C_BETA, C_OS, C_W, C_TMAX, C_FRAC, C_MINPK, C_DT, C_TW = range(11)
 
 
 def cost_vector(cost, dt_ms: float) -> np.ndarray:
     return np.array([cost.lambda_accuracy, cost.lambda_duration, cost.lambda_energy, cost.beta,
                      cost.omega_scale, cost.window, cost.t_max_steps(dt_ms), cost.end_fraction,
-                     cost.min_peak_speed, dt_ms])
+                     cost.min_peak_speed, dt_ms, cost.torsion_weight])
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -93,7 +94,9 @@ def write_outputs(w, u, C, obs):
 @njit(cache=True, fastmath=FASTMATH)
 def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
     """Step N eyes (rows of WS) with actions A (N, 6); rows with SKIP[i] are left untouched
-    (the batched env resets them instead).
+    (the batched env resets them instead). With motor noise A is (N, 12): columns 6-11 hold the
+    scaled draws ``s * eps`` of :mod:`eye_gym.noise`, overwritten by the played commands (in A,
+    not an extra argument: numba's per-argument dispatch cost shows in a 1-eye step).
 
     Returns the index of the first eye whose action is not finite (then nothing is stepped),
     or -1."""
@@ -110,9 +113,13 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
         s = w[W_S:W_S + 10]
         u = w[W_INFO + I_U:W_INFO + I_U + 6]
         action_to_command(A[i], w[W_UH:W_UH + 6], u_max, u)
+        up = u
+        if A.shape[1] > 6:  # motor noise (eye_gym.noise): the plant plays u~, J_E prices u
+            up = A[i, 6:12]
+            played_command(u, w[W_UH:W_UH + 6], up, u_max)
         for _ in range(n_ms):
-            step(P, integ, nsub, s, u)
-        tensions(P, s, u, w[W_INFO + I_TEN:W_INFO + I_TEN + 6])
+            step(P, integ, nsub, s, up)
+        tensions(P, s, up, w[W_INFO + I_TEN:W_INFO + I_TEN + 6])
         n = w[W_N] + 1.0
         w[W_N] = n
         r_e = -C[C_LE] * energy_sample(u, w[W_UPREV:W_UPREV + 6])
@@ -132,8 +139,9 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
                 w[W_WLEFT] = C[C_W]
         else:
             qw = s[0]
-            r_a = -C[C_LA] * accuracy_sample(s[1] / qw, s[2] / qw, s[3] / qw, s[4], s[5], s[6],
-                                             w[W_GOAL], w[W_GOAL + 1], C[C_OS])
+            r_a = -C[C_LA] * weighted_accuracy_sample(s[1] / qw, s[2] / qw, s[3] / qw, s[4],
+                                                      s[5], s[6], w[W_GOAL], w[W_GOAL + 1],
+                                                      C[C_OS], C[C_TW])
             w[W_WLEFT] -= 1.0
             if w[W_WLEFT] <= 0.0:
                 done = True
