@@ -61,7 +61,7 @@ from agents.sqp_common import (
 )
 from eye_gym import rotations as rot
 from eye_gym.cost import CostParams, CostTerms, duration_cost, get_cost
-from eye_gym.envs import kernel as EK
+from eye_gym.envs import step_kernel as EK
 from eye_gym.plant.adjoint import check_integrator, cost_grad
 
 __all__ = ["PlantMPCPolicy", "PlantProblem", "PlantSQPPolicy", "PlantSQPChainPolicy",

@@ -426,7 +426,7 @@ def load_records_J(path: Path) -> float:
     (["--env-kwargs", "badkey"], "--env-kwargs: expected KEY:VALUE, got 'badkey'"),
     (["--env-kwargs", "foo:1"], "'foo' is not a BioEye-v0 keyword argument; allowed: "
                                 "control_dt_ms"),
-    (["--env-kwargs", "cost:nope"], "--env-kwargs: unknown cost preset 'nope'"),
+    (["--env-kwargs", "cost:nope"], "unknown cost preset 'nope'"),
     (["--exp-id", "7", "--algo", "ppo"], "--exp-id 7: no run folder"),
     (["--jobs", "0"], "argument --jobs/-j: must be a whole number >= 1, got '0'"),
 ], ids=["no-colon", "unknown-key", "bad-cost", "missing-run", "jobs-0"])
