@@ -60,7 +60,8 @@ def test_run_set_records_are_consistent(env, policy):
         # the episode ends W samples after the saccade end
         assert n == r.cost["T"] + W
         np.testing.assert_allclose(r.rotvec, r.quat[:, 1:] / r.quat[:, :1], atol=1e-12)
-        # reward sum == -J, both stored; J recomputed independently
+        # reward sum == -J, both stored; the record's J is episode_cost of its own arrays (the
+        # independent plain-numpy J is tests/test_cost_reference.py)
         assert r.reward_sum == pytest.approx(-r.J, rel=1e-9, abs=1e-12)
         assert np.sum(r.rewards) == pytest.approx(r.reward_sum, rel=1e-12)
         terms = episode_cost(r.rotvec, r.omega, r.commands, r.u_hold, r.goal_rotvec, r.dt_ms,
