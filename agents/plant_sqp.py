@@ -61,7 +61,6 @@ from agents.sqp_common import (
 )
 from eye_gym import rotations as rot
 from eye_gym.cost import CostParams, CostTerms, duration_cost, get_cost
-from eye_gym.envs import step_kernel as EK
 from eye_gym.plant.adjoint import check_integrator, cost_grad
 
 __all__ = ["PlantMPCPolicy", "PlantProblem", "PlantSQPPolicy", "PlantSQPChainPolicy",
@@ -517,15 +516,8 @@ class PlantSQPChainPolicy(PlantSQPPolicy):
 
 
 def env_episode_state(env) -> dict:
-    """Where an (unwrapped) :class:`~eye_gym.envs.BioEyeEnv` episode stands now, read from its
-    step workspace: ``state`` (10,), ``u_held`` (the command of the last step, rad),
-    ``elapsed`` (control samples played), ``peak_speed`` (rad/s so far) and ``ended`` (the
-    saccade end has been declared)."""
-    w = env.unwrapped._WS[0]
-    return {"state": w[EK.W_S:EK.W_S + 10].copy(),
-            "u_held": w[EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6].copy(),
-            "elapsed": int(w[EK.W_N]), "peak_speed": float(w[EK.W_PEAK]),
-            "ended": bool(w[EK.W_ENDED])}
+    """Where an env's episode stands now: :meth:`eye_gym.envs.BioEyeEnv.episode_status`."""
+    return env.unwrapped.episode_status()
 
 
 class PlantMPCPolicy(SaccadePolicy):

@@ -300,7 +300,19 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
 
     @property
     def state_vector(self) -> np.ndarray:
+        """The plant state (10,): quaternion, omega (rad/s, eye frame), torque (N m)."""
         return self._WS[0, EK.W_S:EK.W_S + 10].copy()
+
+    def episode_status(self) -> dict[str, Any]:
+        """Where the current episode stands, for planners that replan from the current state
+        (receding horizon, DAgger teachers): ``state`` (10,) the plant state, ``u_held`` (6,)
+        the command of the last step (rad), ``elapsed`` the control samples played, ``peak_speed``
+        the peak eye speed so far (rad/s) and ``ended`` whether the saccade end is declared."""
+        w = self._WS[0]
+        return {"state": w[EK.W_S:EK.W_S + 10].copy(),
+                "u_held": w[EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6].copy(),
+                "elapsed": int(w[EK.W_N]), "peak_speed": float(w[EK.W_PEAK]),
+                "ended": bool(w[EK.W_ENDED])}
 
     # -- Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

@@ -15,11 +15,11 @@ differentiates the same formulas
 (``rotation_matrix``, ``cable_geometry``, ``cable_tension``, ``total_torque``, ``_euler_acc``,
 the quaternion kinematics and the renormalisation after each substep).
 
-Timing convention (:mod:`eye_gym.cost`, :mod:`eye_gym.envs.step_kernel`): command ``u_k`` is held for
-``n_ms`` physics steps from state ``x_k``; sample ``n = k + 1`` is the state at the end of that
-control period. ``J_A = sum_{n=T+1..min(T+W, K)} |x_G - x_n|^2`` with
-``x = (q_vec / q_w, omega_scale * omega)`` and ``J_E = sum_{k=0..K-1} |u_k - u_{k-1}|^2``
-(``u_{-1}`` the command held before the sequence).
+Timing convention (:mod:`eye_gym.cost`, :mod:`eye_gym.envs.step_kernel`): command ``u_k`` is
+held for ``n_ms`` physics steps from state ``x_k``; sample ``n = k + 1`` is the state at the end
+of that control period. ``J_A = sum_{n=T+1..min(T+W, K)} |x_G - x_n|^2`` with ``x = (q_vec /
+q_w, omega_scale * omega)`` and ``J_E = sum_{k=0..K-1} |u_k - u_{k-1}|^2`` (``u_{-1}`` the
+command held before the sequence).
 
 Kinks and their one-sided derivatives (the gradient is that of the branch the forward pass took):
 
