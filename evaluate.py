@@ -55,7 +55,7 @@ if str(ROOT) not in sys.path:  # run from a checkout without installation
 import gymnasium as gym  # noqa: E402
 
 import eye_gym  # noqa: E402, F401  (registers BioEye-v0)
-from agents import registry  # noqa: E402
+from eye_gym.agents import registry  # noqa: E402
 from eye_gym.analysis import figures as F  # noqa: E402
 from eye_gym.analysis.pairing import pulling_directions  # noqa: E402
 from eye_gym.analysis.tables import (  # noqa: E402
@@ -222,7 +222,7 @@ def run_folder(log_folder: Path, algo: str, exp_id: int) -> Path:
 
 
 def rl_kwargs(args, algo: str) -> dict:
-    """:func:`agents.rl.load_policy` arguments of ``algo`` from the loading flags."""
+    """:func:`eye_gym.agents.rl.load_policy` arguments of ``algo`` from the loading flags."""
     kw: dict = {"deterministic": args.deterministic}
     if args.algo not in (None, algo) or args.exp_id is None:
         return kw  # the shipped agent

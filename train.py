@@ -19,7 +19,7 @@ exists), reads ``hyperparams/<algo>.yml`` of this repository, adds ``--n-envs`` 
 
 The same yml trains identically through ``python -m rl_zoo3.train --algo ppo --env BioEye-v0
 --gym-packages eye_gym -conf hyperparams/ppo.yml``: the evaluation on the fixed goal set and the
-run's ``metadata.json`` come from ``agents.callbacks.BioEyeRunCallback``, named in the yml.
+run's ``metadata.json`` come from ``eye_gym.agents.callbacks.BioEyeRunCallback``, named in the yml.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ ROOT = Path(__file__).resolve().parent
 HYPERPARAMS_DIR = ROOT / "hyperparams"
 ENV_ID = "BioEye-v0"
 ALGOS = ("ppo", "sac")
-BATCHED_WRAPPER = "agents.vec_env.batched"
+BATCHED_WRAPPER = "eye_gym.agents.vec_env.batched"
 
 
 # --- argument checks (before the zoo creates a run folder) -------------------------------------
@@ -316,8 +316,8 @@ def _curves(argv: list[str]) -> Path:
             cp.error(f"argument run_dirs: {d} has no evaluations.npz")
     import numpy as np
 
-    from agents.base import ZeroPolicy
-    from agents.rl import plot_learning_curves
+    from eye_gym.agents.base import ZeroPolicy
+    from eye_gym.agents.rl import plot_learning_curves
     from eye_gym.envs.bioeye import BioEyeEnv
     from eye_gym.evaluation import run_set
     from eye_gym.saccade_sets import paper_set
@@ -338,7 +338,7 @@ def _ship(argv: list[str]) -> Path:
     sp.add_argument("--which", choices=["best", "final", "last-checkpoint"], default="best")
     sp.add_argument("--out", default=None)
     a = sp.parse_args(argv)
-    from agents.rl import ship_agent
+    from eye_gym.agents.rl import ship_agent
 
     try:
         out = ship_agent(a.run_dir, a.algo, a.out, a.which)

@@ -55,7 +55,7 @@ def monitor_folder(venv: VecEnv) -> Path | None:
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from agents.vec_env import BioEyeBatchedVecEnv
+    from eye_gym.agents.vec_env import BioEyeBatchedVecEnv
 
     base = _base_venv(venv)
     writer = None
@@ -144,7 +144,7 @@ class BioEyeRunCallback(BaseCallback):
             self.write_metadata()
 
     def _fix_eval(self, cb: EvalCallback) -> None:
-        from agents.rl import make_eval_vec_env
+        from eye_gym.agents.rl import make_eval_vec_env
 
         old = cb.eval_env
         kwargs = dict(old.get_attr("spec")[0].kwargs)
@@ -255,8 +255,8 @@ class BioEyeRunCallback(BaseCallback):
 
 def _wrapper_metadata(venv: VecEnv) -> dict[str, Any]:
     """What a loader must know of the training wrappers: the DeltaAction scale, the shaping."""
-    from agents.rl import DeltaAction, PotentialShaping
-    from agents.vec_env import BioEyeBatchedVecEnv
+    from eye_gym.agents.rl import DeltaAction, PotentialShaping
+    from eye_gym.agents.vec_env import BioEyeBatchedVecEnv
 
     base = _base_venv(venv)
     out: dict[str, Any] = {"delta_action_scale": None, "reward_shaping": None}

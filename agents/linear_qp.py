@@ -37,8 +37,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import cho_factor, cho_solve
 
-from agents.base import OpenLoopPolicy
 from eye_gym import rotations as rot
+from eye_gym.agents.base import OpenLoopPolicy
 from eye_gym.cost import CostParams, duration_cost, episode_cost
 from eye_gym.models.linear import LinearModel, linearize
 
@@ -333,7 +333,8 @@ class LinearQPPolicy(OpenLoopPolicy):
     def solve_horizon(self, env, model: LinearModel, T: int, cost: CostParams,
                       xi0: np.ndarray) -> QPSolution:
         """The fixed-horizon problem of horizon ``T`` for the env's current goal; its ``J`` is
-        what the outer loop minimises over T (a hook: :mod:`agents.minvar_qp` overrides it)."""
+        what the outer loop minimises over T (a hook: :mod:`eye_gym.agents.minvar_qp` overrides
+        it)."""
         return solve_fixed_horizon(model, self.qp_for(model, T, cost), env.goal_rotvec,
                                    env.u_hold, cost, float(env.control_dt_ms), env.u_max, xi0,
                                    self._settings, self.goal_mapping)

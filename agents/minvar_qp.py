@@ -5,7 +5,7 @@ eps_k ~ N(0, I_6) i.i.d. per motor and control period (the clip to [0, u_max] is
 
 Derivation. The env's energy term prices the issued commands and the plant plays the noisy
 ones (:mod:`eye_gym.noise`), so J_E is deterministic and only J_A is random. In the condensed
-linear model of :mod:`agents.linear_qp` (du = u - u_bar stacked, 6N entries, N = T + W) the
+linear model of :mod:`eye_gym.agents.linear_qp` (du = u - u_bar stacked, 6N entries, N = T + W) the
 accuracy outputs are affine in the played plan du + n:
 
     y = G (du + n) + g   (the 6W accuracy outputs),
@@ -38,7 +38,13 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import cho_factor, cho_solve
 
-from agents.linear_qp import _BOUND_TOL, CondensedQP, LinearQPPolicy, QPSolution, qp_settings
+from eye_gym.agents.linear_qp import (
+    _BOUND_TOL,
+    CondensedQP,
+    LinearQPPolicy,
+    QPSolution,
+    qp_settings,
+)
 from eye_gym.cost import CostParams, duration_cost
 from eye_gym.models.linear import LinearModel
 from eye_gym.noise import motor_noise_coefficient
@@ -75,7 +81,7 @@ def solve_minvar_horizon(model: LinearModel, qp: CondensedQP, goal_rotvec, u_hol
     """The fixed-horizon QP on the expected cost under noise ``s`` (module docstring).
 
     Returns:
-        a :class:`agents.linear_qp.QPSolution` whose J and J_A are the expected values.
+        a :class:`eye_gym.agents.linear_qp.QPSolution` whose J and J_A are the expected values.
     """
     xi0 = np.zeros(6) if xi0 is None else np.asarray(xi0, float)
     N = qp.N
@@ -120,7 +126,7 @@ class MinVarQPPolicy(LinearQPPolicy):
         motor_noise: the noise level planned for (a coefficient >= 0 or a name of
             :data:`eye_gym.noise.MOTOR_NOISE_LEVELS`); None (default) uses the env's
             ``motor_noise`` at each plan.
-        kwargs: :class:`agents.linear_qp.LinearQPPolicy`'s arguments.
+        kwargs: :class:`eye_gym.agents.linear_qp.LinearQPPolicy`'s arguments.
 
     ``plan_info["J_pred"]`` is the expected cost of the chosen plan; ``plan_info["motor_noise"]``
     the level planned for.

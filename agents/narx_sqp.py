@@ -1,9 +1,9 @@
 """``narx-sqp``: the paper's nonlinear controller (Sections V-B and VI-B, Algs. 1-2).
 
 For each of d = 10 planning durations T (21 .. 210 ms) the commands are a normalised Gaussian
-basis ``U = (M Phi)^T`` (:mod:`agents.sqp_common`) and SciPy SLSQP minimises the paper's cost
-(:mod:`eye_gym.cost`, with T fixed to the planning value: J_A on the W samples after T, J_E over
-the T + W commands, J_D(T) a constant) through a free-running rollout of the NARX model
+basis ``U = (M Phi)^T`` (:mod:`eye_gym.agents.sqp_common`) and SciPy SLSQP minimises the paper's
+cost (:mod:`eye_gym.cost`, with T fixed to the planning value: J_A on the W samples after T, J_E
+over the T + W commands, J_D(T) a constant) through a free-running rollout of the NARX model
 (:mod:`eye_gym.models.narx`), with bounds 0 <= M <= u_max, u_max = min(env.u_max, the NARX's
 training range 3 rad). The duration with the lowest planned cost wins; the env then re-measures T
 on the true plant.
@@ -27,8 +27,9 @@ import time
 import numpy as np
 from numba import njit
 
-from agents.base import OpenLoopPolicy
-from agents.sqp_common import (
+from eye_gym import rotations as rot
+from eye_gym.agents.base import OpenLoopPolicy
+from eye_gym.agents.sqp_common import (
     C_BASIS,
     duration_cost_const,
     duration_grid,
@@ -38,7 +39,6 @@ from agents.sqp_common import (
     solve_inner,
     true_cost,
 )
-from eye_gym import rotations as rot
 from eye_gym.cost import CostParams
 from eye_gym.envs.layout import OMEGA_OBS_SCALE  # obs = 0.05 * rad/s
 
@@ -268,7 +268,7 @@ class NarxPlanner:
             N = n_basis(T, c_basis)
             Phi = gaussian_basis(N, K)
             if warm_start and prev_U is not None:
-                from agents.sqp_common import fit_coefficients
+                from eye_gym.agents.sqp_common import fit_coefficients
 
                 M0 = fit_coefficients(resample_commands(prev_U, K), Phi, self.u_max)
             elif m_init == "hold":

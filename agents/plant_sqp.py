@@ -6,10 +6,10 @@ Forward model: the env's own plant (same integrator, each command held ``n_ms`` 
 the state sampled at the end of each control period), so a planned sequence gives exactly the
 env's trajectory.
 
-Inner problem (fixed planning T, as in :mod:`agents.narx_sqp`): lambda_A J_A(T) + lambda_E J_E +
-lambda_D J_D(T) over the T + W commands, bounds 0 <= M <= u_max on the Gaussian-basis
-coefficients (:mod:`agents.sqp_common`). The gradient is exact: the discrete adjoint of the RK4
-plant and the cost (:mod:`eye_gym.plant.adjoint`; one forward and one backward pass, ~0.2 ms at
+Inner problem (fixed planning T, as in :mod:`eye_gym.agents.narx_sqp`): lambda_A J_A(T) + lambda_E
+J_E + lambda_D J_D(T) over the T + W commands, bounds 0 <= M <= u_max on the Gaussian-basis
+coefficients (:mod:`eye_gym.agents.sqp_common`). The gradient is exact: the discrete adjoint of the
+RK4 plant and the cost (:mod:`eye_gym.plant.adjoint`; one forward and one backward pass, ~0.2 ms at
 K = 25 commands). The default inner solver is L-BFGS-B (bounds only; SLSQP gives the same optima
 at several times the cost per iteration on 30-300 variables, ``method="SLSQP"``).
 
@@ -22,7 +22,7 @@ is solved from several initial plans (``starts``):
 * ``"paper"``: all coefficients 2 rad (the paper's initial point);
 * ``"hold"``: the held command ``u_{-1}`` (no movement).
 
-Every candidate is scored with the env's TRUE cost (:func:`agents.sqp_common.true_cost`: the
+Every candidate is scored with the env's TRUE cost (:func:`eye_gym.agents.sqp_common.true_cost`: the
 sequence then its last command held, T re-measured with the 10 %-of-peak rule), the best wins
 (warm starts included, so the result is never worse than any warm start); then the planning
 durations next to the winner's are tried (its measured T need not be its planning T) and the
@@ -47,8 +47,9 @@ import time
 
 import numpy as np
 
-from agents.base import OpenLoopPolicy, SaccadePolicy
-from agents.sqp_common import (
+from eye_gym import rotations as rot
+from eye_gym.agents.base import OpenLoopPolicy, SaccadePolicy
+from eye_gym.agents.sqp_common import (
     C_BASIS,
     duration_cost_const,
     duration_grid,
@@ -59,7 +60,6 @@ from agents.sqp_common import (
     solve_inner,
     true_cost,
 )
-from eye_gym import rotations as rot
 from eye_gym.cost import CostParams, CostTerms, duration_cost, get_cost
 from eye_gym.plant.adjoint import check_integrator, cost_grad
 
@@ -229,7 +229,7 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
         starts: start kinds of step 2 (:data:`START_KINDS`).
         refine: durations that get the multi-start (None: every one, 0: none).
         scan_maxiter, maxiter, ftol, method: inner solver limits and method
-            (:func:`agents.sqp_common.solve_inner`).
+            (:func:`eye_gym.agents.sqp_common.solve_inner`).
         polish: the number of best plans (warm starts included) that step 3 re-solves.
         max_walk: the most steps of step 3's walk in T.
         walk_radius: durations tried on each side of the walker at every step of the walk.
@@ -389,11 +389,11 @@ def _warm_plans(env, names: tuple[str, ...], cache: dict, notes: dict):
         try:
             if name not in cache:
                 if name == "narx-sqp":
-                    from agents.narx_sqp import NarxSQPPolicy
+                    from eye_gym.agents.narx_sqp import NarxSQPPolicy
 
                     cache[name] = NarxSQPPolicy(continuous=False)
                 elif name == "linear-qp":
-                    from agents.linear_qp import LinearQPPolicy
+                    from eye_gym.agents.linear_qp import LinearQPPolicy
 
                     cache[name] = LinearQPPolicy()
                 else:

@@ -3,15 +3,15 @@
 ======================  ==========================================  ===================
 name                    object                                      kind
 ======================  ==========================================  ===================
-``zero``                :class:`agents.base.ZeroPolicy`             floor baseline
-``random``              :class:`agents.base.RandomPolicy`           floor baseline
-``linear-qp``           ``agents.linear_qp:LinearQPPolicy``         optimal control
-``minvar-qp``           ``agents.minvar_qp:MinVarQPPolicy``         optimal control
-``narx-sqp``            ``agents.narx_sqp:NarxSQPPolicy``           optimal control
-``plant-sqp``           ``agents.plant_sqp:PlantSQPPolicy``         optimal control
-``plant-sqp-chain``     ``agents.plant_sqp:PlantSQPChainPolicy``    optimal control
-``plant-mpc``           ``agents.plant_sqp:PlantMPCPolicy``         optimal control
-``ppo`` / ``sac``       ``agents.rl.load_policy(algo, ...)``        RL (trained agent)
+``zero``                :class:`eye_gym.agents.base.ZeroPolicy`             floor baseline
+``random``              :class:`eye_gym.agents.base.RandomPolicy`           floor baseline
+``linear-qp``           ``eye_gym.agents.linear_qp:LinearQPPolicy``         optimal control
+``minvar-qp``           ``eye_gym.agents.minvar_qp:MinVarQPPolicy``         optimal control
+``narx-sqp``            ``eye_gym.agents.narx_sqp:NarxSQPPolicy``           optimal control
+``plant-sqp``           ``eye_gym.agents.plant_sqp:PlantSQPPolicy``         optimal control
+``plant-sqp-chain``     ``eye_gym.agents.plant_sqp:PlantSQPChainPolicy``    optimal control
+``plant-mpc``           ``eye_gym.agents.plant_sqp:PlantMPCPolicy``         optimal control
+``ppo`` / ``sac``       ``eye_gym.agents.rl.load_policy(algo, ...)``        RL (trained agent)
 ======================  ==========================================  ===================
 
 :func:`make_policy` raises :class:`PolicyUnavailable` (with the list of what is available) when a
@@ -32,7 +32,7 @@ import importlib.util
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from agents.base import SaccadePolicy
+from eye_gym.agents.base import SaccadePolicy
 
 
 class PolicyUnavailable(RuntimeError):
@@ -51,27 +51,31 @@ class PolicySpec:
 
 
 POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
-    PolicySpec("linear-qp", "agents.linear_qp", "LinearQPPolicy", "optimal-control",
+    PolicySpec("linear-qp", "eye_gym.agents.linear_qp", "LinearQPPolicy", "optimal-control",
                "the paper's linearised model + QP over durations (Section V-A, Alg. 1)"),
-    PolicySpec("minvar-qp", "agents.minvar_qp", "MinVarQPPolicy", "optimal-control",
+    PolicySpec("minvar-qp", "eye_gym.agents.minvar_qp", "MinVarQPPolicy", "optimal-control",
                "linear-qp on the expected cost under the env's motor_noise", default=False),
-    PolicySpec("narx-sqp", "agents.narx_sqp", "NarxSQPPolicy", "optimal-control",
+    PolicySpec("narx-sqp", "eye_gym.agents.narx_sqp", "NarxSQPPolicy", "optimal-control",
                "the paper's NARX network model + SQP (Section V-B; ~2 s per saccade on one "
                "core, so not in the default list)", default=False),
-    PolicySpec("plant-sqp", "agents.plant_sqp", "PlantSQPPolicy", "optimal-control",
+    PolicySpec("plant-sqp", "eye_gym.agents.plant_sqp", "PlantSQPPolicy", "optimal-control",
                "the optimum on the true nonlinear plant (exact adjoint gradients, multi-start; "
                "the optimality reference; continuous sequences re-solve the pretension)",
                default=False),
-    PolicySpec("plant-sqp-chain", "agents.plant_sqp", "PlantSQPChainPolicy", "optimal-control",
+    PolicySpec("plant-sqp-chain", "eye_gym.agents.plant_sqp", "PlantSQPChainPolicy",
+               "optimal-control",
                "plant-sqp in the paper's chained continuous sequences (state and command carried "
                "over, like narx-sqp)", default=False),
-    PolicySpec("plant-mpc", "agents.plant_sqp", "PlantMPCPolicy", "optimal-control",
+    PolicySpec("plant-mpc", "eye_gym.agents.plant_sqp", "PlantMPCPolicy", "optimal-control",
                "receding horizon on the true plant: re-plans every k control steps from the "
                "env's current state", default=False),
-    PolicySpec("ppo", "agents.rl", "load_policy", "rl", "trained PPO agent (Stable-Baselines3)"),
-    PolicySpec("sac", "agents.rl", "load_policy", "rl", "trained SAC agent (Stable-Baselines3)"),
-    PolicySpec("zero", "agents.base", "ZeroPolicy", "baseline", "holds the pretension"),
-    PolicySpec("random", "agents.base", "RandomPolicy", "baseline", "uniform random actions"),
+    PolicySpec("ppo", "eye_gym.agents.rl", "load_policy", "rl",
+               "trained PPO agent (Stable-Baselines3)"),
+    PolicySpec("sac", "eye_gym.agents.rl", "load_policy", "rl",
+               "trained SAC agent (Stable-Baselines3)"),
+    PolicySpec("zero", "eye_gym.agents.base", "ZeroPolicy", "baseline", "holds the pretension"),
+    PolicySpec("random", "eye_gym.agents.base", "RandomPolicy", "baseline",
+               "uniform random actions"),
 )}
 
 DEFAULT_POLICIES: tuple[str, ...] = tuple(n for n, s in POLICIES.items() if s.default)
@@ -115,8 +119,8 @@ def make_policy(name: str, seed: int = 0, rl: dict | None = None, **kwargs) -> S
     Args:
         name: a key of :data:`POLICIES`.
         seed: seed of the ``random`` policy.
-        rl: keyword arguments for :func:`agents.rl.load_policy` (``path``, ``deterministic``,
-            ``which``, ...) for ``ppo`` / ``sac``.
+        rl: keyword arguments for :func:`eye_gym.agents.rl.load_policy` (``path``,
+            ``deterministic``, ``which``, ...) for ``ppo`` / ``sac``.
         kwargs: constructor arguments of the optimal-control policies.
 
     Raises:

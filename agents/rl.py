@@ -31,7 +31,7 @@ import gymnasium as gym
 import numpy as np
 
 import eye_gym
-from agents.base import SaccadePolicy
+from eye_gym.agents.base import SaccadePolicy
 from eye_gym.envs.layout import OBS
 
 ENV_ID = "BioEye-v0"

@@ -10,7 +10,7 @@ the vector env reports them), the ``reward_<term>`` cost terms of every step, an
 (``batched.monitor.csv``) that the zoo's ``plots`` read.
 
 Select it with ``train.py --vec-env batched`` or, in a hyperparameter file (which also works
-under ``python -m rl_zoo3.train``), with ``vec_env_wrapper: agents.vec_env.batched``.
+under ``python -m rl_zoo3.train``), with ``vec_env_wrapper: eye_gym.agents.vec_env.batched``.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.monitor import Monitor, ResultsWriter
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from agents.rl import PREV_ACTION_SLICE, DeltaAction, PotentialShaping, apply_delta
+from eye_gym.agents.rl import PREV_ACTION_SLICE, DeltaAction, PotentialShaping, apply_delta
 
 ENV_ID = "BioEye-v0"
 INFO_KEYWORDS: tuple[str, ...] = ("gaze_error_deg", "saccade_end_ms", "is_success")
@@ -42,9 +42,9 @@ class BioEyeBatchedVecEnv(VecEnv):
         monitor_dir: folder of the Monitor CSV (``batched.monitor.csv``); None: no file.
         info_keywords: finished-episode info keys copied into ``episode`` and the CSV (as
             ``Monitor(info_keywords=...)``); keys the vector env does not report are skipped.
-        shaping: a :class:`agents.rl.PotentialShaping` template (its ``scale``, ``gamma`` and
-            ``_potential``) applied to every eye, or None.
-        delta_scale: the :class:`agents.rl.DeltaAction` scale, or None for absolute actions.
+        shaping: a :class:`eye_gym.agents.rl.PotentialShaping` template (its ``scale``, ``gamma``
+            and ``_potential``) applied to every eye, or None.
+        delta_scale: the :class:`eye_gym.agents.rl.DeltaAction` scale, or None for absolute actions.
 
     Raises:
         ValueError: ``n_envs`` < 1 or bad env kwargs (from the env).
@@ -230,7 +230,8 @@ class BioEyeBatchedVecEnv(VecEnv):
 def batched(venv: VecEnv, **_: Any) -> BioEyeBatchedVecEnv:
     """``vec_env_wrapper`` of the zoo: replace the ``DummyVecEnv`` that the zoo built with a
     :class:`BioEyeBatchedVecEnv` of the same number of eyes, env kwargs, seeds, Monitor folder
-    and training wrappers (``agents.rl.PotentialShaping``, ``agents.rl.DeltaAction``).
+    and training wrappers (``eye_gym.agents.rl.PotentialShaping``,
+    ``eye_gym.agents.rl.DeltaAction``).
 
     Raises:
         ValueError: ``venv`` is not a DummyVecEnv of BioEye-v0 envs, or its sub-envs carry a
@@ -239,12 +240,13 @@ def batched(venv: VecEnv, **_: Any) -> BioEyeBatchedVecEnv:
     if isinstance(venv, BioEyeBatchedVecEnv):
         return venv
     if not isinstance(venv, DummyVecEnv):
-        raise ValueError(f"vec_env_wrapper agents.vec_env.batched needs the zoo's DummyVecEnv "
+        raise ValueError("vec_env_wrapper eye_gym.agents.vec_env.batched needs the zoo's "
+                         f"DummyVecEnv "
                          f"(--vec-env dummy), got {type(venv).__name__}")
     first = venv.envs[0]
     spec = first.unwrapped.spec
     if spec is None or spec.id != ENV_ID:
-        raise ValueError(f"agents.vec_env.batched only batches {ENV_ID}, got "
+        raise ValueError(f"eye_gym.agents.vec_env.batched only batches {ENV_ID}, got "
                          f"{getattr(spec, 'id', None)}")
     shaping, delta, monitor_file, info_keywords = None, None, None, INFO_KEYWORDS
     env = first
@@ -258,7 +260,8 @@ def batched(venv: VecEnv, **_: Any) -> BioEyeBatchedVecEnv:
             if env.results_writer is not None:
                 monitor_file = Path(env.results_writer.file_handler.name)
         elif type(env).__module__.startswith("agents."):
-            raise ValueError(f"agents.vec_env.batched cannot reproduce {type(env).__name__}")
+            raise ValueError("eye_gym.agents.vec_env.batched cannot reproduce "
+                             f"{type(env).__name__}")
         env = env.env
     seeds = list(venv._seeds)
     kwargs = {k: v for k, v in spec.kwargs.items() if k != "render_mode"}

@@ -22,8 +22,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import numpy as np  # noqa: E402
 
-from agents.linear_qp import CondensedQP, LinearQPPolicy, solve_fixed_horizon  # noqa: E402
 from eye_gym import rotations as rot  # noqa: E402
+from eye_gym.agents.linear_qp import CondensedQP, LinearQPPolicy, solve_fixed_horizon  # noqa: E402
 from eye_gym.cost import CostParams  # noqa: E402
 from eye_gym.envs import BioEyeEnv  # noqa: E402
 from eye_gym.envs.episode import offset_gaze  # noqa: E402

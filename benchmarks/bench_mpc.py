@@ -18,8 +18,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from agents.linear_qp import LinearQPPolicy  # noqa: E402
-from agents.plant_sqp import PlantMPCPolicy  # noqa: E402
+from eye_gym.agents.linear_qp import LinearQPPolicy  # noqa: E402
+from eye_gym.agents.plant_sqp import PlantMPCPolicy  # noqa: E402
 from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
 from eye_gym.evaluation import run_saccade  # noqa: E402
 

@@ -25,8 +25,8 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 from scipy.optimize import minimize  # noqa: E402
 
-from agents.narx_sqp import NarxSQPPolicy  # noqa: E402
-from agents.plant_sqp import FAST_SEARCH, PlantSQPPolicy  # noqa: E402
+from eye_gym.agents.narx_sqp import NarxSQPPolicy  # noqa: E402
+from eye_gym.agents.plant_sqp import FAST_SEARCH, PlantSQPPolicy  # noqa: E402
 from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
 
 GOALS = {"10 deg right": (10.0, 0.0), "22 deg right": (22.0, 0.0),
@@ -104,7 +104,7 @@ def main() -> None:
             print(f"{gname:28s} {cname:24s} {r['plan_s']:7.2f} {r['J_plan']:8.4f} {r['J']:8.4f} "
                   f"{r['T_ms']:6.0f} {r['err_deg']:6.2f} {r['iters']:6d}")
     if not args.no_plant:
-        from agents.linear_qp import LinearQPPolicy
+        from eye_gym.agents.linear_qp import LinearQPPolicy
 
         # compile the adjoint outside the timings
         episode(env, PlantSQPPolicy(d=1, maxiter=2, scan_maxiter=2), (5.0, 0.0))

@@ -28,7 +28,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from agents.registry import make_policy  # noqa: E402
+from eye_gym.agents.registry import make_policy  # noqa: E402
 from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
 from eye_gym.evaluation import run_set  # noqa: E402
 from eye_gym.saccade_sets import get_set  # noqa: E402

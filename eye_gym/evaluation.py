@@ -1,5 +1,6 @@
-"""The episode runner: plays any :class:`agents.base.SaccadePolicy` through the Gymnasium env on
-fixed saccades, records everything the analysis suite needs, and reads and writes the records.
+"""The episode runner: plays any :class:`eye_gym.agents.base.SaccadePolicy` through the Gymnasium
+env on fixed saccades, records everything the analysis suite needs, and reads and writes the
+records.
 
 There are two "evaluate" things, with one job each:
 
@@ -181,7 +182,7 @@ def run_saccade(env, policy, goal, start="zero", *, policy_name: str | None = No
 
     Args:
         env: ``gymnasium.make("BioEye-v0", ...)`` or a :class:`eye_gym.envs.BioEyeEnv`.
-        policy: a :class:`agents.base.SaccadePolicy`.
+        policy: a :class:`eye_gym.agents.base.SaccadePolicy`.
         goal: (azimuth, elevation) deg.
         start: ``"zero"``, ``"continuous"``, ``"random"``, (azimuth, elevation) deg or a
             quaternion (passed to ``env.reset`` as ``options["start"]``).

@@ -19,8 +19,8 @@ saccade endpoint scatter; Jones, Hamilton & Wolpert (2002, J Neurophysiol 88:153
 SD proportional to force. In this plant the pretension ``u_hold`` is the resting equilibrium
 (Eq. 22) that the linearised model is expanded about (``u_bar = u_hold``), so ``u - u_hold`` is
 exactly the control signal of the paper's linear model, and the expected cost of a plan under
-the noise stays quadratic in the plan (:mod:`agents.minvar_qp`). The paper's discussion names
-this noise as the likely source of the skewed human velocity profiles (Harris & Wolpert 2006;
+the noise stays quadratic in the plan (:mod:`eye_gym.agents.minvar_qp`). The paper's discussion
+names this noise as the likely source of the skewed human velocity profiles (Harris & Wolpert 2006;
 Shadmehr et al. 2010).
 
 The clip keeps the played command inside the motor range; the noise-aware controllers ignore it

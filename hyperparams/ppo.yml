@@ -17,14 +17,14 @@
 #   and gamma 0.99 discounts the accuracy window at the end by ~0.5; seed 0, 500k steps, best
 #   24-target J: 1.246 (gamma 0.999) against 1.330 (0.99) and 1.284 (gamma 1.0). Neither
 #   1.5M steps (1.261), [256, 256] networks (1.415) nor lr 1e-4 (1.336) did better.
-# Every run: agents.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
+# Every run: eye_gym.agents.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
 # exact cost (never the shaping), saves VecNormalize with checkpoints and the best model, and
 # writes metadata.json; the Monitor CSV keeps the gaze error, saccade end and success.
 # Batched training (one compiled step for all eyes): `train.py --vec-env batched`, or add
-# `vec_env_wrapper: agents.vec_env.batched` here (then n_envs >= 256 pays, see docs/rl.md).
+# `vec_env_wrapper: eye_gym.agents.vec_env.batched` here (then n_envs >= 256 pays, see docs/rl.md).
 BioEye-v0:
   callback:
-    - agents.callbacks.BioEyeRunCallback
+    - eye_gym.agents.callbacks.BioEyeRunCallback
   monitor_kwargs: "dict(info_keywords=('gaze_error_deg', 'saccade_end_ms', 'is_success'))"
   n_envs: 8
   policy: 'MlpPolicy'

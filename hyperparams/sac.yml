@@ -8,26 +8,26 @@
 # - lr 3e-4, tau 0.005 (SB3's defaults): probes at 40k steps, seed 0, 24-target J:
 #   lr 7.3e-4 / tau 0.01 best 4.8 (20k) then 6-8; lr 3e-4 / tau 0.005 2.4 (35k), 2.8 (40k);
 #   lr 7.3e-4 with plain Gaussian noise 3.5 (20k) then 5-10; ent_coef auto_0.01 34 (30k);
-# - potential-based shaping (agents.rl.PotentialShaping, Phi = -lambda_A W |x_G - r|^2 = the
+# - potential-based shaping (eye_gym.agents.rl.PotentialShaping, Phi = -lambda_A W |x_G - r|^2 = the
 #   accuracy cost of stopping where the eye is, Phi = 0 at termination), which keeps the
 #   optimal policy (Ng et al. 1999); the EvalCallback and every reported number use the exact
 #   cost. Probe (seed 0, the earlier cost lambda_A 30 / lambda_E 0.1 / beta 0.004): without
 #   it SAC reached J = 4.2 at 30k steps, with it J = 1.7.
-# Every run: agents.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
+# Every run: eye_gym.agents.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
 # exact cost (never the shaping), saves VecNormalize with checkpoints and the best model, and
 # writes metadata.json; the Monitor CSV keeps the gaze error, saccade end and success.
 # Batched training (one compiled step for all eyes): `train.py --vec-env batched`, or add
-# `vec_env_wrapper: agents.vec_env.batched` here (then n_envs >= 256 pays, see docs/rl.md).
+# `vec_env_wrapper: eye_gym.agents.vec_env.batched` here (then n_envs >= 256 pays, see docs/rl.md).
 BioEye-v0:
   callback:
-    - agents.callbacks.BioEyeRunCallback
+    - eye_gym.agents.callbacks.BioEyeRunCallback
   monitor_kwargs: "dict(info_keywords=('gaze_error_deg', 'saccade_end_ms', 'is_success'))"
   n_envs: 8
   policy: 'MlpPolicy'
   n_timesteps: !!float 6e4
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   env_wrapper:
-    - agents.rl.PotentialShaping
+    - eye_gym.agents.rl.PotentialShaping
   learning_rate: !!float 3e-4
   buffer_size: 300000
   batch_size: 256

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.linear_qp import CondensedQP, LinearQPPolicy, solve_fixed_horizon
+from eye_gym.agents.linear_qp import CondensedQP, LinearQPPolicy, solve_fixed_horizon
 from eye_gym.cost import (
     PRESETS,
     accuracy_sample,

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import eye_gym  # noqa: F401
-from agents import registry
-from agents.base import OpenLoopPolicy, ZeroPolicy
+from eye_gym.agents import registry
+from eye_gym.agents.base import OpenLoopPolicy, ZeroPolicy
 from eye_gym.analysis.tables import analyse_records, flat_tables, format_policy_report
 from eye_gym.cost import episode_cost
 from eye_gym.evaluation import SaccadeRecord, run_saccade, run_set
@@ -114,7 +114,7 @@ def test_registry():
     assert np.array_equal(r1.act(None), r2.act(None))
     with pytest.raises(ValueError, match="known policies"):
         registry.make_policy("nope")
-    spec = registry.PolicySpec("ghost", "agents.no_such_module", "X", "optimal-control", "")
+    spec = registry.PolicySpec("ghost", "eye_gym.agents.no_such_module", "X", "optimal-control", "")
     registry.POLICIES["ghost"] = spec
     try:
         assert not registry.module_available("ghost")
@@ -122,7 +122,7 @@ def test_registry():
             registry.make_policy("ghost")
     finally:
         del registry.POLICIES["ghost"]
-    if importlib.util.find_spec("agents.linear_qp") is not None:
+    if importlib.util.find_spec("eye_gym.agents.linear_qp") is not None:
         assert "linear-qp" in registry.available_policies()
 
 
@@ -175,7 +175,7 @@ def test_evaluate_reuses_saved_records(tmp_path, capsys):
 
 def test_evaluate_explicit_unavailable_policy_is_an_error(tmp_path, monkeypatch, capsys):
     ev = _load_evaluate()
-    spec = registry.PolicySpec("ghost", "agents.no_such_module", "X", "optimal-control", "")
+    spec = registry.PolicySpec("ghost", "eye_gym.agents.no_such_module", "X", "optimal-control", "")
     monkeypatch.setitem(registry.POLICIES, "ghost", spec)
     with pytest.raises(SystemExit) as e:
         ev.main(["--quick", "--policies", "ghost", "--no-figures", "-f", str(tmp_path / "o")])
@@ -223,7 +223,7 @@ def test_optimality_gap_and_rl_flags(env, tmp_path):
 
 
 def test_continuous_sequence_restarts_when_the_eye_leaves_the_range():
-    from agents.base import SaccadePolicy
+    from eye_gym.agents.base import SaccadePolicy
     from eye_gym.envs import BioEyeEnv
     from eye_gym.evaluation import run_set
     from eye_gym.saccade_sets import Saccade
@@ -256,7 +256,7 @@ def _saccade_J(folder: Path) -> dict:
 
 
 def test_fingerprint_names_what_differs(env):
-    from agents.linear_qp import LinearQPPolicy
+    from eye_gym.agents.linear_qp import LinearQPPolicy
     from eye_gym.evaluation import fingerprint_differences, group_fingerprint, policy_fingerprint
 
     fp = group_fingerprint(env, ZeroPolicy(), SACCADES, "zero", 0)
@@ -476,7 +476,7 @@ def test_gap_table_in_the_report(tmp_path, capsys, monkeypatch):
     ev = _load_evaluate()
     # a stand-in reference (the real plant-sqp takes seconds per saccade): the zero policy
     monkeypatch.setitem(registry.POLICIES, "plant-sqp", registry.PolicySpec(
-        "plant-sqp", "agents.base", "ZeroPolicy", "optimal-control", ""))
+        "plant-sqp", "eye_gym.agents.base", "ZeroPolicy", "optimal-control", ""))
     out = tmp_path / "o"
     assert ev.main([*QUICK, "--policies", "plant-sqp", "random", "-f", str(out)]) == 0
     text = capsys.readouterr().out

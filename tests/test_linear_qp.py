@@ -1,10 +1,10 @@
-"""The linear-QP reference controller (agents.linear_qp)."""
+"""The linear-QP reference controller (eye_gym.agents.linear_qp)."""
 
 import numpy as np
 import pytest
 
-from agents.linear_qp import CondensedQP, LinearQPPolicy, solve_fixed_horizon
 from eye_gym import rotations as rot
+from eye_gym.agents.linear_qp import CondensedQP, LinearQPPolicy, solve_fixed_horizon
 from eye_gym.cost import CostParams, episode_cost
 from eye_gym.envs import BioEyeEnv
 from eye_gym.models.linear import linearize

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.linear_qp import LinearQPPolicy, solve_fixed_horizon
-from agents.minvar_qp import MinVarQPPolicy, expected_terms, solve_minvar_horizon
+from eye_gym.agents.linear_qp import LinearQPPolicy, solve_fixed_horizon
+from eye_gym.agents.minvar_qp import MinVarQPPolicy, expected_terms, solve_minvar_horizon
 from eye_gym.cost import duration_cost
 from eye_gym.envs import BioEyeEnv
 from eye_gym.envs.vector import BioEyeVectorEnv

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.plant_sqp import (
+from eye_gym.agents.plant_sqp import (
     PlantMPCPolicy,
     PlantProblem,
     PlantSQPChainPolicy,

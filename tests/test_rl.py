@@ -22,7 +22,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: 
 
 import eye_gym  # noqa: E402,F401
 import train  # noqa: E402
-from agents.rl import (  # noqa: E402
+from eye_gym.agents.rl import (  # noqa: E402
     SHIPPED_DIR,
     FixedGoalWrapper,
     GoalCycleWrapper,
@@ -260,7 +260,7 @@ def test_batched_vec_env_equals_dummy_vec_env():
     seeds, bit for bit across autoresets, with and without potential shaping."""
     from stable_baselines3.common.monitor import Monitor
 
-    from agents.vec_env import BioEyeBatchedVecEnv
+    from eye_gym.agents.vec_env import BioEyeBatchedVecEnv
 
     n = 5
     for kw, shaped in (({}, False), ({"start_mode": "random"}, True)):

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import torch
 
-from agents.narx_sqp import NarxPlanner, NarxSQPPolicy
-from agents.plant_sqp import PlantProblem, PlantSQPPolicy
-from agents.sqp_common import (
+from eye_gym.agents.narx_sqp import NarxPlanner, NarxSQPPolicy
+from eye_gym.agents.plant_sqp import PlantProblem, PlantSQPPolicy
+from eye_gym.agents.sqp_common import (
     duration_grid,
     fit_coefficients,
     gaussian_basis,

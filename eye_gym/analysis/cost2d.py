@@ -17,7 +17,7 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from agents.linear_qp import LinearQPPolicy
+from eye_gym.agents.linear_qp import LinearQPPolicy
 from eye_gym.analysis.figures import listing_planes
 from eye_gym.analysis.tables import PAPER, analyse_group
 from eye_gym.envs import BioEyeEnv

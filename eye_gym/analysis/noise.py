@@ -35,8 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.base import OpenLoopPolicy
 from eye_gym import rotations as rot
+from eye_gym.agents.base import OpenLoopPolicy
 from eye_gym.analysis.figures import _new, save_figure
 from eye_gym.analysis.tables import PAPER, main_sequence_of, record_metrics
 from eye_gym.envs import BioEyeEnv
@@ -74,7 +74,7 @@ class _Replay(OpenLoopPolicy):
 
 
 def _policy(name: str):
-    from agents.registry import make_policy
+    from eye_gym.agents.registry import make_policy
 
     return make_policy(name)
 

@@ -2,7 +2,7 @@
 
 Every reader of an observation entry or an info array (the env's docstring table, the
 observation bounds, the compiled step kernel, the info dicts of the single and the batched env,
-the wrappers in ``agents.rl``) takes its indices from here, in the spirit of Gymnasium
+the wrappers in ``eye_gym.agents.rl``) takes its indices from here, in the spirit of Gymnasium
 Hopper-v5's ``observation_structure``::
 
     from eye_gym.envs.layout import OBS

@@ -1,8 +1,8 @@
 """Discrete adjoint (reverse mode) of the compiled RK4 plant and of the fixed-T saccade cost.
 
 :func:`cost_grad` returns ``lambda_A J_A + lambda_E J_E`` of a command sequence ``U`` (K, 6)
-(the fixed-T inner cost of the SQP controllers, :mod:`agents.sqp_common`) and its exact gradient
-``dJ/dU`` (K, 6): one forward pass that stores every physics step's RK4 stages, then one
+(the fixed-T inner cost of the SQP controllers, :mod:`eye_gym.agents.sqp_common`) and its exact
+gradient ``dJ/dU`` (K, 6): one forward pass that stores every physics step's RK4 stages, then one
 backward pass that pulls the adjoint through them. Cost: about 2-3 forward rollouts,
 independent of the number of commands.
 
