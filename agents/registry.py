@@ -60,8 +60,7 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
                "core, so not in the default list)", default=False),
     PolicySpec("plant-sqp", "eye_gym.agents.plant_sqp", "PlantSQPPolicy", "optimal-control",
                "the optimum on the true nonlinear plant (exact adjoint gradients, multi-start; "
-               "the optimality reference; continuous sequences re-solve the pretension)",
-               default=False),
+               "the optimality reference; continuous sequences re-solve the pretension)"),
     PolicySpec("plant-sqp-chain", "eye_gym.agents.plant_sqp", "PlantSQPChainPolicy",
                "optimal-control",
                "plant-sqp in the paper's chained continuous sequences (state and command carried "
@@ -79,10 +78,11 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
 )}
 
 DEFAULT_POLICIES: tuple[str, ...] = tuple(n for n, s in POLICIES.items() if s.default)
-"""What ``evaluate.py`` runs without ``--policies`` (unavailable ones are skipped). ``narx-sqp``
-(~2 s of CPU per saccade) and the plant optima (``plant-sqp`` ~1 s per saccade on an unloaded
-core, ``plant-sqp-chain``, ``plant-mpc``) are left out: the paper and held-out sets in two
-sequences are 96 saccades, which does not fit the 2-minute default run (ask for them by name)."""
+"""What ``evaluate.py`` runs without ``--policies`` (unavailable ones are skipped). ``plant-sqp``
+is in it (~1.6 s of CPU per saccade, the default run's 48 saccades in about 40 s on two worker
+processes), so every default run reports each policy's optimality gap. ``narx-sqp`` (~2-10 s per
+saccade), ``minvar-qp`` (meaningful with ``motor_noise`` only), ``plant-sqp-chain`` and
+``plant-mpc`` are asked for by name."""
 
 
 def module_available(name: str) -> bool:
