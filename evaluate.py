@@ -71,6 +71,7 @@ from eye_gym.evaluation import (  # noqa: E402
     GroupTask,
     RecordFileError,
     atomic_write,
+    current_umask,
     fingerprint_differences,
     group_fingerprint,
     load_records,
@@ -420,6 +421,8 @@ def swap_in(tmp: Path, out: Path) -> None:
         old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
         os.replace(out, old / "run")
     try:
+        # mkdtemp creates 0700; the run folder gets the mode a plain mkdir would have given it
+        os.chmod(tmp, 0o777 & ~current_umask())
         os.replace(tmp, out)
     except OSError:
         if old is not None:  # put the earlier run back

@@ -448,6 +448,13 @@ class RecordFileError(ValueError):
     """A record file that cannot be read back (truncated, not JSON, not records)."""
 
 
+def current_umask() -> int:
+    """The process's file-mode creation mask (read by setting and restoring it)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path: str | Path, data: bytes | str) -> Path:
     """Write ``data`` to ``path`` so that readers see the old file or the whole new one, never
     a part: a temporary file in the same folder (so the rename stays on one file system),
@@ -461,6 +468,8 @@ def atomic_write(path: str | Path, data: bytes | str) -> Path:
             f.write(blob)
             f.flush()
             os.fsync(f.fileno())
+        # mkstemp creates 0600; the result gets the mode a plain open() would have given it
+        os.chmod(tmp, 0o666 & ~current_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

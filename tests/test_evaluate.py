@@ -155,6 +155,16 @@ def test_evaluate_quick_writes_outputs(tmp_path, capsys):
                  "fig16_pulling_directions.png"):
         assert name in pngs
     assert (out / "report.txt").read_text().count("==") > 4
+    # the atomic writes (temp file, temp folder) leave the modes a plain open()/mkdir would give
+    umask = ev.current_umask()
+    assert (out.stat().st_mode & 0o777) == 0o777 & ~umask
+    for f in (out / "report.txt", out / "saccades.csv", out / "figures" / pngs_dir(out)):
+        assert (f.stat().st_mode & 0o777) == 0o666 & ~umask, f
+
+
+def pngs_dir(out: Path) -> Path:
+    """One PNG of the run, relative to its figures folder."""
+    return next((out / "figures").rglob("*.png")).relative_to(out / "figures")
 
 
 def test_evaluate_reuses_saved_records(tmp_path, capsys):
