@@ -45,9 +45,10 @@ def test_case2_ends_about_30_deg_right():
     assert abs(az - az_c) < 5.8e-4 and abs(el - el_c) < 9e-6
 
 
-def test_pretension_at_primary_matches_authors():
-    u = EyePlant().pretension()
-    assert np.abs(u - AUTHORS_PRETENSION).max() < 7.5e-8  # rad, measured 2.5e-8
+@pytest.mark.parametrize("method", ["active-set", "slsqp"])
+def test_pretension_at_primary_matches_authors(method):
+    u = EyePlant().pretension(method=method)
+    assert np.abs(u - AUTHORS_PRETENSION).max() < 7.5e-8  # rad, measured 2.5e-8 (both methods)
     f = EyePlant().tension([1, 0, 0, 0], u)
     # eye-plant.md gives the tensions to 0.01 N; measured max deviation 0.0035 N
     np.testing.assert_allclose(f, [6.40, 6.34, 6.39, 5.82, 6.89, 7.07], atol=0.0105, rtol=0)
@@ -93,6 +94,79 @@ def test_pretension_holds_eye_still(azel, deadzone):
         assert u[a] + u[b] >= 4.0 - 1.3e-14
     traj = plant.rollout(np.tile(u, (1000, 1)), PlantState.at_rest(q))
     assert rot.quat_angle_deg(traj.quat, q).max() < 8.6e-13
+
+
+def _pretension_module():
+    import sys
+
+    import eye_gym.plant.pretension  # noqa: F401  (the package re-exports the function's name)
+
+    return sys.modules["eye_gym.plant.pretension"]
+
+
+def test_certified_pretension_equals_slsqp(monkeypatch):
+    """The certified working-set solve is the SLSQP + polish optimum, and raises exactly where it
+    raises, at random orientations within the 40 deg range (10 deg torsion either way), theta in
+    [0.5, 2.5] rad and u_max 4 or 3.2 rad (so the motor bounds and infeasibility occur)."""
+    mod = _pretension_module()
+    calls = {"dual": 0, "slsqp": 0}
+    dual, minimize = mod._dual_active_set, mod.minimize
+
+    def counted_dual(*a):
+        calls["dual"] += 1
+        return dual(*a)
+
+    def counted_minimize(*a, **kw):
+        calls["slsqp"] += 1
+        return minimize(*a, **kw)
+
+    monkeypatch.setattr(mod, "_dual_active_set", counted_dual)
+    monkeypatch.setattr(mod, "minimize", counted_minimize)
+    plant = EyePlant()
+    rng = np.random.default_rng(0)
+    worst, n_infeasible, fast_slsqp, n_dual_feasible = 0.0, 0, 0, 0
+    for _ in range(400):
+        ecc, ang = 40.0 * np.sqrt(rng.uniform()), np.radians(rng.uniform(0.0, 360.0))
+        half = np.radians(rng.uniform(-10.0, 10.0)) / 2
+        q = rot.quat_mul(rot.listing_quat(ecc * np.cos(ang), ecc * np.sin(ang)),
+                         np.array([np.cos(half), np.sin(half), 0.0, 0.0]))
+        kw = dict(theta=rng.uniform(0.5, 2.5), u_max=float(rng.choice([4.0, 3.2])))
+        before = dict(calls)
+        try:
+            fast, fast_err = plant.pretension(q, **kw), None
+        except NoEquilibriumError as e:
+            fast, fast_err = None, str(e)
+        used_slsqp = calls["slsqp"] > before["slsqp"]
+        used_dual = calls["dual"] > before["dual"]
+        try:
+            ref, ref_err = plant.pretension(q, method="slsqp", **kw), None
+        except NoEquilibriumError as e:
+            ref, ref_err = None, str(e)
+        assert fast_err == ref_err  # both raise, with the same message, or neither
+        if ref is None:
+            n_infeasible += 1
+            continue
+        fast_slsqp += used_slsqp
+        n_dual_feasible += used_dual
+        worst = max(worst, float(np.abs(fast - ref).max()))
+    assert worst < 3e-11  # rad, measured 1.26e-11 (the same over 3,000 such cases)
+    # measured: 23 infeasible, 41 feasible ones solved by the dual active-set method (the start
+    # working set failed there), and no feasible case fell back to SLSQP
+    assert n_infeasible >= 10 and n_dual_feasible >= 20 and fast_slsqp == 0
+
+
+def test_pretension_geometry_matches_the_plant():
+    """The solver's one-matrix geometry equals the plant's moment arms and taut tensions."""
+    mod = _pretension_module()
+    plant = EyePlant()
+    q = rot.quat_normalize(np.array([0.9, 0.1, -0.2, 0.3]))
+    u = plant.pretension(rot.listing_quat(10.0, 5.0))
+    c, g, A = mod._geometry(plant, q)
+    # measured: 0 N m/N and 2.2e-15 N (tensions 2.7-9.7 N: one rounding)
+    assert np.abs(A - plant.moment_arms(q)).max() < 1e-15
+    assert np.abs(c + g * u - plant.tension(q, u)).max() < 6.7e-15
+    with pytest.raises(ValueError, match="method must be one of .*'slsqp'.*got 'qp'"):
+        plant.pretension(method="qp")
 
 
 def test_no_equilibrium_is_a_clear_error():

@@ -5,9 +5,17 @@
 
 At a fixed orientation every tension is affine in u while the cable is taut
 (f_m = k (len_m + d_m + r u_m - l0_m) / l0_m) and the elastic torque is linear in the tensions
-(tau_k = A(q) f, A the moment arms), so with f >= margin > 0 this is a small convex QP. It is solved
-with SLSQP and then polished exactly on its active set (KKT system), so the answer is accurate
-to machine precision.
+(tau_k = A(q) f, A the moment arms), so with f >= margin > 0 this is a small strictly convex QP.
+
+It is solved exactly by a few equality-constrained solves on a working set of active constraints
+(start: the three pair constraints, active at primary position; then drop the most negative
+multiplier or add the most violated constraint), and the result is accepted only with a KKT
+certificate: every constraint met, every active constraint's multiplier >= 0. For a strictly
+convex QP that certificate proves the point is the unique optimum, so no guess can change the
+answer. Where no certificate is found within a few working sets (for example an infeasible
+orientation) the solve falls back to SLSQP, then polished exactly on its active set; that path
+also decides infeasibility (:class:`NoEquilibriumError`). The fast path takes about 1/40 of the
+SLSQP path's time (benchmarks/bench_pretension.py).
 """
 
 from __future__ import annotations
@@ -15,27 +23,53 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import minimize
 
-from eye_gym import rotations as rot
 from eye_gym.params import ANTAGONIST_PAIRS, MOTOR_MAX
+
+METHODS = ("active-set", "slsqp")
+"""The ``method`` values of :func:`pretension`."""
+
+_START_SET = (6, 7, 8)
+"""Initial working set of :func:`_certified_solve`: the three pair constraints (rows 6-8 of
+Gi u >= hi), the active set at primary position with the default theta = 2 rad."""
+_DIAG = np.arange(6)
+_G_TEMPLATE = np.zeros((21, 6))
+for _j, (_a, _b) in enumerate(ANTAGONIST_PAIRS):
+    _G_TEMPLATE[6 + _j, [_a, _b]] = 1.0
+_G_TEMPLATE[9:15] = np.eye(6)
+_G_TEMPLATE[15:] = -np.eye(6)
+_G_TEMPLATE.setflags(write=False)
+"""Constant rows of the inequality matrix (see :func:`pretension`); rows 0-5 get the tension
+slopes on their diagonal per call."""
 
 
 class NoEquilibriumError(ValueError):
     """No tensioned equilibrium exists at the requested orientation."""
 
 
-def _affine_tension(plant, quat):
-    """Tension f = c + g * u (N) valid while taut, at the unit quaternion ``quat``."""
+def _geometry(plant, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tension f = c + g * u (N) valid while taut, and the (3, 6) moment arms A (m), at the unit
+    quaternion ``quat``: one rotation matrix for both (the plant's own helpers build it twice;
+    the formula is that of :func:`eye_gym.rotations.quat_to_matrix`, written out for one
+    quaternion because its broadcasting costs more than the whole solve)."""
     p = plant.params
-    R = rot.quat_to_matrix(quat)
-    free = np.linalg.norm(p.head_points @ R - p.eye_points, axis=1)
+    w, x, y, z = (float(v) for v in quat)
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    d = p.head_points @ R - p.eye_points
+    free = np.sqrt(np.einsum("ij,ij->i", d, d))
     l0 = p.rest_length
     c = p.cable_k * (free + p.extra_length - l0) / l0
     g = p.cable_k * p.spindle_radius / l0
-    return c, g
+    e, v = p.eye_points, d / free[:, None]
+    A = np.array([e[:, 1] * v[:, 2] - e[:, 2] * v[:, 1],
+                  e[:, 2] * v[:, 0] - e[:, 0] * v[:, 2],
+                  e[:, 0] * v[:, 1] - e[:, 1] * v[:, 0]])  # rows of e x v
+    return c, g, A
 
 
 def pretension(plant, quat=(1.0, 0.0, 0.0, 0.0), theta: float = 2.0, margin: float = 0.1,
-               u_max: float = MOTOR_MAX) -> np.ndarray:
+               u_max: float = MOTOR_MAX, method: str = "active-set") -> np.ndarray:
     """Motor angles (rad, IR..SO) that hold the eye still at ``quat`` with all cables taut.
 
     Args:
@@ -44,15 +78,21 @@ def pretension(plant, quat=(1.0, 0.0, 0.0, 0.0), theta: float = 2.0, margin: flo
         theta: minimum mean motor angle of each antagonist pair (rad); the paper: about 2.
         margin: minimum tension of every cable (N).
         u_max: upper motor bound (rad); the paper's Eq. (22) has none, we keep the env's range.
+        method: ``"active-set"`` (default): the certified working-set solve, SLSQP only where
+            it finds no certificate; ``"slsqp"``: always SLSQP + polish (the reference path,
+            kept for tests and benchmarks). Both give the same optimum.
 
     Raises:
         TypeError: if ``quat`` is complex, a string or an object array.
         ValueError: if ``quat`` is not a finite non-zero (4,) quaternion, or ``theta``,
-            ``margin`` or ``u_max`` is not finite and positive (``theta`` >= 0).
+            ``margin`` or ``u_max`` is not finite and positive (``theta`` >= 0), or
+            ``method`` is not one of the two above.
         NoEquilibriumError: if no command in [0, u_max] satisfies the constraints there.
     """
     from eye_gym.plant.plant import check_quat
 
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     quat = check_quat(quat)
     for name, v, lo_ok in (("theta", theta, True), ("margin", margin, False),
                            ("u_max", u_max, False)):
@@ -65,21 +105,24 @@ def pretension(plant, quat=(1.0, 0.0, 0.0, 0.0), theta: float = 2.0, margin: flo
                 f"{name} must be finite and {'>= 0' if lo_ok else '> 0'} "
                 f"(rad for theta and u_max, N for margin), got {v!r}")
     theta, margin, u_max = float(theta), float(margin), float(u_max)
-    c, g = _affine_tension(plant, quat)
-    A = plant.moment_arms(quat)  # (3, 6)
+    c, g, A = _geometry(plant, quat)
     Aeq = A * g  # torque = A (c + g u) = A c + (A g) u
     beq = -A @ c
-    # inequalities G u >= h
-    rows = [np.diag(g)]
-    rhs = [margin - c]
-    for a, b in ANTAGONIST_PAIRS:
-        r = np.zeros(6)
-        r[a] = r[b] = 1.0
-        rows.append(r[None])
-        rhs.append(np.array([2.0 * theta]))
-    G = np.vstack(rows)
-    h = np.concatenate(rhs)
+    # every inequality as a row of Gi u >= hi: tension margins (6), pair sums (3), u >= 0 (6),
+    # -u >= -u_max (6); SLSQP takes the first 9 rows and the bounds separately
+    Gi = _G_TEMPLATE.copy()
+    Gi[_DIAG, _DIAG] = g
+    hi = np.empty(len(Gi))
+    hi[:6] = margin - c
+    hi[6:9] = 2.0 * theta
+    hi[9:15] = 0.0
+    hi[15:] = -u_max
+    G, h = Gi[:9], hi[:9]
 
+    if method == "active-set":
+        u = _certified_solve(Aeq, beq, Gi, hi)
+        if u is not None:
+            return u
     u0 = np.full(6, theta)
     res = minimize(
         lambda u: u @ u, u0, jac=lambda u: 2 * u, method="SLSQP",
@@ -133,3 +176,114 @@ def _polish(u, Aeq, beq, G, h, u_max):
             and up @ up <= u @ u + 1e-9):
         return up
     return u
+
+
+def _certified_solve(Aeq: np.ndarray, beq: np.ndarray, Gi: np.ndarray,
+                     hi: np.ndarray) -> np.ndarray | None:
+    """min |u|^2 s.t. Aeq u = beq, Gi u >= hi, exactly, or None.
+
+    First the working set :data:`_START_SET` (one small solve; it is the answer at most
+    orientations), else the active set found by :func:`_dual_active_set`. On a working set W the
+    equality-constrained problem min |u|^2 s.t. C u = d has u = C^T y with (C C^T) y = d and
+    multipliers 2 y; the point is returned only when it meets every constraint (to 1e-12,
+    relative) with every inequality multiplier of W >= 0. These are the KKT conditions,
+    sufficient for this strictly convex QP, so a returned point is its unique optimum.
+
+    Args:
+        Aeq, beq: (3, 6) and (3,) zero-torque equalities.
+        Gi, hi: (21, 6) and (21,) inequalities (tension margins, pair sums, both motor bounds).
+
+    Returns:
+        The (6,) optimum (rad), or None where no certificate was found (SLSQP decides then).
+    """
+    tol = 1e-12 * max(1.0, float(np.abs(hi).max()), float(np.abs(beq).max()))
+    u = _kkt_point(Aeq, beq, Gi, hi, list(_START_SET), tol)
+    if u is None:
+        work = _dual_active_set(Aeq, beq, Gi, hi, tol)
+        if work is not None:
+            u = _kkt_point(Aeq, beq, Gi, hi, work, tol)
+    return u
+
+
+def _kkt_point(Aeq, beq, Gi, hi, work: list[int], tol: float) -> np.ndarray | None:
+    """The minimiser of |u|^2 on the working set ``work`` (rows of Gi u >= hi held as
+    equalities, with Aeq u = beq), if it is certified optimal (see :func:`_certified_solve`)."""
+    C = np.concatenate((Aeq, Gi[work]))
+    d = np.concatenate((beq, hi[work]))
+    try:
+        y = np.linalg.solve(C @ C.T, d)
+    except np.linalg.LinAlgError:
+        return None
+    u = C.T @ y
+    if np.abs(C @ u - d).max() > tol:
+        return None  # dependent or ill-conditioned set: no certificate
+    lam = y[Aeq.shape[0]:]
+    if lam.size and lam.min() < -1e-12 * max(1.0, float(np.abs(y).max())):
+        return None
+    slack = Gi @ u - hi
+    slack[work] = 0.0
+    return u if slack.min() >= -tol else None
+
+
+def _dual_active_set(Aeq, beq, Gi, hi, tol: float) -> list[int] | None:
+    """Active set of min 1/2 |u|^2 s.t. Aeq u = beq, Gi u >= hi by the dual method of
+    Goldfarb and Idnani (Math. Programming 27, 1983), here with the identity Hessian.
+
+    From the unconstrained minimum u = 0 it adds one violated constraint at a time (the
+    equalities first), moving u along the projected normal and dropping an active inequality
+    whose multiplier reaches zero; every iterate is the optimum of the constraints added so far,
+    so it ends after finitely many steps. Dense small solves replace the method's factor updates.
+
+    Returns:
+        The active rows of ``Gi`` (indices), or None where it detects infeasibility or
+        degeneracy within its step budget (the caller then falls back to SLSQP).
+    """
+    u = np.zeros(6)
+    rows: list[np.ndarray] = []  # active normals (equalities sign-flipped so that s < 0)
+    ids: list[int] = []  # -1 for an equality, else the row of Gi
+    lam: list[float] = []
+    n_eq = Aeq.shape[0]
+    for step in range(60):
+        if step < n_eq:
+            n_p, b_p, p = Aeq[step], float(beq[step]), -1
+            if n_p @ u - b_p > 0.0:
+                n_p, b_p = -n_p, -b_p
+        else:
+            s = Gi @ u - hi
+            s[[i for i in ids if i >= 0]] = np.inf
+            p = int(np.argmin(s))
+            if s[p] >= -tol:
+                return [i for i in ids if i >= 0]
+            n_p, b_p = Gi[p], float(hi[p])
+        lam_p = 0.0
+        while True:
+            if rows:
+                N = np.array(rows)
+                try:
+                    r = np.linalg.solve(N @ N.T, N @ n_p)
+                except np.linalg.LinAlgError:
+                    return None
+                z = n_p - N.T @ r
+            else:
+                r = np.zeros(0)
+                z = n_p.copy()
+            t1, drop = np.inf, -1
+            for j, i in enumerate(ids):
+                if i >= 0 and r[j] > 1e-14 and lam[j] / r[j] < t1:
+                    t1, drop = lam[j] / r[j], j
+            zn = float(z @ n_p)
+            t2 = -(float(n_p @ u) - b_p) / zn if zn > 1e-14 * float(n_p @ n_p) else np.inf
+            if not np.isfinite(min(t1, t2)):
+                return None  # no step improves the dual: infeasible (or degenerate)
+            t = min(t1, t2)
+            if np.isfinite(t2):
+                u = u + t * z
+            lam = [lj - t * rj for lj, rj in zip(lam, r, strict=True)]
+            lam_p += t
+            if t2 <= t1:
+                rows.append(n_p)
+                ids.append(p)
+                lam.append(lam_p)
+                break
+            del rows[drop], ids[drop], lam[drop]
+    return None
