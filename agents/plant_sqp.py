@@ -74,6 +74,9 @@ FAST_SEARCH = {"refine": 1, "starts": ("warm", "paper"), "polish": 2, "walkers":
 """A cheaper :func:`optimise` setting (about 1/3 of the default's inner solves; re-plans,
 relabelling many states): multi-start at one duration, one walker."""
 
+WALK_SOLVES = ("basis", "stretch", "basis_raw")
+"""The inner solves of each step of the walk in T (see :func:`optimise`'s ``walk_solves``)."""
+
 DEFAULT_STARTS = ("warm", "prev", "paper", "jitter")
 """The multi-start's default kinds (``"hold"`` starts in the dead zone at rest, where the
 gradient is zero, so it never moves from a resting start)."""
@@ -208,7 +211,8 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
              scan_maxiter: int = 40, maxiter: int = 150, ftol: float = 1e-10,
              method: str = "L-BFGS-B", c_basis: float = C_BASIS, polish: int = 3,
              raw_polish: bool = True, max_walk: int = 6, walk_radius: int = 2, walkers: int = 2,
-             restarts: int = 0,
+             restarts: int = 1, scan_stop: float | None = 0.02,
+             walk_solves: tuple[str, ...] = WALK_SOLVES, maxls: int = 5,
              polish_method: str | None = None,
              durations: list[int] | None = None, seed: int = 0) -> dict:
     """Alg. 1 with multi-start on ``prob``; returns the best plan by true cost and a log.
@@ -236,6 +240,19 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
         walkers: walks from the best plan and from the best ones at other planning durations
             (at least 2 samples apart).
         restarts: restarts of an inner solve whose line search stalled (at a kink or jump).
+        scan_stop: end the scan (step 1) after two durations in a row whose scan J exceeds the
+            best scan J so far by more than this fraction (J rises with T past the optimum, and
+            the long durations are the most expensive ones); None scans every duration.
+        walk_solves: the inner solves of each walk step at a neighbouring duration, from the
+            walker's plan time-stretched to it (:data:`WALK_SOLVES`: ``"basis"`` in the basis,
+            ``"stretch"`` per sample, ``"basis_raw"`` per sample from the basis solution).
+        maxls: L-BFGS-B's most line-search steps per iteration
+            (:func:`eye_gym.agents.sqp_common.solve_inner`). Most inner solves end in a line
+            search that fails at a jump of the cost (the dead zone); 5 instead of SciPy's 20
+            wastes fewer rollouts there, and ``restarts=1`` recovers what the shorter searches
+            lose (measured on the 48 zero-start saccades: 3,386 instead of 5,413 gradients per
+            saccade, no J worse than the committed results by more than 1.3e-5;
+            ``benchmarks/check_plant_sqp.py``).
         polish_method: inner method of step 3 (default ``method``).
         durations: planning durations (samples from the state) instead of the grid.
         seed: generator of the ``"jitter"`` starts.
@@ -248,6 +265,9 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
     for k in starts:
         if k not in START_KINDS:
             raise ValueError(f"unknown start kind {k!r}; choose from {START_KINDS}")
+    for k in walk_solves:
+        if k not in WALK_SOLVES:
+            raise ValueError(f"unknown walk solve {k!r}; choose from {WALK_SOLVES}")
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
     W = prob.cost.window
@@ -283,7 +303,8 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
         M0 = np.clip(U0, 0.0, prob.u_max).T if raw else fit_coefficients(U0, Phi, prob.u_max)
         fg = prob.fun_grad(T)
         meth = (polish_method or method) if kind == "polish" else method
-        res = solve_inner(fg, Phi, M0, prob.u_max, maxiter=iters, ftol=ftol, T=T, method=meth)
+        res = solve_inner(fg, Phi, M0, prob.u_max, maxiter=iters, ftol=ftol, T=T, method=meth,
+                          maxls=maxls)
         nit, secs, J0 = res.nit, res.seconds, res.J_init
         # the cost has kinks (slack cables) and jumps (the dead zone); L-BFGS-B's line search
         # stalls at them ("ABNORMAL"), and a restart with a fresh Hessian model often goes on
@@ -292,7 +313,7 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
                 break
             M1 = res.commands.T if raw else fit_coefficients(res.commands, Phi, prob.u_max)
             r2 = solve_inner(fg, Phi, M1, prob.u_max, maxiter=iters - nit, ftol=ftol, T=T,
-                             method=meth)
+                             method=meth, maxls=maxls)
             nit, secs = nit + r2.nit, secs + r2.seconds
             if r2.J_plan >= res.J_plan - 1e-12 * abs(res.J_plan):
                 break
@@ -310,7 +331,10 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
     # 1. scan
     scan: dict[int, tuple[np.ndarray, float]] = {}
     prev = None
+    J_scan_best, n_above = np.inf, 0
     for T in grid:
+        if scan_stop is not None and n_above >= 2:
+            break
         K = T + W
         inits = [U for U in (_initial_plan("warm", K, prob, best_warm, None, rng),
                              _initial_plan("prev", K, prob, None, prev, rng)) if U is not None]
@@ -320,6 +344,9 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
         U, J = solve(T, U0, False, f"scan T={T}", "scan", scan_maxiter)
         scan[T] = (U, J)
         prev = U
+        n_above = n_above + 1 if J > J_scan_best * (1.0 + (scan_stop or 0.0)) else 0
+        J_scan_best = min(J_scan_best, J)
+    grid = [T for T in grid if T in scan]
     # 2. multi-start at the most promising durations
     order = sorted(grid, key=lambda T: scan[T][1])
     chosen = order if refine is None else order[:max(0, int(refine))]
@@ -361,10 +388,16 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
                     if 1 <= T <= prob.t_max_left and T not in done:
                         done.add(T)
                         U0 = stretch_plan(Uc, Tc, T, W)
-                        Ub, Jb = solve(T, U0, False, f"walk T={T}", "polish", maxiter)
-                        for Ux, Jx in ((Ub, Jb),
-                                       solve(T, U0, True, f"walk raw T={T}", "polish", maxiter),
-                                       solve(T, Ub, True, f"walk raw T={T}", "polish", maxiter)):
+                        tries = []
+                        if "basis" in walk_solves:
+                            tries.append(solve(T, U0, False, f"walk T={T}", "polish", maxiter))
+                        if "stretch" in walk_solves:
+                            tries.append(solve(T, U0, True, f"walk raw T={T}", "polish",
+                                               maxiter))
+                        if "basis_raw" in walk_solves and tries and "basis" in walk_solves:
+                            tries.append(solve(T, tries[0][0], True, f"walk raw T={T}",
+                                               "polish", maxiter))
+                        for Ux, Jx in tries:
                             if Jx < Jc and (step is None or Jx < step[0]):
                                 step = (Jx, T, Ux)
                 if step is None:

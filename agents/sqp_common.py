@@ -104,7 +104,7 @@ class InnerResult:
 
 def solve_inner(fun_grad_U: Callable[[np.ndarray], tuple[float, np.ndarray]], Phi: np.ndarray,
                 M0: np.ndarray, u_max: float, maxiter: int = 100, ftol: float = 1e-7,
-                T: int = 0, method: str = "SLSQP") -> InnerResult:
+                T: int = 0, method: str = "SLSQP", maxls: int = 20) -> InnerResult:
     """Minimise ``J(U)`` over the basis coefficients with SciPy SLSQP (or L-BFGS-B).
 
     Args:
@@ -116,6 +116,8 @@ def solve_inner(fun_grad_U: Callable[[np.ndarray], tuple[float, np.ndarray]], Ph
         ftol: SLSQP's relative tolerance on J.
         method: ``"SLSQP"`` (the paper's SQP) or ``"L-BFGS-B"`` (bounds only, as here, make a
             projected quasi-Newton method applicable; much cheaper per iteration).
+        maxls: L-BFGS-B's most line-search steps per iteration (SciPy's default 20); at the
+            cost's jumps (dead zone) a failing line search spends all of them.
     """
     if method not in ("SLSQP", "L-BFGS-B"):
         raise ValueError(f"method must be 'SLSQP' or 'L-BFGS-B', got {method!r}")
@@ -136,7 +138,7 @@ def solve_inner(fun_grad_U: Callable[[np.ndarray], tuple[float, np.ndarray]], Ph
     J0 = fg(m0)[0]
     opts = {"maxiter": int(maxiter), "ftol": float(ftol)}
     if method == "L-BFGS-B":
-        opts = {"maxiter": int(maxiter), "ftol": float(ftol), "gtol": 1e-9}
+        opts = {"maxiter": int(maxiter), "ftol": float(ftol), "gtol": 1e-9, "maxls": int(maxls)}
     res = minimize(fg, m0, jac=True, method=method, bounds=[(0.0, u_max)] * m0.size,
                    options=opts)
     m = np.clip(res.x, 0.0, u_max)

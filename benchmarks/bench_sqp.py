@@ -1,7 +1,7 @@
 """Benchmark of narx-sqp (full 10-duration search) and plant-sqp on a few saccades.
 
     PYTHONPATH=. python benchmarks/bench_sqp.py [--quick] [--no-plant] [--no-narx]
-        [--json out.json]
+        [--plant-configs NAME ...] [--json out.json]
 
 Prints, per saccade and configuration: planning time, planned cost, the env's true cost J
 (-return), the measured saccade end T, the final gaze error and the SLSQP iterations; then
@@ -33,6 +33,8 @@ GOALS = {"10 deg right": (10.0, 0.0), "22 deg right": (22.0, 0.0),
          "15 deg oblique (up-right)": (10.6, 10.6)}
 PLANT_CONFIGS = {
     "default (L-BFGS-B)": {},
+    # the default before the scan's early stop and the shorter line searches
+    "full scan, maxls 20": dict(scan_stop=None, maxls=20, restarts=0),
     "FAST_SEARCH": FAST_SEARCH,
     "SLSQP": dict(method="SLSQP"),
     "multi-start at every T": dict(refine=None),
@@ -82,8 +84,14 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="only the paper config, one saccade")
     ap.add_argument("--no-plant", action="store_true", help="skip plant-sqp")
     ap.add_argument("--no-narx", action="store_true", help="skip the narx-sqp configurations")
+    ap.add_argument("--plant-configs", nargs="+", default=None, metavar="NAME",
+                    help=f"plant-sqp configurations to run (default all: {list(PLANT_CONFIGS)})")
     ap.add_argument("--json", default="")
     args = ap.parse_args()
+    for name in args.plant_configs or ():
+        if name not in PLANT_CONFIGS:
+            ap.error(f"--plant-configs: unknown configuration {name!r}; choose from "
+                     f"{list(PLANT_CONFIGS)}")
     torch.set_num_threads(1)
     env = BioEyeEnv()
     goals = dict(list(GOALS.items())[:1]) if args.quick else GOALS
@@ -109,6 +117,8 @@ def main() -> None:
         # compile the adjoint outside the timings
         episode(env, PlantSQPPolicy(d=1, maxiter=2, scan_maxiter=2), (5.0, 0.0))
         plant_cfgs = dict(list(PLANT_CONFIGS.items())[:1]) if args.quick else PLANT_CONFIGS
+        if args.plant_configs:
+            plant_cfgs = {k: PLANT_CONFIGS[k] for k in args.plant_configs}
         print(f"\n{'saccade':28s} {'policy':24s} {'plan s':>7s} {'lqp s':>7s} {'ratio':>6s} "
               f"{'J_env':>8s} {'gap':>7s} {'T ms':>6s} {'err':>6s}")
         for gname, goal in goals.items():
