@@ -1,7 +1,8 @@
 """plant-sqp against its committed results: J per saccade no worse than docs/results (issue 11).
 
     PYTHONPATH=. python benchmarks/check_plant_sqp.py [--sets paper heldout]
-        [--sequences zero continuous] [--limit N] [--policy plant-sqp] [--csv out.csv]
+        [--sequences zero continuous] [--limit N] [--policy plant-sqp] [--search JSON]
+        [--csv out.csv]
 
 Plays ``--policy`` through the episode runner (:func:`eye_gym.evaluation.run_set`) on the
 sets and sequences, and compares each saccade's J with the row of the same policy name (default
@@ -9,7 +10,10 @@ sets and sequences, and compares each saccade's J with the row of the same polic
 mean old and new J, the mean and largest change, how many saccades are worse by more than
 ``--tol`` (1e-4), the planning time per saccade with linear-qp's on the same saccades (the
 anchor, same run) and the spread of the multi-start optima (per saccade: worst and median minus
-best over the start kinds). Exit status 1 when a saccade is worse than ``--tol``.
+best over the start kinds). ``--search`` passes :func:`~eye_gym.agents.plant_sqp.optimise`
+arguments to the policy (e.g. ``'{"scan_stop": null, "maxls": 20, "restarts": 0}'``, the
+default before issue 11's speed-up), to time and score another configuration. Exit status 1
+when a saccade is worse than ``--tol``.
 
 In continuous sequences each saccade starts where this run's previous one ended, so its start is
 not exactly the committed run's; the comparison there is per position in the sequence.
@@ -19,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import os
 import sys
 import time
@@ -53,15 +58,23 @@ def main() -> int:
     ap.add_argument("--policy", default="plant-sqp")
     ap.add_argument("--reference", default="plant-sqp",
                     help="policy name of the committed rows to compare with")
+    ap.add_argument("--search", default="{}",
+                    help="JSON object of optimise() arguments for the policy")
     ap.add_argument("--tol", type=float, default=1e-4)
     ap.add_argument("--csv", default="", help="write per-saccade rows here")
     ap.add_argument("--no-anchor", action="store_true", help="skip the linear-qp timing")
     args = ap.parse_args()
     if args.limit < 0:
         ap.error(f"--limit must be >= 0, got {args.limit}")
+    try:
+        search = json.loads(args.search)
+    except json.JSONDecodeError as e:
+        ap.error(f"--search must be a JSON object, got {args.search!r} ({e})")
+    if not isinstance(search, dict):
+        ap.error(f"--search must be a JSON object, got {args.search!r}")
     ref = committed(ROOT / "docs" / "results" / "saccades.csv", args.reference)
     env = BioEyeEnv()
-    warm = make_policy(args.policy)  # compile the kernels outside the timings
+    warm = make_policy(args.policy, **search)  # compile the kernels outside the timings
     run_set(env, warm, get_set("paper").saccades[:1], "zero", progress=False)
     rows = []
     bad = 0
@@ -72,7 +85,7 @@ def main() -> int:
         sset = get_set(set_name)
         items = sset.saccades[:args.limit] if args.limit else sset.saccades
         for seq in args.sequences:
-            pol = make_policy(args.policy)
+            pol = make_policy(args.policy, **search)
             t0 = time.perf_counter()
             recs = run_set(env, pol, items, seq, progress=False, set_name=set_name)
             wall = time.perf_counter() - t0
