@@ -218,7 +218,8 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
     """Alg. 1 with multi-start on ``prob``; returns the best plan by true cost and a log.
 
     1. Scan: at every planning duration one inner solve (``scan_maxiter`` iterations) from the
-       cheaper (fixed-T cost) of the best warm start and the previous duration's solution.
+       cheaper (fixed-T cost) of the best warm start and the previous duration's solution,
+       shortest first, until J has risen past ``scan_stop`` twice in a row.
     2. Multi-start: at the ``refine`` durations whose scan plans have the lowest true cost (all
        of them with ``refine=None``), one solve (``maxiter``) from each start kind in ``starts``
        plus the scan's own plan (``"scan"``).

@@ -125,3 +125,29 @@ def test_optimal_plan_rejects_bad_state(env):
         optimal_plan(env, (5.0, 0.0), np.zeros(5), env.u_hold)
     with pytest.raises(ValueError, match="elapsed"):
         optimal_plan(env, (5.0, 0.0), env.start_state.to_vector(), env.u_hold, elapsed=500)
+
+
+def test_scan_stops_after_two_durations_above_its_best(env):
+    from eye_gym.agents.plant_sqp import optimise
+
+    env.reset(options={"goal": (5.0, 0.0), "start": "zero"})
+    prob = PlantProblem.from_env(env)
+    kw = dict(d=10, scan_maxiter=10, refine=0, raw_polish=False)
+
+    def scan_J(res):
+        return [e["J_true"] for e in res["log"] if e["source"].startswith("scan")]
+
+    full = scan_J(optimise(prob, [], scan_stop=None, **kw))
+    assert len(full) == 10
+    # where the rule stops: after the first two durations in a row above 1.02 x the best before
+    n, best, above = len(full), np.inf, 0
+    for i, J in enumerate(full):
+        above = above + 1 if J > 1.02 * best else 0
+        best = min(best, J)
+        if above == 2:
+            n = i + 1
+            break
+    assert n < 10  # a 5 deg saccade's J rises past its best duration (measured: stops at 4)
+    assert scan_J(optimise(prob, [], scan_stop=0.02, **kw)) == full[:n]
+    with pytest.raises(ValueError, match="walk solve"):
+        optimise(prob, [], walk_solves=("basis", "newton"), **kw)
