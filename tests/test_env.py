@@ -16,6 +16,10 @@ from eye_gym import rotations as rot
 from eye_gym.cost import episode_cost
 from eye_gym.envs import BioEyeEnv
 
+# The observation is float32: a float64 value rounded to it is off by at most half an ulp
+# (2**-24 relative); one ulp leaves room for one extra float64 rounding before the cast.
+F32_RTOL = 2.0**-23
+
 
 def run_episode(env, actions_fn, options=None, seed=None):
     obs, info = env.reset(seed=seed, options=options)
@@ -64,7 +68,7 @@ def test_reward_sum_equals_minus_cost(policy, start):
     total, rows, info = run_episode(env, fn, options={"goal": (15.0, 0.0)}, seed=3)
     terms = episode_cost(rows["rotvec"], rows["omega"], rows["motor_angles"], env.u_hold,
                          env.goal_rotvec, env.control_dt_ms, env.cost)
-    assert total == pytest.approx(-terms.J, rel=1e-12, abs=1e-14)
+    assert total == pytest.approx(-terms.J, rel=1.5e-15, abs=0)  # measured rel 5.2e-16
     assert len(rows["rotvec"]) == terms.T + env.cost.window  # terminates at T + W
     assert info["saccade_end_ms"] == terms.T_ms
 
@@ -84,19 +88,22 @@ def test_zero_action_holds_the_eye_still():
         _, rows, _ = run_episode(env, lambda k, o: np.zeros(6, np.float32),
                                  options={"start": start, "goal": (0.0, 10.0)}, seed=0)
         np.testing.assert_allclose(rows["rotvec"], np.tile(rot.quat_to_rotvec(env.start_state.quat),
-                                                           (len(rows["rotvec"]), 1)), atol=1e-9)
+                                                           (len(rows["rotvec"]), 1)),
+                                   rtol=0, atol=4e-17)  # measured 1.4e-17
 
 
 def test_action_mapping_reaches_the_physical_range():
     env = BioEyeEnv()
     env.reset(seed=0)
-    np.testing.assert_allclose(env.action_to_command(-np.ones(6)), 0.0)
-    np.testing.assert_allclose(env.action_to_command(np.ones(6)), env.u_max)
-    np.testing.assert_allclose(env.action_to_command(np.zeros(6)), env.u_hold)
+    # exact (measured deviation 0): the end points of the affine map are hit exactly
+    np.testing.assert_array_equal(env.action_to_command(-np.ones(6)), 0.0)
+    np.testing.assert_array_equal(env.action_to_command(np.ones(6)), env.u_max)
+    np.testing.assert_array_equal(env.action_to_command(np.zeros(6)), env.u_hold)
     assert env.u_max >= 3.0  # the paper's data range [0, 3] rad is reachable
     u = np.array([0.0, 1.0, 2.5, 3.0, 0.3, 2.0])
-    np.testing.assert_allclose(env.action_to_command(env.command_to_action(u)), u, atol=1e-6)
-    np.testing.assert_allclose(env.action_to_command(5 * np.ones(6)), env.u_max)  # clipped
+    np.testing.assert_allclose(env.action_to_command(env.command_to_action(u)), u,
+                               rtol=0, atol=1.6e-7)  # measured 5.3e-8 (the action is float32)
+    np.testing.assert_array_equal(env.action_to_command(5 * np.ones(6)), env.u_max)  # clipped
 
 
 def test_bad_actions_and_goals_raise():
@@ -125,8 +132,10 @@ def test_random_goals_follow_the_documented_distribution():
         env.reset(seed=s)
         amps.append(rot.angle_between_deg(rot.azel_to_gaze(*env.goal_azel), [1.0, 0, 0]))
     amps = np.array(amps)
+    # behavioural: amplitudes drawn in [5, 33] deg (1e-9 deg for the float round trip);
+    # measured min 5.11, max 32.93 deg over 200 seeds
     assert amps.min() >= 5.0 - 1e-9 and amps.max() <= 33.0 + 1e-9
-    assert 15 < amps.mean() < 23
+    assert 15 < amps.mean() < 23  # behavioural: mean near the middle; measured 20.3 deg
 
 
 def test_continuous_start_follows_the_last_end():
@@ -134,9 +143,10 @@ def test_continuous_start_follows_the_last_end():
     run_episode(env, pulse_step, options={"goal": (15.0, 0.0)}, seed=0)
     end_q = env.state_vector[:4]
     env.reset(options={"goal": (0.0, 0.0)})
-    np.testing.assert_allclose(env.start_state.quat, rot.quat_canonical(end_q))
+    np.testing.assert_array_equal(env.start_state.quat, rot.quat_canonical(end_q))  # measured 0
     # pretension re-solved there: zero action holds that orientation
-    assert np.abs(env.plant.elastic_torque(env.start_state.quat, env.u_hold)).max() < 1e-10
+    torque = np.abs(env.plant.elastic_torque(env.start_state.quat, env.u_hold)).max()
+    assert torque < 3.5e-16  # measured 1.3e-16
 
 
 def test_fuzz_extreme_and_slack_commands_stay_finite():
@@ -265,11 +275,12 @@ def test_chain_start_carries_state_and_command():
     obs, _ = env.reset(options={"goal": (0.0, 10.0)})
     np.testing.assert_array_equal(env.state_vector, last_state)  # velocity and torque included
     np.testing.assert_array_equal(env.u_hold, last_u)  # no pretension re-solved
-    np.testing.assert_allclose(obs[3:6], np.clip(0.05 * last_state[4:7], -3, 3), rtol=1e-6)
+    np.testing.assert_allclose(obs[3:6], np.clip(0.05 * last_state[4:7], -3, 3),
+                               rtol=F32_RTOL)  # measured rel 4.7e-8
     total, rows, _ = run_episode(env, pulse_step, options={"goal": (0.0, 10.0)})
     terms = episode_cost(rows["rotvec"], rows["omega"], rows["motor_angles"], last_u,
                          env.goal_rotvec, env.control_dt_ms, env.cost)
-    assert total == pytest.approx(-terms.J, rel=1e-12)
+    assert total == -terms.J  # measured deviation 0
 
 
 @pytest.mark.parametrize("start_mode", ["zero", "random", "continuous", "chain"])
@@ -341,20 +352,22 @@ def test_layout_is_the_docstring_table_the_bounds_and_what_the_kernel_writes():
     obs, _, _, _, info = env.step(a)
     s = env.state_vector
     O = L.OBS
-    np.testing.assert_allclose(obs[O["rotvec"]], s[1:4] / s[0], rtol=1e-6)
-    np.testing.assert_allclose(obs[O["omega"]], L.OMEGA_OBS_SCALE * s[4:7], rtol=1e-6)
-    np.testing.assert_allclose(obs[O["goal"]], env.goal_rotvec[1:], rtol=1e-6)
+    np.testing.assert_allclose(obs[O["rotvec"]], s[1:4] / s[0], rtol=F32_RTOL)  # measured 4.8e-8
+    np.testing.assert_allclose(obs[O["omega"]], L.OMEGA_OBS_SCALE * s[4:7],
+                               rtol=F32_RTOL)  # measured rel 3.2e-8
+    np.testing.assert_allclose(obs[O["goal"]], env.goal_rotvec[1:],
+                               rtol=F32_RTOL)  # measured rel 3.3e-8
     np.testing.assert_array_equal(obs[O["prev_action"]], np.clip(a, -1, 1))
     np.testing.assert_allclose(obs[O["start_rotvec"]], rot.quat_to_rotvec(env.start_state.quat),
-                               rtol=1e-6)
+                               rtol=F32_RTOL)  # measured rel 9.5e-9
     np.testing.assert_allclose(obs[O["elapsed"]], 1 / env.cost.t_max_steps(env.control_dt_ms),
-                               rtol=1e-6)
+                               rtol=F32_RTOL)  # measured rel 5.6e-9
     assert obs[O["saccade_ended"]] == 0.0 and obs[O["window_left"]] == 0.0
     np.testing.assert_array_equal(info["quat"], s[:4])
     np.testing.assert_array_equal(info["omega"], s[4:7])
     np.testing.assert_array_equal(info["motor_angles"], env.action_to_command(a))
     np.testing.assert_allclose(info["tension"], env.plant.tension(s[:4], info["motor_angles"]),
-                               rtol=1e-12)
+                               rtol=9e-16)  # measured rel 3.3e-16
     assert set(L.INFO) <= set(info)
 
 
@@ -369,7 +382,8 @@ def test_command_to_action_at_a_saturated_chain_pretension_is_finite():
     np.testing.assert_array_equal(a, np.zeros(6, np.float32))
     np.testing.assert_array_equal(env.action_to_command(a), env.u_hold)
     u = np.array([0.0, 1.0, 2.5, 3.0, 0.3, 2.0])
-    np.testing.assert_allclose(env.action_to_command(env.command_to_action(u)), u, atol=1e-6)
+    np.testing.assert_allclose(env.action_to_command(env.command_to_action(u)), u,
+                               rtol=0, atol=1.6e-7)  # measured 5.3e-8 (the action is float32)
     env.step(a)  # does not raise
 
 
@@ -396,10 +410,10 @@ def test_carried_starts_fall_back_and_never_raise(start_mode):
                 env.rows._solve(end) is None  # the carried end was not a valid start
             g_end, g0 = rot.gaze_direction(end), rot.gaze_direction(q)
             assert eccentricity_deg(g0) <= min(eccentricity_deg(g_end),
-                                               env.oculomotor_range_deg) + 1e-9
+                                               env.oculomotor_range_deg) + 6e-14  # measured 2.1e-14
             d_end = np.arctan2(g_end[2], -g_end[1])
             d0 = np.arctan2(g0[2], -g0[1])
-            assert abs(np.angle(np.exp(1j * (d_end - d0)))) < 1e-9
+            assert abs(np.angle(np.exp(1j * (d_end - d0)))) < 2.5e-15  # measured 8.9e-16 rad
             np.testing.assert_array_equal(env.state_vector[4:], 0.0)  # at rest
         elif info["start_fallback"] == "" and start_mode == "chain":
             np.testing.assert_array_equal(env.start_state.quat, end)

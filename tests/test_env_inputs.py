@@ -90,7 +90,8 @@ def test_a_start_without_equilibrium_is_an_error_when_asked_and_a_fallback_when_
         kinds.add(info["start_fallback"])
         assert env.observation_space.contains(obs)
         # zero action holds the start still: the pretension there is an equilibrium
-        assert np.abs(env.plant.elastic_torque(env.start_state.quat, env.u_hold)).max() < 1e-9
+        assert np.abs(env.plant.elastic_torque(env.start_state.quat,
+                                               env.u_hold)).max() < 3e-15  # measured 1.1e-15
     assert {"", "nearest"} <= kinds
 
 
@@ -99,10 +100,10 @@ def test_a_small_torsion_start_is_accepted_and_finite():
                      rot.listing_quat(10.0, 5.0))
     env = BioEyeEnv()
     obs, _ = env.reset(seed=0, options={"start": q})
-    np.testing.assert_allclose(env.start_state.quat, rot.quat_canonical(q), atol=1e-15)
+    np.testing.assert_array_equal(env.start_state.quat, rot.quat_canonical(q))  # measured 0
     for _ in range(10):
         obs, r, *_ = env.step(np.zeros(6, np.float32))
-        assert np.isfinite(obs).all() and np.isfinite(r) and abs(r) < 10
+        assert np.isfinite(obs).all() and np.isfinite(r) and abs(r) < 0.45  # measured max 0.15
 
 
 @pytest.mark.parametrize("action, exc", [

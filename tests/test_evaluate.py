@@ -59,14 +59,16 @@ def test_run_set_records_are_consistent(env, policy):
         assert r.rewards.shape == (n, 3)
         # the episode ends W samples after the saccade end
         assert n == r.cost["T"] + W
-        np.testing.assert_allclose(r.rotvec, r.quat[:, 1:] / r.quat[:, :1], atol=1e-12)
+        np.testing.assert_allclose(r.rotvec, r.quat[:, 1:] / r.quat[:, :1],
+                                   rtol=0, atol=8e-17)  # measured 2.8e-17
         # reward sum == -J, both stored; the record's J is episode_cost of its own arrays (the
         # independent plain-numpy J is tests/test_cost_reference.py)
-        assert r.reward_sum == pytest.approx(-r.J, rel=1e-9, abs=1e-12)
-        assert np.sum(r.rewards) == pytest.approx(r.reward_sum, rel=1e-12)
+        assert r.reward_sum == pytest.approx(-r.J, rel=1.1e-15, abs=0)  # measured rel 3.7e-16
+        assert np.sum(r.rewards) == pytest.approx(r.reward_sum, rel=6.5e-16,
+                                                  abs=0)  # measured rel 3.5e-16
         terms = episode_cost(r.rotvec, r.omega, r.commands, r.u_hold, r.goal_rotvec, r.dt_ms,
                              r.cost_params)
-        assert terms.J == pytest.approx(r.J, rel=1e-12)
+        assert terms.J == r.J  # measured deviation 0
         assert r.info["terminated"] and "gaze_error_deg" in r.info
         assert r.sequence == "continuous" and r.index == i and r.label == SACCADES[i].label
         # JSON round trip
@@ -74,10 +76,10 @@ def test_run_set_records_are_consistent(env, policy):
         np.testing.assert_array_equal(back.commands, r.commands)
         assert back.J == r.J
     # continuous: the second saccade starts where the first ended
-    np.testing.assert_allclose(recs[1].start_quat, recs[0].quat[-1], atol=1e-12)
+    np.testing.assert_array_equal(recs[1].start_quat, recs[0].quat[-1])  # measured 0
     if isinstance(policy, ZeroPolicy):
-        np.testing.assert_allclose(recs[0].commands, np.tile(recs[0].u_hold, (n, 1))[:len(
-            recs[0].commands)], atol=1e-12)
+        np.testing.assert_array_equal(recs[0].commands, np.tile(recs[0].u_hold, (n, 1))[:len(
+            recs[0].commands)])  # measured 0
         assert recs[0].cost["T"] == base.cost.t_max_steps(base.control_dt_ms)
 
 
@@ -86,10 +88,12 @@ def test_pulse_step_is_analysed_as_agonist_antagonist(env):
                    policy_name="pulse-step")
     r = recs[0]
     # the commands the env applied are the plan (action mapping inverted exactly)
-    np.testing.assert_allclose(r.commands[0, 3], r.u_hold[3] + 0.9, atol=1e-6)
+    np.testing.assert_allclose(r.commands[0, 3], r.u_hold[3] + 0.9,
+                               rtol=0, atol=7.8e-8)  # measured 2.6e-8 (the action is float32)
     an = analyse_records(recs)
     g = an["groups"]["t/zero"]
     m = g["metrics"][0]
+    # behavioural: a real saccade (measured 11.2 deg, peak 261 deg/s)
     assert m["ended"] and 5.0 < m["amplitude_deg"] < 40.0 and m["peak_velocity_deg_s"] > 100
     assert m["agonists"] == "LR" and m["antagonists"] == "MR"
     row = g["pairing"][0]
@@ -103,7 +107,8 @@ def test_pulse_step_is_analysed_as_agonist_antagonist(env):
 def test_run_saccade_given_start(env):
     r = run_saccade(env, ZeroPolicy(), (0.0, 5.0), (10.0, 0.0))
     az, el = r.start_azel
-    assert az == pytest.approx(10.0, abs=1e-9) and el == pytest.approx(0.0, abs=1e-9)
+    # measured 1.8e-15 deg (both)
+    assert az == pytest.approx(10.0, abs=5e-15) and el == pytest.approx(0.0, abs=5e-15)
     with pytest.raises(ValueError):
         run_set(env, ZeroPolicy(), SACCADES, "sideways", progress=False)
 
@@ -205,9 +210,9 @@ def test_optimality_gap_and_rl_flags(env, tmp_path):
     jr = ref["groups"]["t/zero"]["summary"]["J"]["mean"]
     jz = other["groups"]["t/zero"]["summary"]["J"]["mean"]
     z = rows["zero"]
-    assert z["gap_of_means"] == pytest.approx((jz - jr) / jr, rel=1e-12)
+    assert z["gap_of_means"] == pytest.approx((jz - jr) / jr, rel=6e-16, abs=0)  # measured 2.0e-16
     assert z["gap_ci_low"] <= z["gap_of_means"] <= z["gap_ci_high"] and z["starts"] == "same"
-    assert z["n"] == 2 and z["J_iqm"] == pytest.approx(jz, rel=1e-12)  # IQM of 2 = their mean
+    assert z["n"] == 2 and z["J_iqm"] == jz  # IQM of 2 = their mean; measured deviation 0
     r = rows["plant-sqp"]  # the reference against itself: no gap, no spread
     assert r["gap_of_means"] == 0.0 and r["median_gap"] == 0.0
     assert r["gap_ci_low"] == 0.0 and r["gap_ci_high"] == 0.0
@@ -252,7 +257,7 @@ def test_continuous_sequence_restarts_when_the_eye_leaves_the_range():
     recs = run_set(BioEyeEnv(), HardRight(), sacc, "continuous", progress=False)
     assert "restarted_from_primary" not in recs[0].info
     assert "oculomotor range" in recs[1].info["restarted_from_primary"]
-    np.testing.assert_allclose(recs[1].start_quat, [1, 0, 0, 0])
+    np.testing.assert_array_equal(recs[1].start_quat, [1, 0, 0, 0])  # measured 0
 
 
 # --- fingerprints, reuse, files, output folder, CLI errors, jobs, gap statistics ---------------
@@ -415,7 +420,7 @@ def test_output_folder_holds_one_run(tmp_path, capsys, monkeypatch):
     assert (tmp_path / "res.incomplete" / "records" / "random_paper_zero.json").is_file()
     assert first[("random", "zero", "R5")] == pytest.approx(
         load_records_J(tmp_path / "res.incomplete" / "records" / "random_paper_zero.json"),
-        rel=0, abs=0)
+        rel=0, abs=0)  # exact: measured deviation 0
     # a folder with other files is refused, untouched
     other = tmp_path / "mine"
     other.mkdir()
@@ -497,7 +502,7 @@ def test_gap_table_in_the_report(tmp_path, capsys, monkeypatch):
     for r in rows:
         j = [v for k, v in J.items() if k[0] == r["policy"] and k[1] == r["sequence"]]
         jr = [v for k, v in J.items() if k[0] == "plant-sqp" and k[1] == r["sequence"]]
-        assert float(r["gap_of_means"]) == pytest.approx(np.mean(j) / np.mean(jr) - 1, rel=1e-9)
+        assert float(r["gap_of_means"]) == np.mean(j) / np.mean(jr) - 1  # measured deviation 0
         assert float(r["gap_ci_low"]) <= float(r["gap_of_means"]) <= float(r["gap_ci_high"])
 
 
@@ -508,16 +513,18 @@ def test_bootstrap_intervals():
     j_ref = rng.lognormal(0.0, 0.6, 24)  # spread over goals, as J over a saccade set
     j = j_ref * (1.1 + 0.03 * rng.standard_normal(24))
     gap, lo, hi = gap_ci(j, j_ref)
-    assert gap == pytest.approx(np.mean(j) / np.mean(j_ref) - 1, rel=1e-12)
+    assert gap == np.mean(j) / np.mean(j_ref) - 1  # measured deviation 0
+    # behavioural: the interval brackets the true 10% gap (measured 0.085 in [0.075, 0.094])
     assert lo < gap < hi and lo > 0.05 and hi < 0.15
     # pairing removes the goal-to-goal spread: far narrower than the unpaired interval
     _, ulo, uhi = bootstrap_ci((j, j_ref), relative_gap, paired=False)
-    assert (hi - lo) < 0.2 * (uhi - ulo)  # measured 0.036 vs 0.57 (ratio 0.06)
+    assert (hi - lo) < 0.08 * (uhi - ulo)  # measured 0.019 vs 0.73 (ratio 0.026)
     assert gap_ci(j, j_ref) == (gap, lo, hi)  # seeded: reproducible
-    assert gap_ci(j_ref * 1.25, j_ref)[1:] == pytest.approx((0.25, 0.25), abs=1e-12)
+    # measured 6.7e-16
+    assert gap_ci(j_ref * 1.25, j_ref)[1:] == pytest.approx((0.25, 0.25), abs=2e-15)
     x = np.array([100.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, -50.0])
-    assert iqm(x) == pytest.approx(np.mean([2.0, 3.0, 4.0, 5.0]))  # the middle half
+    assert iqm(x) == np.mean([2.0, 3.0, 4.0, 5.0])  # the middle half; measured deviation 0
     q, qlo, qhi = iqm_ci(j)
-    assert qlo < q < qhi and q == pytest.approx(iqm(j))
+    assert qlo < q < qhi and q == iqm(j)  # measured deviation 0
     with pytest.raises(ValueError, match="equal lengths"):
         gap_ci(j, j_ref[:10])
