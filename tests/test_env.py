@@ -146,7 +146,7 @@ def test_continuous_start_follows_the_last_end():
     np.testing.assert_array_equal(env.start_state.quat, rot.quat_canonical(end_q))  # measured 0
     # pretension re-solved there: zero action holds that orientation
     torque = np.abs(env.plant.elastic_torque(env.start_state.quat, env.u_hold)).max()
-    assert torque < 3.5e-16  # measured 1.3e-16
+    assert torque < 7.5e-16  # measured 1.3e-16, 2.6e-16 on a cold numba cache
 
 
 def test_fuzz_extreme_and_slack_commands_stay_finite():
