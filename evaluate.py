@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent
-if str(ROOT) not in sys.path:  # run from a checkout without installation
+if str(ROOT) not in sys.path:  # this checkout first (eye_gym.agents needs `pip install -e .`)
     sys.path.insert(0, str(ROOT))
 
 import gymnasium as gym  # noqa: E402
