@@ -153,11 +153,11 @@ PREV_ACTION_SLICE = OBS["prev_action"]  # BioEyeEnv observation: the previous (h
 class DeltaAction(gym.Wrapper):
     """Incremental actions: the agent outputs a change ``d`` in [-1, 1]^6 and the env receives
     ``clip(a_prev + scale * d, -1, 1)``, with ``a_prev`` the held action of the observation
-    (``OBS["prev_action"]`` of :mod:`eye_gym.envs.layout`). Reward and cost are untouched (the exact ``-J``); only the action is
-    re-parametrised so that ``d = 0`` means "hold the last command" and costs no energy, the
-    natural default of a pulse-step controller. With ``scale >= 1`` every absolute action
-    sequence stays reachable within two steps of the previous one; :class:`SB3Policy` applies
-    the same map when the metadata records ``delta_action_scale``.
+    (``OBS["prev_action"]`` of :mod:`eye_gym.envs.layout`). Reward and cost are untouched (the
+    exact ``-J``); only the action is re-parametrised so that ``d = 0`` means "hold the last
+    command" and costs no energy, the natural default of a pulse-step controller. With ``scale
+    >= 1`` every absolute action sequence stays reachable within two steps of the previous one;
+    :class:`SB3Policy` applies the same map when the metadata records ``delta_action_scale``.
     """
 
     def __init__(self, env: gym.Env, scale: float = 1.0) -> None:
