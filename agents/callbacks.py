@@ -1,4 +1,4 @@
-"""Stable-Baselines3 callbacks for runs of the rl-baselines3-zoo trainer on BioEye-v0.
+"""Stable-Baselines3 callbacks for runs of the rl-baselines3-zoo trainer on BioEye-v1.
 
 :class:`BioEyeRunCallback` is named in ``hyperparams/<algo>.yml`` (``callback:``), so both
 ``python train.py`` and ``python -m rl_zoo3.train`` build it. At the start of training it

@@ -1,12 +1,12 @@
-"""PPO and SAC agents (Stable-Baselines3) on BioEye-v0: env wrappers for training and
+"""PPO and SAC agents (Stable-Baselines3) on BioEye-v1: env wrappers for training and
 evaluation, the optional potential-based shaping, and the loader of trained agents.
 
 Layouts a policy can be loaded from (:func:`load_policy`):
 
 * the shipped agents, ``eye_gym/data/agents/<algo>/`` with ``model.zip``,
   ``vecnormalize.pkl`` (optional) and ``metadata.json``;
-* a zoo run folder ``logs/<algo>/BioEye-v0_<N>/`` written by ``train.py`` (``best_model.zip`` +
-  ``best_vecnormalize.pkl``, the final ``BioEye-v0.zip`` + ``vecnormalize.pkl``, checkpoints
+* a zoo run folder ``logs/<algo>/BioEye-v1_<N>/`` written by ``train.py`` (``best_model.zip`` +
+  ``best_vecnormalize.pkl``, the final ``BioEye-v1.zip`` + ``vecnormalize.pkl``, checkpoints
   ``rl_model_<steps>_steps.zip`` + ``rl_model_vecnormalize_<steps>_steps.pkl``, and
   ``metadata.json``);
 * a model ``.zip`` file; its normalisation statistics and metadata are looked up beside it.
@@ -34,7 +34,7 @@ import eye_gym
 from eye_gym.agents.base import SaccadePolicy
 from eye_gym.envs.layout import OBS
 
-ENV_ID = "BioEye-v0"
+ENV_ID = "BioEye-v1"
 ALGO_NAMES: tuple[str, ...] = ("ppo", "sac")
 SHIPPED_DIR = Path(eye_gym.__file__).resolve().parent / "data" / "agents"
 METADATA_FILE = "metadata.json"
@@ -249,13 +249,13 @@ class SB3Policy(SaccadePolicy):
 
 # --- locating and loading artefacts -----------------------------------------------------------
 
-ZOO_PARAMS_DIR = ENV_ID  # the zoo keeps vecnormalize.pkl and config.yml in <run>/BioEye-v0/
+ZOO_PARAMS_DIR = ENV_ID  # the zoo keeps vecnormalize.pkl and config.yml in <run>/BioEye-v1/
 
 
 def _vecnormalize_for(model_path: Path) -> Path | None:
     """The normalisation statistics that belong to a model zip: a checkpoint's own
     ``rl_model_vecnormalize_<N>_steps.pkl``, the best model's ``best_vecnormalize.pkl``, else
-    ``vecnormalize.pkl`` beside the zip (the shipped layout) or in the zoo's ``<run>/BioEye-v0/``.
+    ``vecnormalize.pkl`` beside the zip (the shipped layout) or in the zoo's ``<run>/BioEye-v1/``.
     """
     stem, d = model_path.stem, model_path.parent
     if stem.startswith("rl_model_") and stem.endswith("_steps"):
@@ -306,7 +306,7 @@ def resolve_artifacts(algo: str, path: str | Path | None = None,
 
     ``path`` None is the shipped agent of ``algo``; a folder is the shipped layout
     (``model.zip``) or a zoo run folder, from which ``which`` picks ``"best"``
-    (``best_model.zip``), ``"final"`` (``BioEye-v0.zip``) or ``"last-checkpoint"``.
+    (``best_model.zip``), ``"final"`` (``BioEye-v1.zip``) or ``"last-checkpoint"``.
 
     Raises:
         ValueError: unknown ``algo`` or ``which``, or no model at ``path``.
@@ -383,7 +383,7 @@ def check_model_zip(path: Path) -> None:
 
 
 def make_eval_vec_env(env_kwargs: dict | None = None, like: Any = None):
-    """The evaluation VecEnv of every run: one ``Monitor``-wrapped BioEye-v0 with the exact
+    """The evaluation VecEnv of every run: one ``Monitor``-wrapped BioEye-v1 with the exact
     cost (no training wrapper, no shaping), cycling the fixed 24-target zero-initial set
     (:class:`GoalCycleWrapper`), normalised like ``like`` (a training-side ``VecNormalize``,
     frozen: ``training=False, norm_reward=False``) when given."""
@@ -428,7 +428,7 @@ def load_policy(algo: str, path: str | Path | None = None, deterministic: bool =
 
     Raises:
         ValueError: unknown algo, missing/corrupt file, a model of another algorithm, spaces
-            that differ from BioEye-v0's, or a plant digest that differs from the metadata's.
+            that differ from BioEye-v1's, or a plant digest that differs from the metadata's.
     """
     model_path, vn_path, meta_path = resolve_artifacts(algo, path, which)
     metadata: dict = {}
@@ -550,7 +550,7 @@ def plot_learning_curves(run_dirs: Sequence[str | Path], out: str | Path,
         ax.set_yscale("log")
         ax.set_xlabel("environment steps")
         ax.set_ylabel("J = -eval return (24 targets, lower is better)")
-        ax.set_title(f"{algo.upper()} on BioEye-v0")
+        ax.set_title(f"{algo.upper()} on BioEye-v1")
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()

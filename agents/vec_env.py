@@ -1,7 +1,7 @@
 """An SB3 ``VecEnv`` over the native batched env (:class:`eye_gym.envs.vector.BioEyeVectorEnv`):
 N eyes stepped in one compiled call instead of N Python ``step`` calls.
 
-It behaves like ``DummyVecEnv`` of N ``Monitor``-wrapped ``BioEye-v0`` envs with the same seeds,
+It behaves like ``DummyVecEnv`` of N ``Monitor``-wrapped ``BioEye-v1`` envs with the same seeds,
 bit for bit (``tests/test_rl.py`` checks it across autoresets): same-step autoreset with the
 finished episode's last observation in ``infos[i]["terminal_observation"]``, rewards as float32,
 ``infos[i]["TimeLimit.truncated"]``, Monitor-style ``infos[i]["episode"] = {"r", "l", "t", ...}``
@@ -28,13 +28,13 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from eye_gym.agents.rl import PREV_ACTION_SLICE, DeltaAction, PotentialShaping, apply_delta
 
-ENV_ID = "BioEye-v0"
+ENV_ID = "BioEye-v1"
 INFO_KEYWORDS: tuple[str, ...] = ("gaze_error_deg", "saccade_end_ms", "is_success")
 COST_TERMS: tuple[str, ...] = ("duration", "accuracy", "energy")
 
 
 class BioEyeBatchedVecEnv(VecEnv):
-    """``n_envs`` BioEye-v0 eyes as one SB3 ``VecEnv`` (same-step autoreset).
+    """``n_envs`` BioEye-v1 eyes as one SB3 ``VecEnv`` (same-step autoreset).
 
     Args:
         n_envs: number of eyes (>= 1).
@@ -234,7 +234,7 @@ def batched(venv: VecEnv, **_: Any) -> BioEyeBatchedVecEnv:
     ``eye_gym.agents.rl.DeltaAction``).
 
     Raises:
-        ValueError: ``venv`` is not a DummyVecEnv of BioEye-v0 envs, or its sub-envs carry a
+        ValueError: ``venv`` is not a DummyVecEnv of BioEye-v1 envs, or its sub-envs carry a
             wrapper the batched env cannot reproduce.
     """
     if isinstance(venv, BioEyeBatchedVecEnv):

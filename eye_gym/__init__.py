@@ -1,11 +1,11 @@
 """eye_gym: the ORIENT cable-driven biomimetic eye (arXiv 2203.00488) as a research instrument.
 
-Importing the package registers ``BioEye-v0`` with Gymnasium::
+Importing the package registers ``BioEye-v1`` with Gymnasium::
 
     import gymnasium as gym
     import eye_gym  # noqa: F401
 
-    env = gym.make("BioEye-v0")
+    env = gym.make("BioEye-v1")
 """
 
 import gymnasium as _gym
@@ -16,9 +16,9 @@ from eye_gym.plant import EyePlant
 __version__ = "0.1.0"
 __all__ = ["EyePlant", "PlantParams", "DEFAULT_PARAMS", "CABLES", "__version__"]
 
-if "BioEye-v0" not in _gym.registry:
+if "BioEye-v1" not in _gym.registry:
     _gym.register(
-        id="BioEye-v0",
+        id="BioEye-v1",
         entry_point="eye_gym.envs.bioeye:BioEyeEnv",
         vector_entry_point="eye_gym.envs.vector:BioEyeVectorEnv",
         # episodes always terminate (at most T_max + W control steps); no TimeLimit needed

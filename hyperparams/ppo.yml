@@ -1,37 +1,41 @@
-# PPO on BioEye-v0 (rl-baselines3-zoo syntax: `python -m rl_zoo3.train --algo ppo
-# --gym-packages eye_gym --env BioEye-v0` reads this file too).
-# Chosen on the project's 2-core machine (docs/rl.md has the probes and their numbers):
-# - 8 envs x 256 steps = 2048 steps per update, 10 epochs of batch 256, lr 3e-4;
+# PPO on BioEye-v1 (rl-baselines3-zoo syntax: `python -m rl_zoo3.train --algo ppo
+# --gym-packages eye_gym --env BioEye-v1` reads this file too).
+# Trained where the env is fast: 256 eyes in one batched VecEnv (vec_env_wrapper below; one
+# compiled step for all eyes), 64 steps each = 16,384 steps per update, 10 epochs of batch 4096.
+# Chosen on the project's 2-core machine (docs/rl.md has every probe and its number):
+# - starts: `start_mode: mixture` (zero 0.25, random 0.25, continuous 0.5) with random starts up
+#   to 30 deg and goal amplitudes 2-50 deg: the evaluation's starts and amplitudes (the held-out
+#   continuous sequence has a 49.6 deg saccade); v0 agents trained from primary only failed in
+#   continuous sequences (J 6-24);
 # - gSDE exploration (use_sde; noise matrix resampled once per rollout) with log_std_init
 #   -3.5: every change of command is billed by the energy term |u_k - u_{k-1}|^2 each 3 ms,
 #   so SB3's default independent noise (std 1) drowns the return in noise cost, while
 #   state-dependent noise is smooth in time;
 # - target_kl 0.02: with so small a noise a step of the mean is a large KL; without the early
-#   stop approx_kl ran at 0.1-0.36 with 70 % of the samples clipped and the policy oscillated
-#   (24-target J between 3 and 9 over 400k steps). Probes at 120k steps, seed 0: gSDE +
-#   target_kl J = 2.7 and still falling; plain Gaussian noise (log_std_init -2.5) + target_kl
-#   J = 16 (it starts learning only after ~140k steps);
-# - observation + reward normalisation (per-step rewards span 1e-3..10);
-# - no reward shaping (with it: J 7.2 at 140k steps against 1.9 without);
-# - gamma 0.999, gae_lambda 0.98: the objective is the undiscounted episode cost (<= 75 steps)
-#   and gamma 0.99 discounts the accuracy window at the end by ~0.5; seed 0, 500k steps, best
-#   24-target J: 1.246 (gamma 0.999) against 1.330 (0.99) and 1.284 (gamma 1.0). Neither
-#   1.5M steps (1.261), [256, 256] networks (1.415) nor lr 1e-4 (1.336) did better.
+#   stop PPO oscillated (8-env probes: approx_kl 0.1-0.36, 70 % of the samples clipped);
+# - observation + reward normalisation (per-step rewards span 1e-3..10); every observation
+#   entry varies over the mixture (tests/test_env.py checks it);
+# - no reward shaping (8-env probe: J 7.2 at 140k steps with it, 1.9 without);
+# - gamma 0.999, gae_lambda 0.98: the objective is the undiscounted episode cost (<= 75 steps);
+#   gamma 0.99 discounts the accuracy window at the end by ~0.5.
 # Every run: eye_gym.agents.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
 # exact cost (never the shaping), saves VecNormalize with checkpoints and the best model, and
 # writes metadata.json; the Monitor CSV keeps the gaze error, saccade end and success.
-# Batched training (one compiled step for all eyes): `train.py --vec-env batched`, or add
-# `vec_env_wrapper: eye_gym.agents.vec_env.batched` here (then n_envs >= 256 pays, see docs/rl.md).
-BioEye-v0:
+BioEye-v1:
   callback:
     - eye_gym.agents.callbacks.BioEyeRunCallback
   monitor_kwargs: "dict(info_keywords=('gaze_error_deg', 'saccade_end_ms', 'is_success'))"
-  n_envs: 8
+  vec_env_wrapper: eye_gym.agents.vec_env.batched
+  n_envs: 256
+  env_kwargs:
+    start_mode: mixture
+    random_start_max_deg: 30.0
+    goal_amplitude_deg: [2.0, 50.0]
   policy: 'MlpPolicy'
-  n_timesteps: !!float 5e5
+  n_timesteps: !!float 5e7
   normalize: "{'norm_obs': True, 'norm_reward': True}"
-  n_steps: 256
-  batch_size: 256
+  n_steps: 64
+  batch_size: 4096
   gae_lambda: 0.98
   gamma: 0.999
   n_epochs: 10

@@ -1,4 +1,4 @@
-# SAC on BioEye-v0 (rl-baselines3-zoo syntax).
+# SAC on BioEye-v1 (rl-baselines3-zoo syntax).
 # Chosen on the project's 2-core machine (docs/rl.md has the probes and their numbers):
 # - throughput: 8 envs stepped together and one gradient step (batch 256) per vector step,
 #   i.e. 1 update per 8 transitions, [128, 128] networks: 110-330 env steps/s here (load
@@ -16,24 +16,30 @@
 # Every run: eye_gym.agents.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
 # exact cost (never the shaping), saves VecNormalize with checkpoints and the best model, and
 # writes metadata.json; the Monitor CSV keeps the gaze error, saccade end and success.
-# Batched training (one compiled step for all eyes): `train.py --vec-env batched`, or add
-# `vec_env_wrapper: eye_gym.agents.vec_env.batched` here (then n_envs >= 256 pays, see docs/rl.md).
-BioEye-v0:
+# v1: batched VecEnv (one compiled step for all eyes) of 32 eyes with 4 gradient steps per
+# vector step keeps sac.yml's replay ratio of 1 update per 8 transitions; the start mixture
+# and goal range of ppo.yml (the evaluation's starts); budget 1.5M steps (docs/rl.md: curves).
+BioEye-v1:
   callback:
     - eye_gym.agents.callbacks.BioEyeRunCallback
   monitor_kwargs: "dict(info_keywords=('gaze_error_deg', 'saccade_end_ms', 'is_success'))"
-  n_envs: 8
+  vec_env_wrapper: eye_gym.agents.vec_env.batched
+  n_envs: 32
+  env_kwargs:
+    start_mode: mixture
+    random_start_max_deg: 30.0
+    goal_amplitude_deg: [2.0, 50.0]
   policy: 'MlpPolicy'
-  n_timesteps: !!float 6e4
+  n_timesteps: !!float 1.5e6
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   env_wrapper:
     - eye_gym.agents.rl.PotentialShaping
   learning_rate: !!float 3e-4
-  buffer_size: 300000
+  buffer_size: 1000000
   batch_size: 256
-  learning_starts: 2000
+  learning_starts: 10000
   train_freq: 1
-  gradient_steps: 1
+  gradient_steps: 4
   gamma: 0.99
   tau: 0.005
   ent_coef: 'auto'

@@ -1,4 +1,4 @@
-"""BioEye-v0: checkers, determinism, reward = -cost, docs vs signature, fuzz, batched env."""
+"""BioEye-v1: checkers, determinism, reward = -cost, docs vs signature, fuzz, batched env."""
 
 import inspect
 import pickle
@@ -11,7 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import eye_gym  # noqa: F401  (registers BioEye-v0)
+import eye_gym  # noqa: F401  (registers BioEye-v1)
 from eye_gym import rotations as rot
 from eye_gym.cost import episode_cost
 from eye_gym.envs import BioEyeEnv
@@ -54,8 +54,8 @@ def test_checkers_pass_without_warnings():
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        gym_check(gym.make("BioEye-v0").unwrapped)
-        sb3_check(gym.make("BioEye-v0"))
+        gym_check(gym.make("BioEye-v1").unwrapped)
+        sb3_check(gym.make("BioEye-v1"))
 
 
 @pytest.mark.parametrize("policy", ["pulse", "random"])
@@ -189,11 +189,11 @@ def test_docstring_arguments_table_matches_signature():
 
 
 def test_make_in_fresh_interpreter_and_make_vec():
-    code = ("import gymnasium as gym; e = gym.make('eye_gym:BioEye-v0'); o, _ = e.reset(seed=0); "
+    code = ("import gymnasium as gym; e = gym.make('eye_gym:BioEye-v1'); o, _ = e.reset(seed=0); "
             "print(o.shape)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert "(21,)" in out.stdout
-    venv = gym.make_vec("BioEye-v0", num_envs=3, vectorization_mode="sync")
+    venv = gym.make_vec("BioEye-v1", num_envs=3, vectorization_mode="sync")
     obs, _ = venv.reset(seed=0)
     assert obs.shape == (3, 21)
     venv.step(np.zeros((3, 6), np.float32))
@@ -216,12 +216,12 @@ def _assert_infos_match(vinfo, sinfo, i):
             assert vinfo[key][i] == sinfo[key], key
 
 
-@pytest.mark.parametrize("start_mode", ["zero", "random", "continuous", "chain"])
+@pytest.mark.parametrize("start_mode", ["zero", "random", "continuous", "chain", "mixture"])
 def test_batched_env_equals_single_envs(start_mode):
     """Next-step autoreset, every start mode (fallbacks included), infos, reset options that
     hold for one reset only (autoresets draw new goals, as SyncVectorEnv does)."""
     N = 4
-    venv = gym.make_vec("BioEye-v0", num_envs=N, vectorization_mode="vector_entry_point",
+    venv = gym.make_vec("BioEye-v1", num_envs=N, vectorization_mode="vector_entry_point",
                         start_mode=start_mode)
     singles = [BioEyeEnv(start_mode=start_mode) for _ in range(N)]
     obs, vinfo = venv.reset(seed=11, options={"goal": (20.0, 5.0)})
@@ -283,7 +283,7 @@ def test_chain_start_carries_state_and_command():
     assert total == -terms.J  # measured deviation 0
 
 
-@pytest.mark.parametrize("start_mode", ["zero", "random", "continuous", "chain"])
+@pytest.mark.parametrize("start_mode", ["zero", "random", "continuous", "chain", "mixture"])
 def test_same_step_autoreset_equals_sync_vector_env(start_mode):
     from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
@@ -358,8 +358,21 @@ def test_layout_is_the_docstring_table_the_bounds_and_what_the_kernel_writes():
     np.testing.assert_allclose(obs[O["goal"]], env.goal_rotvec[1:],
                                rtol=F32_RTOL)  # measured rel 3.3e-8
     np.testing.assert_array_equal(obs[O["prev_action"]], np.clip(a, -1, 1))
-    np.testing.assert_allclose(obs[O["start_rotvec"]], rot.quat_to_rotvec(env.start_state.quat),
+    np.testing.assert_allclose(obs[O["start_yz"]],
+                               rot.quat_to_rotvec(env.start_state.quat)[1:],
                                rtol=F32_RTOL)  # measured rel 9.5e-9
+    for _ in range(30):  # later: speed / peak, against the env's state
+        obs, _, term, _, info = env.step(np.zeros(6, np.float32))
+        s = env.state_vector
+        peak = obs[O["peak_speed"]] / L.OMEGA_OBS_SCALE
+        np.testing.assert_allclose(obs[O["speed_to_peak"]],
+                                   min(np.linalg.norm(s[4:7]) / peak, 1.0),
+                                   rtol=1e-5)  # measured rel 6e-8 (peak_speed is float32)
+        if term:
+            break
+    obs, _ = env.reset(seed=0, options={"start": (10.0, -5.0), "goal": (-15.0, 8.0)})
+    obs, _, _, _, info = env.step(a)
+    s = env.state_vector
     np.testing.assert_allclose(obs[O["elapsed"]], 1 / env.cost.t_max_steps(env.control_dt_ms),
                                rtol=F32_RTOL)  # measured rel 5.6e-9
     assert obs[O["saccade_ended"]] == 0.0 and obs[O["window_left"]] == 0.0
@@ -518,7 +531,7 @@ def test_copied_batched_env_continues():
 
     from gymnasium.vector import AutoresetMode
 
-    venv = gym.make_vec("BioEye-v0", num_envs=3, vectorization_mode="vector_entry_point",
+    venv = gym.make_vec("BioEye-v1", num_envs=3, vectorization_mode="vector_entry_point",
                         autoreset_mode=AutoresetMode.SAME_STEP, start_mode="chain")
     assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
     venv.reset(seed=0)
@@ -534,3 +547,63 @@ def test_copied_batched_env_continues():
             np.testing.assert_array_equal(o, o2)
             np.testing.assert_array_equal(r, r2)
             np.testing.assert_array_equal(t, t2)
+
+
+def _smooth_random_rollout(mode: str, n: int = 32, steps: int = 300, seed: int = 0):
+    """Observations of ``n`` batched eyes under piecewise-constant random actions (|a| <= 0.6,
+    redrawn every 5 control steps), autoreset included."""
+    from eye_gym.envs.vector import BioEyeVectorEnv
+
+    v = BioEyeVectorEnv(n, start_mode=mode, random_start_max_deg=30.0)
+    o, _ = v.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    out = [o]
+    for k in range(steps):
+        if k % 5 == 0:
+            a = rng.uniform(-0.6, 0.6, (n, 6)).astype(np.float32)
+        o, *_ = v.step(a)
+        out.append(o)
+    return np.concatenate(out)
+
+
+def test_no_observation_entry_is_near_constant_or_blows_up_under_normalisation():
+    """Issue 10: v0's start torsion was exactly 0 in every "zero" and "random" start and ~1e-4
+    after a saccade, so VecNormalize divided it by sqrt(1e-8). Over the training mixture every
+    entry varies, and the statistics of the mixture keep every start mode's observations
+    within VecNormalize's clip range."""
+    from eye_gym.envs.episode import BASE_START_MODES
+    from eye_gym.envs.layout import OBS_ENTRIES
+
+    names = [f"{e.name}[{j}]" for e in OBS_ENTRIES for j in range(e.size)]
+    mix = _smooth_random_rollout("mixture")
+    mu, sd = mix.mean(0), mix.std(0)
+    assert sd.min() >= 0.01, names[sd.argmin()]  # measured 0.025 (rotvec[0], the torsion)
+    for mode in BASE_START_MODES:
+        d = _smooth_random_rollout(mode, seed=1)
+        z = np.abs(d - mu) / np.sqrt(sd ** 2 + 1e-8)  # VecNormalize's epsilon
+        assert z.max() <= 10.0, (mode, names[z.max(0).argmax()])  # measured 5.6-9.1 (chain)
+        if mode != "zero":  # the start entries vary in every eccentric start mode
+            assert d[:, 19:21].std(0).min() >= 0.02, mode  # measured >= 0.041 (continuous)
+
+
+def test_start_mixture_draws_the_documented_modes():
+    from eye_gym.envs.episode import DEFAULT_START_MIXTURE
+
+    env = BioEyeEnv(start_mode="mixture")
+    assert env.start_mixture == DEFAULT_START_MIXTURE
+    primary, episodes = 0, 400
+    env.reset(seed=3)
+    for _ in range(episodes):
+        obs, _ = env.reset()
+        primary += bool(np.all(obs[19:21] == 0.0))
+    # resets with no finished episode: a "continuous" start has nothing carried and starts at
+    # primary, so P(primary) = 0.25 + 0.5 = 0.75 (binomial SD 0.022); measured 301/400
+    assert 0.68 <= primary / episodes <= 0.82
+    only_random = BioEyeEnv(start_mode="mixture", start_mixture={"random": 1.0, "zero": 0.0})
+    only_random.reset(seed=0)
+    assert all(np.any(only_random.reset()[0][19:21] != 0.0) for _ in range(20))
+    for bad, err in (({"zero": -1.0}, ValueError), ({"sideways": 1.0}, ValueError),
+                     ({"zero": 0.0}, ValueError), ([("zero", 1.0)], TypeError),
+                     ({"zero": float("nan")}, ValueError)):
+        with pytest.raises(err, match="start_mixture"):
+            BioEyeEnv(start_mode="mixture", start_mixture=bad)

@@ -41,7 +41,7 @@ GOAL = (15.0, 0.0)  # the easy fixed goal: 15 deg rightward from primary
 
 def _fixed_env(n: int = 1, seed: int = 0, shaping: bool = False) -> DummyVecEnv:
     def make():
-        env = FixedGoalWrapper(gym.make("BioEye-v0"), GOAL)
+        env = FixedGoalWrapper(gym.make("BioEye-v1"), GOAL)
         return PotentialShaping(env, gamma=0.99) if shaping else env
 
     venv = DummyVecEnv([make for _ in range(n)])
@@ -226,9 +226,9 @@ TINY_PPO = ["-params", "n_steps:128", "batch_size:64", "n_epochs:1",
 def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
     run = _cli(tmp_path, "ppo", "-n", "512", "-tb", str(tmp_path / "tb"), *TINY_PPO,
                "--env-kwargs", "beta:0.005")
-    assert run == tmp_path / "ppo" / "BioEye-v0_1"
-    for name in ("BioEye-v0.zip", "best_model.zip", "best_vecnormalize.pkl",
-                 "BioEye-v0/vecnormalize.pkl", "BioEye-v0/config.yml", "evaluations.npz",
+    assert run == tmp_path / "ppo" / "BioEye-v1_1"
+    for name in ("BioEye-v1.zip", "best_model.zip", "best_vecnormalize.pkl",
+                 "BioEye-v1/vecnormalize.pkl", "BioEye-v1/config.yml", "evaluations.npz",
                  "0.monitor.csv", "1.monitor.csv", "metadata.json", "rl_model_400_steps.zip",
                  "rl_model_vecnormalize_400_steps.pkl"):
         assert (run / name).is_file(), name
@@ -243,11 +243,11 @@ def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
     ckpt = run / "rl_model_200_steps.zip"
     own = VecNormalize.load(str(run / "rl_model_vecnormalize_200_steps.pkl"),
                             DummyVecEnv([lambda: BioEyeEnv()]))
-    final = VecNormalize.load(str(run / "BioEye-v0" / "vecnormalize.pkl"),
+    final = VecNormalize.load(str(run / "BioEye-v1" / "vecnormalize.pkl"),
                               DummyVecEnv([lambda: BioEyeEnv()]))
     assert not np.allclose(own.obs_rms.mean, final.obs_rms.mean)
     run2 = _cli(tmp_path, "ppo", "-i", str(ckpt), "-n", "256", *TINY_PPO[:4])
-    assert run2 == tmp_path / "ppo" / "BioEye-v0_2"
+    assert run2 == tmp_path / "ppo" / "BioEye-v1_2"
     em = train._manager_class().last
     assert em._own("vecnormalize") == run / "rl_model_vecnormalize_200_steps.pkl"
     # a run folder as -i resolves to its latest complete checkpoint
@@ -265,11 +265,11 @@ def test_batched_vec_env_equals_dummy_vec_env():
     n = 5
     for kw, shaped in (({}, False), ({"start_mode": "random"}, True)):
         def make(kw=kw, shaped=shaped):
-            env = Monitor(gym.make("BioEye-v0", **kw))
+            env = Monitor(gym.make("BioEye-v1", **kw))
             return PotentialShaping(env, gamma=0.99) if shaped else env
 
         dummy = DummyVecEnv([make] * n)
-        tmpl = PotentialShaping(gym.make("BioEye-v0", **kw), gamma=0.99) if shaped else None
+        tmpl = PotentialShaping(gym.make("BioEye-v1", **kw), gamma=0.99) if shaped else None
         batched = BioEyeBatchedVecEnv(n, kw, shaping=tmpl)
         dummy.seed(11)
         batched.seed(11)
@@ -319,7 +319,7 @@ def test_train_cli_errors_are_one_line(tmp_path: Path, capsys, extra: list[str],
     assert e.value.code == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert lines[-1].startswith("train.py: error: ") and message in lines[-1], lines
-    assert not list((tmp_path / "ppo").glob("BioEye-v0_*"))  # no stub run folder
+    assert not list((tmp_path / "ppo").glob("BioEye-v1_*"))  # no stub run folder
 
 
 def test_train_cli_error_in_a_fresh_process(tmp_path: Path):
@@ -354,7 +354,7 @@ def test_train_cli_errors_in_process(tmp_path: Path):
     with pytest.raises(TypeError):
         train.main(["--algo", "ppo", "-f", str(tmp_path), "-n", "64", "-params",
                     "no_such_arg:1"])
-    assert not list((tmp_path / "ppo").glob("BioEye-v0_*"))
+    assert not list((tmp_path / "ppo").glob("BioEye-v1_*"))
 
 
 def test_optimize_with_shared_storage(tmp_path: Path):
@@ -458,7 +458,7 @@ def test_eval_is_exact_cost_on_fixed_set(tmp_path: Path):
 def test_zoo_cli_and_train_py_train_identically(tmp_path: Path):
     """The same yml, seed and flags through the zoo's ``train()`` and ``train.py`` give
     bit-identical weights and both write metadata.json (the callback named in the yml)."""
-    args = ["--algo", "ppo", "--env", "BioEye-v0", "-n", "256", "--seed", "0",
+    args = ["--algo", "ppo", "--env", "BioEye-v1", "-n", "256", "--seed", "0",
             "--eval-freq", "-1", "--verbose", "0", "-params", "n_envs:2", "n_steps:128",
             "n_epochs:1", "policy_kwargs:dict(net_arch=[8])"]
     import rl_zoo3.train as zoo_train
@@ -471,8 +471,8 @@ def test_zoo_cli_and_train_py_train_identically(tmp_path: Path):
     finally:
         sys.argv = argv
     train.main(["-f", str(tmp_path / "ours"), *args])
-    runs = [tmp_path / d / "ppo" / "BioEye-v0_1" for d in ("zoo", "ours")]
-    a, b = (PPO.load(r / "BioEye-v0.zip", device="cpu").policy.state_dict() for r in runs)
+    runs = [tmp_path / d / "ppo" / "BioEye-v1_1" for d in ("zoo", "ours")]
+    a, b = (PPO.load(r / "BioEye-v1.zip", device="cpu").policy.state_dict() for r in runs)
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
     for r in runs:
         assert json.loads((r / "metadata.json").read_text())["num_timesteps"] == 256

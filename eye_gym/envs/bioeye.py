@@ -1,4 +1,4 @@
-"""BioEye-v0: saccades of the 6-cable biomimetic eye, rewarded by the paper's negative cost."""
+"""BioEye-v1: saccades of the 6-cable biomimetic eye, rewarded by the paper's negative cost."""
 
 from __future__ import annotations
 
@@ -98,11 +98,16 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     | 14 | saccade_ended | saccade ended (10%-of-peak rule) | 0/1 | [0, 1] |
     | 15 | window_left | accuracy-window samples left / W | | [0, 1] |
     | 16 | peak_speed | peak speed so far | 0.05 * rad/s | [0, 3] |
-    | 17 | elapsed | samples elapsed / T_max | | [0, 2] |
-    | 18-20 | start_rotvec | start rotation vector | rad/2 | +/-1.5 |
+    | 17 | speed_to_peak | speed / peak speed so far (ends below 0.1) | | [0, 1] |
+    | 18 | elapsed | samples elapsed / T_max | | [0, 2] |
+    | 19-20 | start_yz | start Listing coordinates (r_y, r_z) | rad/2 | +/-1.5 |
 
-    Entries 14-17 make the reward Markov (the duration term depends on elapsed time, the
-    accuracy term on the end sample); 18-20 fix the action mapping (pretension of the start).
+    Entries 14-18 make the reward Markov (the duration term depends on elapsed time, the
+    accuracy term on the end sample); 17 shows how near the speed is to the end rule's
+    threshold (``end_fraction`` of the peak); 19-20 fix the action mapping (pretension of the
+    start). The start is given by its two Listing coordinates, not its rotation vector: the
+    start torsion is 0 in every drawn start and ~1e-4 after a saccade, a near-constant entry
+    that observation normalisation would blow up (v0's failure in continuous sequences).
 
     ## Rewards
     ``reward = reward_duration + reward_accuracy + reward_energy`` (each in ``info``):
@@ -122,7 +127,9 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     ``random_start_max_deg`` from primary; ``"continuous"`` where the last episode ended (at rest,
     pretension re-solved there); ``"chain"`` the paper's NARX sequence: the whole plant state
     (velocity included) and the last command carry over, no pretension is re-solved (action 0
-    then holds the last command). ``options={"start": ...}`` overrides ``start_mode`` and also
+    then holds the last command); ``"mixture"`` draws one of these per episode from
+    ``self.np_random`` with the weights of ``start_mixture`` (the training distribution that
+    covers the evaluation's starts). ``options={"start": ...}`` overrides ``start_mode`` and also
     takes ``(azimuth_deg, elevation_deg)`` or a quaternion. The goal is drawn from
     ``self.np_random``: amplitude uniform in ``goal_amplitude_deg`` from the start gaze, direction
     uniform; ``options={"goal": (azimuth_deg, elevation_deg)}`` fixes it. A goal or an explicit
@@ -152,7 +159,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     | ``lambda_energy`` | None | override of the cost weight |
     | ``beta`` | None | override of J_D's rate (1/ms) |
     | ``omega_scale`` | None | override of the velocity weight in J_A (s) |
-    | ``start_mode`` | "zero" | "zero", "random", "continuous" or "chain" |
+    | ``start_mode`` | "zero" | "zero", "random", "continuous", "chain" or "mixture" |
     | ``random_start_max_deg`` | 20 | eccentricity limit of random starts (deg), <= range |
     | ``goal_amplitude_deg`` | (5, 33) | amplitude range of random goals (deg), low < range |
     | ``oculomotor_range_deg`` | 40 | largest allowed gaze eccentricity (deg), in (0, 90] |
@@ -161,8 +168,12 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     | ``render_mode`` | None | "rgb_array" or "human" |
     | ``motor_noise`` | 0 | signal-dependent motor noise (:mod:`eye_gym.noise`): coefficient >= 0 |
     |  |  | or "human"; drawn from ``self.np_random``; the plant plays the noisy command |
+    | ``start_mixture`` | None | mode -> weight of ``start_mode="mixture"`` (None: zero 0.25, |
+    |  |  | random 0.25, continuous 0.5; ``eye_gym.envs.episode.DEFAULT_START_MIXTURE``) |
 
     ## Version History
+    - v1: observation entries 17 ``speed_to_peak`` (new) and 19-20 ``start_yz`` (the start's
+      Listing coordinates) replace v0's 18-20 ``start_rotvec``; ``start_mode="mixture"``.
     - v0: initial release.
     """
 
@@ -187,11 +198,12 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         u_max: float = MOTOR_MAX,
         render_mode: str | None = None,
         motor_noise: float | str = 0.0,
+        start_mixture: dict[str, float] | None = None,
     ) -> None:
         EzPickle.__init__(self, control_dt_ms, integrator, plant_params, cost, lambda_accuracy,
                           lambda_duration, lambda_energy, beta, omega_scale, start_mode,
                           random_start_max_deg, goal_amplitude_deg, oculomotor_range_deg,
-                          pretension_theta, u_max, render_mode, motor_noise)
+                          pretension_theta, u_max, render_mode, motor_noise, start_mixture)
         dt = real_arg("control_dt_ms", control_dt_ms,
                       f"a whole number of ms in [1, {MAX_CONTROL_DT_MS}]",
                       lambda v: 1 <= v <= MAX_CONTROL_DT_MS and abs(v - round(v)) <= 1e-9)
@@ -256,7 +268,8 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
 
         # one workspace row and observation row of the shared (batched) kernel and reset path
         self.rows = EyeRows(self.plant, self.cost_vector, 1, pretension, start_mode, max_start,
-                            (lo, hi), rng_deg)
+                            (lo, hi), rng_deg, start_mixture)
+        self.start_mixture = self.rows.start_mixture
         self._WS = self.rows.WS
         self._OBS = self.rows.OBS
         self._A = np.zeros((1, 12 if self.motor_noise > 0 else 6))  # action, noise draws

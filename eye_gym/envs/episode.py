@@ -16,7 +16,13 @@ from eye_gym import rotations as rot
 from eye_gym.envs import step_kernel as EK
 from eye_gym.plant import EyePlant, NoEquilibriumError
 
-START_MODES = ("zero", "random", "continuous", "chain")
+BASE_START_MODES = ("zero", "random", "continuous", "chain")
+START_MODES = BASE_START_MODES + ("mixture",)
+DEFAULT_START_MIXTURE: dict[str, float] = {"zero": 0.25, "random": 0.25, "continuous": 0.5}
+"""Weights of ``start_mode="mixture"``: each episode's start mode is drawn with these
+probabilities from the eye's generator. The default covers the evaluation's starts: primary
+position, resting eccentric starts (``random``, up to ``random_start_max_deg``) and starts
+where the last saccade ended (``continuous``: its torsion included, at rest)."""
 MAX_START_ROTATION_DEG = 90.0
 """deg: largest rotation angle of a start orientation from primary (torsion included); keeps
 the rotation vector r = tan(rho/2) n of the observation finite (|r| <= 1)."""
@@ -76,6 +82,26 @@ def real_vector(value: Any, what: str, allowed: str) -> np.ndarray:
     if a.dtype.kind not in "biuf":
         raise TypeError(f"{what} must be {allowed} (real numbers); got {value!r}")
     return a.astype(float).ravel()
+
+
+def check_start_mixture(mixture: Any) -> tuple[tuple[str, ...], np.ndarray]:
+    """Validated ``start_mixture``: (modes, cumulative probabilities).
+
+    Raises:
+        TypeError: not a dict of mode -> weight.
+        ValueError: an unknown mode, a weight that is negative or not finite, or weights
+            summing to 0.
+    """
+    allowed = f"a dict mapping modes of {BASE_START_MODES} to weights >= 0 (not all 0)"
+    if not isinstance(mixture, dict) or not mixture:
+        raise TypeError(f"start_mixture must be {allowed}; got {mixture!r}")
+    unknown = [k for k in mixture if k not in BASE_START_MODES]
+    if unknown:
+        raise ValueError(f"start_mixture has unknown start modes {unknown}; allowed: {allowed}")
+    w = real_vector(list(mixture.values()), "start_mixture weights", allowed)
+    if not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+        raise ValueError(f"start_mixture must be {allowed}; got {mixture!r}")
+    return tuple(mixture), np.cumsum(w / w.sum())
 
 
 def check_in_range(az_el, range_deg: float, what: str) -> np.ndarray:
@@ -277,6 +303,8 @@ class EyeRows:
         n: number of rows (eyes).
         pretension: the Eq. (22) solver with its primary-position cache.
         start_mode: the default start, one of :data:`START_MODES`.
+        start_mixture: mode -> weight of ``start_mode="mixture"`` (None:
+            :data:`DEFAULT_START_MIXTURE`).
         random_start_max_deg: eccentricity limit (deg) of "random" starts.
         goal_amplitude_deg: (low, high) deg amplitude range of drawn goals.
         oculomotor_range_deg: largest gaze eccentricity (deg) of starts and goals.
@@ -284,12 +312,16 @@ class EyeRows:
 
     def __init__(self, plant: EyePlant, cost_vector: np.ndarray, n: int, pretension:
                  PretensionCache, start_mode: str, random_start_max_deg: float,
-                 goal_amplitude_deg: tuple[float, float], oculomotor_range_deg: float) -> None:
+                 goal_amplitude_deg: tuple[float, float], oculomotor_range_deg: float,
+                 start_mixture: dict[str, float] | None = None) -> None:
         self.plant = plant
         self.C = cost_vector
         self.n = int(n)
         self.pretension = pretension
         self.start_mode = start_mode
+        mixture = DEFAULT_START_MIXTURE if start_mixture is None else start_mixture
+        self._mix_modes, self._mix_cdf = check_start_mixture(mixture)
+        self.start_mixture = dict(mixture)
         self.random_start_max_deg = float(random_start_max_deg)
         self.goal_amplitude_deg = goal_amplitude_deg
         self.oculomotor_range_deg = float(oculomotor_range_deg)
@@ -311,7 +343,7 @@ class EyeRows:
         """A fresh set of ``n`` rows with the same configuration."""
         return EyeRows(self.plant, self.C, n, self.pretension, self.start_mode,
                        self.random_start_max_deg, self.goal_amplitude_deg,
-                       self.oculomotor_range_deg)
+                       self.oculomotor_range_deg, self.start_mixture)
 
     def check_options(self, options: dict | None, extra: tuple[str, ...] = ()) -> dict:
         """Validated reset options: ``goal`` as (azimuth, elevation), ``start`` through
@@ -401,6 +433,9 @@ class EyeRows:
             ValueError: an explicit ``start`` quaternion without a tensioned equilibrium.
         """
         start = self.start_mode if start is None else start
+        if isinstance(start, str) and start == "mixture":
+            k = int(np.searchsorted(self._mix_cdf, rng.random(), side="right"))
+            start = self._mix_modes[min(k, len(self._mix_modes) - 1)]
         chain = False
         fallback = 0
         if isinstance(start, str):

@@ -1,4 +1,4 @@
-"""The one named layout of BioEye-v0's observation vector and info block.
+"""The one named layout of BioEye-v1's observation vector and info block.
 
 Every reader of an observation entry or an info array (the env's docstring table, the
 observation bounds, the compiled step kernel, the info dicts of the single and the batched env,
@@ -76,8 +76,9 @@ OBS_ENTRIES: tuple[Entry, ...] = _chain([
     ("saccade_ended", 1, "0/1", 0.0, 1.0, "saccade ended (10%-of-peak rule)"),
     ("window_left", 1, "", 0.0, 1.0, "accuracy-window samples left / W"),
     ("peak_speed", 1, "0.05 * rad/s", 0.0, OMEGA_BOUND, "peak speed so far"),
+    ("speed_to_peak", 1, "", 0.0, 1.0, "speed / peak speed so far (ends below 0.1)"),
     ("elapsed", 1, "", 0.0, 2.0, "samples elapsed / T_max"),
-    ("start_rotvec", 3, "rad/2", -ROTVEC_BOUND, ROTVEC_BOUND, "start rotation vector"),
+    ("start_yz", 2, "rad/2", -ROTVEC_BOUND, ROTVEC_BOUND, "start Listing coordinates (r_y, r_z)"),
 ])
 """The observation entries in order (the table of ``BioEyeEnv``'s docstring)."""
 

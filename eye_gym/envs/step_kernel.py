@@ -26,7 +26,8 @@ __all__ = ["OBS_SIZE", "OMEGA_OBS_SCALE", "ROTVEC_BOUND", "OMEGA_BOUND", "env_st
 O_ROTVEC, O_OMEGA, O_GOAL = L.OBS["rotvec"].start, L.OBS["omega"].start, L.OBS["goal"].start
 O_APREV, O_ENDED = L.OBS["prev_action"].start, L.OBS["saccade_ended"].start
 O_WLEFT, O_PEAK = L.OBS["window_left"].start, L.OBS["peak_speed"].start
-O_ELAPSED, O_START = L.OBS["elapsed"].start, L.OBS["start_rotvec"].start
+O_SPR, O_ELAPSED, O_START = (L.OBS["speed_to_peak"].start, L.OBS["elapsed"].start,
+                             L.OBS["start_yz"].start)
 ELAPSED_MAX = L.OBS_ENTRIES[[e.name for e in L.OBS_ENTRIES].index("elapsed")].high
 
 # workspace columns: plant state, pretension, previous command/action, goal, start, status,
@@ -75,19 +76,26 @@ def write_outputs(w, u, C, obs):
         r = w[W_S + 1 + j] / qw
         obs[O_ROTVEC + j] = _clip(r, -ROTVEC_BOUND, ROTVEC_BOUND)
         obs[O_OMEGA + j] = _clip(OMEGA_OBS_SCALE * w[W_S + 4 + j], -OMEGA_BOUND, OMEGA_BOUND)
-        obs[O_START + j] = w[W_START + j]
         w[inf + I_ROTVEC + j] = r
         w[inf + I_OMEGA + j] = w[W_S + 4 + j]
     for j in range(4):
         w[inf + I_QUAT + j] = w[W_S + j]
     obs[O_GOAL] = w[W_GOAL]
     obs[O_GOAL + 1] = w[W_GOAL + 1]
+    # the start as its two Listing coordinates: its torsion (~1e-4 after a saccade, 0 in every
+    # drawn start) would be a near-constant entry that normalisation blows up
+    obs[O_START] = w[W_START + 1]
+    obs[O_START + 1] = w[W_START + 2]
     for m in range(6):
         obs[O_APREV + m] = w[W_APREV + m]
         w[inf + I_U + m] = u[m]
     obs[O_ENDED] = w[W_ENDED]
     obs[O_WLEFT] = w[W_WLEFT] / C[C_W]
     obs[O_PEAK] = _clip(OMEGA_OBS_SCALE * w[W_PEAK], 0.0, OMEGA_BOUND)
+    # how far the speed is from the end rule's threshold (end_fraction of the peak)
+    peak = w[W_PEAK]
+    speed = math.sqrt(w[W_S + 4] ** 2 + w[W_S + 5] ** 2 + w[W_S + 6] ** 2)
+    obs[O_SPR] = _clip(speed / peak, 0.0, 1.0) if peak > 0.0 else 0.0
     obs[O_ELAPSED] = _clip(w[W_N] / C[C_TMAX], 0.0, ELAPSED_MAX)
 
 
