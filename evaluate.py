@@ -14,6 +14,8 @@ Usage (flags in the style of rl-baselines3-zoo's ``enjoy.py``)::
     python evaluate.py --policies linear-qp zero --sets paper oculomotor
     python evaluate.py --algo ppo --exp-id 0 --load-best    # latest logs/ppo/BioEye-v1_N run
     python evaluate.py --quick --no-figures -f /tmp/out
+    python evaluate.py seeds --runs ppo=logs/ppo/BioEye-v1_1,logs/ppo/BioEye-v1_2 \
+        --reference docs/results/saccades.csv -f docs/results/rl_seeds   # seeds x saccades
 
 Note: unlike ``enjoy.py``, ``-f`` is the *output* folder (default ``results/``); the folder of
 training runs is ``--log-folder`` (default ``logs/``).
@@ -545,9 +547,147 @@ def strip_group(g: dict) -> dict:
 
 # --- main -------------------------------------------------------------------------------------
 
+# --- seeds x saccades (several training runs of an agent) -------------------------------------
+
+SEED_TERMS = ("J", "cost_duration", "cost_accuracy", "cost_energy")
+"""Per-saccade columns pooled by ``evaluate.py seeds`` (weighted terms, as in saccades.csv)."""
+
+
+def seeds_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog=f"{PROG} seeds",
+        description="Score several training runs (seeds) of RL agents on the same saccades: "
+                    "IQM and mean J with stratified bootstrap 95%% intervals over seeds x "
+                    "saccades, the ratio to a reference policy's J, the weighted cost terms, "
+                    "gaze error and the fraction ended by the 10%% rule.")
+    p.add_argument("--runs", nargs="+", required=True, metavar="NAME=DIR[,DIR...]",
+                   help="an agent name and its train.py run folders, one per seed")
+    p.add_argument("--which", choices=["best", "final"], default="best",
+                   help="model of each run folder")
+    p.add_argument("--sets", nargs="+", default=["paper", "heldout"],
+                   choices=["paper", "heldout"], help="saccade sets")
+    p.add_argument("--sequences", nargs="+", default=["zero", "continuous"],
+                   choices=["zero", "continuous"])
+    p.add_argument("--reference", type=Path, default=None, metavar="CSV",
+                   help="saccades.csv of an earlier evaluate.py run holding the reference "
+                        "policy's per-saccade J (e.g. docs/results/saccades.csv)")
+    p.add_argument("--reference-policy", default="plant-sqp")
+    p.add_argument("-f", "--output-folder", type=Path, default=Path("results_seeds"))
+    p.add_argument("--no-progress", action="store_true")
+    return p
+
+
+def _parse_runs(p: argparse.ArgumentParser, items: list[str]) -> dict[str, list[Path]]:
+    runs: dict[str, list[Path]] = {}
+    for item in items:
+        name, sep, dirs = item.partition("=")
+        paths = [Path(d) for d in dirs.split(",") if d]
+        if not sep or not name or not paths:
+            p.error(f"argument --runs: expected NAME=DIR[,DIR...], got {item!r}")
+        for d in paths:
+            if not d.is_dir():
+                p.error(f"argument --runs: no run folder {d}")
+        runs[name] = paths
+    return runs
+
+
+def _reference_J(p: argparse.ArgumentParser, csv: Path, policy: str) -> dict:
+    """(set, sequence, index) -> J of ``policy`` in an evaluate.py saccades.csv."""
+    import csv as csv_mod
+
+    if not csv.is_file():
+        p.error(f"argument --reference: no such file {csv}")
+    with open(csv, newline="") as fh:
+        rows = [r for r in csv_mod.DictReader(fh) if r.get("policy") == policy]
+    if not rows:
+        p.error(f"argument --reference: {csv} has no rows of policy {policy!r}")
+    return {(r["set"], r["sequence"], int(r["index"])): float(r["J"]) for r in rows}
+
+
+def seeds_main(argv: list[str]) -> int:
+    """``evaluate.py seeds``: every run x saccade through :func:`eye_gym.evaluation.run_set`,
+    pooled per agent with :func:`eye_gym.analysis.stats.stratified_ci`."""
+    from eye_gym.agents.rl import load_policy
+    from eye_gym.analysis.stats import stratified_ci
+    from eye_gym.analysis.tables import record_metrics
+    from eye_gym.evaluation import run_set
+
+    p = seeds_parser()
+    a = p.parse_args(argv)
+    runs = _parse_runs(p, a.runs)
+    ref = _reference_J(p, a.reference, a.reference_policy) if a.reference else None
+    env = make_env({})
+    rows, table, lines = [], [], []
+    for name, dirs in runs.items():
+        try:
+            policies = [load_policy("ppo" if "ppo" in name else "sac", path=d, which=a.which)
+                        for d in dirs]
+        except (ValueError, FileNotFoundError) as e:
+            p.error(f"argument --runs: {name}: {e}")
+        for set_name in a.sets:
+            saccades = get_set(set_name)
+            for seq in a.sequences:
+                per_run = []
+                for k, (d, pol) in enumerate(zip(dirs, policies, strict=True)):
+                    recs = run_set(env, pol, saccades, seq, progress=not a.no_progress,
+                                   policy_name=name, set_name=set_name)
+                    ms = [record_metrics(r) for r in recs]
+                    per_run.append(ms)
+                    for i, m in enumerate(ms):
+                        rows.append({"agent": name, "run": str(d), "seed_index": k,
+                                     "set": set_name, "sequence": seq, "index": i,
+                                     **{t: m[t] for t in SEED_TERMS},
+                                     "abs_error_deg": m["abs_error_deg"], "ended": m["ended"],
+                                     "duration_ms": m["duration_ms"]})
+                J = np.array([[m["J"] for m in ms] for ms in per_run])
+                row = {"agent": name, "set": set_name, "sequence": seq, "seeds": len(dirs),
+                       "saccades": J.shape[1]}
+                for stat in ("iqm", "mean"):
+                    e, lo, hi = stratified_ci(J, statistic=stat)
+                    row.update({f"J_{stat}": e, f"J_{stat}_low": lo, f"J_{stat}_high": hi})
+                if ref is not None:
+                    try:
+                        jr = np.array([ref[(set_name, seq, i)] for i in range(J.shape[1])])
+                    except KeyError as e:
+                        p.error(f"argument --reference: no {a.reference_policy} row {e}")
+                    e, lo, hi = stratified_ci(J, jr, "ratio")
+                    row.update({"ratio": e, "ratio_low": lo, "ratio_high": hi,
+                                "reference_J_mean": float(jr.mean())})
+                pooled = [m for ms in per_run for m in ms]
+                for t in (*SEED_TERMS[1:], "abs_error_deg", "duration_ms"):
+                    row[f"{t}_mean"] = float(np.mean([m[t] for m in pooled]))
+                row["per_seed_J_mean"] = ";".join(f"{x:.4f}" for x in J.mean(1))
+                row["ended_fraction"] = float(np.mean([m["ended"] for m in pooled]))
+                table.append(row)
+                line = (f"{name:8s} {set_name:8s} {seq:10s} IQM {row['J_iqm']:.3f} "
+                        f"[{row['J_iqm_low']:.3f}, {row['J_iqm_high']:.3f}]  mean "
+                        f"{row['J_mean']:.3f} [{row['J_mean_low']:.3f}, {row['J_mean_high']:.3f}]")
+                if ref is not None:
+                    line += (f"  / {a.reference_policy} {row['ratio']:.3f} "
+                             f"[{row['ratio_low']:.3f}, {row['ratio_high']:.3f}]")
+                line += (f"  per seed {row['per_seed_J_mean']}  gaze error "
+                         f"{row['abs_error_deg_mean']:.2f} deg  ended "
+                         f"{100 * row['ended_fraction']:.0f}%")
+                print(line, flush=True)
+                lines.append(line)
+    out = a.output_folder
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(out / "seeds_saccades.csv", rows)
+    write_csv(out / "seeds_table.csv", table)
+    atomic_write(out / "report.txt", "\n".join(
+        [f"{PROG} seeds {' '.join(argv)}",
+         "IQM / mean J over seeds x saccades, 95% stratified bootstrap intervals "
+         "(saccades resampled, seeds resampled within each saccade)", *lines]) + "\n")
+    print(f"wrote {out}/seeds_table.csv, seeds_saccades.csv, report.txt")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; a bad one prints one ``evaluate.py: error: ...`` line and raises
     ``SystemExit(2)``."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "seeds":
+        return seeds_main(argv[1:])
     args = build_parser().parse_args(argv)
     try:
         return _main(args, argv)

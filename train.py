@@ -310,7 +310,18 @@ def _curves(argv: list[str]) -> Path:
     cp.add_argument("--out", default="docs/figures/learning_curves.png")
     cp.add_argument("--no-zero-reference", action="store_true",
                     help="do not draw the hold-still (zero) policy's J")
+    cp.add_argument("--reference", action="append", default=[], metavar="LABEL=J",
+                    help="a horizontal line at J (e.g. plant-sqp's 24-target mean); repeatable")
     a = cp.parse_args(argv)
+    extra = {}
+    for r in a.reference:
+        label, _, value = r.rpartition("=")
+        try:
+            extra[label] = float(value)
+        except ValueError:
+            cp.error(f"argument --reference: expected LABEL=J with a number J, got {r!r}")
+        if not label:
+            cp.error(f"argument --reference: expected LABEL=J, got {r!r}")
     for d in a.run_dirs:
         if not (Path(d) / "evaluations.npz").is_file():
             cp.error(f"argument run_dirs: {d} has no evaluations.npz")
@@ -326,6 +337,7 @@ def _curves(argv: list[str]) -> Path:
     if not a.no_zero_reference:
         recs = run_set(BioEyeEnv(), ZeroPolicy(), paper_set(), progress=False)
         refs["zero policy (hold still)"] = float(np.mean([r.J for r in recs]))
+    refs.update(extra)
     print(f"wrote {plot_learning_curves(a.run_dirs, a.out, refs)}")
     return Path(a.out)
 

@@ -509,50 +509,70 @@ def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None
     return out
 
 
+def _wall_time_at(run_dir: Path, steps: np.ndarray) -> np.ndarray:
+    """Wall time (s) of a run at each of ``steps`` from its Monitor CSV (episode lengths ``l``
+    summed in the order the episodes ended, their end times ``t``); NaN without a CSV."""
+    files = sorted(run_dir.glob("*monitor.csv"))
+    if not files:
+        return np.full(len(steps), np.nan)
+    import pandas as pd
+
+    df = pd.concat([pd.read_csv(f, skiprows=1) for f in files]).sort_values("t")
+    return np.interp(steps, np.cumsum(df["l"].to_numpy()), df["t"].to_numpy())
+
+
 def learning_curves(run_dirs: Sequence[str | Path]) -> dict[str, dict[str, np.ndarray]]:
-    """Eval return (= -J on the 24-target set) against steps, grouped by algorithm:
-    ``{algo: {"steps": (n,), "returns": (n_seeds, n)}}``, truncated to the shortest run."""
-    groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    """Eval return (= -J on the 24-target set) against steps and wall time, grouped by
+    algorithm: ``{algo: {"steps": (n,), "returns": (n_seeds, n), "wall_s": (n_seeds, n)}}``,
+    truncated to the shortest run."""
+    groups: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
     for d in map(Path, run_dirs):
         ev = np.load(d / "evaluations.npz")
         meta_path = d / METADATA_FILE
         algo = json.loads(meta_path.read_text())["algo"] if meta_path.is_file() else d.parent.name
-        groups.setdefault(algo, []).append((ev["timesteps"], ev["results"].mean(axis=1)))
+        groups.setdefault(algo, []).append((ev["timesteps"], ev["results"].mean(axis=1),
+                                            _wall_time_at(d, ev["timesteps"])))
     out = {}
     for algo, runs in groups.items():
-        n = min(len(t) for t, _ in runs)
-        out[algo] = {"steps": runs[0][0][:n], "returns": np.stack([r[:n] for _, r in runs])}
+        n = min(len(t) for t, _, _ in runs)
+        out[algo] = {"steps": runs[0][0][:n], "returns": np.stack([r[:n] for _, r, _ in runs]),
+                     "wall_s": np.stack([w[:n] for _, _, w in runs])}
     return out
 
 
 def plot_learning_curves(run_dirs: Sequence[str | Path], out: str | Path,
                          references: dict[str, float] | None = None) -> Path:
     """Mean +/- std over seeds of the eval cost J = -return (24-target zero-initial set,
-    exact cost, deterministic policy) vs env steps, log scale, one panel per algorithm, thin
-    lines for the single seeds; ``references`` draws horizontal lines (label -> J)."""
+    exact cost, deterministic policy), log scale, one column per algorithm: against env steps
+    (top) and against wall time (bottom, each seed its own line); thin lines are the single
+    seeds; ``references`` draws horizontal lines (label -> J)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     curves = learning_curves(run_dirs)
-    fig, axes = plt.subplots(1, len(curves), figsize=(5.2 * len(curves), 3.8), squeeze=False)
-    for ax, (algo, c) in zip(axes[0], sorted(curves.items()), strict=True):
+    fig, axes = plt.subplots(2, len(curves), figsize=(5.2 * len(curves), 7.4), squeeze=False)
+    for k, (algo, c) in enumerate(sorted(curves.items())):
         J = -c["returns"]
         m, s = J.mean(0), J.std(0)
-        for run in J:
+        ax, axt = axes[0, k], axes[1, k]
+        for run, wall in zip(J, c["wall_s"], strict=True):
             ax.plot(c["steps"], run, lw=0.6, alpha=0.5, color="C0")
+            axt.plot(wall / 60.0, run, lw=0.8, alpha=0.8, color="C0")
         ax.plot(c["steps"], m, lw=2, color="C0", label=f"mean of {len(J)} seeds")
         ax.fill_between(c["steps"], np.maximum(m - s, 1e-3), m + s, alpha=0.25, color="C0",
                         label="+/- 1 std over seeds")
-        for i, (label, value) in enumerate((references or {}).items()):
-            ax.axhline(value, ls="--", lw=1, color=f"C{i + 1}", label=label)
-        ax.set_yscale("log")
+        for a_ in (ax, axt):
+            for i, (label, value) in enumerate((references or {}).items()):
+                a_.axhline(value, ls="--", lw=1, color=f"C{i + 1}", label=label)
+            a_.set_yscale("log")
+            a_.set_ylabel("J = -eval return (24 targets, lower is better)")
+            a_.grid(alpha=0.3, which="both")
+            a_.legend(fontsize=8, loc="upper right")
         ax.set_xlabel("environment steps")
-        ax.set_ylabel("J = -eval return (24 targets, lower is better)")
+        axt.set_xlabel("wall time (min, this run's machine)")
         ax.set_title(f"{algo.upper()} on BioEye-v1")
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8, loc="upper right")
     fig.tight_layout()
     from eye_gym.analysis.figures import save_figure
 

@@ -1,7 +1,7 @@
 # PPO on BioEye-v1 (rl-baselines3-zoo syntax: `python -m rl_zoo3.train --algo ppo
 # --gym-packages eye_gym --env BioEye-v1` reads this file too).
 # Trained where the env is fast: 256 eyes in one batched VecEnv (vec_env_wrapper below; one
-# compiled step for all eyes), 64 steps each = 16,384 steps per update, 10 epochs of batch 4096.
+# compiled step for all eyes), 64 steps each = 16,384 steps per update, 10 epochs of batch 1024.
 # Chosen on the project's 2-core machine (docs/rl.md has every probe and its number):
 # - starts: `start_mode: mixture` (zero 0.25, random 0.25, continuous 0.5) with random starts up
 #   to 30 deg and goal amplitudes 2-50 deg: the evaluation's starts and amplitudes (the held-out
@@ -17,7 +17,10 @@
 #   entry varies over the mixture (tests/test_env.py checks it);
 # - no reward shaping (8-env probe: J 7.2 at 140k steps with it, 1.9 without);
 # - gamma 0.999, gae_lambda 0.98: the objective is the undiscounted episode cost (<= 75 steps);
-#   gamma 0.99 discounts the accuracy window at the end by ~0.5.
+#   gamma 0.99 discounts the accuracy window at the end by ~0.5;
+# - batch 1024 and lr 1e-4: with batch 4096 / lr 3e-4 target_kl stopped every update after 1-2
+#   epochs (~5 gradient steps per 16k samples) and the 24-target J stalled at 1.4-1.5 from 5M
+#   to 19M steps; batch 1024 / lr 1e-4 reached 1.14 at 4M and was still falling.
 # Every run: eye_gym.agents.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
 # exact cost (never the shaping), saves VecNormalize with checkpoints and the best model, and
 # writes metadata.json; the Monitor CSV keeps the gaze error, saccade end and success.
@@ -35,12 +38,12 @@ BioEye-v1:
   n_timesteps: !!float 5e7
   normalize: "{'norm_obs': True, 'norm_reward': True}"
   n_steps: 64
-  batch_size: 4096
+  batch_size: 1024
   gae_lambda: 0.98
   gamma: 0.999
   n_epochs: 10
   ent_coef: 0.0
-  learning_rate: !!float 3e-4
+  learning_rate: !!float 1e-4
   clip_range: 0.2
   max_grad_norm: 0.5
   target_kl: 0.02

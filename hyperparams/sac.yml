@@ -18,7 +18,7 @@
 # writes metadata.json; the Monitor CSV keeps the gaze error, saccade end and success.
 # v1: batched VecEnv (one compiled step for all eyes) of 32 eyes with 4 gradient steps per
 # vector step keeps sac.yml's replay ratio of 1 update per 8 transitions; the start mixture
-# and goal range of ppo.yml (the evaluation's starts); budget 1.5M steps (docs/rl.md: curves).
+# and goal range of ppo.yml (the evaluation's starts); budget 400k steps (v0 plateaued by 35k-60k).
 BioEye-v1:
   callback:
     - eye_gym.agents.callbacks.BioEyeRunCallback
@@ -30,7 +30,7 @@ BioEye-v1:
     random_start_max_deg: 30.0
     goal_amplitude_deg: [2.0, 50.0]
   policy: 'MlpPolicy'
-  n_timesteps: !!float 1.5e6
+  n_timesteps: !!float 4e5
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   env_wrapper:
     - eye_gym.agents.rl.PotentialShaping

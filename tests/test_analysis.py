@@ -223,3 +223,21 @@ def test_oculomotor_and_heldout_sets():
     assert get_set("heldout") == h
     with pytest.raises(ValueError, match="unknown saccade set"):
         get_set("nope")
+
+
+def test_stratified_ci_covers_the_estimate_and_shrinks_with_agreeing_seeds():
+    from eye_gym.analysis.stats import stratified_ci
+
+    rng = np.random.default_rng(0)
+    base = rng.uniform(0.7, 1.2, 24)  # per-saccade costs
+    noisy = base * rng.uniform(0.8, 1.4, (3, 24))  # three seeds that disagree
+    same = np.tile(base * 1.1, (3, 1))  # three identical seeds
+    est, lo, hi = stratified_ci(noisy, base, "ratio")
+    assert lo < est < hi and est == noisy.mean() / base.mean()
+    est2, lo2, hi2 = stratified_ci(same, base, "ratio")
+    # paired: a constant ratio has no spread (measured width 4e-16)
+    assert est2 == pytest.approx(1.1) and hi2 - lo2 < 1e-12
+    e3, l3, h3 = stratified_ci(noisy, statistic="iqm")
+    assert l3 < e3 < h3
+    with pytest.raises(ValueError, match="J_ref"):
+        stratified_ci(noisy, None, "ratio")

@@ -476,3 +476,23 @@ def test_zoo_cli_and_train_py_train_identically(tmp_path: Path):
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
     for r in runs:
         assert json.loads((r / "metadata.json").read_text())["num_timesteps"] == 256
+
+
+def test_learning_curves_map_eval_steps_to_wall_time(tmp_path):
+    """Wall time at an eval step comes from the Monitor CSV: episode lengths summed in end
+    order against their end times (linear interpolation between episodes)."""
+    from eye_gym.agents.rl import learning_curves
+
+    for seed, scale in ((0, 1.0), (1, 2.0)):
+        d = tmp_path / f"run{seed}"
+        d.mkdir()
+        np.savez(d / "evaluations.npz", timesteps=np.array([100, 300]),
+                 results=np.array([[-2.0, -4.0], [-1.0, -1.0]]) * scale)
+        (d / "batched.monitor.csv").write_text(
+            '#{"t_start": 0}\nr,l,t\n-1,100,10.0\n-1,100,20.0\n-1,200,40.0\n')
+    c = learning_curves([tmp_path / "run0", tmp_path / "run1"])
+    (algo,) = c
+    np.testing.assert_array_equal(c[algo]["steps"], [100, 300])
+    np.testing.assert_array_equal(c[algo]["returns"], [[-3.0, -1.0], [-6.0, -2.0]])
+    # 100 steps end at t = 10 s; 300 steps lie halfway through the third episode (200 -> 400)
+    np.testing.assert_allclose(c[algo]["wall_s"], [[10.0, 30.0], [10.0, 30.0]])

@@ -13,7 +13,9 @@ IQM and interval estimates in RL) aggregates a runs x tasks score matrix with a 
 bootstrap over training runs. Here there is one run per policy and the saccades are the tasks,
 so the matrix is a single row and its stratified bootstrap reduces to the plain (paired)
 bootstrap over saccades that scipy provides; scipy is already a dependency, rliable would add
-one (and its arch/pandas stack) for no change in the numbers.
+one (and its arch/pandas stack) for no change in the numbers. For several training seeds of one
+agent (``evaluate.py seeds``), :func:`stratified_ci` resamples seeds within saccades as rliable
+does (twenty lines, so no dependency for it).
 
 * gap = mean(J) / mean(J_ref) - 1 (0: as good as the reference; 0.1: 10 % more cost);
 * IQM = mean of the middle 50 % of the values (:func:`scipy.stats.trim_mean`, 25 % cut at each
@@ -98,5 +100,52 @@ def iqm_ci(j: Sequence[float], seed: int = SEED,
     return bootstrap_ci((j,), iqm, seed=seed, confidence=confidence)
 
 
-__all__ = ["iqm", "relative_gap", "bootstrap_ci", "gap_ci", "iqm_ci", "CONFIDENCE",
-           "N_RESAMPLES", "SEED"]
+def stratified_ci(J: np.ndarray, J_ref: np.ndarray | None = None, statistic: str = "iqm",
+                  seed: int = SEED, confidence: float = CONFIDENCE,
+                  n_resamples: int = 2000) -> tuple[float, float, float]:
+    """(estimate, low, high) over a runs x saccades matrix, with a percentile interval of a
+    two-level bootstrap: the saccades are resampled (paired with ``J_ref``), and within each
+    drawn saccade the training runs (seeds) are resampled, as rliable's stratified bootstrap
+    resamples runs per task (Agarwal et al., NeurIPS 2021).
+
+    Args:
+        J: (n_runs, n_saccades) costs, one row per seed.
+        J_ref: (n_saccades,) reference costs (e.g. plant-sqp's) for ``statistic="ratio"``.
+        statistic: ``"iqm"`` (of all runs x saccades), ``"mean"``, or ``"ratio"``
+            (mean J / mean J_ref).
+        seed: seed of the resampling generator.
+
+    Raises:
+        ValueError: a bad shape, or ``"ratio"`` without ``J_ref``.
+    """
+    J = np.asarray(J, float)
+    if J.ndim != 2 or J.size == 0:
+        raise ValueError(f"J must be a non-empty (runs, saccades) matrix, got shape {J.shape}")
+    if statistic == "ratio":
+        if J_ref is None or np.shape(J_ref) != (J.shape[1],):
+            raise ValueError(f"statistic 'ratio' needs J_ref of shape ({J.shape[1]},)")
+        J_ref = np.asarray(J_ref, float)
+    elif statistic not in ("iqm", "mean"):
+        raise ValueError(f"statistic must be 'iqm', 'mean' or 'ratio', got {statistic!r}")
+
+    def stat(Jm: np.ndarray, ref: np.ndarray | None) -> float:
+        if statistic == "iqm":
+            return float(iqm(Jm.ravel()))
+        if statistic == "mean":
+            return float(Jm.mean())
+        return float(Jm.mean() / ref.mean())
+
+    est = stat(J, J_ref)
+    rng = np.random.default_rng(seed)
+    n_runs, n_sac = J.shape
+    draws = np.empty(n_resamples)
+    for b in range(n_resamples):
+        cols = rng.integers(0, n_sac, n_sac)
+        rows = rng.integers(0, n_runs, (n_runs, n_sac))
+        draws[b] = stat(J[rows, cols[None, :]], None if J_ref is None else J_ref[cols])
+    a = (1.0 - confidence) / 2.0
+    return est, float(np.quantile(draws, a)), float(np.quantile(draws, 1.0 - a))
+
+
+__all__ = ["iqm", "relative_gap", "bootstrap_ci", "gap_ci", "iqm_ci", "stratified_ci",
+           "CONFIDENCE", "N_RESAMPLES", "SEED"]
