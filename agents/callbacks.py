@@ -34,7 +34,9 @@ from stable_baselines3.common.callbacks import (
 )
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecNormalize
 
-COST_TERMS: tuple[str, ...] = ("duration", "accuracy", "energy")
+from eye_gym.cost import REWARD_TERMS
+
+COST_TERMS: tuple[str, ...] = REWARD_TERMS  # the env's info["reward_<term>"] keys
 N_GOALS = 24  # the fixed zero-initial evaluation set (eye_gym.saccade_sets.paper_set)
 
 

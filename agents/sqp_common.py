@@ -177,11 +177,12 @@ def true_cost(plant, s0: np.ndarray, U: np.ndarray, u_hold: np.ndarray, goal_rot
     Up = resample_commands(U, n)
     traj = plant.rollout(np.repeat(Up, n_ms, axis=0), state=np.asarray(s0, float))
     idx = np.arange(n_ms - 1, n * n_ms, n_ms)
-    rotvec, omega = traj.rotvec[idx], traj.omega[idx]
+    rotvec, omega, tension = traj.rotvec[idx], traj.omega[idx], traj.tension[idx]
     if n0 > 0:
         pre_w = np.zeros((n0, 3))
         pre_w[:, 0] = peak_speed
         rotvec = np.vstack([np.zeros((n0, 3)), rotvec])
         omega = np.vstack([pre_w, omega])
+        tension = np.vstack([np.zeros((n0, 6)), tension])  # before T: never priced
         Up = np.vstack([np.tile(np.asarray(u_hold, float), (n0, 1)), Up])
-    return episode_cost(rotvec, omega, Up, u_hold, goal_rotvec, dt_ms, cost)
+    return episode_cost(rotvec, omega, Up, u_hold, goal_rotvec, dt_ms, cost, tension=tension)

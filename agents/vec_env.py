@@ -27,10 +27,11 @@ from stable_baselines3.common.monitor import Monitor, ResultsWriter
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from eye_gym.agents.rl import PREV_ACTION_SLICE, DeltaAction, PotentialShaping, apply_delta
+from eye_gym.cost import REWARD_TERMS
 
 ENV_ID = "BioEye-v0"
 INFO_KEYWORDS: tuple[str, ...] = ("gaze_error_deg", "saccade_end_ms", "is_success")
-COST_TERMS: tuple[str, ...] = ("duration", "accuracy", "energy")
+COST_TERMS: tuple[str, ...] = REWARD_TERMS  # the env's info["reward_<term>"] keys
 
 
 class BioEyeBatchedVecEnv(VecEnv):
@@ -133,8 +134,8 @@ class BioEyeBatchedVecEnv(VecEnv):
                 t[dones] = np.asarray(infos["final_info"][f"reward_{k}"])[dones]
                 terms[k] = t
         out_infos: list[dict[str, Any]] = [
-            {"reward_duration": d, "reward_accuracy": a, "reward_energy": e}
-            for d, a, e in zip(*(terms[k].tolist() for k in COST_TERMS), strict=True)]
+            {f"reward_{k}": v for k, v in zip(COST_TERMS, row, strict=True)}
+            for row in zip(*(terms[k].tolist() for k in COST_TERMS), strict=True)]
         if self.shaping is not None:
             for i, s in enumerate(shaping.tolist()):
                 out_infos[i]["reward_shaping"] = s

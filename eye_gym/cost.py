@@ -23,7 +23,19 @@ state ``x_k`` and yields state ``x_{k+1}``; sample n = k + 1 is the state after 
 * ``J_E = sum_{k=0..T+W-1} |u_k - u_{k-1}|^2`` (rad^2). The paper writes the sum to T; the W
   window commands are counted too, so that nothing the controller does goes unpriced and the
   env's per-step energy reward sums to exactly this.
-* ``J = lambda_A J_A + lambda_D J_D + lambda_E J_E``.
+* ``J_F = sum_{n=T+1..T+W} sum_m (f_{m,n} - f_0)^2`` (N^2): the fixation-force cost, on the six
+  cable tensions ``f_n`` (N; sample n: the state after command n-1, with that command, as the
+  env's ``info["tension"]``) during the accuracy window, relative to the resting tension level
+  ``f_0 = fixation_tension``. Weight ``lambda_fixation`` (1/N^2 per sample), 0 in every preset
+  but ``"gaze-2d-fixation"`` (docs/fixation.md). Why a level f_0 and not the plain total force
+  sum f^2: f = 0 (every cable unwound to its rest length) holds the eye in equilibrium at every
+  orientation, so sum f^2 is minimised by a slack, uncontrolled eye and chooses neither the
+  torsion nor the pretension. In the authors' earlier eye (Akhil 2021) each motor drove an
+  agonist-antagonist pair, so the co-contraction was fixed by the coupling and the fixation
+  force was the change from the resting balance; f - f_0 is that change for six free cables.
+  A single scalar f_0 (not Eq. (22)'s tension pattern) leaves the pattern across cables, the
+  torsion and the primary position to the optimisation.
+* ``J = lambda_A J_A + lambda_D J_D + lambda_E J_E + lambda_F J_F``.
 """
 
 from __future__ import annotations
@@ -51,6 +63,8 @@ class CostParams:
     | ``end_fraction`` | 0.1 | | saccade ends below this fraction of the peak speed |
     | ``min_peak_speed`` | 0.5 | rad/s | peak speed below which no saccade end is declared |
     | ``torsion_weight`` | 1.0 | | weight of the torsion r_x in J_A (0: 2-D, torsion free) |
+    | ``lambda_fixation`` | 0.0 | 1/N^2 | weight of J_F, per N^2 of each window sample |
+    | ``fixation_tension`` | 6.5 | N | f_0, the resting tension level of J_F |
 
     The defaults are the calibration of ``docs/calibration.md``: with them the linear-QP
     controller played on our plant gives a human main sequence (D = 2.28 A + 23 ms, peak
@@ -60,6 +74,10 @@ class CostParams:
     plant the two targets exclude each other. The paper's own weight rows are the presets
     ``"paper-linear"`` and ``"paper-nonlinear"`` (Table II; with this beta and omega_scale, since
     the paper gives neither).
+
+    ``fixation_tension``'s 6.5 N is the mean of the six cable tensions of Eq. (22)'s pretension
+    at primary position (6.48 N with theta = 2 rad; ``tests/test_fixation.py``), so the resting
+    co-contraction of J_F is the level the env's start already holds.
     """
 
     lambda_accuracy: float = 100.0
@@ -72,10 +90,13 @@ class CostParams:
     end_fraction: float = 0.1
     min_peak_speed: float = 0.5
     torsion_weight: float = 1.0
+    lambda_fixation: float = 0.0
+    fixation_tension: float = 6.5
 
     def __post_init__(self) -> None:
         for f in ("lambda_accuracy", "lambda_duration", "lambda_energy", "beta", "omega_scale",
-                  "t_max_ms", "end_fraction", "min_peak_speed", "torsion_weight"):
+                  "t_max_ms", "end_fraction", "min_peak_speed", "torsion_weight",
+                  "lambda_fixation", "fixation_tension"):
             v = float(getattr(self, f))
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"CostParams.{f} must be finite and >= 0, got {v}")
@@ -99,6 +120,15 @@ class CostParams:
         return dataclasses.asdict(self)
 
 
+REWARD_TERMS: tuple[str, ...] = ("duration", "accuracy", "energy", "fixation")
+"""The cost terms in their order: the env's ``info["reward_<term>"]``, :meth:`CostTerms.weighted`
+and the columns of a record's per-step rewards."""
+
+FIXATION_WEIGHT = 0.01
+"""1/N^2: ``lambda_fixation`` of the ``"gaze-2d-fixation"`` preset (docs/fixation.md: at a
+30 deg fixation J_F is about 35 N^2, so lambda_F J_F ~ 0.35, of the order of the other terms;
+the sensitivity runs use 1/3 and 3 times it)."""
+
 PRESETS: dict[str, CostParams] = {
     "default": CostParams(),
     # Table II of the paper (lambda_A / lambda_D / lambda_E)
@@ -108,6 +138,8 @@ PRESETS: dict[str, CostParams] = {
     "paper-fig7": CostParams(lambda_energy=0.55, beta=0.004),
     # 2-D gaze-direction accuracy, torsion free (issue 12; docs/noise.md)
     "gaze-2d": CostParams(torsion_weight=0.0),
+    # gaze-2d plus the fixation-force cost J_F (issue 12 item 3; docs/fixation.md)
+    "gaze-2d-fixation": CostParams(torsion_weight=0.0, lambda_fixation=FIXATION_WEIGHT),
 }
 
 
@@ -162,6 +194,16 @@ def energy_sample(u, u_prev):
 
 
 @njit(cache=True, inline="always")
+def fixation_sample(tension, f0):
+    """sum_m (f_m - f_0)^2 (N^2) of one sample's cable tensions (N)."""
+    e = 0.0
+    for m in range(tension.shape[0]):
+        d = tension[m] - f0
+        e += d * d
+    return e
+
+
+@njit(cache=True, inline="always")
 def end_update(speed, peak, min_peak, fraction):
     """One sample of the causal saccade-end rule: returns (new peak so far, ended now)."""
     if speed > peak:
@@ -200,11 +242,13 @@ class CostTerms:
     J: float
     T: int
     T_ms: float
+    J_fixation: float = 0.0
 
     def weighted(self, cost: CostParams) -> dict[str, float]:
         return {"duration": cost.lambda_duration * self.J_duration,
                 "accuracy": cost.lambda_accuracy * self.J_accuracy,
-                "energy": cost.lambda_energy * self.J_energy}
+                "energy": cost.lambda_energy * self.J_energy,
+                "fixation": cost.lambda_fixation * self.J_fixation}
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -212,8 +256,9 @@ class CostTerms:
 
 def episode_cost(rotvec: np.ndarray, omega: np.ndarray, commands: np.ndarray,
                  u_prev: np.ndarray, goal: np.ndarray, dt_ms: float,
-                 cost: CostParams | str | None = None, T: int | None = None) -> CostTerms:
-    """Paper cost of a sampled trajectory.
+                 cost: CostParams | str | None = None, T: int | None = None,
+                 tension: np.ndarray | None = None) -> CostTerms:
+    """Paper cost of a sampled trajectory (with J_F where ``lambda_fixation`` > 0).
 
     Args:
         rotvec: (n, 3) rotation vectors (rad/2) after each command.
@@ -224,6 +269,13 @@ def episode_cost(rotvec: np.ndarray, omega: np.ndarray, commands: np.ndarray,
             (the paper's goal has zero torsion).
         dt_ms: sample period (ms).
         T: saccade end in samples; ``None`` applies the saccade-end rule.
+        tension: (n, 6) cable tensions (N) at each sample (the env's ``info["tension"]``,
+            :attr:`eye_gym.plant.Trajectory.tension`); needed only when ``lambda_fixation`` > 0
+            (J_F is 0 without it otherwise).
+
+    Raises:
+        ValueError: a trajectory shorter than T + W samples, or ``lambda_fixation`` > 0
+            without ``tension`` (or with too few rows).
     """
     cost = get_cost(cost)
     rotvec = np.asarray(rotvec, float)
@@ -248,4 +300,17 @@ def episode_cost(rotvec: np.ndarray, omega: np.ndarray, commands: np.ndarray,
         J_E += energy_sample(commands[k], prev)
         prev = commands[k]
     J = cost.lambda_accuracy * J_A + cost.lambda_duration * J_D + cost.lambda_energy * J_E
-    return CostTerms(J_D, float(J_A), float(J_E), float(J), int(T), float(T * dt_ms))
+    J_F = 0.0
+    if cost.lambda_fixation > 0.0:  # skipped at 0: the other presets' J stays bit-identical
+        if tension is None:
+            raise ValueError(f"episode_cost: tension (n, 6) N is needed with lambda_fixation = "
+                             f"{cost.lambda_fixation} > 0")
+        ten = np.asarray(tension, float)
+        if ten.ndim != 2 or ten.shape[1] != 6 or len(ten) < T + W:
+            raise ValueError(f"episode_cost: tension must be (n >= T + W = {T + W}, 6) N, got "
+                             f"shape {ten.shape}")
+        for n in range(T + 1, T + W + 1):
+            J_F += fixation_sample(ten[n - 1], cost.fixation_tension)
+        J = J + cost.lambda_fixation * J_F
+    return CostTerms(J_D, float(J_A), float(J_E), float(J), int(T), float(T * dt_ms),
+                     float(J_F))

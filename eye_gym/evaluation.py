@@ -42,7 +42,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from eye_gym import rotations as rot
-from eye_gym.cost import CostParams, episode_cost
+from eye_gym.cost import REWARD_TERMS, CostParams, episode_cost
 from eye_gym.params import PlantParams
 from eye_gym.saccade_sets import SEQUENCES, Saccade, SaccadeSet
 
@@ -93,10 +93,11 @@ class SaccadeRecord:
     | ``quat`` / ``rotvec`` / ``omega`` | (n, 4) / (n, 3) / (n, 3) | -, rad/2, rad/s (eye frame) |
     | ``commands`` / ``tension`` | (n, 6) | rad / N, IR..SO |
     | ``actions`` | (n, 6) | normalised actions sent to the env |
-    | ``rewards`` | (n, 3) | per-step reward terms (duration, accuracy, energy) |
+    | ``rewards`` | (n, 4) | per-step reward terms (:data:`eye_gym.cost.REWARD_TERMS`: duration, |
+    | | | accuracy, energy, fixation; records written before J_F have 3 columns) |
     | ``u_hold`` | (6,) | rad, pretension at the start (action 0) |
     | ``cost`` | dict | :class:`eye_gym.cost.CostTerms` of the trajectory (J, J_*, T, T_ms) |
-    | ``weighted`` | dict | lambda-weighted terms (duration, accuracy, energy) |
+    | ``weighted`` | dict | lambda-weighted terms (duration, accuracy, energy, fixation) |
     | ``reward_sum`` | float | sum of the env's rewards (== -cost["J"]) |
     | ``plan_time_s`` / ``act_time_s`` | float | s in ``policy.reset`` / in all ``policy.act`` |
     | ``info`` | dict | the env's info at termination (gaze_error_deg, is_success, ...) |
@@ -221,15 +222,14 @@ def run_saccade(env, policy, goal, start="zero", *, policy_name: str | None = No
         rows["commands"].append(info["motor_angles"])
         rows["tension"].append(info["tension"])
         rows["actions"].append(np.clip(a, -1.0, 1.0))
-        rows["rewards"].append((info["reward_duration"], info["reward_accuracy"],
-                                info["reward_energy"]))
+        rows["rewards"].append(tuple(info[f"reward_{k}"] for k in REWARD_TERMS))
         if terminated or truncated:
             break
     else:
         raise RuntimeError(f"episode did not terminate within {MAX_STEPS} steps")
     arr = {k: np.asarray(v, float) for k, v in rows.items()}
     terms = episode_cost(arr["rotvec"], arr["omega"], arr["commands"], u_hold,
-                         base.goal_rotvec, base.control_dt_ms, base.cost)
+                         base.goal_rotvec, base.control_dt_ms, base.cost, tension=arr["tension"])
     if check_reward and terminated and \
             abs(reward_sum + terms.J) > REWARD_TOLERANCE * max(1.0, abs(terms.J)):
         raise RuntimeError(f"sum of rewards {reward_sum!r} != -J = {-terms.J!r} "

@@ -56,7 +56,7 @@ def test_run_set_records_are_consistent(env, policy):
         n = r.n_steps
         assert r.quat.shape == (n, 4) and r.rotvec.shape == (n, 3) and r.omega.shape == (n, 3)
         assert r.commands.shape == (n, 6) and r.tension.shape == (n, 6)
-        assert r.rewards.shape == (n, 3)
+        assert r.rewards.shape == (n, 4)  # duration, accuracy, energy, fixation
         # the episode ends W samples after the saccade end
         assert n == r.cost["T"] + W
         np.testing.assert_allclose(r.rotvec, r.quat[:, 1:] / r.quat[:, :1],

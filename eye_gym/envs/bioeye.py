@@ -105,13 +105,17 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     accuracy term on the end sample); 18-20 fix the action mapping (pretension of the start).
 
     ## Rewards
-    ``reward = reward_duration + reward_accuracy + reward_energy`` (each in ``info``):
+    ``reward = reward_duration + reward_accuracy + reward_energy + reward_fixation`` (each in
+    ``info``):
 
     - ``reward_energy = -lambda_energy |u_k - u_{k-1}|^2`` every step (u_{-1} = u_hold);
     - ``reward_duration = -lambda_duration (J_D(n dt) - J_D((n-1) dt))`` for samples n <= T,
       ``J_D(t) = 1 - 1/(1 + beta t)``;
     - ``reward_accuracy = -lambda_accuracy |x_G - x_n|^2`` for the W samples after T,
-      ``x = (r, omega_scale * omega)``.
+      ``x = (r, omega_scale * omega)``;
+    - ``reward_fixation = -lambda_fixation sum_m (f_m - fixation_tension)^2`` for the same W
+      samples, f the cable tensions of ``info["tension"]`` (N); 0 unless the cost's
+      ``lambda_fixation`` > 0 (preset ``"gaze-2d-fixation"``, docs/fixation.md).
 
     The sum over an episode is ``-episode_cost(...).J``. Weights default to the calibrated
     ``CostParams()``; ``cost="paper-linear"`` or ``"paper-nonlinear"`` select Table II's rows.
@@ -326,7 +330,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self._needs_reset = False
         if self.render_mode == "human":
             self.render()
-        info = self._info(0.0, 0.0, 0.0)
+        info = self._info(0.0, 0.0, 0.0, 0.0)
         info["start_fallback"] = START_FALLBACKS[self.rows.fallback_code[0]]
         return self._OBS[0].copy(), info
 
@@ -347,10 +351,10 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
                                  self._OBS, self._DONE, self._SKIP)
         if bad >= 0:
             raise ValueError(f"action contains NaN or inf: {a.tolist()}")
-        r_d, r_a, r_e = self._WS[0, EK.W_REW:EK.W_REW + 3].tolist()
-        reward = r_d + r_a + r_e
+        r_d, r_a, r_e, r_f = self._WS[0, EK.W_REW:EK.W_REW + 4].tolist()
+        reward = r_d + r_a + r_e + r_f
         terminated = bool(self._DONE[0])
-        info = self._info(r_d, r_a, r_e)
+        info = self._info(r_d, r_a, r_e, r_f)
         if terminated:
             self._needs_reset = True
             err, ok = self.rows.end_episodes(0)
@@ -393,12 +397,13 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
             rng.bit_generator.state = ep["np_random"]
             self._np_random, self._np_random_seed = rng, ep["np_random_seed"]
 
-    def _info(self, r_d: float, r_a: float, r_e: float) -> dict:
+    def _info(self, r_d: float, r_a: float, r_e: float, r_f: float) -> dict:
         w = self._WS[0]
         ended = bool(w[EK.W_ENDED])
         buf = w[EK.W_INFO:].copy()  # one copy; the arrays below are views of it
         ten = buf[_I_TEN]
         info = {"reward_duration": r_d, "reward_accuracy": r_a, "reward_energy": r_e,
+                "reward_fixation": r_f,
                 "rotvec": buf[_I_ROT], "quat": buf[_I_QUAT], "omega": buf[_I_OMEGA],
                 "motor_angles": buf[_I_U], "tension": ten, "slack": ten <= 0.0,
                 "saccade_ended": ended,

@@ -13,7 +13,13 @@ import math
 import numpy as np
 from numba import njit
 
-from eye_gym.cost import duration_cost, end_update, energy_sample, weighted_accuracy_sample
+from eye_gym.cost import (
+    duration_cost,
+    end_update,
+    energy_sample,
+    fixation_sample,
+    weighted_accuracy_sample,
+)
 from eye_gym.envs import layout as L
 from eye_gym.envs.layout import OBS_SIZE, OMEGA_BOUND, OMEGA_OBS_SCALE, ROTVEC_BOUND
 from eye_gym.noise import played_command
@@ -33,21 +39,22 @@ ELAPSED_MAX = L.OBS_ENTRIES[[e.name for e in L.OBS_ENTRIES].index("elapsed")].hi
 # reward terms, and the info block (rotvec, quat, omega, motor angles, tension)
 W_S, W_UH, W_UPREV, W_APREV, W_GOAL, W_START = 0, 10, 16, 22, 28, 30
 W_PEAK, W_ENDED, W_WLEFT, W_N, W_T = 33, 34, 35, 36, 37
-W_REW = 38  # duration, accuracy, energy
-W_INFO = 41  # the info block of eye_gym.envs.layout.INFO_ENTRIES
+W_REW = 38  # duration, accuracy, energy, fixation
+W_INFO = 42  # the info block of eye_gym.envs.layout.INFO_ENTRIES
 INFO_SIZE = L.INFO_SIZE
 W_SIZE = W_INFO + INFO_SIZE
 I_ROTVEC, I_QUAT, I_OMEGA = L.INFO["rotvec"].start, L.INFO["quat"].start, L.INFO["omega"].start
 I_U, I_TEN = L.INFO["motor_angles"].start, L.INFO["tension"].start
 
 # cost vector entries
-C_LA, C_LD, C_LE, C_BETA, C_OS, C_W, C_TMAX, C_FRAC, C_MINPK, C_DT, C_TW = range(11)
+C_LA, C_LD, C_LE, C_BETA, C_OS, C_W, C_TMAX, C_FRAC, C_MINPK, C_DT, C_TW, C_LF, C_F0 = range(13)
 
 
 def cost_vector(cost, dt_ms: float) -> np.ndarray:
     return np.array([cost.lambda_accuracy, cost.lambda_duration, cost.lambda_energy, cost.beta,
                      cost.omega_scale, cost.window, cost.t_max_steps(dt_ms), cost.end_fraction,
-                     cost.min_peak_speed, dt_ms, cost.torsion_weight])
+                     cost.min_peak_speed, dt_ms, cost.torsion_weight, cost.lambda_fixation,
+                     cost.fixation_tension])
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -125,6 +132,7 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
         r_e = -C[C_LE] * energy_sample(u, w[W_UPREV:W_UPREV + 6])
         r_d = 0.0
         r_a = 0.0
+        r_f = 0.0
         done = False
         if w[W_ENDED] == 0.0:
             speed = math.sqrt(s[4] * s[4] + s[5] * s[5] + s[6] * s[6])
@@ -142,12 +150,15 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
             r_a = -C[C_LA] * weighted_accuracy_sample(s[1] / qw, s[2] / qw, s[3] / qw, s[4],
                                                       s[5], s[6], w[W_GOAL], w[W_GOAL + 1],
                                                       C[C_OS], C[C_TW])
+            if C[C_LF] > 0.0:  # J_F on this sample's tensions (computed above)
+                r_f = -C[C_LF] * fixation_sample(w[W_INFO + I_TEN:W_INFO + I_TEN + 6], C[C_F0])
             w[W_WLEFT] -= 1.0
             if w[W_WLEFT] <= 0.0:
                 done = True
         w[W_REW] = r_d
         w[W_REW + 1] = r_a
         w[W_REW + 2] = r_e
+        w[W_REW + 3] = r_f
         DONE[i] = done
         for m in range(6):
             w[W_UPREV + m] = u[m]

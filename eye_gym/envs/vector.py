@@ -128,7 +128,7 @@ class BioEyeVectorEnv(VectorEnv):
             self.rows.reset(i, self._rngs[i], opts.get("start"),
                             opts.get("goal") if goals is None else goals[i])
         self._needs_reset[:] = False
-        return self._OBS.copy(), self._infos(np.zeros((N, 3)), reset=np.ones(N, np.bool_))
+        return self._OBS.copy(), self._infos(np.zeros((N, 4)), reset=np.ones(N, np.bool_))
 
     def step(self, actions):
         a = np.asarray(actions)
@@ -149,11 +149,11 @@ class BioEyeVectorEnv(VectorEnv):
                                  self._OBS, self._DONE, resetting)
         if bad >= 0:
             raise ValueError(f"actions of eye {bad} contain NaN or inf: {a[bad].tolist()}")
-        rew = self._WS[:, EK.W_REW:EK.W_REW + 3].copy()
+        rew = self._WS[:, EK.W_REW:EK.W_REW + 4].copy()
         terminated = self._DONE.copy()
         if not same_step:
             terminated[resetting] = False
-        rewards = rew[:, 0] + rew[:, 1] + rew[:, 2]
+        rewards = rew[:, 0] + rew[:, 1] + rew[:, 2] + rew[:, 3]
         ended = None
         if terminated.any():
             err, ok = np.zeros(self.num_envs), np.zeros(self.num_envs, np.bool_)
@@ -188,7 +188,8 @@ class BioEyeVectorEnv(VectorEnv):
         ones = np.ones(N, np.bool_) if mask is None else mask.copy()
         sacc = self._WS[:, EK.W_ENDED] > 0.0
         info = {"reward_duration": rew[:, 0], "reward_accuracy": rew[:, 1],
-                "reward_energy": rew[:, 2], **L.info_arrays(buf), "saccade_ended": sacc}
+                "reward_energy": rew[:, 2], "reward_fixation": rew[:, 3], **L.info_arrays(buf),
+                "saccade_ended": sacc}
         for k in list(info):
             info["_" + k] = ones
         info["saccade_end_ms"] = np.where(sacc, self._WS[:, EK.W_T] * self.control_dt_ms, np.nan)
