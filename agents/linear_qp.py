@@ -58,8 +58,9 @@ def qp_settings() -> clarabel.DefaultSettings:
 @dataclass(frozen=True)
 class QPSolution:
     """Solution of the fixed-horizon QP. ``commands`` (T+W, 6) rad; predicted (linear-model)
-    raw terms ``J_A``, ``J_E``, ``J_D`` and weighted total ``J``; ``xi`` (T+W, 6) predicted local
-    states; ``solver`` "woodbury" (bounds inactive: exact unconstrained optimum) or "clarabel"."""
+    raw terms ``J_A``, ``J_E``, ``J_D`` (and ``J_F``, the linearised fixation cost, 0 without
+    it) and weighted total ``J``; ``xi`` (T+W, 6) predicted local states; ``solver``
+    "woodbury" (bounds inactive: exact unconstrained optimum) or "clarabel"."""
 
     T: int
     commands: np.ndarray
@@ -69,6 +70,7 @@ class QPSolution:
     J_D: float
     J: float
     solver: str
+    J_F: float = 0.0
 
 
 class CondensedQP:
@@ -76,11 +78,24 @@ class CondensedQP:
 
     Objective (du = u - u_bar stacked, 6N): lam_A |G du + g|^2 + lam_E |Dm du - e|^2, with G
     the 6W accuracy outputs, g their value at du = 0 (goal, free response) and e = (u_hold -
-    u_bar, 0, ...) the held command before the saccade."""
+    u_bar, 0, ...) the held command before the saccade.
+
+    With ``lambda_fixation`` > 0, G gains 6W fixation outputs below the accuracy ones: the
+    linearised tensions of the window samples, f_n ~ f_bar + F_eta eta_n + f_u * du_{n-1}
+    (:func:`eye_gym.models.linear.tension_jacobian` at the start), less f_0, each scaled by
+    sqrt(lambda_F / lambda_A), so that lam_A |.|^2 of those rows is lambda_F J_F of the model.
+    The QP keeps its form (a larger G); ``n_acc`` = 6W marks where the accuracy rows end."""
 
     def __init__(self, model: LinearModel, T: int, cost: CostParams) -> None:
         if T < 1:
             raise ValueError(f"horizon T must be >= 1 sample, got {T}")
+        if cost.lambda_fixation > 0 and not cost.lambda_accuracy > 0:
+            raise ValueError(f"linear-qp prices the fixation cost through the accuracy outputs: "
+                             f"lambda_fixation = {cost.lambda_fixation} needs lambda_accuracy > "
+                             f"0, got {cost.lambda_accuracy}")
+        if cost.lambda_fixation > 0 and model.tension_eta is None:
+            raise ValueError("linear-qp with lambda_fixation > 0 needs a LinearModel with its "
+                             "tension model (eye_gym.models.linear.linearize builds it)")
         W = cost.window
         N = T + W
         self.T, self.W, self.N = T, W, N
@@ -107,6 +122,15 @@ class CondensedQP:
             for k in range(n):
                 Phi[i, :, 6 * k:6 * k + 6] = AB[n - 1 - k]
         self.G = np.einsum("ab,wbj->waj", M, Phi).reshape(6 * W, 6 * N)
+        self.n_acc = 6 * W
+        self.fix_scale = 0.0  # sqrt(lambda_F / lambda_A) of the fixation rows (0: none)
+        if cost.lambda_fixation > 0:
+            self.fix_scale = float(np.sqrt(cost.lambda_fixation / cost.lambda_accuracy))
+            self.fixation_tension = cost.fixation_tension
+            Gf = np.einsum("ab,wbj->waj", model.tension_eta, Phi[:, :3])  # F_eta eta_n
+            for i, n in enumerate(range(T + 1, N + 1)):  # f_u du_{n-1}
+                Gf[i, :, 6 * (n - 1):6 * n] += np.diag(model.tension_u)
+            self.G = np.vstack([self.G, self.fix_scale * Gf.reshape(6 * W, 6 * N)])
         self.M = M
         self.Apow_out = Apow[T + 1:N + 1]
         self.csum_out = csum[T + 1:N + 1]
@@ -120,7 +144,7 @@ class CondensedQP:
         self._Z = None
         if self.lam_E > 0:
             self._Z = self._h0_solve(self._U)
-            self._cho_C = cho_factor(np.eye(6 * W) + self._U.T @ self._Z)
+            self._cho_C = cho_factor(np.eye(self.G.shape[0]) + self._U.T @ self._Z)
         self._lift = None
 
     def _h0_solve(self, b: np.ndarray) -> np.ndarray:
@@ -140,7 +164,7 @@ class CondensedQP:
     def lifted(self):
         """Sparse (P, A) of the bounded QP for Clarabel, variables (du, y), y = G du + g."""
         if self._lift is None:
-            m = 6 * self.W
+            m = self.G.shape[0]
             nb = 6 * self.N
             P = sp.block_diag([2.0 * self.lam_E * (self.Dm.T @ self.Dm),
                                2.0 * self.lam_A * sp.eye(m)])
@@ -169,7 +193,11 @@ class CondensedQP:
         if self.torsion_weight != 1.0:
             m0[0] *= np.sqrt(self.torsion_weight)
         free = np.einsum("wij,j->wi", self.Apow_out, xi0) + self.csum_out
-        return (free @ self.M.T + m0).ravel()
+        g = (free @ self.M.T + m0).ravel()
+        if self.fix_scale > 0:  # tensions of the free response, less f_0
+            f_free = free[:, :3] @ model.tension_eta.T + model.tension_bar - self.fixation_tension
+            g = np.concatenate([g, self.fix_scale * f_free.ravel()])
+        return g
 
     def predict(self, du: np.ndarray, xi0: np.ndarray) -> np.ndarray:
         """Predicted local states (N, 6) after each command."""
@@ -199,7 +227,7 @@ def solve_fixed_horizon(model: LinearModel, qp: CondensedQP, goal_rotvec, u_hold
     solver = "woodbury"
     if du is None or np.any(du < lb - _BOUND_TOL) or np.any(du > ub + _BOUND_TOL):
         settings = qp_settings() if settings is None else settings
-        m = 6 * qp.W
+        m = qp.G.shape[0]  # accuracy (and fixation) outputs
         P, A = qp.lifted()
         # lifted: lam_A |y|^2 with y = G du + g (equality rows), energy on du as before
         q = np.concatenate([-2.0 * qp.lam_E * (qp.Dm.T @ e), np.zeros(m)])
@@ -212,13 +240,20 @@ def solve_fixed_horizon(model: LinearModel, qp: CondensedQP, goal_rotvec, u_hold
         du = np.clip(np.asarray(sol.x)[:6 * N], lb, ub)
         solver = "clarabel"
     y = qp.G @ du + g
+    J_F = 0.0
+    if qp.fix_scale > 0:
+        yf = y[qp.n_acc:] / qp.fix_scale
+        J_F = float(yf @ yf)
+        y = y[:qp.n_acc]
     J_A = float(y @ y)
     de = qp.Dm @ du - e
     J_E = float(de @ de)
     J_D = float(duration_cost(qp.T * dt_ms, cost.beta))
     J = cost.lambda_accuracy * J_A + cost.lambda_energy * J_E + cost.lambda_duration * J_D
+    if qp.fix_scale > 0:
+        J = J + cost.lambda_fixation * J_F
     U = (du.reshape(N, 6) + model.u_bar)
-    return QPSolution(qp.T, U, qp.predict(du, xi0), J_A, J_E, J_D, float(J), solver)
+    return QPSolution(qp.T, U, qp.predict(du, xi0), J_A, J_E, J_D, float(J), solver, J_F)
 
 
 def _golden_integer(f, lo: int, hi: int, known: dict[int, float]) -> int:
@@ -299,7 +334,8 @@ class LinearQPPolicy(OpenLoopPolicy):
     def qp_for(self, model: LinearModel, T: int, cost: CostParams) -> CondensedQP:
         key = (model.A.tobytes(), model.B.tobytes(), model.cd.tobytes(), model.dr_deta.tobytes(),
                model.dt_s, T, cost.lambda_accuracy, cost.lambda_energy, cost.omega_scale,
-               cost.window, cost.torsion_weight)
+               cost.window, cost.torsion_weight, cost.lambda_fixation, cost.fixation_tension,
+               None if model.tension_eta is None else model.tension_eta.tobytes())
         if key not in self._qps:
             if len(self._qps) >= _MAX_QPS:  # about 0.4 MB each at T = T_max
                 self._qps.pop(next(iter(self._qps)))
@@ -322,10 +358,11 @@ class LinearQPPolicy(OpenLoopPolicy):
         traj = env.plant.rollout(np.repeat(Ufull, env.n_ms, axis=0),
                                  env.start_state.to_vector())
         idx = np.arange(env.n_ms - 1, n * env.n_ms, env.n_ms)
-        r, w = traj.rotvec[idx], traj.omega[idx]
+        r, w, f = traj.rotvec[idx], traj.omega[idx], traj.tension[idx]
         at_T = episode_cost(r, w, Ufull, env.u_hold, env.goal_rotvec, env.control_dt_ms, cost,
-                            T=T)
-        rule = episode_cost(r, w, Ufull, env.u_hold, env.goal_rotvec, env.control_dt_ms, cost)
+                            T=T, tension=f)
+        rule = episode_cost(r, w, Ufull, env.u_hold, env.goal_rotvec, env.control_dt_ms, cost,
+                            tension=f)
         return {"plant_J": at_T.J, "plant_J_A": at_T.J_accuracy, "plant_J_E": at_T.J_energy,
                 "plant_J_D": at_T.J_duration, "rule_J": rule.J, "rule_T": rule.T,
                 "rule_T_ms": rule.T_ms}
@@ -370,6 +407,8 @@ class LinearQPPolicy(OpenLoopPolicy):
                    "J_A": s.J_A, "J_E": s.J_E, "J_D": s.J_D,
                    "wJ_A": cost.lambda_accuracy * s.J_A, "wJ_E": cost.lambda_energy * s.J_E,
                    "wJ_D": cost.lambda_duration * s.J_D, "solver": s.solver}
+            if cost.lambda_fixation > 0:
+                row.update(J_F=s.J_F, wJ_F=cost.lambda_fixation * s.J_F)
             if self.evaluate_on_plant:
                 row.update(self._play(env, s.commands, cost, T))
             per_T.append(row)

@@ -149,6 +149,10 @@ class MinVarQPPolicy(LinearQPPolicy):
         s = self.noise_level(env)
         if s == 0.0:
             return super().solve_horizon(env, model, T, cost, xi0)
+        if cost.lambda_fixation > 0:
+            raise ValueError(f"minvar-qp does not support the fixation-force cost "
+                             f"(lambda_fixation = {cost.lambda_fixation}); use linear-qp or "
+                             f"plant-sqp, or a cost with lambda_fixation = 0")
         return solve_minvar_horizon(model, self.qp_for(model, T, cost), env.goal_rotvec,
                                     env.u_hold, cost, float(env.control_dt_ms), env.u_max, s,
                                     xi0, self._settings, self.goal_mapping)

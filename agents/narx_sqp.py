@@ -357,6 +357,10 @@ class NarxSQPPolicy(OpenLoopPolicy):
         return float(min(env.u_max, data_max))
 
     def planner_for(self, env) -> NarxPlanner:
+        if env.cost.lambda_fixation > 0:
+            raise ValueError(f"narx-sqp does not support the fixation-force cost: the NARX "
+                             f"model predicts no cable tensions (env cost lambda_fixation = "
+                             f"{env.cost.lambda_fixation}); use linear-qp or plant-sqp")
         model = self.model_for(env)
         u_max = self.command_bound(env, model)
         key = (id(model), env.cost, env.control_dt_ms, u_max)

@@ -53,7 +53,8 @@ from eye_gym.plant import EyePlant
 
 __all__ = [
     "LinearModel", "linearize", "hat", "exp_quat", "log_quat", "right_jacobian_inv",
-    "torque_jacobians", "continuous_matrices", "discretise", "rotvec_jacobian",
+    "torque_jacobians", "tension_jacobian", "continuous_matrices", "discretise",
+    "rotvec_jacobian",
     "free_response_error", "max_perturbation", "table1", "PAPER_TABLE1",
 ]
 
@@ -129,6 +130,36 @@ def torque_jacobians(plant: EyePlant, quat, u) -> tuple[np.ndarray, np.ndarray]:
         K_eta += Em @ dF_dd @ hat(h[m])
         K_u[:, m] = Em @ n[m] * (p.cable_k * p.spindle_radius / l0[m])
     return K_eta, K_u
+
+
+def tension_jacobian(plant: EyePlant, quat, u) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cable tensions and their first-order model at orientation ``quat`` with motor angles ``u``:
+    ``f(R(quat) exp(eta^), u + du) ~ f + F_eta eta + f_u * du``.
+
+    f_m = k max(0, L_m + d_m + r u_m - l0_m) / l0_m with L_m = |R^T H_m - E_m|; the head point
+    in the eye frame moves as h(eta) = exp(-eta^) h_bar, so dL_m/deta = n_m^T h_bar_m^ (n_m the
+    unit cable direction). A slack cable (stretch <= 0) has zero derivatives (the left
+    derivative, as in :mod:`eye_gym.plant.adjoint`).
+
+    Returns:
+        ``f`` (6,) N, ``F_eta`` (6, 3) N/rad, ``f_u`` (6,) N/rad (the diagonal of df/du).
+    """
+    p = plant.params
+    q = rot.quat_normalize(np.asarray(quat, float))
+    u = np.asarray(u, float)
+    h = p.head_points @ rot.quat_to_matrix(q)  # rows R^T H_m
+    d = h - p.eye_points
+    L = np.linalg.norm(d, axis=1)
+    n = d / L[:, None]
+    l0 = p.rest_length
+    stretch = L + p.extra_length + p.spindle_radius * u - l0
+    taut = stretch > 0.0
+    f = np.where(taut, p.cable_k * stretch / l0, 0.0)
+    F_eta = np.zeros((6, 3))
+    for m in np.flatnonzero(taut):
+        F_eta[m] = (p.cable_k / l0[m]) * (n[m] @ hat(h[m]))
+    f_u = np.where(taut, p.cable_k * p.spindle_radius / l0, 0.0)
+    return f, F_eta, f_u
 
 
 def _smooth_plant(plant: EyePlant) -> EyePlant:
@@ -219,7 +250,10 @@ class LinearModel:
     """Linearisation of the plant about (quat_bar, u_bar, omega = 0), discretised at ``dt_s``.
 
     Attributes: ``A, B, c`` continuous; ``Ad, Bd, cd`` zero-order hold at ``dt_s``; ``r_bar``
-    (3,) the equilibrium's rotation vector (rad/2) and ``dr_deta`` (3, 3) its Jacobian.
+    (3,) the equilibrium's rotation vector (rad/2) and ``dr_deta`` (3, 3) its Jacobian;
+    ``tension_bar`` (6,) N, ``tension_eta`` (6, 3) N/rad and ``tension_u`` (6,) N/rad the
+    first-order tension model of :func:`tension_jacobian` at the equilibrium (the fixation cost
+    of linear-qp); None in a model built without them.
     """
 
     quat_bar: np.ndarray
@@ -234,6 +268,9 @@ class LinearModel:
     r_bar: np.ndarray
     dr_deta: np.ndarray
     method: str = "analytic"
+    tension_bar: np.ndarray | None = None
+    tension_eta: np.ndarray | None = None
+    tension_u: np.ndarray | None = None
 
     def simulate(self, commands: np.ndarray, xi0: np.ndarray | None = None) -> np.ndarray:
         """Local states (n, 6) after each command row of ``commands`` (n, 6) rad (held ``dt_s``
@@ -289,8 +326,9 @@ def linearize(plant: EyePlant | None = None, quat=(1.0, 0.0, 0.0, 0.0), u_bar=No
     A, B, c = continuous_matrices(plant, qb, ub, method)
     dt_s = float(dt_ms) * 1e-3
     Ad, Bd, cd = discretise(A, B, c, dt_s)
+    f, F_eta, f_u = tension_jacobian(plant, qb, ub)
     return LinearModel(qb, ub.copy(), A, B, c, dt_s, Ad, Bd, cd, rot.quat_to_rotvec(qb),
-                       rotvec_jacobian(qb), method)
+                       rotvec_jacobian(qb), method, f, F_eta, f_u)
 
 
 # --- Table I: validity range of the linearisation -----------------------------------------------
