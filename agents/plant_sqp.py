@@ -7,11 +7,13 @@ the state sampled at the end of each control period), so a planned sequence give
 env's trajectory.
 
 Inner problem (fixed planning T, as in :mod:`eye_gym.agents.narx_sqp`): lambda_A J_A(T) + lambda_E
-J_E + lambda_D J_D(T) over the T + W commands, bounds 0 <= M <= u_max on the Gaussian-basis
-coefficients (:mod:`eye_gym.agents.sqp_common`). The gradient is exact: the discrete adjoint of the
-RK4 plant and the cost (:mod:`eye_gym.plant.adjoint`; one forward and one backward pass, ~0.2 ms at
-K = 25 commands). The default inner solver is L-BFGS-B (bounds only; SLSQP gives the same optima
-at several times the cost per iteration on 30-300 variables, ``method="SLSQP"``).
+J_E + lambda_D J_D(T) + lambda_F J_F(T) (every term of :mod:`eye_gym.cost`: J_A with the cost's
+torsion weight, J_F the fixation-force cost) over the T + W commands, bounds 0 <= M <= u_max on
+the Gaussian-basis coefficients (:mod:`eye_gym.agents.sqp_common`). The gradient is exact: the
+discrete adjoint of the RK4 plant and the cost (:mod:`eye_gym.plant.adjoint`; one forward and
+one backward pass, ~0.2 ms at K = 25 commands). The default inner solver is L-BFGS-B (bounds
+only; SLSQP gives the same optima at several times the cost per iteration on 30-300 variables,
+``method="SLSQP"``).
 
 Outer loop (Alg. 1) with multi-start: at each of the d = 10 planning durations the inner problem
 is solved from several initial plans (``starts``):
@@ -61,7 +63,7 @@ from eye_gym.agents.sqp_common import (
     true_cost,
 )
 from eye_gym.cost import CostParams, CostTerms, duration_cost, get_cost
-from eye_gym.plant.adjoint import check_integrator, cost_grad
+from eye_gym.plant.adjoint import check_integrator, cost_terms_grad
 
 __all__ = ["PlantMPCPolicy", "PlantProblem", "PlantSQPPolicy", "PlantSQPChainPolicy",
            "FAST_SEARCH", "env_episode_state", "optimal_plan", "true_cost"]
@@ -148,19 +150,27 @@ class PlantProblem:
         gy, gz = float(self.goal[1]), float(self.goal[2])
 
         def fg(U):
-            ja, je, _, G = cost_grad(self.P, self.integ, self.nsub, self.n_ms, self.s0,
-                                     np.ascontiguousarray(U), self.u_hold, gy, gz, T, c.window,
-                                     c.lambda_accuracy, c.lambda_energy, c.omega_scale, True)
-            return c.lambda_accuracy * ja + c.lambda_energy * je + const, G
+            ja, je, jf, _, G = cost_terms_grad(
+                self.P, self.integ, self.nsub, self.n_ms, self.s0, np.ascontiguousarray(U),
+                self.u_hold, gy, gz, T, c.window, c.lambda_accuracy, c.lambda_energy,
+                c.omega_scale, c.torsion_weight, c.lambda_fixation, c.fixation_tension, True)
+            return self._weighted(ja, je, jf) + const, G
         return fg
+
+    def _weighted(self, ja: float, je: float, jf: float) -> float:
+        """lambda_A J_A + lambda_E J_E (+ lambda_F J_F where it is priced)."""
+        c = self.cost
+        J = c.lambda_accuracy * ja + c.lambda_energy * je
+        return J + c.lambda_fixation * jf if c.lambda_fixation > 0 else J
 
     def fixed_T_cost(self, U: np.ndarray, T: int) -> float:
         c = self.cost
-        ja, je, _, _ = cost_grad(self.P, self.integ, self.nsub, self.n_ms, self.s0,
-                                 np.ascontiguousarray(U, dtype=float), self.u_hold,
-                                 float(self.goal[1]), float(self.goal[2]), T, c.window,
-                                 c.lambda_accuracy, c.lambda_energy, c.omega_scale, False)
-        return c.lambda_accuracy * ja + c.lambda_energy * je + self._const(T)
+        ja, je, jf, _, _ = cost_terms_grad(
+            self.P, self.integ, self.nsub, self.n_ms, self.s0,
+            np.ascontiguousarray(U, dtype=float), self.u_hold, float(self.goal[1]),
+            float(self.goal[2]), T, c.window, c.lambda_accuracy, c.lambda_energy,
+            c.omega_scale, c.torsion_weight, c.lambda_fixation, c.fixation_tension, False)
+        return self._weighted(ja, je, jf) + self._const(T)
 
     def true_terms(self, U: np.ndarray) -> CostTerms:
         """The env's cost terms of playing ``U`` then holding its last row (T absolute)."""

@@ -1,10 +1,11 @@
 """Discrete adjoint (reverse mode) of the compiled RK4 plant and of the fixed-T saccade cost.
 
-:func:`cost_grad` returns ``lambda_A J_A + lambda_E J_E`` of a command sequence ``U`` (K, 6)
-(the fixed-T inner cost of the SQP controllers, :mod:`eye_gym.agents.sqp_common`) and its exact
-gradient ``dJ/dU`` (K, 6): one forward pass that stores every physics step's RK4 stages, then one
-backward pass that pulls the adjoint through them. Cost: about 2-3 forward rollouts,
-independent of the number of commands.
+:func:`cost_terms_grad` returns the raw terms of ``lambda_A J_A + lambda_E J_E + lambda_F
+J_F`` of a command sequence ``U`` (K, 6) (the fixed-T inner cost of the SQP controllers,
+:mod:`eye_gym.agents.sqp_common`; J_A with its torsion weight, J_F the fixation-force cost on
+the window's cable tensions, :mod:`eye_gym.cost`) and its exact gradient ``dJ/dU`` (K, 6): one
+forward pass that stores every physics step's RK4 stages, then one backward pass that pulls the
+adjoint through them. Cost: about 2-3 forward rollouts, independent of the number of commands.
 
 One source of truth for the dynamics: without the gradient the forward pass calls
 :func:`eye_gym.plant.kernels.step` itself (the env's trajectory bit for bit); with it, each
@@ -18,8 +19,10 @@ the quaternion kinematics and the renormalisation after each substep).
 Timing convention (:mod:`eye_gym.cost`, :mod:`eye_gym.envs.step_kernel`): command ``u_k`` is
 held for ``n_ms`` physics steps from state ``x_k``; sample ``n = k + 1`` is the state at the end
 of that control period. ``J_A = sum_{n=T+1..min(T+W, K)} |x_G - x_n|^2`` with ``x = (q_vec /
-q_w, omega_scale * omega)`` and ``J_E = sum_{k=0..K-1} |u_k - u_{k-1}|^2`` (``u_{-1}`` the
-command held before the sequence).
+q_w, omega_scale * omega)`` (r_x^2 weighted by ``torsion_weight``), ``J_E = sum_{k=0..K-1}
+|u_k - u_{k-1}|^2`` (``u_{-1}`` the command held before the sequence) and ``J_F = sum_n sum_m
+(f_m(x_n, u_{n-1}) - f_0)^2`` over the same samples as J_A. :func:`cost_grad` is the 3-D cost
+without J_F (its earlier interface).
 
 Kinks and their one-sided derivatives (the gradient is that of the branch the forward pass took):
 
@@ -44,7 +47,7 @@ import math
 import numpy as np
 from numba import njit
 
-from eye_gym.cost import accuracy_sample
+from eye_gym.cost import fixation_sample, weighted_accuracy_sample
 from eye_gym.plant.kernels import (
     _D,
     _DL,
@@ -62,9 +65,11 @@ from eye_gym.plant.kernels import (
     FASTMATH,
     _deriv,
     cable_geometry,
+    cable_tension,
     elastic_torque,
     rotation_matrix,
     step,
+    tensions,
 )
 
 
@@ -139,7 +144,13 @@ def _deriv_vjp(P, y, u, g, gy, gu):
         g02 += gdz * hx
         g12 += gdz * hy
         g22 += gdz * hz
-    # R(q) entries -> q
+    _rotation_vjp(qw, qx, qy, qz, g00, g01, g02, g10, g11, g12, g20, g21, g22, gy)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _rotation_vjp(qw, qx, qy, qz, g00, g01, g02, g10, g11, g12, g20, g21, g22, gy):
+    """Adds to gy[0:4] the pull-back of gRC = dL/dR[R, C] through the entries of
+    :func:`~eye_gym.plant.kernels.rotation_matrix` (q -> R(q), unit-quaternion form)."""
     gy[0] += 2.0 * (-g01 * qz + g02 * qy + g10 * qz - g12 * qx - g20 * qy + g21 * qx)
     gy[1] += 2.0 * (g01 * qy + g02 * qz + g10 * qy - 2.0 * g11 * qx - g12 * qw + g20 * qz
                     + g21 * qw - 2.0 * g22 * qx)
@@ -147,6 +158,40 @@ def _deriv_vjp(P, y, u, g, gy, gu):
                     + g21 * qz - 2.0 * g22 * qy)
     gy[3] += 2.0 * (-2.0 * g00 * qz - g01 * qw + g02 * qx + g10 * qw - 2.0 * g11 * qz
                     + g12 * qy + g20 * qx + g21 * qy)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _fixation_vjp(P, x, u, f0, c, gq, gu):
+    """Adds c * d/dx and c * d/du of ``fixation_sample(f(x, u), f0)`` (J_F of one sample,
+    :mod:`eye_gym.cost`) to gq[0:4] (the quaternion entries of the state's adjoint) and gu (6,).
+
+    f_m = k max(0, L_m + d_m + r u_m - l0_m) / l0_m (:func:`~eye_gym.plant.kernels.cable_tension`)
+    with L_m = |R(q)^T H_m - E_m|: d f_m / d u_m = k r / l0_m, d f_m / d L_m = k / l0_m,
+    dL_m / d(R^T H_m) = (R^T H_m - E_m) / L_m, then through R(q). A slack cable (stretch <= 0,
+    f = 0) has derivative 0, the left derivative as for the torque."""
+    qw, qx, qy, qz = x[0], x[1], x[2], x[3]
+    R = rotation_matrix(qw, qx, qy, qz)
+    g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
+    for m in range(6):
+        dx, dy, dz, ln = cable_geometry(P, R, m)
+        f = cable_tension(P, ln, u[m], m)
+        if f <= 0.0:
+            continue
+        gstretch = c * 2.0 * (f - f0) * P[_K] / P[_L0 + m]
+        gu[m] += gstretch * P[_RS]
+        il = gstretch / ln
+        gdx, gdy, gdz = il * dx, il * dy, il * dz
+        hx, hy, hz = P[_H + 3 * m], P[_H + 3 * m + 1], P[_H + 3 * m + 2]
+        g00 += gdx * hx
+        g10 += gdx * hy
+        g20 += gdx * hz
+        g01 += gdy * hx
+        g11 += gdy * hy
+        g21 += gdy * hz
+        g02 += gdz * hx
+        g12 += gdz * hy
+        g22 += gdz * hz
+    _rotation_vjp(qw, qx, qy, qz, g00, g01, g02, g10, g11, g12, g20, g21, g22, gq)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -243,6 +288,16 @@ def _rk4_backward(P, u, nsub, lam, gu, Y, A, G, tmp):
 @njit(cache=True, fastmath=FASTMATH)
 def cost_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e, omega_scale,
               want_grad):
+    """:func:`cost_terms_grad` of the 3-D accuracy without the fixation cost (torsion weight 1,
+    lambda_F 0; the same numbers as before those terms existed): returns (J_A, J_E, S, G)."""
+    ja, je, _, S, G = cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a,
+                                      lam_e, omega_scale, 1.0, 0.0, 0.0, want_grad)
+    return ja, je, S, G
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e,
+                    omega_scale, torsion_weight, lam_f, f0, want_grad):
     """Fixed-T cost of a command sequence on the plant and its exact gradient.
 
     Args:
@@ -255,11 +310,15 @@ def cost_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e, o
         T, W: planning end (samples) and accuracy window.
         lam_a, lam_e: weights of J_A and J_E.
         omega_scale: velocity weight inside J_A (s).
+        torsion_weight: weight of r_x^2 in J_A (1: the paper's 3-D goal, 0: gaze-2d).
+        lam_f, f0: weight (1/N^2) and tension level (N) of J_F, the fixation cost on the window
+            samples' cable tensions f(x_n, u_{n-1}); lam_f = 0 skips it (J_F returned as 0).
         want_grad: False skips the backward pass.
 
     Returns:
-        (J_A, J_E, S, G): raw terms, the states S (K + 1, 10) at the end of every control period
-        (row 0 = s0) and G = d(lam_a J_A + lam_e J_E)/dU (K, 6) (zeros without want_grad).
+        (J_A, J_E, J_F, S, G): raw terms, the states S (K + 1, 10) at the end of every control
+        period (row 0 = s0) and G = d(lam_a J_A + lam_e J_E + lam_f J_F)/dU (K, 6) (zeros
+        without want_grad).
     """
     K = U.shape[0]
     n_hi = min(T + W, K)
@@ -283,10 +342,15 @@ def cost_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e, o
             step(P, integ, nsub, s, U[k])
         S[k + 1] = s
     ja = 0.0
+    jf = 0.0
+    ten = np.empty(6)
     for n in range(T + 1, n_hi + 1):
         x = S[n]
-        ja += accuracy_sample(x[1] / x[0], x[2] / x[0], x[3] / x[0], x[4], x[5], x[6], gy, gz,
-                              omega_scale)
+        ja += weighted_accuracy_sample(x[1] / x[0], x[2] / x[0], x[3] / x[0], x[4], x[5], x[6],
+                                       gy, gz, omega_scale, torsion_weight)
+        if lam_f > 0.0:  # the env's tensions of sample n: state x_n, command u_{n-1}
+            tensions(P, x, U[n - 1], ten)
+            jf += fixation_sample(ten, f0)
     je = 0.0
     for k in range(K):
         for c in range(6):
@@ -294,7 +358,7 @@ def cost_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e, o
             je += d * d
     G = np.zeros((K, 6))
     if not want_grad:
-        return ja, je, S, G
+        return ja, je, jf, S, G
     for k in range(K):
         for c in range(6):
             prev = u_prev[c] if k == 0 else U[k - 1, c]
@@ -315,7 +379,8 @@ def cost_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e, o
             er0 = x[1] / qw
             er1 = x[2] / qw - gy
             er2 = x[3] / qw - gz
-            g0, g1, g2 = 2.0 * lam_a * er0 / qw, 2.0 * lam_a * er1 / qw, 2.0 * lam_a * er2 / qw
+            g0 = 2.0 * lam_a * torsion_weight * er0 / qw
+            g1, g2 = 2.0 * lam_a * er1 / qw, 2.0 * lam_a * er2 / qw
             lam[0] -= g0 * x[1] / qw + g1 * x[2] / qw + g2 * x[3] / qw
             lam[1] += g0
             lam[2] += g1
@@ -324,11 +389,13 @@ def cost_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e, o
                 lam[4 + j] += 2.0 * lam_a * s2 * x[4 + j]
         for c in range(6):
             gu[c] = 0.0
+        if n >= T + 1 and lam_f > 0.0:  # d J_F / d x_n (into lam) and / d u_{n-1} (into gu)
+            _fixation_vjp(P, S[n], U[k], f0, lam_f, lam, gu)
         for j in range(n_ms - 1, -1, -1):
             _rk4_backward(P, U[k], nsub, lam, gu, YS[k * n_ms + j], AS[k * n_ms + j], Gs, tmp)
         for c in range(6):
             G[k, c] += gu[c]
-    return ja, je, S, G
+    return ja, je, jf, S, G
 
 
 def check_integrator(integ: int) -> None:
@@ -340,12 +407,17 @@ def check_integrator(integ: int) -> None:
 
 def plan_cost_grad(plant, s0: np.ndarray, U: np.ndarray, u_prev: np.ndarray, goal_yz, T: int,
                    n_ms: int, cost, want_grad: bool = True):
-    """:func:`cost_grad` for an :class:`~eye_gym.plant.EyePlant` and a
-    :class:`~eye_gym.cost.CostParams`; returns (lam_A J_A + lam_E J_E, dJ/dU (K, 6))."""
+    """:func:`cost_terms_grad` for an :class:`~eye_gym.plant.EyePlant` and a
+    :class:`~eye_gym.cost.CostParams` (its torsion weight and fixation cost included); returns
+    (lam_A J_A + lam_E J_E + lam_F J_F, dJ/dU (K, 6))."""
     check_integrator(plant.integ_id)
-    ja, je, _, G = cost_grad(plant.P, plant.integ_id, plant.substeps, int(n_ms),
-                             np.ascontiguousarray(s0, float), np.ascontiguousarray(U, float),
-                             np.ascontiguousarray(u_prev, float), float(goal_yz[0]),
-                             float(goal_yz[1]), int(T), cost.window, cost.lambda_accuracy,
-                             cost.lambda_energy, cost.omega_scale, bool(want_grad))
-    return cost.lambda_accuracy * ja + cost.lambda_energy * je, G
+    ja, je, jf, _, G = cost_terms_grad(
+        plant.P, plant.integ_id, plant.substeps, int(n_ms), np.ascontiguousarray(s0, float),
+        np.ascontiguousarray(U, float), np.ascontiguousarray(u_prev, float), float(goal_yz[0]),
+        float(goal_yz[1]), int(T), cost.window, cost.lambda_accuracy, cost.lambda_energy,
+        cost.omega_scale, cost.torsion_weight, cost.lambda_fixation, cost.fixation_tension,
+        bool(want_grad))
+    J = cost.lambda_accuracy * ja + cost.lambda_energy * je
+    if cost.lambda_fixation > 0:
+        J = J + cost.lambda_fixation * jf
+    return J, G
