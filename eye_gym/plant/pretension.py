@@ -179,25 +179,27 @@ def _polish(u, Aeq, beq, G, h, u_max):
 
 
 def _certified_solve(Aeq: np.ndarray, beq: np.ndarray, Gi: np.ndarray,
-                     hi: np.ndarray) -> np.ndarray | None:
+                     hi: np.ndarray, start: tuple[int, ...] = _START_SET) -> np.ndarray | None:
     """min |u|^2 s.t. Aeq u = beq, Gi u >= hi, exactly, or None.
 
-    First the working set :data:`_START_SET` (one small solve; it is the answer at most
-    orientations), else the active set found by :func:`_dual_active_set`. On a working set W the
-    equality-constrained problem min |u|^2 s.t. C u = d has u = C^T y with (C C^T) y = d and
-    multipliers 2 y; the point is returned only when it meets every constraint (to 1e-12,
+    First the working set ``start`` (default :data:`_START_SET`: one small solve, the answer at
+    most orientations), else the active set found by :func:`_dual_active_set`. On a working set
+    W the equality-constrained problem min |u|^2 s.t. C u = d has u = C^T y with (C C^T) y = d
+    and multipliers 2 y; the point is returned only when it meets every constraint (to 1e-12,
     relative) with every inequality multiplier of W >= 0. These are the KKT conditions,
     sufficient for this strictly convex QP, so a returned point is its unique optimum.
 
     Args:
         Aeq, beq: (3, 6) and (3,) zero-torque equalities.
-        Gi, hi: (21, 6) and (21,) inequalities (tension margins, pair sums, both motor bounds).
+        Gi, hi: (21, 6) and (21,) inequalities (tension margins, pair sums, both motor bounds),
+            or any other (k, 6) and (k,) (:func:`fixation_hold`'s bounds).
+        start: the first working set tried (rows of ``Gi``).
 
     Returns:
         The (6,) optimum (rad), or None where no certificate was found (SLSQP decides then).
     """
     tol = 1e-12 * max(1.0, float(np.abs(hi).max()), float(np.abs(beq).max()))
-    u = _kkt_point(Aeq, beq, Gi, hi, list(_START_SET), tol)
+    u = _kkt_point(Aeq, beq, Gi, hi, list(start), tol)
     if u is None:
         work = _dual_active_set(Aeq, beq, Gi, hi, tol)
         if work is not None:
@@ -287,3 +289,115 @@ def _dual_active_set(Aeq, beq, Gi, hi, tol: float) -> list[int] | None:
                 break
             del rows[drop], ids[drop], lam[drop]
     return None
+
+
+# --- the pretension chosen by the fixation-force cost (issue 12; docs/fixation.md) -------------
+
+_FIX_G = np.vstack([np.eye(6), -np.eye(6)])
+_FIX_G.setflags(write=False)
+
+
+def fixation_hold(plant, quat, fixation_tension: float | np.ndarray = 6.5, margin: float = 0.1,
+                  u_max: float = MOTOR_MAX) -> tuple[np.ndarray, np.ndarray, float]:
+    """The holding command at ``quat`` chosen by the fixation-force cost instead of Eq. (22).
+
+        min_u sum_m (f_m(x, u) - f_0)^2   s.t.  tau_k(x, u) = 0,  f(x, u) >= margin,
+                                                0 <= u <= u_max,
+
+    the eye at rest at ``quat`` (J_F of one window sample, :mod:`eye_gym.cost`, at equilibrium).
+    With w = f - f_0 (f = c + g u while taut) it is min |w|^2 s.t. A w = -f_0 A 1 and bounds on
+    w: the same strictly convex QP form as Eq. (22), solved by the same certified working-set
+    solve (start: no active inequality, i.e. the projection of f_0 1 onto the zero-torque
+    tensions), SLSQP where no certificate is found.
+
+    Args:
+        plant: an :class:`~eye_gym.plant.EyePlant`.
+        quat: orientation (w, x, y, z).
+        fixation_tension: f_0 (N), :attr:`eye_gym.cost.CostParams.fixation_tension`; a (6,)
+            array of per-cable levels (N) is accepted too (e.g. Eq. (22)'s tensions at primary,
+            a comparison in docs/fixation.md).
+        margin: minimum tension of every cable (N).
+        u_max: upper motor bound (rad).
+
+    Returns:
+        ``(u, f, J)``: the command (6,) rad, its tensions (6,) N and sum (f - f_0)^2 (N^2).
+
+    Raises:
+        ValueError: ``fixation_tension`` (every entry), ``margin`` or ``u_max`` not finite and
+            positive, or a bad ``quat`` (:func:`eye_gym.plant.plant.check_quat`).
+        NoEquilibriumError: no command in [0, u_max] holds the eye there with taut cables.
+    """
+    from eye_gym.plant.plant import check_quat
+
+    quat = check_quat(quat)
+    f0 = np.broadcast_to(np.asarray(fixation_tension, float), (6,)).copy()
+    if not np.all(np.isfinite(f0) & (f0 > 0)):
+        raise ValueError(f"fixation_tension must be finite and > 0 N (a number or 6 of them), "
+                         f"got {fixation_tension!r}")
+    vals = []
+    for name, v in (("margin", margin), ("u_max", u_max)):
+        fv = float(v)
+        if not (np.isfinite(fv) and fv > 0):
+            raise ValueError(f"{name} must be finite and > 0 (N for margin, rad for u_max), "
+                             f"got {v!r}")
+        vals.append(fv)
+    margin, u_max = vals
+    c, g, A = _geometry(plant, quat)
+    beq = -A @ f0
+    hi = np.concatenate([np.maximum(margin, c) - f0, f0 - c - g * u_max])
+    w = _certified_solve(A, beq, _FIX_G, hi, start=())
+    if w is None:
+        res = minimize(lambda w: w @ w, np.zeros(6), jac=lambda w: 2 * w, method="SLSQP",
+                       constraints=[{"type": "eq", "fun": lambda w: A @ w - beq,
+                                     "jac": lambda w: A},
+                                    {"type": "ineq", "fun": lambda w: _FIX_G @ w - hi,
+                                     "jac": lambda w: _FIX_G}],
+                       options={"ftol": 1e-14, "maxiter": 500})
+        w = res.x
+        viol = max(np.abs(A @ w - beq).max() / max(1.0, np.abs(beq).max()),
+                   np.max(hi - _FIX_G @ w, initial=0.0))
+        if viol > 1e-6:
+            raise NoEquilibriumError(
+                f"no tensioned equilibrium at orientation {np.round(quat, 4).tolist()} with "
+                f"motor angles in [0, {u_max}] rad and tensions >= {margin} N (fixation hold; "
+                f"solver: {res.message}; constraint violation {viol:.2e})")
+    f = w + f0
+    u = np.clip((f - c) / g, 0.0, u_max)
+    return u, f, float(w @ w)
+
+
+def fixation_pretension(plant, az_deg: float, el_deg: float,
+                        fixation_tension: float | np.ndarray = 6.5,
+                        margin: float = 0.1, u_max: float = MOTOR_MAX,
+                        torsion_range_deg: float = 30.0) -> dict:
+    """Orientation and holding command of a 2-D (torsion-free) goal chosen by the fixation cost:
+    :func:`fixation_hold`'s optimum over the torsion psi about the line of sight,
+
+        q(psi) = q_L(az, el) * (cos psi/2, sin psi/2, 0, 0),
+
+    q_L the Listing orientation of the gaze (zero torsion); the gaze direction does not depend on
+    psi. A bounded scalar search in +/- ``torsion_range_deg`` (xatol 1e-7 rad).
+
+    Returns:
+        dict: ``quat`` (4,), ``rotvec`` (3,) rad/2, ``torsion_deg`` (psi), ``u`` (6,) rad,
+        ``tension`` (6,) N, ``J`` (N^2, sum (f - f_0)^2) and ``J_listing`` (the same at psi = 0).
+    """
+    from scipy.optimize import minimize_scalar
+
+    from eye_gym import rotations as rot
+
+    qL = rot.listing_quat(float(az_deg), float(el_deg))
+
+    def q_of(psi: float) -> np.ndarray:
+        return rot.quat_mul(qL, np.array([np.cos(0.5 * psi), np.sin(0.5 * psi), 0.0, 0.0]))
+
+    def val(psi: float) -> float:
+        return fixation_hold(plant, q_of(psi), fixation_tension, margin, u_max)[2]
+
+    b = np.radians(float(torsion_range_deg))
+    res = minimize_scalar(val, bounds=(-b, b), method="bounded", options={"xatol": 1e-7})
+    psi = float(res.x)
+    q = q_of(psi)
+    u, f, J = fixation_hold(plant, q, fixation_tension, margin, u_max)
+    return {"quat": q, "rotvec": rot.quat_to_rotvec(q), "torsion_deg": float(np.degrees(psi)),
+            "u": u, "tension": f, "J": J, "J_listing": val(0.0)}

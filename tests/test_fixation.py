@@ -1,0 +1,276 @@
+"""The fixation-force cost J_F (issue 12 item 3): cost module, env reward, episode runner,
+plant-sqp's adjoint, linear-qp's tension model and the fixation-chosen pretension."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from eye_gym import rotations as rot
+from eye_gym.agents.linear_qp import CondensedQP, LinearQPPolicy, solve_fixed_horizon
+from eye_gym.agents.minvar_qp import MinVarQPPolicy
+from eye_gym.cost import FIXATION_WEIGHT, PRESETS, episode_cost, get_cost
+from eye_gym.envs import BioEyeEnv
+from eye_gym.envs.vector import BioEyeVectorEnv
+from eye_gym.evaluation import run_saccade
+from eye_gym.models.linear import exp_quat, tension_jacobian
+from eye_gym.plant import EyePlant
+from eye_gym.plant.adjoint import cost_grad, cost_terms_grad
+from eye_gym.plant.pretension import _geometry, fixation_hold, fixation_pretension
+
+LR, MR = 3, 1
+GOAL = (18.0, 10.0)
+
+
+def _pulse_step(k: int) -> np.ndarray:
+    a = np.zeros(6)
+    a[LR], a[MR] = (0.5, -0.5) if k < 10 else (0.08, -0.08)
+    return a
+
+
+def _play(env, n_max: int = 200):
+    env.reset(seed=0, options={"goal": GOAL})
+    out = []
+    for k in range(n_max):
+        _, r, term, _, info = env.step(_pulse_step(k))
+        out.append((r, info))
+        if term:
+            return out
+    raise AssertionError("episode did not end")
+
+
+def test_presets_and_level():
+    """J_F is off in every preset but gaze-2d-fixation; f_0 is Eq. (22)'s mean primary tension."""
+    for name, c in PRESETS.items():
+        assert c.lambda_fixation == (FIXATION_WEIGHT if name == "gaze-2d-fixation" else 0.0)
+    assert get_cost("gaze-2d-fixation") == get_cost("gaze-2d").replace(
+        lambda_fixation=FIXATION_WEIGHT)
+    plant = EyePlant()
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    f = plant.tension(q, plant.pretension(q, theta=2.0))
+    assert abs(f.mean() - get_cost("default").fixation_tension) < 0.05  # measured 0.018
+    with pytest.raises(ValueError, match="lambda_fixation"):
+        get_cost({"lambda_fixation": -0.1})
+
+
+def test_default_reward_has_no_fixation_term():
+    """Default cost: reward_fixation is exactly 0 and the reward is the three old terms' sum;
+    episode_cost with the tensions gives the same J as without them (J_F is not computed)."""
+    steps = _play(BioEyeEnv())
+    for r, info in steps:
+        assert info["reward_fixation"] == 0.0
+        assert r == info["reward_duration"] + info["reward_accuracy"] + info["reward_energy"]
+    rows = {k: np.array([i[k] for _, i in steps]) for k in ("rotvec", "omega", "motor_angles",
+                                                             "tension")}
+    env = BioEyeEnv()
+    env.reset(seed=0, options={"goal": GOAL})
+    args = (rows["rotvec"], rows["omega"], rows["motor_angles"], env.u_hold, env.goal_rotvec,
+            env.control_dt_ms, "default")
+    a, b = episode_cost(*args), episode_cost(*args, tension=rows["tension"])
+    assert a == b and a.J_fixation == 0.0
+    # measured rel <= 1.2e-16 (the order of the float sum)
+    assert -sum(r for r, _ in steps) == pytest.approx(a.J, rel=3.7e-16)
+
+
+def test_reward_is_minus_J_with_fixation():
+    """gaze-2d-fixation: the return is -J (run_saccade checks it, rel 1e-9), the fixation reward
+    lives in the window only and sums to -lambda_F J_F, with J_F recomputed here from the
+    recorded tensions; the batched env gives the single env's fixation rewards exactly."""
+    env = BioEyeEnv(cost="gaze-2d-fixation")
+    rec = run_saccade(env, LinearQPPolicy(), GOAL, seed=0)
+    c, T, W = env.cost, rec.cost["T"], env.cost.window
+    assert rec.rewards.shape[1] == 4
+    r_f = rec.rewards[:, 3]
+    assert np.all(r_f[:T] == 0.0) and np.all(r_f[T:] < 0.0)
+    J_F = float(np.sum((rec.tension[T:T + W] - c.fixation_tension) ** 2))
+    assert rec.cost["J_fixation"] == pytest.approx(J_F, rel=6.6e-16)  # measured rel 2.2e-16
+    assert -r_f.sum() == pytest.approx(c.lambda_fixation * J_F, rel=3.3e-16)  # measured 1.1e-16
+    assert rec.reward_sum == pytest.approx(-rec.J, rel=3.7e-16)  # measured rel <= 1.2e-16
+    assert rec.weighted["fixation"] > 0.05  # measured 0.17: the term matters
+    with pytest.raises(ValueError, match="tension"):
+        episode_cost(rec.rotvec, rec.omega, rec.commands, rec.u_hold, rec.goal_rotvec, rec.dt_ms,
+                     c)
+    # the batched env shares the kernel: the same actions give the same rewards
+    venv = BioEyeVectorEnv(num_envs=2, cost="gaze-2d-fixation")
+    venv.reset(seed=0, options={"goal": GOAL})
+    acts = rec.actions
+    for k in range(len(acts)):
+        _, rew, _, _, info = venv.step(np.tile(acts[k], (2, 1)))
+        assert np.all(info["reward_fixation"] == rec.rewards[k, 3])
+        assert np.all(rew == rec.rewards[k].sum())
+
+
+def _terms(env, U, T, lam_f, tw, want):
+    p, c = env.plant, env.cost
+    return cost_terms_grad(p.P, p.integ_id, p.substeps, env.n_ms, env.start_state.to_vector(),
+                           np.ascontiguousarray(U), env.u_hold, env.goal_rotvec[1],
+                           env.goal_rotvec[2], T, c.window, c.lambda_accuracy, c.lambda_energy,
+                           c.omega_scale, tw, lam_f, c.fixation_tension, want)
+
+
+def _J(env, U, T, lam_f, tw):
+    c = env.cost
+    a, e, f, _, _ = _terms(env, U, T, lam_f, tw, False)
+    return c.lambda_accuracy * a + c.lambda_energy * e + lam_f * f
+
+
+def test_adjoint_fixation_gradient():
+    """The exact gradient with J_F (and torsion weight) against central differences; the
+    adjoint's J_F against episode_cost of the same plan played on the plant; without J_F the
+    old interface is the same function."""
+    env = BioEyeEnv(cost="gaze-2d-fixation")
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for goal in ((10.0, 0.0), (-16.0, 11.3)):
+        env.reset(options={"goal": goal})
+        U = np.clip(env.u_hold + rng.normal(0.0, 0.4, (12, 6)), 0.05, env.u_max)
+        T = 7
+        for lam_f, tw in ((FIXATION_WEIGHT, 0.0), (1.0, 0.3)):
+            c = env.cost
+            ja, je, jf, S, G = _terms(env, U, T, lam_f, tw, True)
+            Gfd = np.zeros_like(U)
+            for k in range(U.shape[0]):
+                for m in range(6):
+                    Up, Um = U.copy(), U.copy()
+                    Up[k, m] += 1e-6
+                    Um[k, m] -= 1e-6
+                    Gfd[k, m] = (_J(env, Up, T, lam_f, tw) - _J(env, Um, T, lam_f, tw)) / 2e-6
+            worst = max(worst, np.linalg.norm(G - Gfd) / np.linalg.norm(Gfd))
+        # J_F of the adjoint == the cost module's J_F of the plant rollout at the same T
+        ja, _, jf, _, _ = _terms(env, U, T, c.lambda_fixation, c.torsion_weight, False)
+        traj = env.plant.rollout(np.repeat(U, env.n_ms, axis=0), env.start_state.to_vector())
+        i = np.arange(env.n_ms - 1, len(U) * env.n_ms, env.n_ms)
+        terms = episode_cost(traj.rotvec[i], traj.omega[i], U, env.u_hold, env.goal_rotvec,
+                             env.control_dt_ms, c, T=T, tension=traj.tension[i])
+        assert jf == pytest.approx(terms.J_fixation, rel=3.3e-16)  # measured rel 1.1e-16
+        assert ja == pytest.approx(terms.J_accuracy, rel=5.7e-16)  # measured rel <= 1.9e-16
+        old = cost_grad(env.plant.P, 1, env.plant.substeps, env.n_ms,
+                        env.start_state.to_vector(), U, env.u_hold, env.goal_rotvec[1],
+                        env.goal_rotvec[2], T, c.window, c.lambda_accuracy, c.lambda_energy,
+                        c.omega_scale, True)
+        new = _terms(env, U, T, 0.0, 1.0, True)
+        assert old[0] == new[0] and old[1] == new[1] and np.array_equal(old[3], new[4])
+    assert worst < 1.1e-8  # measured 3.6e-9
+
+
+def test_tension_jacobian_central_differences():
+    plant = EyePlant()
+    q = np.array([0.98, 0.05, -0.12, 0.15])
+    q = q / np.linalg.norm(q)
+    u = np.array([1.9, 2.3, 2.1, 1.7, 2.0, 2.2])
+    f, F_eta, f_u = tension_jacobian(plant, q, u)
+    assert np.abs(f - plant.tension(q, u)).max() < 1.1e-14  # measured 3.6e-15
+    eps = 1e-6
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = eps
+        d = (plant.tension(_right(q, e), u) - plant.tension(_right(q, -e), u)) / (2 * eps)
+        assert np.abs(d - F_eta[:, j]).max() < 4.5e-9  # measured <= 1.5e-9
+    for m in range(6):
+        du = np.zeros(6)
+        du[m] = eps
+        d = (plant.tension(q, u + du) - plant.tension(q, u - du)) / (2 * eps)
+        assert abs(d[m] - f_u[m]) < 3e-9  # measured <= 1.0e-9
+        assert np.all(np.delete(d, m) == 0.0)  # one motor, one cable
+
+
+def _right(q, eta):
+    """R(q) exp(eta^): eta perturbs the orientation on the right (the linear model's eta)."""
+    return rot.quat_mul(q, exp_quat(np.asarray(eta, float)))
+
+
+def test_linear_qp_fixation_rows():
+    """linear-qp with J_F: its predicted J_F is the linear tension model's sum over the window
+    of its own plan, the plan is the QP's optimum (no random perturbation lowers the
+    objective), and without J_F the matrices keep their 6W accuracy rows."""
+    env = BioEyeEnv(cost="gaze-2d-fixation")
+    env.reset(seed=0, options={"goal": GOAL})
+    model = LinearQPPolicy().model_for(env)
+    c, T = env.cost, 20
+    qp = CondensedQP(model, T, c)
+    assert qp.G.shape[0] == 12 * c.window
+    assert CondensedQP(model, T, get_cost("gaze-2d")).G.shape[0] == 6 * c.window
+    sol = solve_fixed_horizon(model, qp, env.goal_rotvec, env.u_hold, c, 3.0, env.u_max)
+    du = sol.commands - model.u_bar
+    f = (model.tension_bar + sol.xi[T:, :3] @ model.tension_eta.T
+         + model.tension_u * du[T:])
+    # measured rel 6.7e-16
+    assert sol.J_F == pytest.approx(float(np.sum((f - c.fixation_tension) ** 2)), rel=2e-15)
+    g = qp.offsets(model, env.goal_rotvec, np.zeros(6))
+    e = np.zeros(du.size)
+    e[:6] = env.u_hold - model.u_bar
+
+    def obj(x):
+        y, d = qp.G @ x + g, qp.Dm @ x - e
+        return qp.lam_A * (y @ y) + qp.lam_E * (d @ d)
+    x0 = du.ravel()
+    rng = np.random.default_rng(1)
+    lb, ub = -np.tile(model.u_bar, qp.N), np.tile(env.u_max - model.u_bar, qp.N)
+    for _ in range(20):  # two commands sit at the bound 0 (clarabel path)
+        x = np.clip(x0 + 1e-3 * rng.normal(size=x0.size), lb, ub)
+        assert obj(x) > obj(x0)  # measured: at least 1.35e-5 higher
+    with pytest.raises(ValueError, match="fixation"):
+        env_n = BioEyeEnv(cost="gaze-2d-fixation", motor_noise=0.39)
+        run_saccade(env_n, MinVarQPPolicy(), GOAL, seed=0)
+
+
+def _torsion_cost(plant, az, el, f0, psi):
+    """fixation_hold's J at the gaze (az, el) with torsion psi (rad) about the line of sight."""
+    q = rot.quat_mul(rot.listing_quat(az, el), np.array([np.cos(psi / 2), np.sin(psi / 2), 0, 0]))
+    return fixation_hold(plant, q, f0)[2]
+
+
+HOLD_CASES = [  # (az, el) deg, f_0 N, margin N, u_max rad: which constraint is active
+    (0.0, 0.0, 6.5, 0.1, 4.0),  # none
+    (30.0, 0.0, 6.5, 5.0, 4.0),  # LR's tension floor
+    (30.0, 30.0, 6.5, 0.1, 2.5),  # SR's and LR's motor bound u_max
+    (25.0, -10.0, 1.0, 0.8, 4.0),  # MR's motor bound u >= 0
+]
+
+
+@pytest.mark.parametrize("az, el, f0, margin, u_max", HOLD_CASES)
+def test_fixation_hold_kkt(az, el, f0, margin, u_max):
+    """fixation_hold: zero torque, bounds met, the KKT conditions of its QP (stationarity with
+    positive multipliers on the active bounds), and no lower cost from SLSQP on the plant's own
+    tension and torque functions (an independent formulation)."""
+    from scipy.optimize import minimize
+
+    plant = EyePlant()
+    q = rot.listing_quat(az, el)
+    u, f, J = fixation_hold(plant, q, f0, margin, u_max)
+    assert np.abs(plant.elastic_torque(q, u)).max() < 4.8e-16  # measured <= 1.6e-16 N m
+    assert np.abs(plant.tension(q, u) - f).max() < 1.6e-14  # measured <= 5.3e-15 N
+    assert np.all(f >= margin - 1e-12) and np.all((u >= 0) & (u <= u_max))
+    # KKT of min |w|^2, w = f - f0: 2 w = A^T nu + sum_active mu_i n_i with mu_i > 0
+    c, g, A = _geometry(plant, q)
+    w = f - f0
+    lo, hi = np.maximum(margin, c) - f0, c + u_max * g - f0
+    act = [np.eye(6)[i] for i in range(6) if abs(w[i] - lo[i]) < 1e-9] + \
+          [-np.eye(6)[i] for i in range(6) if abs(w[i] - hi[i]) < 1e-9]
+    assert len(act) == (0, 1, 2, 1)[HOLD_CASES.index((az, el, f0, margin, u_max))]
+    N = np.vstack([A] + act)
+    mult, *_ = np.linalg.lstsq(N.T, 2 * w, rcond=None)
+    assert np.abs(N.T @ mult - 2 * w).max() < 9e-14  # measured <= 3.1e-14
+    assert np.all(mult[3:] > 0.0)
+    res = minimize(lambda x: np.sum((plant.tension(q, x) - f0) ** 2), np.full(6, 0.5 * u_max),
+                   method="SLSQP", bounds=[(0.0, u_max)] * 6,
+                   constraints=[{"type": "eq", "fun": lambda x: 1e3 * plant.elastic_torque(q, x)},
+                                {"type": "ineq", "fun": lambda x: plant.tension(q, x) - margin}],
+                   options={"ftol": 1e-14, "maxiter": 500})
+    # judged on feasibility (SLSQP may stop on its line search at the optimum)
+    assert np.abs(plant.elastic_torque(q, res.x)).max() < 2.7e-14  # measured <= 8.7e-15 N m
+    assert plant.tension(q, res.x).min() >= margin - 2.2e-14  # measured >= margin - 7.1e-15
+    assert res.fun >= J - 3.9e-12  # measured res.fun - J >= -1.3e-12 N^2
+
+
+@pytest.mark.parametrize("az, el", [(0.0, 0.0), (25.0, -10.0), (-15.0, 30.0)])
+def test_fixation_pretension_torsion_is_a_minimum(az, el):
+    """Over the torsion psi about the line of sight the hold cost V(psi) is stationary and
+    convex at the chosen psi, and no higher than at Listing's zero torsion."""
+    plant = EyePlant()
+    res = fixation_pretension(plant, az, el, 6.5)
+    psi, h = np.radians(res["torsion_deg"]), 1e-3
+    V = [_torsion_cost(plant, az, el, 6.5, p) for p in (psi - h, psi, psi + h)]
+    assert res["J"] == pytest.approx(V[1], rel=1e-12) and res["J"] <= res["J_listing"]
+    d1, d2 = (V[2] - V[0]) / (2 * h), (V[2] - 2 * V[1] + V[0]) / h**2
+    assert d2 > 0 and abs(d1) < 1.5e-6 * d2  # measured |d1| / d2 <= 4.8e-7 rad
