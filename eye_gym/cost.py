@@ -158,6 +158,32 @@ def get_cost(cost: CostParams | str | dict | None) -> CostParams:
     raise TypeError(f"cost must be CostParams, a preset name or a dict, got {type(cost).__name__}")
 
 
+def parse_cost_spec(spec: str) -> CostParams:
+    """``PRESET`` or ``PRESET:field=value[,field=value]`` (e.g.
+    ``"gaze-2d-fixation:lambda_fixation=0.003"``) -> :class:`CostParams`: a preset with some
+    fields changed, as the analysis CLIs take it.
+
+    Raises:
+        ValueError: an unknown preset or field, or a value that is not a number.
+    """
+    name, _, mods = str(spec).partition(":")
+    cost = get_cost(name)
+    if not mods:
+        return cost
+    fields = cost.to_dict()
+    changes = {}
+    for item in mods.split(","):
+        key, eq, val = item.partition("=")
+        if not eq or key not in fields:
+            raise ValueError(f"bad cost modifier {item!r} in {spec!r}: use field=value with a "
+                             f"field of CostParams ({sorted(fields)})")
+        try:
+            changes[key] = float(val)
+        except ValueError:
+            raise ValueError(f"bad value {val!r} for {key} in {spec!r}: a number") from None
+    return cost.replace(**changes)
+
+
 # --- compiled per-sample primitives (used by the env kernel too) ---------------------------
 
 @njit(cache=True, inline="always")

@@ -9,7 +9,7 @@ import pytest
 from eye_gym import rotations as rot
 from eye_gym.agents.linear_qp import CondensedQP, LinearQPPolicy, solve_fixed_horizon
 from eye_gym.agents.minvar_qp import MinVarQPPolicy
-from eye_gym.cost import FIXATION_WEIGHT, PRESETS, episode_cost, get_cost
+from eye_gym.cost import FIXATION_WEIGHT, PRESETS, episode_cost, get_cost, parse_cost_spec
 from eye_gym.envs import BioEyeEnv
 from eye_gym.envs.vector import BioEyeVectorEnv
 from eye_gym.evaluation import run_saccade
@@ -274,3 +274,23 @@ def test_fixation_pretension_torsion_is_a_minimum(az, el):
     assert res["J"] == pytest.approx(V[1], rel=1e-12) and res["J"] <= res["J_listing"]
     d1, d2 = (V[2] - V[0]) / (2 * h), (V[2] - 2 * V[1] + V[0]) / h**2
     assert d2 > 0 and abs(d1) < 1.5e-6 * d2  # measured |d1| / d2 <= 4.8e-7 rad
+
+
+def test_primary_position_and_run_specs():
+    """The least-force orientation: with Eq. (22)'s primary tensions as the reference it is
+    straight ahead (J = 0 there); with the level f_0 it is where six equal tensions f_0 hold the
+    eye (J = 0, every tension f_0), away from straight ahead. Run specs of the cost2d CLI."""
+    from eye_gym.analysis.fixation import eq22_reference, primary_position
+
+    plant = EyePlant()
+    ref = primary_position(plant, eq22_reference(plant))
+    assert ref["J"] < 1e-28 and ref["angle_deg"] < 1e-6  # measured 1.5e-29 N^2, 0 deg
+    lev = primary_position(plant, 6.5)
+    assert lev["J"] < 1.7e-18  # measured 5.7e-19 N^2
+    assert np.abs(np.array(lev["tension"]) - 6.5).max() < 1.4e-9  # measured 5.0e-10 N
+    assert lev["angle_deg"] > 5.0 and lev["J_straight"] > 0.04  # measured 7.75 deg, 0.045 N^2
+    cost = parse_cost_spec("gaze-2d-fixation:lambda_fixation=0.003,window=7")
+    assert (cost.lambda_fixation, cost.window, cost.torsion_weight) == (0.003, 7, 0.0)
+    for bad in ("nope", "gaze-2d:lambda=1", "gaze-2d:window=x", "gaze-2d:window"):
+        with pytest.raises(ValueError):
+            parse_cost_spec(bad)
