@@ -28,11 +28,12 @@ state ``x_k`` and yields state ``x_{k+1}``; sample n = k + 1 is the state after 
   env's ``info["tension"]``) during the accuracy window, relative to the resting tension level
   ``f_0 = fixation_tension``. Weight ``lambda_fixation`` (1/N^2 per sample), 0 in every preset
   but ``"gaze-2d-fixation"`` (docs/fixation.md). Why a level f_0 and not the plain total force
-  sum f^2: f = 0 (every cable unwound to its rest length) holds the eye in equilibrium at every
-  orientation, so sum f^2 is minimised by a slack, uncontrolled eye and chooses neither the
-  torsion nor the pretension. In the authors' earlier eye (Akhil 2021) each motor drove an
-  agonist-antagonist pair, so the co-contraction was fixed by the coupling and the fixation
-  force was the change from the resting balance; f - f_0 is that change for six free cables.
+  sum f^2: at primary position u = 0 leaves every cable exactly at its rest length (f = 0, an
+  equilibrium), and elsewhere sum f^2 is lowered by unwinding cables until they go slack, so it
+  favours a slack, uncontrolled eye rather than choosing a tensioned hold. In the authors'
+  earlier eye (Akhil 2021) each motor drove an agonist-antagonist pair, so the co-contraction
+  was fixed by the coupling and the fixation force was the change from the resting balance;
+  f - f_0 is that change for six free cables.
   A single scalar f_0 (not Eq. (22)'s tension pattern) leaves the pattern across cables, the
   torsion and the primary position to the optimisation.
 * ``J = lambda_A J_A + lambda_D J_D + lambda_E J_E + lambda_F J_F``.
