@@ -224,12 +224,13 @@ TINY_PPO = ["-params", "n_steps:128", "batch_size:64", "n_epochs:1",
 
 
 def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
+    # ppo.yml trains on the batched VecEnv (its Monitor CSV: batched.monitor.csv)
     run = _cli(tmp_path, "ppo", "-n", "512", "-tb", str(tmp_path / "tb"), *TINY_PPO,
                "--env-kwargs", "beta:0.005")
     assert run == tmp_path / "ppo" / "BioEye-v1_1"
     for name in ("BioEye-v1.zip", "best_model.zip", "best_vecnormalize.pkl",
                  "BioEye-v1/vecnormalize.pkl", "BioEye-v1/config.yml", "evaluations.npz",
-                 "0.monitor.csv", "1.monitor.csv", "metadata.json", "rl_model_400_steps.zip",
+                 "batched.monitor.csv", "metadata.json", "rl_model_400_steps.zip",
                  "rl_model_vecnormalize_400_steps.pkl"):
         assert (run / name).is_file(), name
     meta = json.loads((run / "metadata.json").read_text())
