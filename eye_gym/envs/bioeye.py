@@ -62,6 +62,21 @@ def build_cost(cost, overrides: dict[str, float | None]) -> CostParams:
     return c.replace(**changes) if changes else c
 
 
+def command_to_action(command, u_hold, u_max: float) -> np.ndarray:
+    """Normalised actions (float32) of motor commands (rad), the inverse of the env's action
+    map for commands in [0, u_max] (clipped); broadcasts, e.g. (N, K, 6) commands against
+    (N, 1, 6) pretensions, elementwise, so every shape gives the same bits per entry.
+
+    Where the pretension sits at a bound (``u_hold = u_max`` or 0, e.g. a "chain" start
+    that carries a saturated command) that half of the map is a single point: the command
+    ``u_hold`` itself, whose action is 0."""
+    u = np.clip(np.asarray(command, float), 0.0, u_max)
+    uh = np.asarray(u_hold, float)
+    scale = np.where(u >= uh, u_max - uh, uh)
+    safe = np.where(scale > 0.0, scale, 1.0)  # scale 0 only where u == uh
+    return np.clip(np.where(scale > 0.0, (u - uh) / safe, 0.0), -1.0, 1.0).astype(np.float32)
+
+
 class BioEyeEnv(gym.Env, EzPickle):
     """
     ## Description
@@ -281,16 +296,9 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         return out
 
     def command_to_action(self, command) -> np.ndarray:
-        """Inverse of :meth:`action_to_command` for commands in [0, u_max] (clipped).
-
-        Where the pretension sits at a bound (``u_hold = u_max`` or 0, e.g. a "chain" start
-        that carries a saturated command) that half of the map is a single point: the command
-        ``u_hold`` itself, whose action is 0."""
-        u = np.clip(np.asarray(command, float), 0.0, self.u_max)
-        uh = self._WS[0, EK.W_UH:EK.W_UH + 6]
-        scale = np.where(u >= uh, self.u_max - uh, uh)
-        safe = np.where(scale > 0.0, scale, 1.0)  # scale 0 only where u == uh
-        return np.clip(np.where(scale > 0.0, (u - uh) / safe, 0.0), -1.0, 1.0).astype(np.float32)
+        """Inverse of :meth:`action_to_command` for commands in [0, u_max] (clipped):
+        :func:`command_to_action` with this episode's pretension."""
+        return command_to_action(command, self._WS[0, EK.W_UH:EK.W_UH + 6], self.u_max)
 
     def carried_start_problem(self, start: str | None = None) -> str | None:
         """Why the next ``start`` ("continuous" or "chain"; None: ``start_mode``) would not
