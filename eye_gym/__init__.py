@@ -24,3 +24,14 @@ if "BioEye-v0" not in _gym.registry:
         # episodes always terminate (at most T_max + W control steps); no TimeLimit needed
         max_episode_steps=None,
     )
+
+PLAN_ENV_ID = "BioEyePlan-v0"
+"""RL over whole open-loop plans (:class:`eye_gym.envs.plan.BioEyePlanEnv`): one step per
+saccade."""
+if PLAN_ENV_ID not in _gym.registry:
+    _gym.register(
+        id=PLAN_ENV_ID,
+        entry_point="eye_gym.envs.plan:BioEyePlanEnv",
+        vector_entry_point="eye_gym.envs.plan_vector:BioEyePlanVectorEnv",
+        max_episode_steps=None,  # every episode is one step
+    )

@@ -1,0 +1,231 @@
+"""Native batched BioEyePlan-v0: N plans played in one compiled loop (BioEye-v0's step kernel
+over N workspace rows, each row stepped until its saccade's episode ends)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from eye_gym.envs import step_kernel as EK
+from eye_gym.envs.bioeye import command_to_action
+from eye_gym.envs.episode import check_in_range
+from eye_gym.envs.plan import (
+    BioEyePlanEnv,
+    check_plan_start,
+    draw_start,
+    listing_coordinates,
+    plan_observation,
+)
+
+
+class BioEyePlanVectorEnv(VectorEnv):
+    """``num_envs`` independent BioEyePlan-v0 eyes; accepts every :class:`BioEyePlanEnv`
+    argument.
+
+    Eye ``i`` draws from its own generator seeded ``seed + i`` (as ``SyncVectorEnv`` of single
+    envs does), so the batch reproduces N single envs bit for bit, infos included. A step plays
+    every eye's plan in one loop over the control samples: each call of the compiled BioEye
+    step advances all eyes whose episode has not ended (the others are skipped).
+
+    ``autoreset_mode`` follows :class:`~eye_gym.envs.vector.BioEyeVectorEnv`: with
+    ``AutoresetMode.NEXT_STEP`` (default) the step after a plan resets every eye and returns
+    the first observations with reward 0 (the actions are ignored); with
+    ``AutoresetMode.SAME_STEP`` every eye is reset in the same call, ``step`` returns the new
+    observations, ``terminated=True``, the plans' rewards, ``infos["final_obs"]`` and
+    ``infos["final_info"]`` (the plans' infos, masked by ``infos["_final_info"]``), and the
+    resets' infos (``start_fallback``, ``start_mode``, reward terms 0).
+
+    ``reset(seed=...)`` takes an int, a list of N ints or Nones, or None; ``reset(options=...)``
+    the single env's options applied to every eye, or ``{"goals": [(az, el), ...]}``, one goal
+    per eye, for that reset only.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+
+    def __init__(self, num_envs: int = 1,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 **kwargs: Any) -> None:
+        if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) \
+                or num_envs < 1:
+            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            mode = None
+        if mode not in self.AUTORESET_MODES:
+            raise ValueError(
+                f"autoreset_mode must be one of {[m.value for m in self.AUTORESET_MODES]} "
+                f"(AutoresetMode.NEXT_STEP or SAME_STEP), got {autoreset_mode!r}")
+        self.autoreset_mode = mode
+        self.metadata = dict(type(self).metadata, autoreset_mode=mode)
+        self.num_envs = N = int(num_envs)
+        t = BioEyePlanEnv(**kwargs)  # validates the arguments; its configuration is shared
+        self.template = t
+        self.plant, self.cost, self.u_max = t.plant, t.cost, t.u_max
+        self.n_ms, self.control_dt_ms, self.basis = t.n_ms, t.control_dt_ms, t.basis
+        self.start_mode, self.start_mix = t.start_mode, t.start_mix
+        self.motor_noise = t.eye.motor_noise
+        self.cost_vector = t.eye.cost_vector
+        self.single_observation_space = t.observation_space
+        self.single_action_space = t.action_space
+        self.observation_structure = t.observation_structure
+        self.observation_space = batch_space(t.observation_space, N)
+        self.action_space = batch_space(t.action_space, N)
+        self.rows = t.eye.rows.with_rows(N)
+        self._A = np.zeros((N, 12 if self.motor_noise > 0 else 6))
+        self._DONE = np.zeros(N, np.bool_)
+        self._rngs = [seeding.np_random(None)[0] for _ in range(N)]
+        self._modes = np.full(N, "", dtype=object)
+        self._obs = np.zeros(self.observation_space.shape, np.float32)
+        self._needs_reset = False
+
+    @property
+    def goal_azel(self) -> np.ndarray:
+        """(N, 2) goals (azimuth, elevation) deg of the current episodes."""
+        return self.rows.goal_azel
+
+    def _seeds(self, seed) -> list[int | None]:
+        N = self.num_envs
+        allowed = f"an int >= 0, a list of {N} ints >= 0 or Nones, or None"
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            seeds = [int(seed) + i for i in range(N)]
+        elif isinstance(seed, (list, tuple, np.ndarray)):
+            seeds = list(seed)
+            if len(seeds) != N:
+                raise ValueError(f"seed must be {allowed}; got {len(seeds)} seeds")
+        else:
+            raise TypeError(f"seed must be {allowed}; got {seed!r}")
+        for s in seeds:
+            if s is not None and (isinstance(s, (bool, np.bool_))
+                                  or not isinstance(s, (int, np.integer)) or s < 0):
+                raise ValueError(f"seed must be {allowed}; got {seed!r}")
+        return [None if s is None else int(s) for s in seeds]
+
+    def _reset_rows(self, start=None, goals=None) -> None:
+        """Start every eye's next episode (the single env's draws, in the same order)."""
+        for i in range(self.num_envs):
+            s = start
+            if s is None:
+                s = draw_start(self._rngs[i], self.start_mix) if self.start_mode == "mix" \
+                    else self.start_mode
+            self._modes[i] = s if isinstance(s, str) else "given"
+            self.rows.reset(i, self._rngs[i], s, None if goals is None else goals[i])
+        self._obs = plan_observation(listing_coordinates(self.rows.start_quat),
+                                     self.rows.WS[:, EK.W_GOAL:EK.W_GOAL + 2])
+        self._needs_reset = False
+
+    def _reset_infos(self) -> dict:
+        N = self.num_envs
+        ones = np.ones(N, np.bool_)
+        info = {k: np.zeros(N) for k in ("reward_duration", "reward_accuracy", "reward_energy")}
+        info["start_fallback"] = self.rows.start_fallback
+        info["start_mode"] = self._modes.astype(str)
+        for k in list(info):
+            info["_" + k] = ones
+        return info
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        N = self.num_envs
+        if seed is not None:
+            seeds = self._seeds(seed)
+            super().reset(seed=seeds[0])
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        opts = self.rows.check_options(options, extra=("goals",))
+        check_plan_start(opts.get("start"))
+        goals = opts.pop("goals", None)
+        if goals is not None:
+            if len(goals) != N:
+                raise ValueError(f"options['goals'] needs one goal per eye ({N}), got "
+                                 f"{len(goals)}")
+            goals = [check_in_range(g, self.rows.oculomotor_range_deg, f"options['goals'][{i}]")
+                     for i, g in enumerate(goals)]
+        elif opts.get("goal") is not None:
+            goals = [opts["goal"]] * N
+        self._reset_rows(opts.get("start"), goals)
+        return self._obs.copy(), self._reset_infos()
+
+    def step(self, actions):
+        N = self.num_envs
+        a = np.asarray(actions)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
+        if a.dtype.kind not in "biuf":
+            raise TypeError(f"actions must be real numbers (float32 in [-1, 1]), got dtype "
+                            f"{a.dtype}")
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP and self._needs_reset:
+            self._reset_rows()
+            return (self._obs.copy(), np.zeros(N), np.zeros(N, np.bool_), np.zeros(N, np.bool_),
+                    self._reset_infos())
+        bad = np.flatnonzero(~np.all(np.isfinite(a), axis=1))
+        if bad.size:
+            raise ValueError(f"actions of eye {bad[0]} contain NaN or inf: {a[bad[0]].tolist()}")
+        info = self._play(a)
+        final_obs = plan_observation(self.rows.WS[:, EK.W_INFO + EK.I_ROTVEC + 1:
+                                                  EK.W_INFO + EK.I_ROTVEC + 3],
+                                     self.rows.WS[:, EK.W_GOAL:EK.W_GOAL + 2])
+        rewards = -info["J"]
+        terminated = np.ones(N, np.bool_)
+        truncated = np.zeros(N, np.bool_)
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            self._needs_reset = True
+            self._obs = final_obs
+            return final_obs.copy(), rewards, terminated, truncated, info
+        self._reset_rows()
+        infos = self._reset_infos()
+        infos["final_obs"], infos["_final_obs"] = final_obs, terminated.copy()
+        infos["final_info"], infos["_final_info"] = info, terminated.copy()
+        return self._obs.copy(), rewards, terminated, truncated, infos
+
+    def _play(self, a: np.ndarray) -> dict:
+        """Play every eye's plan to its episode end; the info arrays of the N plans."""
+        N, rows = self.num_envs, self.rows
+        WS = rows.WS
+        uh = WS[:, EK.W_UH:EK.W_UH + 6].copy()
+        acts = command_to_action(self.basis.commands(a, uh, self.u_max), uh[:, None, :],
+                                 self.u_max)
+        total = np.zeros(N)
+        terms = np.zeros((N, 3))
+        n_steps = np.zeros(N, np.int64)
+        done = np.zeros(N, np.bool_)
+        err, ok = np.zeros(N), np.zeros(N, np.bool_)
+        for k in range(acts.shape[1]):
+            self._A[:, :6] = acts[:, k]
+            if self.motor_noise > 0:  # stepped eyes only, as each single env draws
+                for i in np.flatnonzero(~done):
+                    self._A[i, 6:] = self.motor_noise * self._rngs[i].standard_normal(6)
+            EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
+                               self.n_ms, self.u_max, self.cost_vector, self._A, WS, rows.OBS,
+                               self._DONE, done)
+            live = ~done
+            r = WS[:, EK.W_REW:EK.W_REW + 3]
+            total[live] += r[live, 0] + r[live, 1] + r[live, 2]
+            terms[live] += r[live]
+            n_steps[live] = k + 1
+            ended = live & self._DONE
+            if ended.any():
+                err[ended], ok[ended] = rows.end_episodes(ended)
+                done |= ended
+            if done.all():
+                break
+        else:  # pragma: no cover - K = T_max + W samples always reach the episode end
+            raise RuntimeError("a BioEye episode did not terminate within the plan")
+        self._DONE[:] = False
+        sacc_end = WS[:, EK.W_T] * self.control_dt_ms
+        info = {"J": -total, "J_duration": -terms[:, 0] + 0.0, "J_accuracy": -terms[:, 1] + 0.0,
+                "J_energy": -terms[:, 2] + 0.0, "reward_duration": terms[:, 0],
+                "reward_accuracy": terms[:, 1], "reward_energy": terms[:, 2],
+                "gaze_error_deg": err, "is_success": ok, "saccade_end_ms": sacc_end,
+                "saccade_ended": np.ones(N, np.bool_),
+                "planned_duration_ms": self.basis.planned_duration_ms(a),
+                "n_steps": n_steps, "start_fallback": self.rows.start_fallback,
+                "start_mode": self._modes.astype(str)}
+        ones = np.ones(N, np.bool_)
+        for k in list(info):
+            info["_" + k] = ones
+        return info
+
