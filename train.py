@@ -63,13 +63,33 @@ def _check_parser() -> argparse.ArgumentParser:
     return p
 
 
-def parse_kwargs(items: list[str], flag: str, error) -> dict[str, Any]:
-    """``key:value`` items as the zoo reads them (the value is a Python expression), each key
-    checked against :class:`eye_gym.envs.BioEyeEnv`'s arguments and the whole set by building
-    the env, so a bad one is one line from ``error``."""
+def env_arguments(env_id: str = ENV_ID) -> list[str]:
+    """The keyword arguments of ``env_id``'s env class (for BioEyePlan-v0 its own and, passed
+    on, every :class:`eye_gym.envs.BioEyeEnv` argument)."""
+    import gymnasium as gym
+    from gymnasium.envs.registration import load_env_creator
+
+    import eye_gym  # noqa: F401  (registers the envs)
     from eye_gym.envs.bioeye import BioEyeEnv
 
-    allowed = [k for k in inspect.signature(BioEyeEnv).parameters]
+    cls = load_env_creator(gym.spec(env_id).entry_point)
+    params = inspect.signature(cls).parameters.values()
+    names = [p.name for p in params if p.kind is not inspect.Parameter.VAR_KEYWORD]
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+        names += [k for k in inspect.signature(BioEyeEnv).parameters if k not in names]
+    return names
+
+
+def parse_kwargs(items: list[str], flag: str, error, env_id: str = ENV_ID) -> dict[str, Any]:
+    """``key:value`` items as the zoo reads them (the value is a Python expression), each key
+    checked against ``env_id``'s arguments (:func:`env_arguments`) and the whole set by
+    building the env, so a bad one is one line from ``error``."""
+    import gymnasium as gym
+
+    try:
+        allowed = env_arguments(env_id)
+    except gym.error.Error as e:
+        error(f"argument --env: {e}")
     out: dict[str, Any] = {}
     for item in items:
         key, sep, value = item.partition(":")
@@ -84,7 +104,7 @@ def parse_kwargs(items: list[str], flag: str, error) -> dict[str, Any]:
             error(f"argument {flag}: value of {key!r} must be a Python literal "
                   f"(quote strings: {key}:'text'), got {value!r}")
     try:
-        BioEyeEnv(**out)
+        gym.make(env_id, disable_env_checker=True, **out).close()
     except (TypeError, ValueError) as e:
         error(f"argument {flag}: {e}")
     return out
@@ -123,7 +143,9 @@ def latest_checkpoint(run_dir: Path) -> Path:
             ".pkl")
         if zipfile.is_zipfile(c) and (not normalizes or vn.is_file()):
             return c
-    final = run_dir / f"{ENV_ID}.zip"
+    from eye_gym.agents.rl import run_env_id
+
+    final = run_dir / f"{run_env_id(run_dir)}.zip"
     if final.is_file():
         return final
     raise ValueError(f"no complete checkpoint in {run_dir}")
@@ -168,7 +190,7 @@ def prepare(argv: list[str]) -> list[str]:
         p.error(f"argument --n-envs: must be >= 1, got {a.n_envs}")
     for flag, items in (("--env-kwargs", a.env_kwargs), ("--eval-env-kwargs", a.eval_env_kwargs)):
         if items:
-            parse_kwargs(items, flag, p.error)
+            parse_kwargs(items, flag, p.error, a.env)
     log = Path(a.log_folder) / a.algo
     try:
         log.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,5 @@
-"""Stable-Baselines3 callbacks for runs of the rl-baselines3-zoo trainer on BioEye-v0.
+"""Stable-Baselines3 callbacks for runs of the rl-baselines3-zoo trainer on BioEye-v0 (and
+BioEyePlan-v0, whose episodes are one plan each).
 
 :class:`BioEyeRunCallback` is named in ``hyperparams/<algo>.yml`` (``callback:``), so both
 ``python train.py`` and ``python -m rl_zoo3.train`` build it. At the start of training it
@@ -147,8 +148,9 @@ class BioEyeRunCallback(BaseCallback):
         from eye_gym.agents.rl import make_eval_vec_env
 
         old = cb.eval_env
-        kwargs = dict(old.get_attr("spec")[0].kwargs)
-        new = make_eval_vec_env(kwargs, old if isinstance(old, VecNormalize) else None)
+        spec = old.get_attr("spec")[0]
+        new = make_eval_vec_env(dict(spec.kwargs), old if isinstance(old, VecNormalize) else None,
+                                spec.id)
         old.close()
         cb.eval_env = new
         n = max(N_GOALS, int(math.ceil(cb.n_eval_episodes / N_GOALS)) * N_GOALS)
@@ -185,12 +187,12 @@ class BioEyeRunCallback(BaseCallback):
         import torch
 
         import eye_gym
-        from eye_gym.envs.bioeye import BioEyeEnv
 
         env = _base_venv(self.training_env)
         spec = env.get_attr("spec")[0]
         env_kwargs = {k: v for k, v in (spec.kwargs or {}).items() if k != "render_mode"}
-        e = BioEyeEnv(**env_kwargs)
+        # the env's own class (BioEye-v0, BioEyePlan-v0): its plant and cost
+        e = gymnasium.make(spec.id, disable_env_checker=True, **env_kwargs).unwrapped
         vn = self.model.get_vec_normalize_env()
         shaping = _wrapper_metadata(self.training_env)
         best_file = None if self.run_dir is None else self.run_dir / "best_model.json"

@@ -252,21 +252,21 @@ class SB3Policy(SaccadePolicy):
 ZOO_PARAMS_DIR = ENV_ID  # the zoo keeps vecnormalize.pkl and config.yml in <run>/BioEye-v0/
 
 
-def _vecnormalize_for(model_path: Path) -> Path | None:
+def _vecnormalize_for(model_path: Path, env_id: str = ENV_ID) -> Path | None:
     """The normalisation statistics that belong to a model zip: a checkpoint's own
     ``rl_model_vecnormalize_<N>_steps.pkl``, the best model's ``best_vecnormalize.pkl``, else
-    ``vecnormalize.pkl`` beside the zip (the shipped layout) or in the zoo's ``<run>/BioEye-v0/``.
+    ``vecnormalize.pkl`` beside the zip (the shipped layout) or in the zoo's ``<run>/<env_id>/``.
     """
     stem, d = model_path.stem, model_path.parent
     if stem.startswith("rl_model_") and stem.endswith("_steps"):
         own = d / (stem.replace("rl_model_", "rl_model_vecnormalize_", 1) + ".pkl")
         return own if own.is_file() else None  # another step's statistics would be wrong
     candidates = [d / "best_vecnormalize.pkl"] if stem == "best_model" else []
-    candidates += [d / "vecnormalize.pkl", d / ZOO_PARAMS_DIR / "vecnormalize.pkl"]
+    candidates += [d / "vecnormalize.pkl", d / env_id / "vecnormalize.pkl"]
     return next((c for c in candidates if c.is_file()), None)
 
 
-def _run_normalized(model_path: Path, metadata: dict) -> bool | None:
+def _run_normalized(model_path: Path, metadata: dict, env_id: str = ENV_ID) -> bool | None:
     """Whether the run normalised observations (metadata.json or the zoo's config.yml);
     None if neither says."""
     if "normalize" in metadata:
@@ -274,7 +274,7 @@ def _run_normalized(model_path: Path, metadata: dict) -> bool | None:
     hp = metadata.get("hyperparams") or {}
     if "normalize" in hp:
         return str(hp["normalize"]) not in ("False", "false", "0", "None", "")
-    cfg = model_path.parent / ZOO_PARAMS_DIR / "config.yml"
+    cfg = model_path.parent / env_id / "config.yml"
     if cfg.is_file():
         return "normalize" in read_zoo_config(cfg)
     return None
@@ -300,13 +300,15 @@ def read_zoo_config(path: Path) -> dict:
         raise ValueError(f"could not read the zoo config {path}: {e}") from e
 
 
-def resolve_artifacts(algo: str, path: str | Path | None = None,
-                      which: str = "best") -> tuple[Path, Path | None, Path | None]:
+def resolve_artifacts(algo: str, path: str | Path | None = None, which: str = "best",
+                      env_id: str = ENV_ID, shipped: str | None = None
+                      ) -> tuple[Path, Path | None, Path | None]:
     """(model zip, VecNormalize pickle or None, metadata JSON or None) for ``path``.
 
-    ``path`` None is the shipped agent of ``algo``; a folder is the shipped layout
-    (``model.zip``) or a zoo run folder, from which ``which`` picks ``"best"``
-    (``best_model.zip``), ``"final"`` (``BioEye-v0.zip``) or ``"last-checkpoint"``.
+    ``path`` None is the shipped agent ``shipped`` (default ``algo``, the folder name under
+    ``eye_gym/data/agents/``); a folder is the shipped layout (``model.zip``) or a zoo run
+    folder of ``env_id``, from which ``which`` picks ``"best"`` (``best_model.zip``),
+    ``"final"`` (``<env_id>.zip``) or ``"last-checkpoint"``.
 
     Raises:
         ValueError: unknown ``algo`` or ``which``, or no model at ``path``.
@@ -316,15 +318,15 @@ def resolve_artifacts(algo: str, path: str | Path | None = None,
         raise ValueError(f"unknown algo {algo!r}; choose from {ALGO_NAMES}")
     if which not in ("best", "final", "last-checkpoint"):
         raise ValueError(f"which must be 'best', 'final' or 'last-checkpoint', got {which!r}")
-    p = SHIPPED_DIR / algo if path is None else Path(path)
+    p = SHIPPED_DIR / (shipped or algo) if path is None else Path(path)
     if p.is_dir():
         ckpts = sorted(p.glob("rl_model_*_steps.zip"), key=lambda f: int(f.stem.split("_")[-2]))
-        order = {"best": ["model.zip", "best_model.zip", f"{ENV_ID}.zip"],
-                 "final": ["model.zip", f"{ENV_ID}.zip"], "last-checkpoint": []}[which]
+        order = {"best": ["model.zip", "best_model.zip", f"{env_id}.zip"],
+                 "final": ["model.zip", f"{env_id}.zip"], "last-checkpoint": []}[which]
         found = [p / n for n in order if (p / n).is_file()] + ckpts[-1:]
         if not found:
             raise ValueError(f"no model found in {p} (expected model.zip, best_model.zip, "
-                             f"{ENV_ID}.zip or rl_model_<N>_steps.zip)")
+                             f"{env_id}.zip or rl_model_<N>_steps.zip)")
         model = found[0]
     elif p.is_file():
         model = p
@@ -334,7 +336,7 @@ def resolve_artifacts(algo: str, path: str | Path | None = None,
         hint = " (no shipped agent: train one with train.py and ship it)" if path is None else ""
         raise ValueError(f"no {algo} model at {p}{hint}")
     meta = model.parent / METADATA_FILE
-    return model, _vecnormalize_for(model), meta if meta.is_file() else None
+    return model, _vecnormalize_for(model, env_id), meta if meta.is_file() else None
 
 
 def read_obs_rms(path: Path) -> tuple[tuple[np.ndarray, np.ndarray], float, float]:
@@ -382,16 +384,17 @@ def check_model_zip(path: Path) -> None:
                          "(the file was damaged after it was saved)")
 
 
-def make_eval_vec_env(env_kwargs: dict | None = None, like: Any = None):
-    """The evaluation VecEnv of every run: one ``Monitor``-wrapped BioEye-v0 with the exact
-    cost (no training wrapper, no shaping), cycling the fixed 24-target zero-initial set
-    (:class:`GoalCycleWrapper`), normalised like ``like`` (a training-side ``VecNormalize``,
-    frozen: ``training=False, norm_reward=False``) when given."""
+def make_eval_vec_env(env_kwargs: dict | None = None, like: Any = None, env_id: str = ENV_ID):
+    """The evaluation VecEnv of every run: one ``Monitor``-wrapped ``env_id`` (BioEye-v0 or
+    BioEyePlan-v0) with the exact cost (no training wrapper, no shaping), cycling the fixed
+    24-target zero-initial set (:class:`GoalCycleWrapper`), normalised like ``like`` (a
+    training-side ``VecNormalize``, frozen: ``training=False, norm_reward=False``) when
+    given."""
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     kwargs = {k: v for k, v in (env_kwargs or {}).items() if k != "render_mode"}
-    venv = DummyVecEnv([lambda: Monitor(GoalCycleWrapper(gym.make(ENV_ID, **kwargs)))])
+    venv = DummyVecEnv([lambda: Monitor(GoalCycleWrapper(gym.make(env_id, **kwargs)))])
     if like is None:
         return venv
     out = VecNormalize(venv, training=False, norm_obs=like.norm_obs, norm_reward=False,
@@ -400,16 +403,74 @@ def make_eval_vec_env(env_kwargs: dict | None = None, like: Any = None):
     return out
 
 
-def _reference_spaces(env_kwargs: dict | None = None):
-    from eye_gym.envs.bioeye import BioEyeEnv
-
-    env = BioEyeEnv(**(env_kwargs or {}))
+def _reference_spaces(env_kwargs: dict | None = None, env_id: str = ENV_ID):
+    """(observation space, action space, plant digest) of ``env_id`` with ``env_kwargs``."""
+    env = gym.make(env_id, disable_env_checker=True, **(env_kwargs or {})).unwrapped
     return env.observation_space, env.action_space, env.plant.params.digest()
 
 
 def _same_box(a, b) -> bool:
     return (isinstance(a, gym.spaces.Box) and isinstance(b, gym.spaces.Box)
             and a.shape == b.shape and np.allclose(a.low, b.low) and np.allclose(a.high, b.high))
+
+
+def load_artifacts(algo: str, path: str | Path | None = None, which: str = "best",
+                   plant_params=None, check_plant: bool = True, env_id: str = ENV_ID,
+                   shipped: str | None = None, space_kwargs: Sequence[str] = ()):
+    """The checked pieces of a trained agent of ``env_id``: ``(model, obs_rms, clip_obs,
+    epsilon, metadata)``, ``obs_rms`` the ``(mean, var)`` of its VecNormalize or None.
+
+    Args: as :func:`load_policy`; ``env_id`` the env the agent acts on (its spaces are
+    checked, built with the run's env kwargs named in ``space_kwargs``, e.g. BioEyePlan-v0's
+    ``n_basis``), ``shipped`` the shipped folder name (default ``algo``).
+
+    Raises:
+        ValueError: as :func:`load_policy`.
+    """
+    model_path, vn_path, meta_path = resolve_artifacts(algo, path, which, env_id, shipped)
+    metadata: dict = {}
+    if meta_path is not None:
+        try:
+            metadata = json.loads(meta_path.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise ValueError(f"corrupt metadata {meta_path}: {e}") from e
+    if metadata.get("algo") and metadata["algo"] != algo.lower():
+        raise ValueError(f"{model_path} holds a {metadata['algo']} agent, not {algo}")
+    check_model_zip(model_path)
+    normalized = _run_normalized(model_path, metadata, env_id)
+    if normalized and vn_path is None:
+        raise ValueError(f"{model_path} was trained with normalised observations but its "
+                         "VecNormalize statistics are missing (expected "
+                         f"{_expected_vecnormalize(model_path, env_id)}); refusing to act on "
+                         "raw observations")
+    cls = algo_class(algo)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model = cls.load(model_path, device="cpu")
+    except Exception as e:
+        raise ValueError(f"could not load a {algo} model from {model_path}: "
+                         f"{type(e).__name__}: {e}") from e
+    run_kwargs = metadata.get("env_kwargs") or {}
+    obs_space, act_space, digest = _reference_spaces(
+        {k: v for k, v in run_kwargs.items() if k in space_kwargs}, env_id)
+    if plant_params is not None:
+        digest = plant_params.digest()
+    if not _same_box(model.observation_space, obs_space):
+        raise ValueError(f"{model_path}: observation space {model.observation_space} does not "
+                         f"match {env_id}'s {obs_space}")
+    if not _same_box(model.action_space, act_space):
+        raise ValueError(f"{model_path}: action space {model.action_space} does not match "
+                         f"{env_id}'s {act_space}")
+    if check_plant and metadata.get("plant_digest") and metadata["plant_digest"] != digest:
+        raise ValueError(f"{model_path} was trained on plant {metadata['plant_digest']}, "
+                         f"this plant is {digest}")
+    if not check_plant:
+        metadata.pop("plant_digest", None)
+    if vn_path is not None and normalized is not False:
+        obs_rms, clip_obs, eps = read_obs_rms(vn_path)
+        return model, obs_rms, clip_obs, eps, metadata
+    return model, None, 10.0, 1e-8, metadata
 
 
 def load_policy(algo: str, path: str | Path | None = None, deterministic: bool = True,
@@ -430,65 +491,47 @@ def load_policy(algo: str, path: str | Path | None = None, deterministic: bool =
         ValueError: unknown algo, missing/corrupt file, a model of another algorithm, spaces
             that differ from BioEye-v0's, or a plant digest that differs from the metadata's.
     """
-    model_path, vn_path, meta_path = resolve_artifacts(algo, path, which)
-    metadata: dict = {}
-    if meta_path is not None:
-        try:
-            metadata = json.loads(meta_path.read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise ValueError(f"corrupt metadata {meta_path}: {e}") from e
-    if metadata.get("algo") and metadata["algo"] != algo.lower():
-        raise ValueError(f"{model_path} holds a {metadata['algo']} agent, not {algo}")
-    check_model_zip(model_path)
-    normalized = _run_normalized(model_path, metadata)
-    if normalized and vn_path is None:
-        raise ValueError(f"{model_path} was trained with normalised observations but its "
-                         "VecNormalize statistics are missing (expected "
-                         f"{_expected_vecnormalize(model_path)}); refusing to act on raw "
-                         "observations")
-    cls = algo_class(algo)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            model = cls.load(model_path, device="cpu")
-    except Exception as e:
-        raise ValueError(f"could not load a {algo} model from {model_path}: "
-                         f"{type(e).__name__}: {e}") from e
-    obs_space, act_space, digest = _reference_spaces()
-    if plant_params is not None:
-        digest = plant_params.digest()
-    if not _same_box(model.observation_space, obs_space):
-        raise ValueError(f"{model_path}: observation space {model.observation_space} does not "
-                         f"match {ENV_ID}'s {obs_space}")
-    if not _same_box(model.action_space, act_space):
-        raise ValueError(f"{model_path}: action space {model.action_space} does not match "
-                         f"{ENV_ID}'s {act_space}")
-    if check_plant and metadata.get("plant_digest") and metadata["plant_digest"] != digest:
-        raise ValueError(f"{model_path} was trained on plant {metadata['plant_digest']}, "
-                         f"this plant is {digest}")
-    if not check_plant:
-        metadata.pop("plant_digest", None)
-    if vn_path is not None and normalized is not False:
-        obs_rms, clip_obs, eps = read_obs_rms(vn_path)
-        return SB3Policy(model, algo, obs_rms, clip_obs, eps, deterministic, metadata)
-    return SB3Policy(model, algo, deterministic=deterministic, metadata=metadata)
+    model, obs_rms, clip_obs, eps, metadata = load_artifacts(algo, path, which, plant_params,
+                                                             check_plant)
+    return SB3Policy(model, algo, obs_rms, clip_obs, eps, deterministic, metadata)
 
 
-def _expected_vecnormalize(model_path: Path) -> str:
+def _expected_vecnormalize(model_path: Path, env_id: str = ENV_ID) -> str:
     stem, d = model_path.stem, model_path.parent
     if stem.startswith("rl_model_") and stem.endswith("_steps"):
         return str(d / (stem.replace("rl_model_", "rl_model_vecnormalize_", 1) + ".pkl"))
     if stem == "model":
         return str(d / "vecnormalize.pkl")
-    return f"{d / 'best_vecnormalize.pkl'} or {d / ZOO_PARAMS_DIR / 'vecnormalize.pkl'}"
+    return f"{d / 'best_vecnormalize.pkl'} or {d / env_id / 'vecnormalize.pkl'}"
+
+
+def run_env_id(run_dir: str | Path) -> str:
+    """The env id a run folder (or a model file's folder) was trained on: its
+    ``metadata.json``'s ``env``, else BioEye-v0."""
+    d = Path(run_dir)
+    meta = (d if d.is_dir() else d.parent) / METADATA_FILE
+    try:
+        return str(json.loads(meta.read_text()).get("env") or ENV_ID)
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return ENV_ID
+
+
+def shipped_name(algo: str, env_id: str = ENV_ID) -> str:
+    """The shipped folder (and registry name) of an ``algo`` agent of ``env_id``: ``"ppo"``
+    for BioEye-v0, ``"ppo-plan"`` for BioEyePlan-v0."""
+    from eye_gym import PLAN_ENV_ID
+
+    return f"{algo}-plan" if env_id == PLAN_ENV_ID else str(algo)
 
 
 def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None,
                which: str = "best") -> Path:
     """Copy a run's model (best by default), its VecNormalize statistics and its metadata into
-    the shipped layout (default ``eye_gym/data/agents/<algo>/``); returns the folder."""
-    model, vn, meta = resolve_artifacts(algo, run_dir, which)
-    out = SHIPPED_DIR / algo if out_dir is None else Path(out_dir)
+    the shipped layout (default ``eye_gym/data/agents/<algo>/``, ``<algo>-plan/`` for a run on
+    BioEyePlan-v0, read from the run's ``metadata.json``); returns the folder."""
+    env_id = run_env_id(run_dir)
+    model, vn, meta = resolve_artifacts(algo, run_dir, which, env_id)
+    out = SHIPPED_DIR / shipped_name(algo, env_id) if out_dir is None else Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(model, out / "model.zip")
     if vn is not None:

@@ -1,5 +1,6 @@
 """An SB3 ``VecEnv`` over the native batched env (:class:`eye_gym.envs.vector.BioEyeVectorEnv`):
-N eyes stepped in one compiled call instead of N Python ``step`` calls.
+N eyes stepped in one compiled call instead of N Python ``step`` calls. The same class batches
+BioEyePlan-v0 (:class:`eye_gym.envs.plan_vector.BioEyePlanVectorEnv`, one plan per step).
 
 It behaves like ``DummyVecEnv`` of N ``Monitor``-wrapped ``BioEye-v0`` envs with the same seeds,
 bit for bit (``tests/test_rl.py`` checks it across autoresets): same-step autoreset with the
@@ -26,9 +27,12 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.monitor import Monitor, ResultsWriter
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from eye_gym import PLAN_ENV_ID
 from eye_gym.agents.rl import PREV_ACTION_SLICE, DeltaAction, PotentialShaping, apply_delta
 
 ENV_ID = "BioEye-v0"
+BATCHED_ENV_IDS: tuple[str, ...] = (ENV_ID, PLAN_ENV_ID)
+"""The env ids with a native batched env (their ``vector_entry_point``) that this VecEnv runs."""
 INFO_KEYWORDS: tuple[str, ...] = ("gaze_error_deg", "saccade_end_ms", "is_success")
 COST_TERMS: tuple[str, ...] = ("duration", "accuracy", "energy")
 
@@ -45,27 +49,35 @@ class BioEyeBatchedVecEnv(VecEnv):
         shaping: a :class:`eye_gym.agents.rl.PotentialShaping` template (its ``scale``, ``gamma``
             and ``_potential``) applied to every eye, or None.
         delta_scale: the :class:`eye_gym.agents.rl.DeltaAction` scale, or None for absolute actions.
+        env_id: one of :data:`BATCHED_ENV_IDS`; shaping and delta actions are BioEye-v0's only.
 
     Raises:
-        ValueError: ``n_envs`` < 1 or bad env kwargs (from the env).
+        ValueError: ``n_envs`` < 1, an env id without a native batched env, shaping or delta
+            actions for another env than BioEye-v0, or bad env kwargs (from the env).
     """
 
     def __init__(self, n_envs: int, env_kwargs: dict | None = None,
                  monitor_dir: str | Path | None = None,
                  info_keywords: Sequence[str] = INFO_KEYWORDS,
                  shaping: PotentialShaping | None = None,
-                 delta_scale: float | None = None) -> None:
-        from eye_gym.envs.vector import BioEyeVectorEnv
+                 delta_scale: float | None = None, env_id: str = ENV_ID) -> None:
+        from gymnasium.envs.registration import load_env_creator
 
         if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+        if env_id not in BATCHED_ENV_IDS:
+            raise ValueError(f"env_id must be one of {BATCHED_ENV_IDS}, got {env_id!r}")
+        if env_id != ENV_ID and (shaping is not None or delta_scale is not None):
+            raise ValueError(f"reward shaping and delta actions are {ENV_ID} wrappers; {env_id} "
+                             "takes neither")
         self.env_kwargs = dict(env_kwargs or {})
-        self.vec = BioEyeVectorEnv(int(n_envs), autoreset_mode=AutoresetMode.SAME_STEP,
-                                   **self.env_kwargs)
+        vector_class = load_env_creator(gym.spec(env_id).vector_entry_point)
+        self.vec = vector_class(int(n_envs), autoreset_mode=AutoresetMode.SAME_STEP,
+                                **self.env_kwargs)
         super().__init__(int(n_envs), self.vec.single_observation_space,
                          self.vec.single_action_space)
         self.metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
-        self.spec = gym.spec(ENV_ID)
+        self.spec = gym.spec(env_id)
         self.info_keywords = tuple(info_keywords)
         self.shaping = shaping
         self.delta_scale = None if delta_scale is None else float(delta_scale)
@@ -74,12 +86,12 @@ class BioEyeBatchedVecEnv(VecEnv):
         self._ep_len = np.zeros(N, np.int64)
         self._phi = np.zeros(N)
         self._obs = np.zeros((N, *self.observation_space.shape), np.float32)
-        self._actions = np.zeros((N, 6), np.float32)
+        self._actions = np.zeros((N, *self.action_space.shape), np.float32)
         self.t_start = time.time()
         self._writer = None
         if monitor_dir is not None:
             self._writer = ResultsWriter(str(Path(monitor_dir) / "batched"),
-                                         header={"t_start": self.t_start, "env_id": ENV_ID},
+                                         header={"t_start": self.t_start, "env_id": env_id},
                                          extra_keys=self.info_keywords)
 
     # --- VecEnv API -------------------------------------------------------------------------
@@ -234,8 +246,8 @@ def batched(venv: VecEnv, **_: Any) -> BioEyeBatchedVecEnv:
     ``eye_gym.agents.rl.DeltaAction``).
 
     Raises:
-        ValueError: ``venv`` is not a DummyVecEnv of BioEye-v0 envs, or its sub-envs carry a
-            wrapper the batched env cannot reproduce.
+        ValueError: ``venv`` is not a DummyVecEnv of BioEye-v0 (or BioEyePlan-v0) envs, or its
+            sub-envs carry a wrapper the batched env cannot reproduce.
     """
     if isinstance(venv, BioEyeBatchedVecEnv):
         return venv
@@ -245,8 +257,8 @@ def batched(venv: VecEnv, **_: Any) -> BioEyeBatchedVecEnv:
                          f"(--vec-env dummy), got {type(venv).__name__}")
     first = venv.envs[0]
     spec = first.unwrapped.spec
-    if spec is None or spec.id != ENV_ID:
-        raise ValueError(f"eye_gym.agents.vec_env.batched only batches {ENV_ID}, got "
+    if spec is None or spec.id not in BATCHED_ENV_IDS:
+        raise ValueError(f"eye_gym.agents.vec_env.batched only batches {BATCHED_ENV_IDS}, got "
                          f"{getattr(spec, 'id', None)}")
     shaping, delta, monitor_file, info_keywords = None, None, None, INFO_KEYWORDS
     env = first
@@ -275,6 +287,7 @@ def batched(venv: VecEnv, **_: Any) -> BioEyeBatchedVecEnv:
                 w = w.env
             if isinstance(w, Monitor) and w.results_writer is not None:
                 Path(w.results_writer.file_handler.name).unlink(missing_ok=True)
-    out = BioEyeBatchedVecEnv(venv.num_envs, kwargs, monitor_dir, info_keywords, shaping, delta)
+    out = BioEyeBatchedVecEnv(venv.num_envs, kwargs, monitor_dir, info_keywords, shaping, delta,
+                              env_id=spec.id)
     out._seeds = seeds
     return out
