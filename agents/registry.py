@@ -12,7 +12,12 @@ name                    object                                      kind
 ``plant-sqp-chain``     ``eye_gym.agents.plant_sqp:PlantSQPChainPolicy``    optimal control
 ``plant-mpc``           ``eye_gym.agents.plant_sqp:PlantMPCPolicy``         optimal control
 ``ppo`` / ``sac``       ``eye_gym.agents.rl.load_policy(algo, ...)``        RL (trained agent)
+``ppo-plan``            ``eye_gym.agents.plan_rl.load_plan_policy``         RL over plans
 ======================  ==========================================  ===================
+
+``ppo-plan`` (kind ``"rl-plan"``) is trained on BioEyePlan-v0 (one whole open-loop plan per
+episode, :mod:`eye_gym.envs.plan`): an amortised optimiser, reported apart from the pure-RL
+agents (kind ``"rl"``), which act closed loop on BioEye-v0.
 
 :func:`make_policy` raises :class:`PolicyUnavailable` (with the list of what is available) when a
 policy's module is not installed or its trained agent cannot be found.
@@ -72,6 +77,9 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
                "trained PPO agent (Stable-Baselines3)"),
     PolicySpec("sac", "eye_gym.agents.rl", "load_policy", "rl",
                "trained SAC agent (Stable-Baselines3)"),
+    PolicySpec("ppo-plan", "eye_gym.agents.plan_rl", "load_plan_policy", "rl-plan",
+               "trained PPO agent over whole open-loop plans (BioEyePlan-v0): one forward pass "
+               "per saccade"),
     PolicySpec("zero", "eye_gym.agents.base", "ZeroPolicy", "baseline", "holds the pretension"),
     PolicySpec("random", "eye_gym.agents.base", "RandomPolicy", "baseline",
                "uniform random actions"),
@@ -120,7 +128,8 @@ def make_policy(name: str, seed: int = 0, rl: dict | None = None, **kwargs) -> S
         name: a key of :data:`POLICIES`.
         seed: seed of the ``random`` policy.
         rl: keyword arguments for :func:`eye_gym.agents.rl.load_policy` (``path``,
-            ``deterministic``, ``which``, ...) for ``ppo`` / ``sac``.
+            ``deterministic``, ``which``, ...) for ``ppo`` / ``sac``, and for
+            :func:`eye_gym.agents.plan_rl.load_plan_policy` for ``ppo-plan``.
         kwargs: constructor arguments of the optimal-control policies.
 
     Raises:
@@ -133,9 +142,10 @@ def make_policy(name: str, seed: int = 0, rl: dict | None = None, **kwargs) -> S
         return obj()
     if name == "random":
         return obj(seed=seed)
-    if spec.kind == "rl":
+    if spec.kind in ("rl", "rl-plan"):
+        algo = name.removesuffix("-plan")
         try:
-            policy = obj(name, **(rl or {}))
+            policy = obj(algo, **(rl or {}))
         except (FileNotFoundError, ValueError) as e:
             raise PolicyUnavailable(f"policy {name!r}: {e}") from e
         return policy
