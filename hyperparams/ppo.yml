@@ -43,3 +43,34 @@ BioEye-v0:
   use_sde: True
   sde_sample_freq: -1
   policy_kwargs: "dict(log_std_init=-3.5, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+
+# PPO on BioEyePlan-v0 (RL over whole open-loop plans; eye_gym/envs/plan.py, docs/rl_plan.md):
+# one step per episode = one saccade, reward -J of the whole plan, so gamma and gae_lambda do
+# not matter (the advantage is r - V(s)). Batched: each step plays 256 plans in one compiled
+# loop (eye_gym.envs.plan_vector). Starts: the mixture of zero, resting eccentric (up to 30 deg)
+# and continuous starts, goals 4-50 deg from the start (the held-out continuous sequence has
+# saccades up to 50 deg). The evaluation callback scores the fixed 24-target set from primary
+# with the exact cost.
+BioEyePlan-v0:
+  callback:
+    - eye_gym.agents.callbacks.BioEyeRunCallback
+  monitor_kwargs: "dict(info_keywords=('gaze_error_deg', 'saccade_end_ms', 'is_success'))"
+  vec_env_wrapper: eye_gym.agents.vec_env.batched
+  env_kwargs:
+    start_mode: mix
+    random_start_max_deg: 30.0
+    goal_amplitude_deg: [4.0, 50.0]
+  n_envs: 256
+  policy: 'MlpPolicy'
+  n_timesteps: !!float 3e6
+  normalize: "{'norm_obs': True, 'norm_reward': True}"
+  n_steps: 8
+  batch_size: 512
+  gamma: 0.99
+  gae_lambda: 1.0
+  n_epochs: 10
+  ent_coef: 0.0
+  learning_rate: lin_3e-4
+  clip_range: 0.2
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(log_std_init=-2.0, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
