@@ -16,6 +16,7 @@ under ``python -m rl_zoo3.train``), with ``vec_env_wrapper: eye_gym.agents.vec_e
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -77,7 +78,11 @@ class BioEyeBatchedVecEnv(VecEnv):
         super().__init__(int(n_envs), self.vec.single_observation_space,
                          self.vec.single_action_space)
         self.metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.SAME_STEP}
-        self.spec = gym.spec(env_id)
+        # the registered spec with these env kwargs, as gym.make gives a single env: the
+        # callbacks' metadata and evaluation read the run's env kwargs from it
+        base_spec = gym.spec(env_id)
+        self.spec = dataclasses.replace(base_spec, kwargs={**base_spec.kwargs,
+                                                           **self.env_kwargs})
         self.info_keywords = tuple(info_keywords)
         self.shaping = shaping
         self.delta_scale = None if delta_scale is None else float(delta_scale)
