@@ -24,6 +24,7 @@ MIX_MODES = ("zero", "random", "continuous")
 
 
 def _chain(rows: list[tuple[str, int, str, float, float, str]]) -> tuple[Entry, ...]:
+    """Entries laid out back to back from index 0 (as :mod:`eye_gym.envs.layout`'s)."""
     out, start = [], 0
     for name, size, unit, lo, hi, desc in rows:
         out.append(Entry(name, start, size, unit, lo, hi, desc))
@@ -265,6 +266,9 @@ class BioEyePlanEnv(gym.Env, EzPickle):
     | ``plan_duration_ms`` | (15, 180) | range of T_p (ms), 0 < low < high <= T_max |
     | ``weight_max_rad`` | 4 | weight of action +/-1 (rad), in (0, 100] |
     | ``render_mode`` | None | must be None (render a BioEyeEnv instead) |
+
+    A pickled or deep-copied plan env is rebuilt from these arguments (``EzPickle``): the
+    carried end of a "continuous" start and the generator state do not travel with it.
 
     ## Version History
     - v0: initial release.

@@ -1,0 +1,176 @@
+"""BioEyePlan-v0 (RL over whole plans) and the ppo-plan agent: registration, the env checkers,
+reward == -J of the same commands through the episode runner, batched == single bit for bit,
+the observation's variance over the start modes, and the shipped agent's recorded score."""
+
+from __future__ import annotations
+
+import inspect
+import os
+import re
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import eye_gym
+from eye_gym.agents.base import OpenLoopPolicy
+from eye_gym.envs.bioeye import BioEyeEnv
+from eye_gym.envs.plan import PLAN_OBS, BioEyePlanEnv
+from eye_gym.envs.plan_vector import BioEyePlanVectorEnv
+from eye_gym.evaluation import run_saccade, run_set
+from eye_gym.saccade_sets import paper_set
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+MIX = {"start_mode": "mix", "random_start_max_deg": 30.0, "goal_amplitude_deg": (4.0, 50.0)}
+"""The training distribution of hyperparams/ppo.yml's BioEyePlan-v0 section."""
+
+
+class _PlayAction(OpenLoopPolicy):
+    """Plays one plan-env action's commands on a BioEye env (the map of ``basis``)."""
+
+    name = "play-action"
+
+    def __init__(self, basis, action: np.ndarray) -> None:
+        super().__init__()
+        self.basis, self.action = basis, action
+
+    def plan(self, env) -> np.ndarray:
+        return self.basis.commands(self.action, env.u_hold, env.u_max)[0]
+
+
+def test_registration_and_checkers():
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    spec = gym.spec(eye_gym.PLAN_ENV_ID)
+    assert spec.entry_point == "eye_gym.envs.plan:BioEyePlanEnv"
+    venv = gym.make_vec(eye_gym.PLAN_ENV_ID, num_envs=3, vectorization_mode="vector_entry_point")
+    assert isinstance(venv, BioEyePlanVectorEnv)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # any checker warning fails the test
+        for mode in ("zero", "random"):  # "continuous"/"mix" carry state over seeded resets
+            env = gym.make(eye_gym.PLAN_ENV_ID, start_mode=mode)
+            assert isinstance(env.unwrapped, BioEyePlanEnv)
+            check_env(env.unwrapped, skip_render_check=True)
+            sb3_check_env(env.unwrapped, warn=True)
+        sb3_check_env(BioEyePlanEnv(**MIX), warn=True)
+    table = re.findall(r"^\s*\| ``(\w+)`` \|", BioEyePlanEnv.__doc__, re.M)
+    params = [p for p in inspect.signature(BioEyePlanEnv).parameters if p != "kwargs"]
+    assert table == params  # the docstring's Arguments table is the signature
+    with pytest.raises(TypeError):
+        BioEyePlanEnv(no_such_argument=1)  # passed on to BioEyeEnv, which rejects it
+    env = BioEyePlanEnv()
+    assert env.action_space.shape == (19,)
+    assert env.observation_structure == {"start_listing": 2, "goal": 2}
+    for bad, match in (({"start_mode": "chain"}, "start_mode"), ({"n_basis": 0}, "n_basis"),
+                       ({"start_mix": (0, 0, 0)}, "start_mix"),
+                       ({"plan_duration_ms": (50, 20)}, "plan_duration_ms"),
+                       ({"start_mode": "nope"}, "start_mode")):
+        with pytest.raises(ValueError, match=match):
+            BioEyePlanEnv(**bad)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="NaN|finite"):
+        env.step(np.full(19, np.nan, np.float32))
+    with pytest.raises(ValueError, match="chain"):
+        env.reset(options={"start": "chain"})
+
+
+@pytest.mark.parametrize("start", ["zero", (12.0, -8.0)])
+def test_reward_is_minus_J_of_the_same_commands(start):
+    """The plan env's reward equals -J of its commands played by the episode runner on a
+    BioEye env (the same start, goal and pretension): measured |difference| <= 1.4e-14
+    (summation order), at J of 1-30."""
+    env = BioEyePlanEnv()
+    rng = np.random.default_rng(1)
+    for goal in ((22.6, 0.0), (-8.0, 15.0)):
+        action = rng.uniform(-0.3, 0.3, 19).astype(np.float32)
+        env.reset(seed=0, options={"goal": goal, "start": start})
+        _, reward, terminated, truncated, info = env.step(action)
+        assert terminated and not truncated
+        rec = run_saccade(BioEyeEnv(), _PlayAction(env.basis, action), goal, start)
+        assert abs(reward + rec.J) <= 4e-14  # measured 0 to 1.4e-14
+        assert info["J"] == -reward
+        w = rec.weighted
+        for term in ("duration", "accuracy", "energy"):  # weighted terms, as the record's
+            assert abs(info[f"J_{term}"] - w[term]) <= 1e-14  # measured <= 3.6e-15
+        assert info["gaze_error_deg"] == rec.info["gaze_error_deg"]
+        assert info["n_steps"] == rec.n_steps
+
+
+@pytest.mark.parametrize("mode, noise", [(AutoresetMode.SAME_STEP, 0.0),
+                                         (AutoresetMode.NEXT_STEP, 0.2)])
+def test_batched_equals_single_bit_for_bit(mode, noise):
+    """N single envs seeded seed + i == the batched env seeded seed, over several plans of the
+    start mixture (continuous starts included), with and without motor noise."""
+    n, kw = 6, dict(MIX, motor_noise=noise)
+    venv = BioEyePlanVectorEnv(n, mode, **kw)
+    singles = [BioEyePlanEnv(**kw) for _ in range(n)]
+    obs = venv.reset(seed=5)[0]
+    assert np.array_equal(obs, np.stack([e.reset(seed=5 + i)[0] for i, e in enumerate(singles)]))
+    rng = np.random.default_rng(0)
+    modes = set()
+    for _ in range(4):
+        a = rng.uniform(-0.25, 0.25, (n, 19)).astype(np.float32)
+        obs, rew, term, _, infos = venv.step(a)
+        outs = [e.step(a[i]) for i, e in enumerate(singles)]
+        assert term.all() and np.array_equal(rew, [o[1] for o in outs])
+        info = infos["final_info"] if mode == AutoresetMode.SAME_STEP else infos
+        for k in ("J", "J_duration", "J_accuracy", "J_energy", "gaze_error_deg", "is_success",
+                  "saccade_end_ms", "n_steps", "start_mode", "start_fallback"):
+            assert [info[k][i] for i in range(n)] == [o[4][k] for o in outs], k
+        modes.update(info["start_mode"])
+        if mode == AutoresetMode.SAME_STEP:
+            assert np.array_equal(infos["final_obs"], np.stack([o[0] for o in outs]))
+        else:
+            assert np.array_equal(obs, np.stack([o[0] for o in outs]))
+            obs, rew, term = venv.step(a)[:3]  # next-step autoreset: reward 0, no plan played
+            assert not term.any() and not rew.any()
+        assert np.array_equal(obs, np.stack([e.reset()[0] for e in singles]))
+    assert modes == {"zero", "random", "continuous"}
+
+
+def test_observation_varies_over_the_start_mixture():
+    """Every observation entry varies over the training distribution (zero, random eccentric
+    and continuous starts), and no start entry is near-constant within the eccentric modes."""
+    venv = BioEyePlanVectorEnv(64, AutoresetMode.SAME_STEP, **MIX)
+    obs = [venv.reset(seed=0)[0]]
+    modes = [venv._reset_infos()["start_mode"]]
+    rng = np.random.default_rng(0)
+    for _ in range(5):  # small random plans: continuous starts are where they ended
+        o, *_, infos = venv.step(rng.uniform(-0.1, 0.1, (64, 19)).astype(np.float32))
+        obs.append(o)
+        modes.append(infos["start_mode"])
+    obs, modes = np.concatenate(obs), np.concatenate(modes)
+    std = obs.std(axis=0)
+    assert np.all(std > 0.05), std  # measured 0.091, 0.100, 0.153, 0.166 rad/2
+    start = obs[:, PLAN_OBS["start_listing"]]
+    assert not start[modes == "zero"].any()
+    for m in ("random", "continuous"):
+        assert np.all(start[modes == m].std(axis=0) > 0.03), m  # measured 0.086-0.134
+
+
+def test_shipped_ppo_plan_keeps_its_recorded_score():
+    """The shipped ppo-plan agent loads through the registry and, deterministic, reproduces
+    the mean J recorded when it was shipped (metadata ``regression_J``)."""
+    pytest.importorskip("torch")
+    from eye_gym.agents.registry import POLICIES, make_policy
+
+    assert POLICIES["ppo-plan"].kind == "rl-plan"
+    pol = make_policy("ppo-plan")
+    reg = pol.metadata["regression_J"]
+    goals = {tuple(g) for g in reg["goals_azel_deg"]}
+    sacc = [s for s in paper_set().saccades if tuple(s.goal_azel) in goals]
+    recs = run_set(BioEyeEnv(), pol, sacc, reg["start"], progress=False)
+    J = float(np.mean([r.J for r in recs]))
+    # measured: identical to the recorded value on the shipping machine (0 difference); the
+    # tolerance allows float32 rounding of other BLAS builds in the network's forward pass
+    assert J == pytest.approx(reg["mean_J"], rel=1e-6), (J, reg["mean_J"])
+    # the same action through BioEyePlan-v0 gives the same J (the agent's plan is the env's)
+    env = BioEyePlanEnv()
+    for s, r in zip(sacc[:2], recs[:2], strict=False):
+        obs, _ = env.reset(options={"goal": s.goal_azel, "start": "zero"})
+        assert np.array_equal(obs, pol.observation(env.eye))
+        reward = env.step(np.asarray(r.plan_info["action"], np.float32))[1]
+        assert abs(reward + r.J) <= 4e-14  # as in test_reward_is_minus_J_of_the_same_commands
