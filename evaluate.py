@@ -315,7 +315,7 @@ def resolve_policies(args) -> list[tuple[str, partial]]:
 
 def _weight(name: str, n: int) -> float:
     spec = registry.POLICIES.get(name)
-    w = COST_WEIGHT.get(name, COST_WEIGHT["rl"] if spec is not None and spec.kind == "rl"
+    w = COST_WEIGHT.get(name, COST_WEIGHT["rl"] if spec is not None and spec.kind.startswith("rl")
                         else 1.0)
     return w * n
 
@@ -766,7 +766,7 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
     n_workers = min(args.jobs, max(1, len(todo) + want_table1))
     pool = SerialExecutor() if n_workers == 1 else ProcessPoolExecutor(
         n_workers, mp_context=worker_context(
-            rl=any(registry.POLICIES[k[0]].kind == "rl" for k in todo)))
+            rl=any(registry.POLICIES[k[0]].kind.startswith("rl") for k in todo)))
     try:
         # Table I (about 8 s of one core) goes in where its length puts it
         t1_fut = None

@@ -607,3 +607,10 @@ def test_start_mixture_draws_the_documented_modes():
                      ({"zero": float("nan")}, ValueError)):
         with pytest.raises(err, match="start_mixture"):
             BioEyeEnv(start_mode="mixture", start_mixture=bad)
+
+
+def test_v0_is_deprecated_in_favour_of_v1():
+    """v1 changed the observation (start_yz, speed_to_peak): asking for v0 names v1."""
+    with pytest.raises(gym.error.DeprecatedEnv, match="BioEye-v1"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gym.make("BioEye-v0")
