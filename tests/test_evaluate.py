@@ -528,3 +528,33 @@ def test_bootstrap_intervals():
     assert qlo < q < qhi and q == iqm(j)  # measured deviation 0
     with pytest.raises(ValueError, match="equal lengths"):
         gap_ci(j, j_ref[:10])
+
+
+def test_seeds_pools_runs_and_saccades(tmp_path, capsys):
+    """``evaluate.py seeds``: every run x saccade through the runner; the table's mean is the
+    mean over the per-saccade rows, the ratio is to the reference CSV's J of the same saccades,
+    and identical runs give identical per-seed means."""
+    from eye_gym.agents.rl import SHIPPED_DIR
+
+    ev = _load_evaluate()
+    ship = SHIPPED_DIR / "ppo"
+    ref = tmp_path / "ref.csv"
+    with open(ref, "w", newline="") as fh:  # a reference that costs 2.0 on every saccade
+        w = csv.writer(fh)
+        w.writerow(["policy", "set", "sequence", "index", "J"])
+        for i in range(24):
+            w.writerow(["plant-sqp", "paper", "zero", i, 2.0])
+    out = tmp_path / "seeds"
+    assert ev.main(["seeds", "--runs", f"ppo={ship},{ship}", "--sets", "paper", "--sequences",
+                    "zero", "--reference", str(ref), "-f", str(out), "--no-progress"]) == 0
+    (row,) = list(csv.DictReader(open(out / "seeds_table.csv")))
+    rows = list(csv.DictReader(open(out / "seeds_saccades.csv")))
+    J = np.array([float(r["J"]) for r in rows])
+    assert len(rows) == 48 and float(row["J_mean"]) == pytest.approx(J.mean(), rel=1e-12)
+    assert float(row["ratio"]) == pytest.approx(J.mean() / 2.0, rel=1e-12)
+    assert float(row["ratio_low"]) <= float(row["ratio"]) <= float(row["ratio_high"])
+    a, b = row["per_seed_J_mean"].split(";")
+    assert a == b
+    with pytest.raises(SystemExit):
+        ev.main(["seeds", "--runs", "ppo"])
+    assert "NAME=DIR" in capsys.readouterr().err
