@@ -12,6 +12,8 @@ exists), reads ``hyperparams/<algo>.yml`` of this repository, adds ``--n-envs`` 
     python train.py --algo ppo -optimize --n-trials 20 --storage sqlite:///logs/optuna.db \\
         --study-name ppo-bioeye                                     # several processes at once
     python train.py ship --algo ppo logs/ppo/BioEye-v1_1           # -> eye_gym/data/agents
+    python train.py bc --teacher linear-qp --saccades 3000 --seed 0 -f logs  # ppo-bc init
+    python train.py ship --algo ppo --name ppo-bc logs/ppo/BioEye-v1_2     # -> .../ppo-bc
     python train.py narx [narx_train options]                      # NARX data + weights
     python train.py curves logs/ppo/BioEye-v1_{1,2,3}              # learning-curve figure
     python train.py zoo record_video --algo ppo --env BioEye-v1 -f logs --exp-id 1 -n 300
@@ -336,16 +338,163 @@ def _ship(argv: list[str]) -> Path:
     sp.add_argument("run_dir")
     sp.add_argument("--algo", choices=ALGOS, required=True)
     sp.add_argument("--which", choices=["best", "final", "last-checkpoint"], default="best")
+    sp.add_argument("--name", default=None,
+                    help="shipped agent name (default: the algo), e.g. ppo-bc; the folder "
+                         "eye_gym/data/agents/<name>")
     sp.add_argument("--out", default=None)
     a = sp.parse_args(argv)
-    from eye_gym.agents.rl import ship_agent
+    from eye_gym.agents.rl import AGENT_ALGOS, ship_agent
 
+    if a.name is not None and AGENT_ALGOS.get(a.name) != a.algo:
+        known = ", ".join(f"{n} ({al})" for n, al in AGENT_ALGOS.items())
+        sp.error(f"argument --name: {a.name!r} is not a shipped agent of --algo {a.algo}; "
+                 f"known agents (algo): {known}")
     try:
-        out = ship_agent(a.run_dir, a.algo, a.out, a.which)
+        out = ship_agent(a.run_dir, a.algo, a.out, a.which, name=a.name)
     except ValueError as e:
         sp.error(str(e))
     print(f"shipped {a.run_dir} -> {out}")
     return out
+
+
+def _bc(argv: list[str]) -> Path:
+    """``train.py bc``: teacher data, behaviour cloning into the zoo's PPO, checkpoint pair."""
+    from rl_zoo3.utils import StoreDict
+
+    from eye_gym.agents import bc
+
+    bp = argparse.ArgumentParser(
+        prog="train.py bc",
+        description="PPO initialised by behaviour cloning of an optimal controller: the model "
+                    "rl-baselines3-zoo builds from hyperparams/ppo.yml, its VecNormalize "
+                    "statistics and value network set from the teacher's episodes, saved as "
+                    "<run>/rl_model_0_steps.zip + rl_model_vecnormalize_0_steps.pkl for "
+                    "'train.py --algo ppo -i'")
+    bp.add_argument("--teacher", choices=bc.TEACHERS, default="linear-qp")
+    bp.add_argument("--saccades", type=int, default=3000,
+                    help="teacher episodes on the training env's random starts and goals")
+    bp.add_argument("--data", default=None,
+                    help="teacher data (.npz of an earlier run's teacher_data.npz) instead of "
+                         "playing the teacher")
+    bp.add_argument("--seed", type=int, default=0)
+    bp.add_argument("-f", "--log-folder", default="logs")
+    bp.add_argument("--epochs", type=int, default=30)
+    bp.add_argument("--batch-size", type=int, default=1024)
+    bp.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate of the cloning")
+    bp.add_argument("--value-coef", type=float, default=1.0)
+    bp.add_argument("--val-fraction", type=float, default=0.1,
+                    help="fraction of the episodes held out for the validation losses")
+    bp.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default=None,
+                    help="overrides of ppo.yml's BioEye-v1 entries, as for training "
+                         "(e.g. n_envs:4)")
+    bp.add_argument("-conf", "--conf-file", default=str(HYPERPARAMS_DIR / "ppo.yml"))
+    a = bp.parse_args(argv)
+    for flag, v, ok, allowed in (
+            ("--saccades", a.saccades, a.saccades >= 2, ">= 2 episodes"),
+            ("--epochs", a.epochs, a.epochs >= 1, ">= 1"),
+            ("--batch-size", a.batch_size, a.batch_size >= 1, ">= 1"),
+            ("--lr", a.lr, a.lr > 0, "> 0"),
+            ("--value-coef", a.value_coef, a.value_coef >= 0, ">= 0"),
+            ("--val-fraction", a.val_fraction, 0 <= a.val_fraction < 1, "in [0, 1)")):
+        if not ok:
+            bp.error(f"argument {flag}: must be {allowed}, got {v}")
+    if not Path(a.conf_file).is_file():
+        bp.error(f"argument -conf/--conf-file: no such file {a.conf_file}")
+    data = None
+    if a.data is not None:
+        try:
+            data = bc.TeacherData.load(a.data)
+        except ValueError as e:
+            bp.error(f"argument --data: {e}")
+    log = Path(a.log_folder) / "ppo"
+    try:
+        log.mkdir(parents=True, exist_ok=True)
+        probe = log / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        bp.error(f"argument -f/--log-folder: cannot write to {log}: {e.strerror or e}")
+
+    import time
+
+    import numpy as np
+
+    import eye_gym  # noqa: F401  (registers BioEye-v1)
+    from eye_gym.agents.callbacks import BioEyeRunCallback
+    from eye_gym.evaluation import atomic_write
+
+    t_start = time.time()
+    ns = argparse.Namespace(algo="ppo", env=ENV_ID, seed=a.seed, log_folder=a.log_folder,
+                            hyperparams=a.hyperparams, conf_file=a.conf_file, trained_agent="",
+                            bc={k: v for k, v in vars(a).items() if k not in ("hyperparams",)})
+    em = _manager_class()(ns, "ppo", ENV_ID, a.log_folder, seed=a.seed,
+                          hyperparams=a.hyperparams, config=a.conf_file, verbose=0,
+                          device="cpu")
+    run = Path(em.save_path)
+    try:
+        model, _ = em.setup_experiment()
+        env_kwargs = dict(em.env_kwargs)
+        if data is None:
+            step = max(1, a.saccades // 20)
+
+            def said(done: int, total: int, seconds: float) -> None:
+                if done % step == 0 or done == total:
+                    print(f"teacher {a.teacher}: {done}/{total} saccades, {seconds:.0f} s",
+                          flush=True)
+
+            print(f"playing {a.saccades} saccades of {a.teacher} on env_kwargs {env_kwargs}",
+                  flush=True)
+            data = bc.collect_teacher_data(a.teacher, a.saccades, env_kwargs, a.seed, said)
+        elif data.info.get("env_kwargs") != env_kwargs:
+            bp.error(f"argument --data: its env_kwargs {data.info.get('env_kwargs')} are not "
+                     f"the training ones {env_kwargs}")
+        data.save(run / "teacher_data.npz")
+        print(f"teacher data: {len(data.obs)} steps of {data.n_episodes} saccades, mean J "
+              f"{data.J.mean():.4f}; cloning {a.epochs} epochs", flush=True)
+
+        def epoch_said(epoch: int, losses: dict[str, float]) -> None:
+            print(f"epoch {epoch}/{a.epochs}: " + ", ".join(
+                f"{k} {v:.5f}" for k, v in losses.items()), flush=True)
+
+        vn = model.get_vec_normalize_env()
+        mse0 = bc.action_mse(model, vn, data) if vn is not None else None
+        try:
+            result = bc.clone(model, data, epochs=a.epochs, batch_size=a.batch_size,
+                              learning_rate=a.lr, value_coef=a.value_coef,
+                              val_fraction=a.val_fraction, seed=a.seed, progress=epoch_said)
+        except ValueError as e:
+            bp.error(str(e))
+    except BaseException:
+        shutil.rmtree(run, ignore_errors=True)  # no model saved: a stub
+        raise
+    model.save(run / "rl_model_0_steps.zip")
+    vn.save(str(run / "rl_model_vecnormalize_0_steps.pkl"))
+    cb = BioEyeRunCallback(verbose=0)
+    cb.init_callback(model)
+    cb.run_dir = run
+    meta = cb.metadata()
+    meta["wall_time_s"] = round(time.time() - t_start, 1)
+    meta["bc"] = {
+        "teacher": data.info.get("teacher"), "n_saccades": data.n_episodes,
+        "n_steps": int(len(data.obs)), "data_seed": data.info.get("seed"),
+        "data_seconds": data.info.get("seconds"), "data_file": a.data,
+        "teacher_mean_J": float(data.J.mean()),
+        "teacher_plan_time_s_median": float(np.median(data.plan_time_s)),
+        "action_mse_before": mse0, "epochs": a.epochs, "batch_size": a.batch_size,
+        "learning_rate": a.lr, "value_coef": a.value_coef, "val_fraction": a.val_fraction,
+        "dagger": False, **result.to_dict()}
+    atomic_write(run / "metadata.json", json.dumps(meta, indent=2, default=str) + "\n")
+    em_env = model.get_env()
+    if em_env is not None:
+        em_env.close()
+    h = result.history
+    print(f"action MSE {mse0:.5f} -> {h['train_action_mse'][-1]:.5f} (validation "
+          f"{h['val_action_mse'][-1]:.5f}); value MSE {h['train_value_mse'][-1]:.5f} "
+          f"(targets' variance {result.value_target_var:.4f})")
+    print(f"wrote {run / 'rl_model_0_steps.zip'} + rl_model_vecnormalize_0_steps.pkl; "
+          f"fine-tune with: python train.py --algo ppo --env {ENV_ID} -i "
+          f"{run / 'rl_model_0_steps.zip'} -n <steps>")
+    return run
 
 
 ZOO_TOOLS = ("enjoy", "record_video", "record_training", "plots.plot_train",
@@ -385,6 +534,8 @@ def main(argv: list[str] | None = None) -> Path | None:
         return _curves(argv[1:])
     if argv and argv[0] == "ship":
         return _ship(argv[1:])
+    if argv and argv[0] == "bc":
+        return _bc(argv[1:])
     if argv and argv[0] == "zoo":
         _zoo_tool(argv[1:])
         return None
