@@ -72,6 +72,8 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
                "trained PPO agent (Stable-Baselines3)"),
     PolicySpec("sac", "eye_gym.agents.rl", "load_policy", "rl",
                "trained SAC agent (Stable-Baselines3)"),
+    PolicySpec("ppo-bc", "eye_gym.agents.rl", "load_policy", "rl-teacher",
+               "PPO initialised by behaviour cloning of linear-qp, fine-tuned on the exact cost"),
     PolicySpec("zero", "eye_gym.agents.base", "ZeroPolicy", "baseline", "holds the pretension"),
     PolicySpec("random", "eye_gym.agents.base", "RandomPolicy", "baseline",
                "uniform random actions"),
@@ -133,7 +135,7 @@ def make_policy(name: str, seed: int = 0, rl: dict | None = None, **kwargs) -> S
         return obj()
     if name == "random":
         return obj(seed=seed)
-    if spec.kind == "rl":
+    if spec.kind in ("rl", "rl-teacher"):
         try:
             policy = obj(name, **(rl or {}))
         except (FileNotFoundError, ValueError) as e:

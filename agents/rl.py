@@ -36,6 +36,9 @@ from eye_gym.envs.layout import OBS
 
 ENV_ID = "BioEye-v1"
 ALGO_NAMES: tuple[str, ...] = ("ppo", "sac")
+AGENT_ALGOS: dict[str, str] = {"ppo": "ppo", "sac": "sac", "ppo-bc": "ppo"}
+"""Shipped agent name -> its SB3 algorithm; the agent lives in ``eye_gym/data/agents/<name>``
+(``ppo-bc``: PPO initialised by behaviour cloning of linear-qp, ``train.py bc``)."""
 SHIPPED_DIR = Path(eye_gym.__file__).resolve().parent / "data" / "agents"
 METADATA_FILE = "metadata.json"
 
@@ -304,19 +307,22 @@ def resolve_artifacts(algo: str, path: str | Path | None = None,
                       which: str = "best") -> tuple[Path, Path | None, Path | None]:
     """(model zip, VecNormalize pickle or None, metadata JSON or None) for ``path``.
 
-    ``path`` None is the shipped agent of ``algo``; a folder is the shipped layout
-    (``model.zip``) or a zoo run folder, from which ``which`` picks ``"best"``
-    (``best_model.zip``), ``"final"`` (``BioEye-v1.zip``) or ``"last-checkpoint"``.
+    ``path`` None is the shipped agent ``algo`` (an algorithm or a name of
+    :data:`AGENT_ALGOS`, e.g. ``"ppo-bc"``); a folder is the shipped layout (``model.zip``) or a
+    zoo run folder, from which ``which`` picks ``"best"`` (``best_model.zip``), ``"final"``
+    (``BioEye-v1.zip``) or ``"last-checkpoint"``.
 
     Raises:
         ValueError: unknown ``algo`` or ``which``, or no model at ``path``.
     """
-    algo = str(algo).lower()
+    name = str(algo).lower()
+    algo = AGENT_ALGOS.get(name, name)
     if algo not in ALGO_NAMES:
-        raise ValueError(f"unknown algo {algo!r}; choose from {ALGO_NAMES}")
+        raise ValueError(f"unknown algo {name!r}; choose from {ALGO_NAMES} or the shipped "
+                         f"agents {tuple(AGENT_ALGOS)}")
     if which not in ("best", "final", "last-checkpoint"):
         raise ValueError(f"which must be 'best', 'final' or 'last-checkpoint', got {which!r}")
-    p = SHIPPED_DIR / algo if path is None else Path(path)
+    p = SHIPPED_DIR / name if path is None else Path(path)
     if p.is_dir():
         ckpts = sorted(p.glob("rl_model_*_steps.zip"), key=lambda f: int(f.stem.split("_")[-2]))
         order = {"best": ["model.zip", "best_model.zip", f"{ENV_ID}.zip"],
@@ -417,7 +423,8 @@ def load_policy(algo: str, path: str | Path | None = None, deterministic: bool =
     """Load a trained PPO/SAC agent as an :class:`SB3Policy`.
 
     Args:
-        algo: "ppo" or "sac".
+        algo: "ppo", "sac" or a shipped agent name of :data:`AGENT_ALGOS` ("ppo-bc": a PPO
+            model; the policy is named after it).
         path: None (the agent shipped in ``eye_gym/data/agents/<algo>``), a run folder of
             ``train.py``, a shipped-layout folder, or a model ``.zip``.
         deterministic: act with the mean action.
@@ -431,6 +438,8 @@ def load_policy(algo: str, path: str | Path | None = None, deterministic: bool =
             that differ from BioEye-v1's, or a plant digest that differs from the metadata's.
     """
     model_path, vn_path, meta_path = resolve_artifacts(algo, path, which)
+    name = str(algo).lower()
+    algo = AGENT_ALGOS.get(name, name)
     metadata: dict = {}
     if meta_path is not None:
         try:
@@ -470,8 +479,8 @@ def load_policy(algo: str, path: str | Path | None = None, deterministic: bool =
         metadata.pop("plant_digest", None)
     if vn_path is not None and normalized is not False:
         obs_rms, clip_obs, eps = read_obs_rms(vn_path)
-        return SB3Policy(model, algo, obs_rms, clip_obs, eps, deterministic, metadata)
-    return SB3Policy(model, algo, deterministic=deterministic, metadata=metadata)
+        return SB3Policy(model, name, obs_rms, clip_obs, eps, deterministic, metadata)
+    return SB3Policy(model, name, deterministic=deterministic, metadata=metadata)
 
 
 def _expected_vecnormalize(model_path: Path) -> str:
@@ -484,11 +493,23 @@ def _expected_vecnormalize(model_path: Path) -> str:
 
 
 def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None,
-               which: str = "best") -> Path:
+               which: str = "best", name: str | None = None) -> Path:
     """Copy a run's model (best by default), its VecNormalize statistics and its metadata into
-    the shipped layout (default ``eye_gym/data/agents/<algo>/``); returns the folder."""
+    the shipped layout (default ``eye_gym/data/agents/<name>/``, ``name`` default ``algo``);
+    returns the folder.
+
+    A run continued from another one (the zoo's ``-i``, recorded as ``trained_agent`` in
+    ``<run>/BioEye-v1/args.yml``) also carries that agent's ``metadata.json`` as
+    ``initialised_from`` (for ``ppo-bc``: the behaviour-cloning run, its teacher and data).
+
+    Raises:
+        ValueError: no model in ``run_dir``, or ``name`` is not a shipped agent of ``algo``.
+    """
+    if name is not None and AGENT_ALGOS.get(name) != str(algo).lower():
+        raise ValueError(f"name {name!r} is not a shipped agent of algo {algo!r}; known: "
+                         f"{AGENT_ALGOS}")
     model, vn, meta = resolve_artifacts(algo, run_dir, which)
-    out = SHIPPED_DIR / algo if out_dir is None else Path(out_dir)
+    out = SHIPPED_DIR / (name or algo) if out_dir is None else Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(model, out / "model.zip")
     if vn is not None:
@@ -498,6 +519,11 @@ def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None
     metadata = json.loads(meta.read_text()) if meta is not None else {}
     metadata["shipped_from"] = {"run_dir": str(run_dir), "model": model.name,
                                 "vecnormalize": vn.name if vn is not None else None}
+    if name is not None:
+        metadata["agent_name"] = name
+    init = _initial_agent_metadata(model.parent)
+    if init is not None:
+        metadata["initialised_from"] = init
     # the steps of the shipped weights themselves (num_timesteps is the whole run's)
     if model.name == "best_model.zip" and metadata.get("best"):
         metadata["model_num_timesteps"] = metadata["best"]["num_timesteps"]
@@ -507,6 +533,23 @@ def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None
         metadata["model_num_timesteps"] = metadata.get("num_timesteps")
     (out / METADATA_FILE).write_text(json.dumps(metadata, indent=2, sort_keys=True) + "\n")
     return out
+
+
+def _initial_agent_metadata(run_dir: Path) -> dict | None:
+    """The ``metadata.json`` of the agent a zoo run was continued from (``-i``; its
+    ``trained_agent`` in ``<run>/BioEye-v1/args.yml``) with the path, or None."""
+    args = run_dir / ZOO_PARAMS_DIR / "args.yml"
+    if not args.is_file():
+        return None
+    agent = read_zoo_config(args).get("trained_agent") or ""
+    meta = Path(agent).parent / METADATA_FILE if agent else None
+    if meta is None or not meta.is_file():
+        return None
+    try:
+        out = json.loads(meta.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"corrupt metadata {meta} of the initial agent {agent}: {e}") from e
+    return {"trained_agent": agent, **out}
 
 
 def learning_curves(run_dirs: Sequence[str | Path]) -> dict[str, dict[str, np.ndarray]]:
