@@ -381,7 +381,7 @@ def score(policy, groups: tuple[tuple[str, str], ...] = SCORE_GROUPS,
     :func:`eye_gym.evaluation.run_set` on a ``BioEyeEnv(**env_kwargs)`` (default: the
     evaluation's default env). Returns ``{"<set>/<sequence>": {"mean_J": ..., "J": [...],
     "gaze_error_deg": mean, "ended": fraction ended by the 10% rule before T_max,
-    "duration_ms": mean saccade end T}}``."""
+    "duration_ms": mean saccade end T, "terms": mean weighted cost terms}}``."""
     from eye_gym.envs.bioeye import BioEyeEnv
     from eye_gym.evaluation import run_set
     from eye_gym.saccade_sets import get_set
@@ -397,5 +397,7 @@ def score(policy, groups: tuple[tuple[str, str], ...] = SCORE_GROUPS,
             "gaze_error_deg": float(np.mean([r.info.get("gaze_error_deg", np.nan)
                                              for r in recs])),
             "ended": float(np.mean([r.cost["T"] < t_max for r in recs])),
-            "duration_ms": float(np.mean([r.cost["T_ms"] for r in recs]))}
+            "duration_ms": float(np.mean([r.cost["T_ms"] for r in recs])),
+            "terms": {k: float(np.mean([r.weighted[k] for r in recs]))
+                      for k in recs[0].weighted}}
     return out

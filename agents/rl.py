@@ -292,7 +292,9 @@ def read_zoo_config(path: Path) -> dict:
         pass
 
     def _ordered(loader, node):
-        return dict(loader.construct_sequence(node, deep=True))
+        # the tag applies OrderedDict to its argument list: one list of (key, value) pairs
+        args = loader.construct_sequence(node, deep=True)
+        return dict(args[0]) if args else {}
 
     _Loader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict",
                             _ordered)

@@ -69,11 +69,15 @@ def test_clone_moves_the_policy_to_the_teacher(data: bc.TeacherData):
     # VecNormalize's statistics are the teacher's (observations; running discounted return)
     np.testing.assert_allclose(venv.obs_rms.mean, data.obs.mean(0), rtol=1e-6, atol=1e-7)
     ret = bc.running_returns(data, 0.999)
-    assert venv.ret_rms.var == pytest.approx(ret.var(), rel=1e-6)
-    # measured: validation action MSE 0.106 -> 0.023 (epoch 1 -> 40), value MSE 1.6 -> 0.05
+    # rel. 1.5e-5 measured: RunningMeanStd's prior (count 1e-4, var 1) in the one update
+    assert venv.ret_rms.var == pytest.approx(ret.var(), rel=5e-5)
+    # measured (seed 0): held-out action MSE 0.0603 after epoch 1 -> 0.0103 after 40 (x0.17)
     assert h["val_action_mse"][-1] < 0.5 * h["val_action_mse"][0], h["val_action_mse"]
-    assert bc.action_mse(model, venv, held_out) == pytest.approx(h["val_action_mse"][-1])
-    assert h["train_value_mse"][-1] < 0.2 * r.value_target_var, (h, r.value_target_var)
+    # the same number from the public helper (float32 network vs float64 statistics: 2e-5)
+    assert bc.action_mse(model, venv, held_out) == pytest.approx(h["val_action_mse"][-1],
+                                                                 rel=1e-4)
+    # measured: value MSE 0.0149 on the training episodes, target variance 1.449 (x0.0103)
+    assert h["train_value_mse"][-1] < 0.03 * r.value_target_var, (h, r.value_target_var)
 
 
 def test_bc_checkpoint_pair_fine_tunes_through_dash_i(data: bc.TeacherData, tmp_path: Path):

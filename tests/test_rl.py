@@ -138,11 +138,11 @@ def test_save_load_round_trip(tmp_path: Path):
     np.testing.assert_allclose(np.stack([pol2.act(o) for o in obs]), got, atol=0)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "ppo-bc"])
 def test_shipped_agent_regression(algo: str):
     """Each shipped agent's mean J on fixed goals stays within 5 % of the value measured when
-    it was shipped (metadata ``regression_J``: PPO 1.1094, SAC 1.9341 on 6 goals); the policy
-    is deterministic, so any change of env, cost or loader shows here."""
+    it was shipped (metadata ``regression_J``: PPO 1.1094, SAC 1.9341, ppo-bc 1.6761 on 6
+    goals); the policy is deterministic, so any change of env, cost or loader shows here."""
     pol = load_policy(algo)
     meta = pol.metadata
     for key in ("command", "seed", "num_timesteps", "eye_gym_version", "cost_params",
