@@ -65,13 +65,33 @@ def _check_parser() -> argparse.ArgumentParser:
     return p
 
 
-def parse_kwargs(items: list[str], flag: str, error) -> dict[str, Any]:
-    """``key:value`` items as the zoo reads them (the value is a Python expression), each key
-    checked against :class:`eye_gym.envs.BioEyeEnv`'s arguments and the whole set by building
-    the env, so a bad one is one line from ``error``."""
+def env_arguments(env_id: str = ENV_ID) -> list[str]:
+    """The keyword arguments of ``env_id``'s env class (for BioEyePlan-v0 its own and, passed
+    on, every :class:`eye_gym.envs.BioEyeEnv` argument)."""
+    import gymnasium as gym
+    from gymnasium.envs.registration import load_env_creator
+
+    import eye_gym  # noqa: F401  (registers the envs)
     from eye_gym.envs.bioeye import BioEyeEnv
 
-    allowed = [k for k in inspect.signature(BioEyeEnv).parameters]
+    cls = load_env_creator(gym.spec(env_id).entry_point)
+    params = inspect.signature(cls).parameters.values()
+    names = [p.name for p in params if p.kind is not inspect.Parameter.VAR_KEYWORD]
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+        names += [k for k in inspect.signature(BioEyeEnv).parameters if k not in names]
+    return names
+
+
+def parse_kwargs(items: list[str], flag: str, error, env_id: str = ENV_ID) -> dict[str, Any]:
+    """``key:value`` items as the zoo reads them (the value is a Python expression), each key
+    checked against ``env_id``'s arguments (:func:`env_arguments`) and the whole set by
+    building the env, so a bad one is one line from ``error``."""
+    import gymnasium as gym
+
+    try:
+        allowed = env_arguments(env_id)
+    except gym.error.Error as e:
+        error(f"argument --env: {e}")
     out: dict[str, Any] = {}
     for item in items:
         key, sep, value = item.partition(":")
@@ -86,7 +106,7 @@ def parse_kwargs(items: list[str], flag: str, error) -> dict[str, Any]:
             error(f"argument {flag}: value of {key!r} must be a Python literal "
                   f"(quote strings: {key}:'text'), got {value!r}")
     try:
-        BioEyeEnv(**out)
+        gym.make(env_id, disable_env_checker=True, **out).close()
     except (TypeError, ValueError) as e:
         error(f"argument {flag}: {e}")
     return out
@@ -125,7 +145,9 @@ def latest_checkpoint(run_dir: Path) -> Path:
             ".pkl")
         if zipfile.is_zipfile(c) and (not normalizes or vn.is_file()):
             return c
-    final = run_dir / f"{ENV_ID}.zip"
+    from eye_gym.agents.rl import run_env_id
+
+    final = run_dir / f"{run_env_id(run_dir)}.zip"
     if final.is_file():
         return final
     raise ValueError(f"no complete checkpoint in {run_dir}")
@@ -170,7 +192,7 @@ def prepare(argv: list[str]) -> list[str]:
         p.error(f"argument --n-envs: must be >= 1, got {a.n_envs}")
     for flag, items in (("--env-kwargs", a.env_kwargs), ("--eval-env-kwargs", a.eval_env_kwargs)):
         if items:
-            parse_kwargs(items, flag, p.error)
+            parse_kwargs(items, flag, p.error, a.env)
     log = Path(a.log_folder) / a.algo
     try:
         log.mkdir(parents=True, exist_ok=True)
@@ -312,7 +334,18 @@ def _curves(argv: list[str]) -> Path:
     cp.add_argument("--out", default="docs/figures/learning_curves.png")
     cp.add_argument("--no-zero-reference", action="store_true",
                     help="do not draw the hold-still (zero) policy's J")
+    cp.add_argument("--reference", action="append", default=[], metavar="LABEL=J",
+                    help="a horizontal line at J (e.g. plant-sqp's 24-target mean); repeatable")
     a = cp.parse_args(argv)
+    extra = {}
+    for r in a.reference:
+        label, _, value = r.rpartition("=")
+        try:
+            extra[label] = float(value)
+        except ValueError:
+            cp.error(f"argument --reference: expected LABEL=J with a number J, got {r!r}")
+        if not label:
+            cp.error(f"argument --reference: expected LABEL=J, got {r!r}")
     for d in a.run_dirs:
         if not (Path(d) / "evaluations.npz").is_file():
             cp.error(f"argument run_dirs: {d} has no evaluations.npz")
@@ -328,6 +361,7 @@ def _curves(argv: list[str]) -> Path:
     if not a.no_zero_reference:
         recs = run_set(BioEyeEnv(), ZeroPolicy(), paper_set(), progress=False)
         refs["zero policy (hold still)"] = float(np.mean([r.J for r in recs]))
+    refs.update(extra)
     print(f"wrote {plot_learning_curves(a.run_dirs, a.out, refs)}")
     return Path(a.out)
 
