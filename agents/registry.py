@@ -80,6 +80,8 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
     PolicySpec("ppo-plan", "eye_gym.agents.plan_rl", "load_plan_policy", "rl-plan",
                "trained PPO agent over whole open-loop plans (BioEyePlan-v0): one forward pass "
                "per saccade"),
+    PolicySpec("ppo-bc", "eye_gym.agents.rl", "load_policy", "rl-teacher",
+               "PPO initialised by behaviour cloning of linear-qp, fine-tuned on the exact cost"),
     PolicySpec("zero", "eye_gym.agents.base", "ZeroPolicy", "baseline", "holds the pretension"),
     PolicySpec("random", "eye_gym.agents.base", "RandomPolicy", "baseline",
                "uniform random actions"),
@@ -142,8 +144,8 @@ def make_policy(name: str, seed: int = 0, rl: dict | None = None, **kwargs) -> S
         return obj()
     if name == "random":
         return obj(seed=seed)
-    if spec.kind in ("rl", "rl-plan"):
-        algo = name.removesuffix("-plan")
+    if spec.kind in ("rl", "rl-plan", "rl-teacher"):
+        algo = name.removesuffix("-plan")  # ppo-plan: load_plan_policy("ppo"); ppo-bc as named
         try:
             policy = obj(algo, **(rl or {}))
         except (FileNotFoundError, ValueError) as e:

@@ -36,6 +36,10 @@ from eye_gym.envs.layout import OBS
 
 ENV_ID = "BioEye-v1"
 ALGO_NAMES: tuple[str, ...] = ("ppo", "sac")
+AGENT_ALGOS: dict[str, str] = {"ppo": "ppo", "sac": "sac", "ppo-bc": "ppo"}
+"""Shipped BioEye-v1 agent name -> its SB3 algorithm; the agent lives in
+``eye_gym/data/agents/<name>`` (``ppo-bc``: PPO initialised by behaviour cloning of linear-qp,
+``train.py bc``, docs/rl_bc.md)."""
 SHIPPED_DIR = Path(eye_gym.__file__).resolve().parent / "data" / "agents"
 METADATA_FILE = "metadata.json"
 
@@ -289,7 +293,9 @@ def read_zoo_config(path: Path) -> dict:
         pass
 
     def _ordered(loader, node):
-        return dict(loader.construct_sequence(node, deep=True))
+        # the tag applies OrderedDict to its argument list: one list of (key, value) pairs
+        args = loader.construct_sequence(node, deep=True)
+        return dict(args[0]) if args else {}
 
     _Loader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict",
                             _ordered)
@@ -478,7 +484,8 @@ def load_policy(algo: str, path: str | Path | None = None, deterministic: bool =
     """Load a trained PPO/SAC agent as an :class:`SB3Policy`.
 
     Args:
-        algo: "ppo" or "sac".
+        algo: "ppo", "sac" or a shipped agent name of :data:`AGENT_ALGOS` ("ppo-bc": a PPO
+            model, shipped in ``eye_gym/data/agents/ppo-bc``; the policy is named after it).
         path: None (the agent shipped in ``eye_gym/data/agents/<algo>``), a run folder of
             ``train.py``, a shipped-layout folder, or a model ``.zip``.
         deterministic: act with the mean action.
@@ -491,9 +498,11 @@ def load_policy(algo: str, path: str | Path | None = None, deterministic: bool =
         ValueError: unknown algo, missing/corrupt file, a model of another algorithm, spaces
             that differ from BioEye-v1's, or a plant digest that differs from the metadata's.
     """
-    model, obs_rms, clip_obs, eps, metadata = load_artifacts(algo, path, which, plant_params,
-                                                             check_plant)
-    return SB3Policy(model, algo, obs_rms, clip_obs, eps, deterministic, metadata)
+    name = str(algo).lower()
+    algo = AGENT_ALGOS.get(name, name)
+    model, obs_rms, clip_obs, eps, metadata = load_artifacts(
+        algo, path, which, plant_params, check_plant, shipped=name if name != algo else None)
+    return SB3Policy(model, name, obs_rms, clip_obs, eps, deterministic, metadata)
 
 
 def _expected_vecnormalize(model_path: Path, env_id: str = ENV_ID) -> str:
@@ -525,13 +534,27 @@ def shipped_name(algo: str, env_id: str = ENV_ID) -> str:
 
 
 def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None,
-               which: str = "best") -> Path:
+               which: str = "best", name: str | None = None) -> Path:
     """Copy a run's model (best by default), its VecNormalize statistics and its metadata into
-    the shipped layout (default ``eye_gym/data/agents/<algo>/``, ``<algo>-plan/`` for a run on
-    BioEyePlan-v0, read from the run's ``metadata.json``); returns the folder."""
+    the shipped layout (default ``eye_gym/data/agents/<name>/``; ``name`` default ``<algo>``,
+    ``<algo>-plan`` for a run on BioEyePlan-v0, read from the run's ``metadata.json``);
+    returns the folder.
+
+    A run continued from another one (the zoo's ``-i``, recorded as ``trained_agent`` in
+    ``<run>/<env_id>/args.yml``) also carries that agent's ``metadata.json`` as
+    ``initialised_from`` (for ``ppo-bc``: the behaviour-cloning run, its teacher and data).
+
+    Raises:
+        ValueError: no model in ``run_dir``, or ``name`` is not a shipped BioEye-v1 agent of
+            ``algo`` (:data:`AGENT_ALGOS`).
+    """
     env_id = run_env_id(run_dir)
+    if name is not None and (AGENT_ALGOS.get(name) != str(algo).lower() or env_id != ENV_ID):
+        raise ValueError(f"name {name!r} is not a shipped {env_id} agent of algo {algo!r}; "
+                         f"known {ENV_ID} agents: {AGENT_ALGOS}")
     model, vn, meta = resolve_artifacts(algo, run_dir, which, env_id)
-    out = SHIPPED_DIR / shipped_name(algo, env_id) if out_dir is None else Path(out_dir)
+    out = SHIPPED_DIR / (name or shipped_name(algo, env_id)) if out_dir is None else \
+        Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(model, out / "model.zip")
     if vn is not None:
@@ -541,6 +564,11 @@ def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None
     metadata = json.loads(meta.read_text()) if meta is not None else {}
     metadata["shipped_from"] = {"run_dir": str(run_dir), "model": model.name,
                                 "vecnormalize": vn.name if vn is not None else None}
+    if name is not None:
+        metadata["agent_name"] = name
+    init = _initial_agent_metadata(model.parent, env_id)
+    if init is not None:
+        metadata["initialised_from"] = init
     # the steps of the shipped weights themselves (num_timesteps is the whole run's)
     if model.name == "best_model.zip" and metadata.get("best"):
         metadata["model_num_timesteps"] = metadata["best"]["num_timesteps"]
@@ -550,6 +578,23 @@ def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None
         metadata["model_num_timesteps"] = metadata.get("num_timesteps")
     (out / METADATA_FILE).write_text(json.dumps(metadata, indent=2, sort_keys=True) + "\n")
     return out
+
+
+def _initial_agent_metadata(run_dir: Path, env_id: str = ENV_ID) -> dict | None:
+    """The ``metadata.json`` of the agent a zoo run was continued from (``-i``; its
+    ``trained_agent`` in ``<run>/<env_id>/args.yml``) with the path, or None."""
+    args = run_dir / env_id / "args.yml"
+    if not args.is_file():
+        return None
+    agent = read_zoo_config(args).get("trained_agent") or ""
+    meta = Path(agent).parent / METADATA_FILE if agent else None
+    if meta is None or not meta.is_file():
+        return None
+    try:
+        out = json.loads(meta.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"corrupt metadata {meta} of the initial agent {agent}: {e}") from e
+    return {"trained_agent": agent, **out}
 
 
 def _wall_time_at(run_dir: Path, steps: np.ndarray) -> np.ndarray:
