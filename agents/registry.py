@@ -13,11 +13,14 @@ name                    object                                      kind
 ``plant-mpc``           ``eye_gym.agents.plant_sqp:PlantMPCPolicy``         optimal control
 ``ppo`` / ``sac``       ``eye_gym.agents.rl.load_policy(algo, ...)``        RL (trained agent)
 ``ppo-plan``            ``eye_gym.agents.plan_rl.load_plan_policy``         RL over plans
+``ppo-bc``              ``eye_gym.agents.rl.load_policy("ppo-bc")``         RL from a teacher
 ======================  ==========================================  ===================
 
 ``ppo-plan`` (kind ``"rl-plan"``) is trained on BioEyePlan-v0 (one whole open-loop plan per
 episode, :mod:`eye_gym.envs.plan`): an amortised optimiser, reported apart from the pure-RL
-agents (kind ``"rl"``), which act closed loop on BioEye-v1.
+agents (kind ``"rl"``), which act closed loop on BioEye-v1. ``ppo-bc`` (kind ``"rl-teacher"``)
+is PPO initialised by behaviour cloning of linear-qp (:mod:`eye_gym.agents.bc`), then
+fine-tuned on the exact cost: it uses an optimal controller, so it is reported apart too.
 
 :func:`make_policy` raises :class:`PolicyUnavailable` (with the list of what is available) when a
 policy's module is not installed or its trained agent cannot be found.
