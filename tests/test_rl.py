@@ -141,7 +141,7 @@ def test_save_load_round_trip(tmp_path: Path):
 @pytest.mark.parametrize("algo", ["ppo", "sac", "ppo-bc"])
 def test_shipped_agent_regression(algo: str):
     """Each shipped agent's mean J on fixed goals stays within 5 % of the value measured when
-    it was shipped (metadata ``regression_J``: PPO 1.1094, SAC 1.9341, ppo-bc 1.6761 on 6
+    it was shipped (metadata ``regression_J``: PPO 0.9614, SAC 1.4547, ppo-bc 1.6761 on 6
     goals); the policy is deterministic, so any change of env, cost or loader shows here."""
     pol = load_policy(algo)
     meta = pol.metadata
@@ -497,3 +497,15 @@ def test_learning_curves_map_eval_steps_to_wall_time(tmp_path):
     np.testing.assert_array_equal(c[algo]["returns"], [[-3.0, -1.0], [-6.0, -2.0]])
     # 100 steps end at t = 10 s; 300 steps lie halfway through the third episode (200 -> 400)
     np.testing.assert_allclose(c[algo]["wall_s"], [[10.0, 30.0], [10.0, 30.0]])
+
+
+def test_shipped_ppo_keeps_its_score_in_continuous_sequences():
+    """The v0 agents failed where the last saccade ended (held-out continuous J 23.8, the
+    start-torsion entry blown up by VecNormalize); the v1 agent, trained on the start mixture,
+    stays near its zero-initial cost there. Measured: 1.1411 on these 8 held-out saccades."""
+    from eye_gym.saccade_sets import heldout_set
+
+    sacc = heldout_set().saccades[:8]
+    recs = run_set(BioEyeEnv(), load_policy("ppo"), sacc, "continuous", progress=False)
+    J = float(np.mean([r.J for r in recs]))
+    assert J == pytest.approx(1.1411, rel=0.05), J
