@@ -84,6 +84,13 @@ def real_vector(value: Any, what: str, allowed: str) -> np.ndarray:
     return a.astype(float).ravel()
 
 
+def draw_start_mode(rng: np.random.Generator, modes: tuple[str, ...], cdf: np.ndarray) -> str:
+    """One of ``modes`` drawn with cumulative probabilities ``cdf`` from one uniform draw of
+    ``rng`` (the start draw of ``start_mode="mixture"`` and of BioEyePlan-v0's ``"mix"``)."""
+    k = int(np.searchsorted(cdf, rng.random(), side="right"))
+    return modes[min(k, len(modes) - 1)]
+
+
 def check_start_mixture(mixture: Any) -> tuple[tuple[str, ...], np.ndarray]:
     """Validated ``start_mixture``: (modes, cumulative probabilities).
 
@@ -434,8 +441,7 @@ class EyeRows:
         """
         start = self.start_mode if start is None else start
         if isinstance(start, str) and start == "mixture":
-            k = int(np.searchsorted(self._mix_cdf, rng.random(), side="right"))
-            start = self._mix_modes[min(k, len(self._mix_modes) - 1)]
+            start = draw_start_mode(rng, self._mix_modes, self._mix_cdf)
         chain = False
         fallback = 0
         if isinstance(start, str):

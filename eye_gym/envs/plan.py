@@ -13,6 +13,7 @@ from gymnasium.utils import EzPickle
 
 from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.bioeye import BioEyeEnv, command_to_action, real_arg
+from eye_gym.envs.episode import draw_start_mode
 from eye_gym.envs.layout import Entry
 
 PLAN_START_MODES = ("zero", "random", "continuous", "mix")
@@ -169,14 +170,11 @@ def check_start_mix(start_mix) -> tuple[float, float, float]:
 
 
 def draw_start(rng: np.random.Generator, start_mix: tuple[float, float, float]) -> str:
-    """One start mode of :data:`MIX_MODES` drawn with the probabilities ``start_mix``."""
-    u = rng.uniform()
-    cum = 0.0
-    for mode, p in zip(MIX_MODES, start_mix, strict=True):
-        cum += p
-        if u < cum:
-            return mode
-    return next(m for m, p in zip(reversed(MIX_MODES), reversed(start_mix), strict=True) if p > 0)
+    """One start mode of :data:`MIX_MODES` drawn with the probabilities ``start_mix``, by
+    BioEye's own mixture draw (:func:`eye_gym.envs.episode.draw_start_mode`)."""
+    p = np.asarray(start_mix, float)
+    modes = tuple(m for m, q in zip(MIX_MODES, p, strict=True) if q > 0)
+    return draw_start_mode(rng, modes, np.cumsum(p[p > 0]))
 
 
 def check_plan_start(start: Any) -> None:
