@@ -77,23 +77,24 @@ def test_registration_and_checkers():
         env.reset(options={"start": "chain"})
 
 
-@pytest.mark.parametrize("start", ["zero", (12.0, -8.0)])
-def test_reward_is_minus_J_of_the_same_commands(start):
+@pytest.mark.parametrize("start, cost", [("zero", "default"), ((12.0, -8.0), "default"),
+                                         ((12.0, -8.0), "gaze-2d-fixation")])
+def test_reward_is_minus_J_of_the_same_commands(start, cost):
     """The plan env's reward equals -J of its commands played by the episode runner on a
-    BioEye env (the same start, goal and pretension): measured |difference| <= 1.4e-14
-    (summation order), at J of 1-30."""
-    env = BioEyePlanEnv()
+    BioEye env (the same start, goal, pretension and cost, the fixation term included):
+    measured |difference| <= 1.4e-14 (summation order), at J of 1-30."""
+    env = BioEyePlanEnv(cost=cost)
     rng = np.random.default_rng(1)
     for goal in ((22.6, 0.0), (-8.0, 15.0)):
         action = rng.uniform(-0.3, 0.3, 19).astype(np.float32)
         env.reset(seed=0, options={"goal": goal, "start": start})
         _, reward, terminated, truncated, info = env.step(action)
         assert terminated and not truncated
-        rec = run_saccade(BioEyeEnv(), _PlayAction(env.basis, action), goal, start)
+        rec = run_saccade(BioEyeEnv(cost=cost), _PlayAction(env.basis, action), goal, start)
         assert abs(reward + rec.J) <= 4e-14  # measured 0 to 1.4e-14
         assert info["J"] == -reward
         w = rec.weighted
-        for term in ("duration", "accuracy", "energy"):  # weighted terms, as the record's
+        for term in ("duration", "accuracy", "energy", "fixation"):  # weighted, as the record's
             assert abs(info[f"J_{term}"] - w[term]) <= 1e-14  # measured <= 3.6e-15
         assert info["gaze_error_deg"] == rec.info["gaze_error_deg"]
         assert info["n_steps"] == rec.n_steps
@@ -104,7 +105,7 @@ def test_reward_is_minus_J_of_the_same_commands(start):
 def test_batched_equals_single_bit_for_bit(mode, noise):
     """N single envs seeded seed + i == the batched env seeded seed, over several plans of the
     start mixture (continuous starts included), with and without motor noise."""
-    n, kw = 6, dict(MIX, motor_noise=noise)
+    n, kw = 6, dict(MIX, motor_noise=noise, cost="gaze-2d-fixation" if noise else "default")
     venv = BioEyePlanVectorEnv(n, mode, **kw)
     singles = [BioEyePlanEnv(**kw) for _ in range(n)]
     obs = venv.reset(seed=5)[0]
@@ -117,7 +118,8 @@ def test_batched_equals_single_bit_for_bit(mode, noise):
         outs = [e.step(a[i]) for i, e in enumerate(singles)]
         assert term.all() and np.array_equal(rew, [o[1] for o in outs])
         info = infos["final_info"] if mode == AutoresetMode.SAME_STEP else infos
-        for k in ("J", "J_duration", "J_accuracy", "J_energy", "gaze_error_deg", "is_success",
+        for k in ("J", "J_duration", "J_accuracy", "J_energy", "J_fixation", "gaze_error_deg",
+                  "is_success",
                   "saccade_end_ms", "n_steps", "start_mode", "start_fallback"):
             assert [info[k][i] for i in range(n)] == [o[4][k] for o in outs], k
         modes.update(info["start_mode"])
@@ -174,3 +176,20 @@ def test_shipped_ppo_plan_keeps_its_recorded_score():
         assert np.array_equal(obs, pol.observation(env.eye))
         reward = env.step(np.asarray(r.plan_info["action"], np.float32))[1]
         assert abs(reward + r.J) <= 4e-14  # as in test_reward_is_minus_J_of_the_same_commands
+
+
+def test_zoo_batched_vec_env_runs_the_plan_env():
+    """The SB3 VecEnv of the zoo path (``vec_env_wrapper: eye_gym.agents.vec_env.batched``)
+    steps BioEyePlan-v0 and carries every cost term of :data:`eye_gym.cost.REWARD_TERMS`
+    (the fixation term included) in its infos."""
+    from eye_gym.agents.vec_env import BioEyeBatchedVecEnv
+    from eye_gym.cost import REWARD_TERMS
+
+    venv = BioEyeBatchedVecEnv(4, dict(MIX), env_id="BioEyePlan-v0")
+    venv.seed(0)
+    venv.reset()
+    _, rew, done, infos = venv.step(np.zeros((4, 19), np.float32))
+    assert done.all() and np.all(rew < 0)
+    for i in infos:
+        assert {f"reward_{t}" for t in REWARD_TERMS} <= set(i)
+        assert sum(i[f"reward_{t}"] for t in REWARD_TERMS) == pytest.approx(i["episode"]["r"])

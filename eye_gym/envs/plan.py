@@ -11,6 +11,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
+from eye_gym.cost import REWARD_TERMS
 from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.bioeye import BioEyeEnv, command_to_action, real_arg
 from eye_gym.envs.episode import draw_start_mode
@@ -363,16 +364,15 @@ class BioEyePlanEnv(gym.Env, EzPickle):
         if a.dtype.kind not in "biuf" or not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite real numbers in [-1, 1], got {a.tolist()}")
         actions = self.plan_actions(a)
-        terms = [0.0, 0.0, 0.0]
+        terms = dict.fromkeys(REWARD_TERMS, 0.0)
         total = 0.0
         info: dict = {}
         n = 0
         for n in range(1, actions.shape[0] + 1):
             _, r, terminated, _, info = self.eye.step(actions[n - 1])
             total += r
-            terms[0] += info["reward_duration"]
-            terms[1] += info["reward_accuracy"]
-            terms[2] += info["reward_energy"]
+            for t in REWARD_TERMS:
+                terms[t] += info[f"reward_{t}"]
             if terminated:
                 break
         else:  # pragma: no cover - K = T_max + W samples always reach the episode end
@@ -380,9 +380,8 @@ class BioEyePlanEnv(gym.Env, EzPickle):
         self._needs_reset = True
         self._obs = plan_observation(info["rotvec"][1:3],
                                      self.eye.rows.WS[0, EK.W_GOAL:EK.W_GOAL + 2])[0]
-        out = {"J": -total, "J_duration": -terms[0] + 0.0, "J_accuracy": -terms[1] + 0.0,
-               "J_energy": -terms[2] + 0.0, "reward_duration": terms[0],
-               "reward_accuracy": terms[1], "reward_energy": terms[2],
+        out = {"J": -total, **{f"J_{t}": -v + 0.0 for t, v in terms.items()},
+               **{f"reward_{t}": v for t, v in terms.items()},
                "gaze_error_deg": info["gaze_error_deg"],
                "is_success": info["is_success"], "saccade_end_ms": info["saccade_end_ms"],
                "saccade_ended": info["saccade_ended"],

@@ -10,6 +10,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from eye_gym.cost import REWARD_TERMS
 from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.bioeye import command_to_action
 from eye_gym.envs.episode import check_in_range
@@ -122,7 +123,7 @@ class BioEyePlanVectorEnv(VectorEnv):
     def _reset_infos(self) -> dict:
         N = self.num_envs
         ones = np.ones(N, np.bool_)
-        info = {k: np.zeros(N) for k in ("reward_duration", "reward_accuracy", "reward_energy")}
+        info = {f"reward_{t}": np.zeros(N) for t in REWARD_TERMS}
         info["start_fallback"] = self.rows.start_fallback
         info["start_mode"] = self._modes.astype(str)
         for k in list(info):
@@ -189,7 +190,7 @@ class BioEyePlanVectorEnv(VectorEnv):
         acts = command_to_action(self.basis.commands(a, uh, self.u_max), uh[:, None, :],
                                  self.u_max)
         total = np.zeros(N)
-        terms = np.zeros((N, 3))
+        terms = np.zeros((N, len(REWARD_TERMS)))
         n_steps = np.zeros(N, np.int64)
         done = np.zeros(N, np.bool_)
         err, ok = np.zeros(N), np.zeros(N, np.bool_)
@@ -202,8 +203,9 @@ class BioEyePlanVectorEnv(VectorEnv):
                                self.n_ms, self.u_max, self.cost_vector, self._A, WS, rows.OBS,
                                self._DONE, done)
             live = ~done
-            r = WS[:, EK.W_REW:EK.W_REW + 3]
-            total[live] += r[live, 0] + r[live, 1] + r[live, 2]
+            r = WS[:, EK.W_REW:EK.W_REW + len(REWARD_TERMS)]
+            # added in term order, as BioEye's step adds them (bit-identical to the single env)
+            total[live] += r[live, 0] + r[live, 1] + r[live, 2] + r[live, 3]
             terms[live] += r[live]
             n_steps[live] = k + 1
             ended = live & self._DONE
@@ -216,9 +218,8 @@ class BioEyePlanVectorEnv(VectorEnv):
             raise RuntimeError("a BioEye episode did not terminate within the plan")
         self._DONE[:] = False
         sacc_end = WS[:, EK.W_T] * self.control_dt_ms
-        info = {"J": -total, "J_duration": -terms[:, 0] + 0.0, "J_accuracy": -terms[:, 1] + 0.0,
-                "J_energy": -terms[:, 2] + 0.0, "reward_duration": terms[:, 0],
-                "reward_accuracy": terms[:, 1], "reward_energy": terms[:, 2],
+        info = {"J": -total, **{f"J_{t}": -terms[:, j] + 0.0 for j, t in enumerate(REWARD_TERMS)},
+                **{f"reward_{t}": terms[:, j] for j, t in enumerate(REWARD_TERMS)},
                 "gaze_error_deg": err, "is_success": ok, "saccade_end_ms": sacc_end,
                 "saccade_ended": np.ones(N, np.bool_),
                 "planned_duration_ms": self.basis.planned_duration_ms(a),
