@@ -95,7 +95,8 @@ def test_reward_is_minus_J_of_the_same_commands(start, cost):
         assert info["J"] == -reward
         w = rec.weighted
         for term in ("duration", "accuracy", "energy", "fixation"):  # weighted, as the record's
-            assert abs(info[f"J_{term}"] - w[term]) <= 1e-14  # measured <= 3.6e-15
+            # measured <= 1.7e-16 relative (1.4e-14 at J_fixation = 82 under the fixation cost)
+            assert abs(info[f"J_{term}"] - w[term]) <= 1e-15 * max(1.0, abs(w[term]))
         assert info["gaze_error_deg"] == rec.info["gaze_error_deg"]
         assert info["n_steps"] == rec.n_steps
 
