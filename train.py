@@ -48,6 +48,18 @@ BATCHED_WRAPPER = "eye_gym.agents.vec_env.batched"
 
 # --- argument checks (before the zoo creates a run folder) -------------------------------------
 
+def check_writable(log: Path, error) -> None:
+    """Create the run folder ``log`` and check it can be written, else ``error(...)`` (the
+    parser's one-line exit 2)."""
+    try:
+        log.mkdir(parents=True, exist_ok=True)
+        probe = log / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        error(f"argument -f/--log-folder: cannot write to {log}: {e.strerror or e}")
+
+
 def _check_parser() -> argparse.ArgumentParser:
     """The flags this script checks or adds; everything else goes to the zoo's parser."""
     p = argparse.ArgumentParser(prog="train.py", add_help=False)
@@ -193,14 +205,7 @@ def prepare(argv: list[str]) -> list[str]:
     for flag, items in (("--env-kwargs", a.env_kwargs), ("--eval-env-kwargs", a.eval_env_kwargs)):
         if items:
             parse_kwargs(items, flag, p.error, a.env)
-    log = Path(a.log_folder) / a.algo
-    try:
-        log.mkdir(parents=True, exist_ok=True)
-        probe = log / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        p.error(f"argument -f/--log-folder: cannot write to {log}: {e.strerror or e}")
+    check_writable(Path(a.log_folder) / a.algo, p.error)
     if a.trained_agent:
         ta = Path(a.trained_agent)
         if ta.is_dir():
@@ -440,14 +445,7 @@ def _bc(argv: list[str]) -> Path:
             data = bc.TeacherData.load(a.data)
         except ValueError as e:
             bp.error(f"argument --data: {e}")
-    log = Path(a.log_folder) / "ppo"
-    try:
-        log.mkdir(parents=True, exist_ok=True)
-        probe = log / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        bp.error(f"argument -f/--log-folder: cannot write to {log}: {e.strerror or e}")
+    check_writable(Path(a.log_folder) / "ppo", bp.error)
 
     import time
 

@@ -59,7 +59,7 @@ class Entry:
         return self.start + self.size
 
 
-def _chain(rows: list[tuple[str, int, str, float, float, str]]) -> tuple[Entry, ...]:
+def chain_entries(rows: list[tuple[str, int, str, float, float, str]]) -> tuple[Entry, ...]:
     """Entries laid out back to back from index 0."""
     out, start = [], 0
     for name, size, unit, lo, hi, desc in rows:
@@ -68,7 +68,7 @@ def _chain(rows: list[tuple[str, int, str, float, float, str]]) -> tuple[Entry, 
     return tuple(out)
 
 
-OBS_ENTRIES: tuple[Entry, ...] = _chain([
+OBS_ENTRIES: tuple[Entry, ...] = chain_entries([
     ("rotvec", 3, "rad/2", -ROTVEC_BOUND, ROTVEC_BOUND, "rotation vector r = tan(rho/2) n"),
     ("omega", 3, "0.05 * rad/s", -OMEGA_BOUND, OMEGA_BOUND, "angular velocity omega (eye frame)"),
     ("goal", 2, "rad/2", -1.0, 1.0, "goal (G_y, G_z) of x_G = (0, G_y, G_z)"),
@@ -88,7 +88,7 @@ OBS_SIZE: int = OBS_ENTRIES[-1].stop
 OBSERVATION_STRUCTURE: dict[str, int] = {e.name: e.size for e in OBS_ENTRIES}
 """Entry sizes by name, as Hopper-v5's ``observation_structure``."""
 
-INFO_ENTRIES: tuple[Entry, ...] = _chain([
+INFO_ENTRIES: tuple[Entry, ...] = chain_entries([
     ("rotvec", 3, "rad/2", -np.inf, np.inf, "rotation vector (unclipped)"),
     ("quat", 4, "", -1.0, 1.0, "orientation quaternion (w, x, y, z)"),
     ("omega", 3, "rad/s", -np.inf, np.inf, "angular velocity (eye frame)"),

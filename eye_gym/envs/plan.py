@@ -15,7 +15,7 @@ from eye_gym.cost import REWARD_TERMS
 from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.bioeye import BioEyeEnv, command_to_action, real_arg
 from eye_gym.envs.episode import draw_start_mode
-from eye_gym.envs.layout import Entry
+from eye_gym.envs.layout import Entry, chain_entries
 
 PLAN_START_MODES = ("zero", "random", "continuous", "mix")
 """Start modes of the plan env: BioEye's "zero", "random" and "continuous", and "mix", a draw
@@ -25,16 +25,7 @@ MIX_MODES = ("zero", "random", "continuous")
 """The modes a "mix" start draws from, in the order of ``start_mix``."""
 
 
-def _chain(rows: list[tuple[str, int, str, float, float, str]]) -> tuple[Entry, ...]:
-    """Entries laid out back to back from index 0 (as :mod:`eye_gym.envs.layout`'s)."""
-    out, start = [], 0
-    for name, size, unit, lo, hi, desc in rows:
-        out.append(Entry(name, start, size, unit, lo, hi, desc))
-        start += size
-    return tuple(out)
-
-
-PLAN_OBS_ENTRIES: tuple[Entry, ...] = _chain([
+PLAN_OBS_ENTRIES: tuple[Entry, ...] = chain_entries([
     ("start_listing", 2, "rad/2", -1.0, 1.0,
      "start orientation (r_y, r_z) of its rotation vector r = tan(rho/2) n"),
     ("goal", 2, "rad/2", -1.0, 1.0, "goal (G_y, G_z) of x_G = (0, G_y, G_z)"),

@@ -13,7 +13,6 @@ from gymnasium.vector.utils import batch_space
 from eye_gym.cost import REWARD_TERMS
 from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.bioeye import command_to_action
-from eye_gym.envs.episode import check_in_range
 from eye_gym.envs.plan import (
     BioEyePlanEnv,
     check_plan_start,
@@ -21,6 +20,7 @@ from eye_gym.envs.plan import (
     listing_coordinates,
     plan_observation,
 )
+from eye_gym.envs.vector import AUTORESET_MODES, check_vector_args, per_eye_goals, vector_seeds
 
 
 class BioEyePlanVectorEnv(VectorEnv):
@@ -46,22 +46,12 @@ class BioEyePlanVectorEnv(VectorEnv):
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
-    AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+    AUTORESET_MODES = AUTORESET_MODES
 
     def __init__(self, num_envs: int = 1,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                  **kwargs: Any) -> None:
-        if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) \
-                or num_envs < 1:
-            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
-        try:
-            mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            mode = None
-        if mode not in self.AUTORESET_MODES:
-            raise ValueError(
-                f"autoreset_mode must be one of {[m.value for m in self.AUTORESET_MODES]} "
-                f"(AutoresetMode.NEXT_STEP or SAME_STEP), got {autoreset_mode!r}")
+        num_envs, mode = check_vector_args(num_envs, autoreset_mode)
         self.autoreset_mode = mode
         self.metadata = dict(type(self).metadata, autoreset_mode=mode)
         self.num_envs = N = int(num_envs)
@@ -90,23 +80,6 @@ class BioEyePlanVectorEnv(VectorEnv):
         """(N, 2) goals (azimuth, elevation) deg of the current episodes."""
         return self.rows.goal_azel
 
-    def _seeds(self, seed) -> list[int | None]:
-        N = self.num_envs
-        allowed = f"an int >= 0, a list of {N} ints >= 0 or Nones, or None"
-        if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
-            seeds = [int(seed) + i for i in range(N)]
-        elif isinstance(seed, (list, tuple, np.ndarray)):
-            seeds = list(seed)
-            if len(seeds) != N:
-                raise ValueError(f"seed must be {allowed}; got {len(seeds)} seeds")
-        else:
-            raise TypeError(f"seed must be {allowed}; got {seed!r}")
-        for s in seeds:
-            if s is not None and (isinstance(s, (bool, np.bool_))
-                                  or not isinstance(s, (int, np.integer)) or s < 0):
-                raise ValueError(f"seed must be {allowed}; got {seed!r}")
-        return [None if s is None else int(s) for s in seeds]
-
     def _reset_rows(self, start=None, goals=None) -> None:
         """Start every eye's next episode (the single env's draws, in the same order)."""
         for i in range(self.num_envs):
@@ -133,21 +106,12 @@ class BioEyePlanVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         N = self.num_envs
         if seed is not None:
-            seeds = self._seeds(seed)
+            seeds = vector_seeds(seed, N)
             super().reset(seed=seeds[0])
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         opts = self.rows.check_options(options, extra=("goals",))
         check_plan_start(opts.get("start"))
-        goals = opts.pop("goals", None)
-        if goals is not None:
-            if len(goals) != N:
-                raise ValueError(f"options['goals'] needs one goal per eye ({N}), got "
-                                 f"{len(goals)}")
-            goals = [check_in_range(g, self.rows.oculomotor_range_deg, f"options['goals'][{i}]")
-                     for i, g in enumerate(goals)]
-        elif opts.get("goal") is not None:
-            goals = [opts["goal"]] * N
-        self._reset_rows(opts.get("start"), goals)
+        self._reset_rows(opts.get("start"), per_eye_goals(self.rows, opts, N))
         return self._obs.copy(), self._reset_infos()
 
     def step(self, actions):

@@ -15,6 +15,70 @@ from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.bioeye import BioEyeEnv
 from eye_gym.envs.episode import check_in_range
 
+AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+"""The autoreset modes of the native batched envs (this one and BioEyePlan-v0's)."""
+
+
+def check_vector_args(num_envs: Any, autoreset_mode: Any) -> tuple[int, AutoresetMode]:
+    """Validated ``(num_envs, autoreset_mode)`` of a native batched env.
+
+    Raises:
+        ValueError: ``num_envs`` not an int >= 1, or an autoreset mode other than
+            :data:`AUTORESET_MODES`.
+    """
+    if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) \
+            or num_envs < 1:
+        raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+    try:
+        mode = AutoresetMode(autoreset_mode)
+    except ValueError:
+        mode = None
+    if mode not in AUTORESET_MODES:
+        raise ValueError(
+            f"autoreset_mode must be one of {[m.value for m in AUTORESET_MODES]} "
+            f"(AutoresetMode.NEXT_STEP or SAME_STEP), got {autoreset_mode!r}")
+    return int(num_envs), mode
+
+
+def vector_seeds(seed: Any, n: int) -> list[int | None]:
+    """The per-eye seeds of ``reset(seed=...)``: an int s gives s, s + 1, ..., s + n - 1 (as
+    ``SyncVectorEnv`` of single envs); a list gives one seed (or None) per eye.
+
+    Raises:
+        TypeError / ValueError: anything else, or a seed that is not an int >= 0.
+    """
+    allowed = f"an int >= 0, a list of {n} ints >= 0 or Nones, or None"
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+        seeds = [int(seed) + i for i in range(n)]
+    elif isinstance(seed, (list, tuple, np.ndarray)):
+        seeds = list(seed)
+        if len(seeds) != n:
+            raise ValueError(f"seed must be {allowed}; got {len(seeds)} seeds")
+    else:
+        raise TypeError(f"seed must be {allowed}; got {seed!r}")
+    for s in seeds:
+        if s is not None and (isinstance(s, (bool, np.bool_))
+                              or not isinstance(s, (int, np.integer)) or s < 0):
+            raise ValueError(f"seed must be {allowed}; got {seed!r}")
+    return [None if s is None else int(s) for s in seeds]
+
+
+def per_eye_goals(rows, opts: dict, n: int) -> list | None:
+    """One validated goal per eye from ``opts["goals"]`` (popped), else ``opts["goal"]`` for
+    every eye, else None (each eye draws its own).
+
+    Raises:
+        ValueError: not one goal per eye, or a goal outside the oculomotor range.
+    """
+    goals = opts.pop("goals", None)
+    if goals is not None:
+        if len(goals) != n:
+            raise ValueError(f"options['goals'] needs one goal per eye ({n}), got {len(goals)}")
+        return [check_in_range(g, rows.oculomotor_range_deg, f"options['goals'][{i}]")
+                for i, g in enumerate(goals)]
+    return None if opts.get("goal") is None else [opts["goal"]] * n
+
+
 
 class BioEyeVectorEnv(VectorEnv):
     """``num_envs`` independent BioEye-v1 eyes; accepts every :class:`BioEyeEnv` argument.
@@ -47,22 +111,12 @@ class BioEyeVectorEnv(VectorEnv):
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
-    AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+    AUTORESET_MODES = AUTORESET_MODES
 
     def __init__(self, num_envs: int = 1,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                  **kwargs: Any) -> None:
-        if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) \
-                or num_envs < 1:
-            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
-        try:
-            mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            mode = None
-        if mode not in self.AUTORESET_MODES:
-            raise ValueError(
-                f"autoreset_mode must be one of {[m.value for m in self.AUTORESET_MODES]} "
-                f"(AutoresetMode.NEXT_STEP or SAME_STEP), got {autoreset_mode!r}")
+        num_envs, mode = check_vector_args(num_envs, autoreset_mode)
         self.autoreset_mode = mode
         self.metadata = dict(type(self).metadata, autoreset_mode=mode)
         render_mode = kwargs.pop("render_mode", None)
@@ -93,40 +147,17 @@ class BioEyeVectorEnv(VectorEnv):
         """(N, 2) goals (azimuth, elevation) deg of the current episodes."""
         return self.rows.goal_azel
 
-    def _seeds(self, seed) -> list[int | None]:
-        N = self.num_envs
-        allowed = f"an int >= 0, a list of {N} ints >= 0 or Nones, or None"
-        if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
-            seeds = [int(seed) + i for i in range(N)]
-        elif isinstance(seed, (list, tuple, np.ndarray)):
-            seeds = list(seed)
-            if len(seeds) != N:
-                raise ValueError(f"seed must be {allowed}; got {len(seeds)} seeds")
-        else:
-            raise TypeError(f"seed must be {allowed}; got {seed!r}")
-        for s in seeds:
-            if s is not None and (isinstance(s, (bool, np.bool_))
-                                  or not isinstance(s, (int, np.integer)) or s < 0):
-                raise ValueError(f"seed must be {allowed}; got {seed!r}")
-        return [None if s is None else int(s) for s in seeds]
-
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         N = self.num_envs
         if seed is not None:
-            seeds = self._seeds(seed)
+            seeds = vector_seeds(seed, N)
             super().reset(seed=seeds[0])
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         opts = self.rows.check_options(options, extra=("goals",))
-        goals = opts.pop("goals", None)
-        if goals is not None:
-            if len(goals) != N:
-                raise ValueError(f"options['goals'] needs one goal per eye ({N}), got "
-                                 f"{len(goals)}")
-            goals = [check_in_range(g, self.rows.oculomotor_range_deg, f"options['goals'][{i}]")
-                     for i, g in enumerate(goals)]
+        goals = per_eye_goals(self.rows, opts, N)
         for i in range(N):
             self.rows.reset(i, self._rngs[i], opts.get("start"),
-                            opts.get("goal") if goals is None else goals[i])
+                            None if goals is None else goals[i])
         self._needs_reset[:] = False
         return self._OBS.copy(), self._infos(np.zeros((N, 4)), reset=np.ones(N, np.bool_))
 
