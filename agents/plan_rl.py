@@ -28,7 +28,8 @@ from eye_gym.agents.base import OpenLoopPolicy
 from eye_gym.agents.rl import SB3Policy, load_artifacts, shipped_name
 from eye_gym.envs.plan import BioEyePlanEnv, PlanBasis, listing_coordinates, plan_observation
 
-PLAN_ARGUMENTS = ("n_basis", "basis_width", "plan_duration_ms", "weight_max_rad")
+PLAN_ARGUMENTS = ("n_basis", "basis_width", "plan_duration_ms", "weight_max_rad",
+                  "plan_duration_prior")
 """BioEyePlan-v0 arguments that define the parametrisation (read from the run's env kwargs)."""
 
 
@@ -62,13 +63,14 @@ class PlanPolicy(OpenLoopPolicy):
     def plan(self, env) -> np.ndarray:
         env = getattr(env, "unwrapped", env)
         self.net.reset(env, None, {})  # plant-digest check
-        action = self.net.act(self.observation(env))
+        obs = self.observation(env)
+        action = self.net.act(obs)
         basis = dataclasses.replace(
             self.basis, dt_ms=float(env.control_dt_ms),
             n_samples=env.cost.t_max_steps(env.control_dt_ms) + env.cost.window)
         self.plan_info = {"action": action.tolist(),
-                          "planned_duration_ms": float(basis.planned_duration_ms(action))}
-        return basis.commands(action, env.u_hold, env.u_max)[0]
+                          "planned_duration_ms": float(basis.planned_duration_ms(action, obs))}
+        return basis.commands(action, env.u_hold, env.u_max, obs)[0]
 
 
 def load_plan_policy(algo: str = "ppo", path: str | Path | None = None,

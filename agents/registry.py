@@ -7,6 +7,7 @@ name                    object                                      kind
 ``random``              :class:`eye_gym.agents.base.RandomPolicy`           floor baseline
 ``linear-qp``           ``eye_gym.agents.linear_qp:LinearQPPolicy``         optimal control
 ``minvar-qp``           ``eye_gym.agents.minvar_qp:MinVarQPPolicy``         optimal control
+``minvar-sqp``          ``eye_gym.agents.minvar_sqp:MinVarSQPPolicy``       optimal control
 ``narx-sqp``            ``eye_gym.agents.narx_sqp:NarxSQPPolicy``           optimal control
 ``plant-sqp``           ``eye_gym.agents.plant_sqp:PlantSQPPolicy``         optimal control
 ``plant-sqp-chain``     ``eye_gym.agents.plant_sqp:PlantSQPChainPolicy``    optimal control
@@ -14,6 +15,7 @@ name                    object                                      kind
 ``ppo`` / ``sac``       ``eye_gym.agents.rl.load_policy(algo, ...)``        RL (trained agent)
 ``ppo-plan``            ``eye_gym.agents.plan_rl.load_plan_policy``         RL over plans
 ``ppo-bc``              ``eye_gym.agents.rl.load_policy("ppo-bc")``         RL from a teacher
+``ppo-noise``           ``eye_gym.agents.rl.load_policy("ppo-noise")``      RL under motor noise
 ======================  ==========================================  ===================
 
 ``ppo-plan`` (kind ``"rl-plan"``) is trained on BioEyePlan-v0 (one whole open-loop plan per
@@ -63,6 +65,9 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
                "the paper's linearised model + QP over durations (Section V-A, Alg. 1)"),
     PolicySpec("minvar-qp", "eye_gym.agents.minvar_qp", "MinVarQPPolicy", "optimal-control",
                "linear-qp on the expected cost under the env's motor_noise", default=False),
+    PolicySpec("minvar-sqp", "eye_gym.agents.minvar_sqp", "MinVarSQPPolicy", "optimal-control",
+               "plant-sqp on the sample-average expected cost under the env's motor_noise "
+               "(~10-20 s per saccade)", default=False),
     PolicySpec("narx-sqp", "eye_gym.agents.narx_sqp", "NarxSQPPolicy", "optimal-control",
                "the paper's NARX network model + SQP (Section V-B; ~2 s per saccade on one "
                "core, so not in the default list)", default=False),
@@ -85,6 +90,9 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
                "per saccade"),
     PolicySpec("ppo-bc", "eye_gym.agents.rl", "load_policy", "rl-teacher",
                "PPO initialised by behaviour cloning of linear-qp, fine-tuned on the exact cost"),
+    PolicySpec("ppo-noise", "eye_gym.agents.rl", "load_policy", "rl",
+               "the shipped PPO fine-tuned under motor_noise='human' (closed loop against the "
+               "noise; for noisy evaluations)", default=False),
     PolicySpec("zero", "eye_gym.agents.base", "ZeroPolicy", "baseline", "holds the pretension"),
     PolicySpec("random", "eye_gym.agents.base", "RandomPolicy", "baseline",
                "uniform random actions"),
@@ -94,7 +102,8 @@ DEFAULT_POLICIES: tuple[str, ...] = tuple(n for n, s in POLICIES.items() if s.de
 """What ``evaluate.py`` runs without ``--policies`` (unavailable ones are skipped). ``plant-sqp``
 is in it (~1.6 s of CPU per saccade, the default run's 48 saccades in about 40 s on two worker
 processes), so every default run reports each policy's optimality gap. ``narx-sqp`` (~2-10 s per
-saccade), ``minvar-qp`` (meaningful with ``motor_noise`` only), ``plant-sqp-chain`` and
+saccade), ``minvar-qp``, ``minvar-sqp`` and ``ppo-noise`` (meaningful with ``motor_noise``
+only), ``plant-sqp-chain`` and
 ``plant-mpc`` are asked for by name."""
 
 

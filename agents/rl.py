@@ -36,7 +36,7 @@ from eye_gym.envs.layout import OBS
 
 ENV_ID = "BioEye-v1"
 ALGO_NAMES: tuple[str, ...] = ("ppo", "sac")
-AGENT_ALGOS: dict[str, str] = {"ppo": "ppo", "sac": "sac", "ppo-bc": "ppo"}
+AGENT_ALGOS: dict[str, str] = {"ppo": "ppo", "sac": "sac", "ppo-bc": "ppo", "ppo-noise": "ppo"}
 """Shipped BioEye-v1 agent name -> its SB3 algorithm; the agent lives in
 ``eye_gym/data/agents/<name>`` (``ppo-bc``: PPO initialised by behaviour cloning of linear-qp,
 ``train.py bc``, docs/rl_bc.md)."""

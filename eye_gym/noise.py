@@ -87,3 +87,17 @@ def played_command(u, u_hold, z, u_max):
     for m in range(u.shape[0]):
         v = u[m] + abs(u[m] - u_hold[m]) * z[m]
         z[m] = 0.0 if v < 0.0 else (u_max if v > u_max else v)
+
+
+@njit(cache=True, inline="always")
+def played_command_derivative(u: float, u_hold: float, z: float, u_max: float) -> tuple:
+    """(played command, d played / d issued) of one motor: the scalar :func:`played_command`
+    and its derivative ``1 + sign(u - u_hold) z`` inside the bounds, 0 where the clip is
+    active (one-sided at ``u = u_hold``: the right derivative, sign(0) = 0)."""
+    v = u + abs(u - u_hold) * z
+    if v < 0.0:
+        return 0.0, 0.0
+    if v > u_max:
+        return u_max, 0.0
+    d = u - u_hold
+    return v, 1.0 + (z if d > 0.0 else (-z if d < 0.0 else 0.0))

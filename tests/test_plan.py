@@ -17,7 +17,14 @@ from gymnasium.vector import AutoresetMode
 import eye_gym
 from eye_gym.agents.base import OpenLoopPolicy
 from eye_gym.envs.bioeye import BioEyeEnv
-from eye_gym.envs.plan import PLAN_OBS, BioEyePlanEnv
+from eye_gym.envs.plan import (
+    MAIN_SEQUENCE_MS,
+    PLAN_OBS,
+    BioEyePlanEnv,
+    listing_coordinates,
+    plan_amplitude_deg,
+    plan_observation,
+)
 from eye_gym.envs.plan_vector import BioEyePlanVectorEnv
 from eye_gym.evaluation import run_saccade, run_set
 from eye_gym.saccade_sets import paper_set
@@ -37,7 +44,8 @@ class _PlayAction(OpenLoopPolicy):
         self.basis, self.action = basis, action
 
     def plan(self, env) -> np.ndarray:
-        return self.basis.commands(self.action, env.u_hold, env.u_max)[0]
+        obs = plan_observation(listing_coordinates(env.start_state.quat), env.goal_rotvec[1:3])
+        return self.basis.commands(self.action, env.u_hold, env.u_max, obs)[0]
 
 
 def test_registration_and_checkers():
@@ -77,13 +85,14 @@ def test_registration_and_checkers():
         env.reset(options={"start": "chain"})
 
 
-@pytest.mark.parametrize("start, cost", [("zero", "default"), ((12.0, -8.0), "default"),
-                                         ((12.0, -8.0), "gaze-2d-fixation")])
-def test_reward_is_minus_J_of_the_same_commands(start, cost):
+@pytest.mark.parametrize("start, cost, prior", [
+    ("zero", "default", "range"), ((12.0, -8.0), "default", "range"),
+    ((12.0, -8.0), "gaze-2d-fixation", "range"), ((12.0, -8.0), "default", "main-sequence")])
+def test_reward_is_minus_J_of_the_same_commands(start, cost, prior):
     """The plan env's reward equals -J of its commands played by the episode runner on a
     BioEye env (the same start, goal, pretension and cost, the fixation term included):
     measured |difference| <= 1.4e-14 (summation order), at J of 1-30."""
-    env = BioEyePlanEnv(cost=cost)
+    env = BioEyePlanEnv(cost=cost, plan_duration_prior=prior)
     rng = np.random.default_rng(1)
     for goal in ((22.6, 0.0), (-8.0, 15.0)):
         action = rng.uniform(-0.3, 0.3, 19).astype(np.float32)
@@ -106,7 +115,8 @@ def test_reward_is_minus_J_of_the_same_commands(start, cost):
 def test_batched_equals_single_bit_for_bit(mode, noise):
     """N single envs seeded seed + i == the batched env seeded seed, over several plans of the
     start mixture (continuous starts included), with and without motor noise."""
-    n, kw = 6, dict(MIX, motor_noise=noise, cost="gaze-2d-fixation" if noise else "default")
+    n, kw = 6, dict(MIX, motor_noise=noise, cost="gaze-2d-fixation" if noise else "default",
+                    plan_duration_prior="main-sequence" if noise else "range")
     venv = BioEyePlanVectorEnv(n, mode, **kw)
     singles = [BioEyePlanEnv(**kw) for _ in range(n)]
     obs = venv.reset(seed=5)[0]
@@ -132,6 +142,36 @@ def test_batched_equals_single_bit_for_bit(mode, noise):
             assert not term.any() and not rew.any()
         assert np.array_equal(obs, np.stack([e.reset()[0] for e in singles]))
     assert modes == {"zero", "random", "continuous"}
+
+
+def test_main_sequence_duration_prior():
+    """Under plan_duration_prior="main-sequence", action 0 = 0 plans the human main-sequence
+    duration 2.2 A + 21 ms of the observed amplitude, +/-1 twice / half of it (clipped to the
+    range); the amplitude read from the observation is the start-goal angle."""
+    env = BioEyePlanEnv(plan_duration_prior="main-sequence", **MIX)
+    a_ms, b_ms = MAIN_SEQUENCE_MS
+    for seed in range(6):
+        obs, _ = env.reset(seed=seed)
+        A = float(plan_amplitude_deg(obs)[0])
+        eye = env.eye
+        from eye_gym import rotations as rot
+
+        A_true = float(rot.angle_between_deg(rot.gaze_direction(eye.start_state.quat),
+                                             rot.azel_to_gaze(*eye.goal_azel)))
+        assert abs(A - A_true) < 0.05  # measured <= 0.02 deg (start torsion, float32 obs)
+        for a0, f in ((0.0, 1.0), (1.0, 2.0), (-1.0, 0.5)):
+            act = np.zeros(19, np.float32)
+            act[0] = a0
+            T = float(env.basis.planned_duration_ms(act, obs))
+            assert T == pytest.approx(np.clip((a_ms * A + b_ms) * f, 15.0, 180.0), rel=1e-12)
+        act = env.basis.actions_of_weights(60.0, np.zeros((3, 6)), obs)
+        assert float(env.basis.planned_duration_ms(act, obs)) == pytest.approx(60.0, rel=1e-6)
+    with pytest.raises(ValueError, match="needs the plan observations"):
+        env.basis.planned_duration_ms(np.zeros(19))
+    with pytest.raises(ValueError, match="plan_duration_prior"):
+        BioEyePlanEnv(plan_duration_prior="fast")
+    # the default mapping is unchanged: linear over the range, no observation needed
+    assert float(BioEyePlanEnv().basis.planned_duration_ms(np.zeros(19))) == 97.5
 
 
 def test_observation_varies_over_the_start_mixture():

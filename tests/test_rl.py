@@ -138,11 +138,12 @@ def test_save_load_round_trip(tmp_path: Path):
     np.testing.assert_allclose(np.stack([pol2.act(o) for o in obs]), got, atol=0)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "ppo-bc"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "ppo-bc", "ppo-noise"])
 def test_shipped_agent_regression(algo: str):
     """Each shipped agent's mean J on fixed goals stays within 5 % of the value measured when
-    it was shipped (metadata ``regression_J``: PPO 0.9614, SAC 1.4547, ppo-bc 1.6761 on 6
-    goals); the policy is deterministic, so any change of env, cost or loader shows here."""
+    it was shipped (metadata ``regression_J``: PPO 0.9614, SAC 1.4547, ppo-bc 1.6761, ppo-noise
+    0.9652 on 6 goals, noise-free env); the policy is deterministic, so any change of env, cost
+    or loader shows here."""
     pol = load_policy(algo)
     meta = pol.metadata
     for key in ("command", "seed", "num_timesteps", "eye_gym_version", "cost_params",

@@ -45,7 +45,9 @@ from eye_gym.noise import HUMAN_MOTOR_NOISE, motor_noise_coefficient
 from eye_gym.saccade_sets import paper_set
 
 SEED0 = 12_000
-CONTROLLERS = ("linear-qp", "minvar-qp")
+CONTROLLERS = ("linear-qp", "minvar-qp", "plant-sqp", "minvar-sqp", "ppo", "ppo-noise")
+"""The controllers of the default run: the open-loop planners without and with the noise in their
+cost (linear model, true plant), and the closed-loop PPO trained without and under the noise."""
 HUMAN_SCATTER_PCT = 5.5
 """Human endpoint scatter used for the "human" calibration: SD of saccade size = 5-6% of the
 target eccentricity (Kowler & Blaser 1995, Vision Res 35:1741; literature, not measured here);
@@ -120,7 +122,11 @@ def saccade_stats(recs: Sequence, metrics: Sequence[dict]) -> dict:
 
 def run_controller(name: str, motor_noise: float, repeats: int, saccades=None,
                    keep_records: int = 0) -> tuple[list[dict], list[dict], dict]:
-    """Plan each saccade once (in a noisy env: planners read ``env.motor_noise``) and replay it.
+    """Play each saccade ``repeats`` times in a noisy env.
+
+    An open-loop planner plans once per saccade (in the noisy env: the noise-aware planners read
+    ``env.motor_noise``; the plan does not depend on the draws) and the plan is replayed; a
+    closed-loop policy (the RL agents) acts on every repeat, so it can correct the noise.
 
     Returns:
         (per-saccade stats, all per-repeat metrics, {label: first ``keep_records`` records}).
@@ -130,11 +136,13 @@ def run_controller(name: str, motor_noise: float, repeats: int, saccades=None,
     pol = _policy(name)
     rows, allm, kept = [], [], {}
     for i, s in enumerate(saccades):
-        env.reset(seed=0, options={"goal": s.goal_azel, "start": "zero"})
-        replay = _Replay(name, pol.plan(env))
+        player = pol
+        if isinstance(pol, OpenLoopPolicy):
+            env.reset(seed=0, options={"goal": s.goal_azel, "start": "zero"})
+            player = _Replay(name, pol.plan(env))
         recs, ms = [], []
         for j in range(repeats):
-            rec = run_saccade(env, replay, s.goal_azel, "zero", policy_name=name,
+            rec = run_saccade(env, player, s.goal_azel, "zero", policy_name=name,
                               set_name="paper", sequence="zero", index=i, label=s.label,
                               seed=SEED0 + 1000 * i + j)
             recs.append(rec)
@@ -241,8 +249,12 @@ def fig_endpoints(tables: dict, path: Path) -> Path:
 
 def fig_profiles(kept: dict, path: Path, labels: Sequence[str] = ("R5", "R11.3", "R22.6")) -> Path:
     """Mean +- SD eye speed over the repeats, rightward saccades, per controller."""
-    fig, axes = _new(5 * len(kept), 3.6, 1, len(kept))
-    for ax, (name, recs_by_label) in zip(axes[0], kept.items(), strict=True):
+    ncol = min(3, len(kept))
+    nrow = -(-len(kept) // ncol)
+    fig, axes = _new(5 * ncol, 3.4 * nrow, nrow, ncol)
+    for ax in axes.ravel()[len(kept):]:
+        ax.set_visible(False)
+    for ax, (name, recs_by_label) in zip(axes.ravel(), kept.items(), strict=False):
         for lab in labels:
             recs = recs_by_label.get(lab)
             if not recs:
@@ -282,6 +294,38 @@ def fig_main_sequence(allm: dict, fits: dict, path: Path) -> Path:
 
 # -- report ------------------------------------------------------------------------------------
 
+def compare(rows_all: Sequence[dict], reference: str = "minvar-qp") -> list[dict]:
+    """Mean realised J per controller over saccades x repeats, with a 95% bootstrap interval over
+    the saccades, and its paired gap to ``reference`` (per-saccade mean J, same saccades)."""
+    from eye_gym.analysis.stats import bootstrap_ci, gap_ci
+
+    by = {}
+    for r in rows_all:
+        by.setdefault(r["policy"], {})[r["label"]] = r["J"]
+    ref = by.get(reference)
+    out = []
+    for name, js in by.items():
+        labels = sorted(js)
+        j = np.array([js[k] for k in labels])
+        m, lo, hi = bootstrap_ci((j,), np.mean)
+        row = {"policy": name, "J_mean": m, "J_low": lo, "J_high": hi, "n_saccades": len(j)}
+        if ref is not None and name != reference and all(k in ref for k in labels):
+            g, glo, ghi = gap_ci(j, np.array([ref[k] for k in labels]))
+            row.update(gap_to_reference=g, gap_low=glo, gap_high=ghi, reference=reference)
+        out.append(row)
+    return out
+
+
+def _fmt_compare(rows: Sequence[dict]) -> str:
+    lines = ["  policy         mean J [95% CI]              gap to minvar-qp [95% CI]"]
+    for r in rows:
+        gap = (f"{100 * r['gap_to_reference']:+.1f}% [{100 * r['gap_low']:+.1f}, "
+               f"{100 * r['gap_high']:+.1f}]" if "gap_to_reference" in r else "")
+        lines.append(f"  {r['policy']:<14} {r['J_mean']:.4f} [{r['J_low']:.4f}, "
+                     f"{r['J_high']:.4f}]   {gap}")
+    return "\n".join(lines)
+
+
 def _fmt_rows(rows: Sequence[dict]) -> str:
     head = ("A(deg)", "n", "SDalong%", "SDacross%", "under%", "acc(ms)", "acc/D", "D(ms)",
             "Vpk", "ended", "J")
@@ -312,6 +356,9 @@ def report(summary: dict) -> str:
                 f"  mean endpoint SD along / across: {tr['sd_along_pct_mean']:.2f}% / "
                 f"{tr['sd_across_pct_mean']:.2f}% of amplitude; mean cost J on the plant: "
                 f"{tr['J_mean']:.4f}"]
+    if summary.get("comparison"):
+        out += ["\n== expected cost under the noise (mean realised J over saccades x repeats; "
+                "CI over the 24 saccades) ==", _fmt_compare(summary["comparison"])]
     out.append("\nhuman (literature): endpoint SD 5-6% (Kowler & Blaser 1995); undershoot ~10% "
                "(paper VII-C); acceleration time 20-25 ms, nearly constant (Van Opstal & "
                "Van Gisbergen 1987)")
@@ -322,11 +369,15 @@ def report(summary: dict) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m eye_gym.analysis.noise",
-                                 description="Monte Carlo of linear-qp and minvar-qp under "
-                                             "motor noise")
+                                 description="Monte Carlo of open-loop planners and "
+                                             "closed-loop agents under motor noise")
     ap.add_argument("--repeats", type=int, default=50, help="noisy repeats per saccade")
     ap.add_argument("--noise", default="human", help='motor_noise: a number >= 0 or "human"')
     ap.add_argument("--out", default="docs/results/noise", help="output folder")
+    ap.add_argument("--controllers", nargs="+", default=list(CONTROLLERS),
+                    help=f"policies of eye_gym.agents.registry (default: {' '.join(CONTROLLERS)}"
+                         f"); open-loop ones plan once per saccade, closed-loop ones act on "
+                         f"every repeat")
     ap.add_argument("--calibrate", action="store_true",
                     help="measure linear-qp's scatter at --noise and the coefficient of the "
                          "human level; writes calibration.json")
@@ -341,6 +392,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error(f"argument --noise: {e}")
     if args.calibrate and s <= 0:
         ap.error("argument --noise: --calibrate needs a coefficient > 0")
+    from eye_gym.agents.registry import POLICIES
+
+    bad = [c for c in args.controllers if c not in POLICIES]
+    if bad:
+        ap.error(f"argument --controllers: unknown policy {bad[0]!r}; known: "
+                 f"{', '.join(POLICIES)}")
     if args.repeats < 2:
         ap.error(f"argument --repeats: must be >= 2, got {args.repeats}")
     out = Path(args.out)
@@ -352,7 +409,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         (out / "calibration.json").write_text(json.dumps(cal, indent=1))
         return 0
     tables, allm, kept, rows_all = {}, {}, {}, []
-    for name, level in (("deterministic", 0.0), *((c, s) for c in CONTROLLERS)):
+    for name, level in (("deterministic", 0.0), *((c, s) for c in args.controllers)):
         pol = "linear-qp" if name == "deterministic" else name
         reps = 2 if name == "deterministic" else args.repeats
         rows, ms, kp = run_controller(pol, level, reps, keep_records=20)
@@ -364,7 +421,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         allm[name], kept[name] = ms, kp
         print(f"{name}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     summary = {"motor_noise": s, "repeats": args.repeats, "seed0": SEED0, "tables": tables,
-               "targets": TARGETS, "human": HUMAN, "paper_table_IV": PAPER["table_IV"]}
+               "targets": TARGETS, "human": HUMAN, "paper_table_IV": PAPER["table_IV"],
+               "comparison": compare([r for r in rows_all if r["policy"] != "deterministic"])}
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
     with open(out / "saccades.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows_all[0]))

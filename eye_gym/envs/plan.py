@@ -11,6 +11,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
+from eye_gym import rotations as rot
 from eye_gym.cost import REWARD_TERMS
 from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.bioeye import BioEyeEnv, command_to_action, real_arg
@@ -60,6 +61,26 @@ def plan_observation(start_yz: np.ndarray, goal_yz: np.ndarray) -> np.ndarray:
     return np.clip(out, -1.0, 1.0).astype(np.float32)
 
 
+DURATION_PRIORS = ("range", "main-sequence")
+"""How action 0 sets the planned duration T_p (:class:`PlanBasis`)."""
+
+MAIN_SEQUENCE_MS = (2.2, 21.0)
+"""(a ms/deg, b ms) of the human main sequence D = a A + b (Carpenter 1988, the value the
+paper's introduction and :data:`eye_gym.analysis.tables.PAPER` quote): the centre of T_p under
+the ``"main-sequence"`` duration prior. A physiological prior, not an optimal controller's fit."""
+
+
+def plan_amplitude_deg(obs: np.ndarray) -> np.ndarray:
+    """Saccade amplitudes (N,) deg of plan observations (N, 4): the angle between the gaze of
+    the start (0, r_y, r_z) and of the goal (0, G_y, G_z) (rotation vectors, rad/2)."""
+    o = np.asarray(obs, float).reshape(-1, PLAN_OBS_SIZE)
+    zero = np.zeros((o.shape[0], 1))
+    qs = rot.rotvec_to_quat(np.concatenate([zero, o[:, PLAN_OBS["start_listing"]]], axis=1))
+    qg = rot.rotvec_to_quat(np.concatenate([zero, o[:, PLAN_OBS["goal"]]], axis=1))
+    return np.asarray(rot.angle_between_deg(rot.gaze_direction(qs), rot.gaze_direction(qg)),
+                      float).reshape(-1)
+
+
 @dataclass(frozen=True)
 class PlanBasis:
     """The plan parametrisation: action in [-1, 1]^(1 + 6 n) -> motor commands (rad).
@@ -68,7 +89,11 @@ class PlanBasis:
     LR, IO, SO), block j for Gaussian j (the last one is the step the eye holds after the
     saccade).
 
-    - ``T_p = T_lo + (a_0 + 1) / 2 (T_hi - T_lo)`` ms, in samples ``tau = T_p / dt``;
+    - ``T_p = T_lo + (a_0 + 1) / 2 (T_hi - T_lo)`` ms (duration prior ``"range"``), or
+      ``T_p = clip((a A + b) 2^a_0, T_lo, T_hi)`` ms (``"main-sequence"``: A the saccade
+      amplitude of the plan observation, (a, b) = :data:`MAIN_SEQUENCE_MS`, so action 0 = 0
+      plans the human main-sequence duration and +/-1 twice or half of it); in samples
+      ``tau = T_p / dt``;
     - centres ``c_j = -1 + j (tau + 1) / n`` samples (j = 0..n): ``c_0 = -1`` is an anchor at
       the held command u_{-1} (weight 0, so the plan starts smoothly from the pretension),
       ``c_n = tau`` the end of the planned movement; width ``h = width (tau + 1) / n``;
@@ -83,6 +108,8 @@ class PlanBasis:
         n_basis: Gaussians per motor (n).
         width: width h over the centre spacing.
         duration_ms: (T_lo, T_hi) ms, the range of T_p.
+        duration_prior: :data:`DURATION_PRIORS` (``"range"``: T_p linear in a_0 over the
+            range; ``"main-sequence"``: relative to the amplitude's main-sequence duration).
         weight_max_rad: weight of action +/-1 (rad).
         dt_ms: control period (ms).
         n_samples: K, commands per plan.
@@ -94,16 +121,32 @@ class PlanBasis:
     weight_max_rad: float = 4.0
     dt_ms: float = 3.0
     n_samples: int = 75
+    duration_prior: str = "range"
 
     @property
     def action_dim(self) -> int:
         return 1 + 6 * self.n_basis
 
-    def planned_duration_ms(self, actions: np.ndarray) -> np.ndarray:
-        """T_p (ms) of actions (N, d)."""
+    def _centre_ms(self, obs: np.ndarray | None, n: int) -> np.ndarray:
+        if obs is None:
+            raise ValueError("the 'main-sequence' duration prior needs the plan observations "
+                             "(obs=) to read the saccade amplitude")
+        A = plan_amplitude_deg(obs)
+        if A.shape[0] != n:
+            raise ValueError(f"obs must have one row per action ({n}), got {A.shape[0]}")
+        a, b = MAIN_SEQUENCE_MS
+        return a * A + b
+
+    def planned_duration_ms(self, actions: np.ndarray, obs: np.ndarray | None = None
+                            ) -> np.ndarray:
+        """T_p (ms) of actions (N, d) (or (d,)); ``obs`` (N, 4): the plan observations, which
+        the ``"main-sequence"`` prior needs."""
         a0 = np.clip(np.asarray(actions, float)[..., 0], -1.0, 1.0)
         lo, hi = self.duration_ms
-        return lo + 0.5 * (a0 + 1.0) * (hi - lo)
+        if self.duration_prior == "range":
+            return lo + 0.5 * (a0 + 1.0) * (hi - lo)
+        c = self._centre_ms(obs, int(np.size(a0)))
+        return np.clip(c.reshape(np.shape(a0)) * np.exp2(a0), lo, hi)
 
     def basis(self, duration_ms: np.ndarray) -> np.ndarray:
         """phi_j(k) (N, n, K) for j = 1..n of planned durations (N,) ms."""
@@ -125,21 +168,28 @@ class PlanBasis:
             total = total + e[:, j]
         return e[:, 1:] / total[:, None, :]
 
-    def commands(self, actions: np.ndarray, u_hold: np.ndarray, u_max: float) -> np.ndarray:
-        """Motor commands (N, K, 6) rad of actions (N, d) from pretensions (N, 6) rad."""
+    def commands(self, actions: np.ndarray, u_hold: np.ndarray, u_max: float,
+                 obs: np.ndarray | None = None) -> np.ndarray:
+        """Motor commands (N, K, 6) rad of actions (N, d) from pretensions (N, 6) rad (``obs``:
+        the plan observations (N, 4), needed by the ``"main-sequence"`` prior)."""
         a = np.clip(np.asarray(actions, float).reshape(-1, self.action_dim), -1.0, 1.0)
         uh = np.asarray(u_hold, float).reshape(-1, 6)
-        phi = self.basis(self.planned_duration_ms(a))
+        phi = self.basis(self.planned_duration_ms(a, obs))
         w = self.weight_max_rad * a[:, 1:].reshape(-1, self.n_basis, 6)
         u = np.repeat(uh[:, None, :], self.n_samples, axis=1)
         for j in range(self.n_basis):
             u = u + phi[:, j, :, None] * w[:, j, None, :]
         return np.clip(u, 0.0, u_max)
 
-    def actions_of_weights(self, duration_ms: float, weights_rad: np.ndarray) -> np.ndarray:
-        """The action (d,) of a planned duration (ms) and weights (n, 6) rad (clipped)."""
+    def actions_of_weights(self, duration_ms: float, weights_rad: np.ndarray,
+                           obs: np.ndarray | None = None) -> np.ndarray:
+        """The action (d,) of a planned duration (ms) and weights (n, 6) rad (clipped; ``obs``
+        (4,): the plan observation, for the ``"main-sequence"`` prior)."""
         lo, hi = self.duration_ms
-        a0 = 2.0 * (float(duration_ms) - lo) / (hi - lo) - 1.0
+        if self.duration_prior == "range":
+            a0 = 2.0 * (float(duration_ms) - lo) / (hi - lo) - 1.0
+        else:
+            a0 = float(np.log2(float(duration_ms) / self._centre_ms(obs, 1)[0]))
         w = np.asarray(weights_rad, float).reshape(self.n_basis * 6) / self.weight_max_rad
         return np.clip(np.r_[a0, w], -1.0, 1.0).astype(np.float32)
 
@@ -197,10 +247,13 @@ class BioEyePlanEnv(gym.Env, EzPickle):
 
     | index | meaning | mapping | unit |
     |---|---|---|---|
-    | 0 | planned duration T_p | ``T_lo + (a + 1) / 2 (T_hi - T_lo)``, default 15-180 | ms |
+    | 0 | planned duration T_p | ``T_lo + (a + 1) / 2 (T_hi - T_lo)``, default 15-180 (*) | ms |
     | 1-6 | weights of Gaussian 1 (pulse), IR..SO | ``weight_max_rad * a``, default +/-4 | rad |
     | 7-12 | weights of Gaussian 2 (brake) | as above | rad |
     | 13-18 | weights of Gaussian 3 (step, held at the end) | as above | rad |
+
+    (*) With ``plan_duration_prior="main-sequence"``: ``clip((2.2 A + 21) 2^a, T_lo, T_hi)``,
+    A the saccade amplitude (deg) read from the observation.
 
     Command ``u_k = clip(u_hold + sum_j w_j phi_j(k), 0, u_max)`` for the T_max + W control
     samples of the episode (``u_hold`` the start's pretension, Eq. 22); they are played as
@@ -256,12 +309,13 @@ class BioEyePlanEnv(gym.Env, EzPickle):
     | ``plan_duration_ms`` | (15, 180) | range of T_p (ms), 0 < low < high <= T_max |
     | ``weight_max_rad`` | 4 | weight of action +/-1 (rad), in (0, 100] |
     | ``render_mode`` | None | must be None (render a BioEyeEnv instead) |
+    | ``plan_duration_prior`` | "range" | action 0's T_p mapping, :data:`DURATION_PRIORS` (*) |
 
     A pickled or deep-copied plan env is rebuilt from these arguments (``EzPickle``): the
     carried end of a "continuous" start and the generator state do not travel with it.
 
     ## Version History
-    - v0: initial release.
+    - v0: initial release (``plan_duration_prior`` added later, default unchanged).
     """
 
     metadata = {"render_modes": []}
@@ -271,9 +325,12 @@ class BioEyePlanEnv(gym.Env, EzPickle):
                  n_basis: int = 3, basis_width: float = 0.7,
                  plan_duration_ms: tuple[float, float] = (15.0, 180.0),
                  weight_max_rad: float = 4.0, render_mode: str | None = None,
-                 **kwargs: Any) -> None:
+                 plan_duration_prior: str = "range", **kwargs: Any) -> None:
         EzPickle.__init__(self, start_mode, start_mix, n_basis, basis_width, plan_duration_ms,
-                          weight_max_rad, render_mode, **kwargs)
+                          weight_max_rad, render_mode, plan_duration_prior, **kwargs)
+        if not isinstance(plan_duration_prior, str) or plan_duration_prior not in DURATION_PRIORS:
+            raise ValueError(f"plan_duration_prior must be one of {DURATION_PRIORS}, got "
+                             f"{plan_duration_prior!r}")
         if not isinstance(start_mode, str) or start_mode not in PLAN_START_MODES:
             raise ValueError(f"start_mode must be one of {PLAN_START_MODES}, got {start_mode!r}")
         if render_mode is not None:
@@ -302,7 +359,8 @@ class BioEyePlanEnv(gym.Env, EzPickle):
         lo = real_arg("plan_duration_ms low", lo, allowed, lambda v: 0 < v < t_max_ms)
         hi = real_arg("plan_duration_ms high", hi, allowed, lambda v: lo < v <= t_max_ms)
         self.basis = PlanBasis(int(n_basis), width, (lo, hi), w_max, self.control_dt_ms,
-                               self.cost.t_max_steps(self.control_dt_ms) + self.cost.window)
+                               self.cost.t_max_steps(self.control_dt_ms) + self.cost.window,
+                               plan_duration_prior)
         self.action_space = spaces.Box(-1.0, 1.0, (self.basis.action_dim,), np.float32)
         lows = np.concatenate([np.full(en.size, en.low) for en in PLAN_OBS_ENTRIES])
         highs = np.concatenate([np.full(en.size, en.high) for en in PLAN_OBS_ENTRIES])
@@ -323,7 +381,7 @@ class BioEyePlanEnv(gym.Env, EzPickle):
         """The BioEye actions (K, 6) float32 that play ``action``'s plan from this episode's
         start (K = T_max + W control samples)."""
         uh = self.eye.u_hold
-        u = self.basis.commands(action, uh, self.u_max)[0]
+        u = self.basis.commands(action, uh, self.u_max, self._obs)[0]
         return command_to_action(u, uh, self.u_max)
 
     # -- Gymnasium API -----------------------------------------------------------------------
@@ -355,6 +413,7 @@ class BioEyePlanEnv(gym.Env, EzPickle):
         if a.dtype.kind not in "biuf" or not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite real numbers in [-1, 1], got {a.tolist()}")
         actions = self.plan_actions(a)
+        T_p = float(self.basis.planned_duration_ms(a, self._obs))
         terms = dict.fromkeys(REWARD_TERMS, 0.0)
         total = 0.0
         info: dict = {}
@@ -376,7 +435,7 @@ class BioEyePlanEnv(gym.Env, EzPickle):
                "gaze_error_deg": info["gaze_error_deg"],
                "is_success": info["is_success"], "saccade_end_ms": info["saccade_end_ms"],
                "saccade_ended": info["saccade_ended"],
-               "planned_duration_ms": float(self.basis.planned_duration_ms(a)),
+               "planned_duration_ms": T_p,
                "n_steps": n, **self._reset_info}
         return self._obs.copy(), float(total), True, False, out
 

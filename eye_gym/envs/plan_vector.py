@@ -151,7 +151,8 @@ class BioEyePlanVectorEnv(VectorEnv):
         N, rows = self.num_envs, self.rows
         WS = rows.WS
         uh = WS[:, EK.W_UH:EK.W_UH + 6].copy()
-        acts = command_to_action(self.basis.commands(a, uh, self.u_max), uh[:, None, :],
+        obs = self._obs.copy()  # the plans' observations (the main-sequence prior reads them)
+        acts = command_to_action(self.basis.commands(a, uh, self.u_max, obs), uh[:, None, :],
                                  self.u_max)
         total = np.zeros(N)
         terms = np.zeros((N, len(REWARD_TERMS)))
@@ -186,7 +187,7 @@ class BioEyePlanVectorEnv(VectorEnv):
                 **{f"reward_{t}": terms[:, j] for j, t in enumerate(REWARD_TERMS)},
                 "gaze_error_deg": err, "is_success": ok, "saccade_end_ms": sacc_end,
                 "saccade_ended": np.ones(N, np.bool_),
-                "planned_duration_ms": self.basis.planned_duration_ms(a),
+                "planned_duration_ms": self.basis.planned_duration_ms(a, obs),
                 "n_steps": n_steps, "start_fallback": self.rows.start_fallback,
                 "start_mode": self._modes.astype(str)}
         ones = np.ones(N, np.bool_)
