@@ -48,6 +48,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from scipy.optimize import minimize
 
 from eye_gym import rotations as rot
 from eye_gym.agents.base import OpenLoopPolicy, SaccadePolicy
@@ -63,7 +64,12 @@ from eye_gym.agents.sqp_common import (
     true_cost,
 )
 from eye_gym.cost import CostParams, CostTerms, duration_cost, get_cost
-from eye_gym.plant.adjoint import check_integrator, cost_terms_grad
+from eye_gym.plant.adjoint import (
+    check_integrator,
+    cost_terms_grad,
+    dead_zone_barrier_grad,
+    dead_zone_stage_values,
+)
 
 __all__ = ["PlantMPCPolicy", "PlantProblem", "PlantSQPPolicy", "PlantSQPChainPolicy",
            "FAST_SEARCH", "env_episode_state", "optimal_plan", "true_cost"]
@@ -223,7 +229,7 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
              raw_polish: bool = True, max_walk: int = 6, walk_radius: int = 2, walkers: int = 2,
              restarts: int = 1, scan_stop: float | None = 0.02,
              walk_solves: tuple[str, ...] = WALK_SOLVES, maxls: int = 5,
-             polish_method: str | None = None,
+             polish_method: str | None = None, branch_polish: int = 1,
              durations: list[int] | None = None, seed: int = 0) -> dict:
     """Alg. 1 with multi-start on ``prob``; returns the best plan by true cost and a log.
 
@@ -265,6 +271,9 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
             saccade, no J worse than the committed results by more than 1.3e-5;
             ``benchmarks/check_plant_sqp.py``).
         polish_method: inner method of step 3 (default ``method``).
+        branch_polish: step 4, the ``branch_polish`` best plans (by true cost, distinct planning
+            durations) re-solved per sample inside their dead-zone branch
+            (:func:`dead_zone_polish`; 0: off).
         durations: planning durations (samples from the state) instead of the grid.
         seed: generator of the ``"jitter"`` starts.
 
@@ -414,6 +423,22 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
                 if step is None:
                     break
                 Jc, Tc, Uc = step
+    # 4. the optima end with the eye caught by the dead zone in the accuracy window, on the
+    # edge of the capture (where J jumps up by ~1e-4): L-BFGS-B stalls there; re-solve the best
+    # plans inside their dead-zone branch (a log barrier on the capture margins)
+    if branch_polish > 0:
+        ranked = sorted(((e["J_true"], e["T_plan"], i) for i, e in enumerate(log)
+                         if e["T_plan"] is not None), key=lambda r: r[0])
+        picked: list[tuple[int, int]] = []
+        for _, Tp, i in ranked:
+            if all(Tp != t for t, _ in picked):
+                picked.append((Tp, i))
+            if len(picked) >= branch_polish:
+                break
+        for Tp, i in picked:
+            U0 = resample_commands(np.clip(plans[i], 0.0, prob.u_max), Tp + W)
+            U, info = dead_zone_polish(prob, U0, Tp)
+            consider(f"branch T={Tp}", "polish", U, Tp, info)
     kinds = [k for k in ("scan", *starts) if k in reached]
     vals = np.array([reached[k] for k in kinds])
     multistart = {"per_start": {k: float(reached[k]) for k in kinds},
@@ -424,6 +449,97 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
     return {"commands": best["U"], "J": float(best["J"]), "T": int(best["T"]),
             "source": best["source"], "cost": best["cost"].to_dict(), "log": log,
             "multistart": multistart, "seconds": time.perf_counter() - t0}
+
+
+def _branch_rows(prob: PlantProblem, U: np.ndarray, frac: float, delta: float):
+    """Barrier rows (step, stage, component, a, b) of :func:`dead_zone_polish`: every RK4 stage
+    whose dead-zone test is within ``frac`` of a threshold keeps its branch (in: each component
+    near its threshold stays below it; out: the component furthest out stays out)."""
+    pp = prob.plant.params
+    n_steps = len(U) * prob.n_ms
+    V = dead_zone_stage_values(prob.P, prob.nsub, prob.n_ms, prob.s0,
+                               np.ascontiguousarray(U, float), n_steps)
+    thr = np.r_[[pp.deadzone_omega] * 3, [pp.deadzone_torque] * 3]
+    ratio = np.abs(V) / thr
+    inside = (ratio < 1.0).all(-1)
+    rows = []
+    if not pp.deadzone:
+        return rows
+    for p, st in np.argwhere(inside):
+        for c in np.nonzero(ratio[p, st] > 1.0 - frac)[0]:
+            # the margin starts positive: half way to the wall where it is nearer than delta
+            b = min(thr[c] * (1.0 - delta), 0.5 * (thr[c] + abs(V[p, st, c])))
+            rows.append((p, st, c, -1.0, b))
+    for p, st in np.argwhere(~inside):
+        c = int(np.argmax(ratio[p, st]))
+        if ratio[p, st, c] < 1.0 + frac:
+            b = -max(thr[c] * (1.0 + delta), 0.5 * (thr[c] + abs(V[p, st, c])))
+            rows.append((p, st, c, 1.0, b))
+    return rows
+
+
+def dead_zone_polish(prob: PlantProblem, U: np.ndarray, T: int, mus=(1e-7,),
+                     maxiter: int = 100, frac: float = 1.0, delta: float = 1e-6):
+    """The fixed-T problem re-solved per sample inside the plan's dead-zone branch.
+
+    Why: the optima end with the eye caught by the static-friction dead zone in the accuracy
+    window (torque 0 while every |omega_i| < omega_dz and |tau_i| < tau_dz), and the cheapest
+    capture has a torque component just under tau_dz. Past it the eye is not caught and J jumps
+    up (by ~1e-4); the gradient of the captured branch points across that wall, so L-BFGS-B's
+    line searches fail there ("ABNORMAL") a few iterations into each solve. Here the branch of
+    every RK4 stage near a dead-zone threshold is kept by a log barrier on its margin
+    (:func:`eye_gym.plant.adjoint.dead_zone_barrier_grad`, exact gradient), lowered in steps
+    ``mus``; inside one branch the cost is continuous, so L-BFGS-B converges along the wall.
+
+    Args:
+        U: plan (T + W, 6) rad; T: planning duration (samples).
+        mus: barrier weights, one L-BFGS-B solve (``maxiter``) each. On RD22.6 and held10
+            (zero start) one solve at 1e-7 reached lower J than 1e-6, 1e-6 then 1e-7, or 1e-5
+            then 1e-7 (100 iterations in all; ``benchmarks/check_plant_sqp.py``).
+        frac: stages of the dead zone keep every component within this fraction below its
+            threshold (1: all six; 0.5 let an unguarded component cross its wall), stages
+            outside it the component furthest out where that is within 1 + frac of it.
+        delta: relative distance from the thresholds that the margins keep (rounding).
+
+    Returns:
+        (U, info): the plan with the lowest fixed-T cost found (``U`` itself when nothing is
+        lower) and a log entry (``J_plan``, ``J_init``, ``nit``, ``seconds``, ``rows``).
+    """
+    t0 = time.perf_counter()
+    fg = prob.fun_grad(T)
+    K, u_max = len(U), prob.u_max
+    U = np.clip(np.asarray(U, float), 0.0, u_max)
+    J0 = fg(U)[0]
+    best_U, best_J = U, J0
+    nit, n_rows = 0, 0
+    for mu in mus:
+        rows = _branch_rows(prob, best_U, frac, delta)
+        n_rows = max(n_rows, len(rows))
+        if not rows:
+            break
+        arr = np.array(rows, float)
+        steps, stages, comps = (arr[:, j].astype(np.int64) for j in range(3))
+        a, b = arr[:, 3].copy(), arr[:, 4].copy()
+
+        def F(x, steps=steps, stages=stages, comps=comps, a=a, b=b, mu=mu):
+            nonlocal best_U, best_J
+            X = x.reshape(K, 6)
+            Bv, _, GB = dead_zone_barrier_grad(prob.P, prob.nsub, prob.n_ms, prob.s0, X,
+                                               steps, stages, comps, a, b, mu, True)
+            if not np.isfinite(Bv):  # across a wall: reject the step
+                return 1e3, np.zeros_like(x)
+            J, G = fg(X)
+            if J < best_J:
+                best_U, best_J = X.copy(), J
+            return J + Bv, (G + GB).ravel()
+
+        res = minimize(F, best_U.ravel(), jac=True, method="L-BFGS-B",
+                       bounds=[(0.0, u_max)] * (K * 6),
+                       options={"maxiter": int(maxiter), "ftol": 1e-15, "gtol": 1e-12,
+                                "maxls": 20})
+        nit += int(res.nit)
+    return best_U, {"J_plan": float(best_J), "J_init": float(J0), "nit": nit,
+                    "rows": n_rows, "seconds": round(time.perf_counter() - t0, 4)}
 
 
 def _warm_plans(env, names: tuple[str, ...], cache: dict, notes: dict):
@@ -572,9 +688,10 @@ class PlantMPCPolicy(SaccadePolicy):
     the plan plays on.
 
     The re-plan solves at the remaining planning duration and its neighbours (per-sample
-    commands, ``replan`` overrides the :func:`optimise` arguments). The model is the env's own
-    plant, so without disturbances the re-plans can only lower the cost still to pay; the policy
-    exists as the template for disturbed or learned-model use and for DAgger-style teachers.
+    commands, no dead-zone polish: ``replan`` overrides the :func:`optimise` arguments). The
+    model is the env's own plant, so without disturbances the re-plans can only lower the cost
+    still to pay; the policy exists as the template for disturbed or learned-model use and for
+    DAgger-style teachers.
     ``plan_info`` records every re-plan's J before (shifted plan) and after, and the time per
     control step.
 
@@ -595,6 +712,7 @@ class PlantMPCPolicy(SaccadePolicy):
         self.every = int(every)
         self._first = PlantSQPPolicy(warm_policies=warm_policies, **search)
         self.replan = {"starts": (), "refine": 0, "polish": 1, "max_walk": 2, "maxiter": 100,
+                       "branch_polish": 0,
                        **(replan or {})}
         self.plan_info: dict = {}
         self._env = None

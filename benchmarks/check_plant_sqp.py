@@ -2,11 +2,13 @@
 
     PYTHONPATH=. python benchmarks/check_plant_sqp.py [--sets paper heldout]
         [--sequences zero continuous] [--limit N] [--policy plant-sqp] [--search JSON]
-        [--csv out.csv]
+        [--csv out.csv] [--committed fa571f1] [--per-saccade]
 
 Plays ``--policy`` through the episode runner (:func:`eye_gym.evaluation.run_set`) on the
 sets and sequences, and compares each saccade's J with the row of the same policy name (default
-``plant-sqp``), set, sequence and index in ``docs/results/saccades.csv``. Prints per group: the
+``plant-sqp``), set, sequence and index in ``docs/results/saccades.csv`` (or that file at the
+git revision ``--committed``, e.g. ``fa571f1``: the finite-difference plant-sqp that issue 11's
+target refers to). Prints per group: the
 mean old and new J, the mean and largest change, how many saccades are worse by more than
 ``--tol`` (1e-4), the planning time per saccade with linear-qp's on the same saccades (the
 anchor, same run) and the spread of the multi-start optima (per saccade: worst and median minus
@@ -23,8 +25,10 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -41,12 +45,18 @@ from eye_gym.saccade_sets import get_set  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def committed(path: Path, policy: str) -> dict:
+def committed(path: Path, policy: str, rev: str = "") -> dict:
+    """J per (set, sequence, index) of ``policy`` in the results csv (at git revision ``rev``)."""
+    if rev:
+        rel = path.relative_to(ROOT).as_posix()
+        text = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{rel}"], check=True,
+                              capture_output=True, text=True).stdout
+    else:
+        text = path.read_text()
     out = {}
-    with open(path) as f:
-        for r in csv.DictReader(f):
-            if r["policy"] == policy:
-                out[(r["set"], r["sequence"], int(r["index"]))] = float(r["J"])
+    for r in csv.DictReader(io.StringIO(text)):
+        if r["policy"] == policy:
+            out[(r["set"], r["sequence"], int(r["index"]))] = float(r["J"])
     return out
 
 
@@ -60,8 +70,13 @@ def main() -> int:
                     help="policy name of the committed rows to compare with")
     ap.add_argument("--search", default="{}",
                     help="JSON object of optimise() arguments for the policy")
+    ap.add_argument("--committed", default="",
+                    help="git revision of docs/results/saccades.csv to compare with "
+                         "(default: the working tree's file)")
     ap.add_argument("--tol", type=float, default=1e-4)
     ap.add_argument("--csv", default="", help="write per-saccade rows here")
+    ap.add_argument("--per-saccade", action="store_true",
+                    help="print every saccade's old and new J (default: only the worse ones)")
     ap.add_argument("--no-anchor", action="store_true", help="skip the linear-qp timing")
     args = ap.parse_args()
     if args.limit < 0:
@@ -72,7 +87,12 @@ def main() -> int:
         ap.error(f"--search must be a JSON object, got {args.search!r} ({e})")
     if not isinstance(search, dict):
         ap.error(f"--search must be a JSON object, got {args.search!r}")
-    ref = committed(ROOT / "docs" / "results" / "saccades.csv", args.reference)
+    try:
+        ref = committed(ROOT / "docs" / "results" / "saccades.csv", args.reference,
+                        args.committed)
+    except subprocess.CalledProcessError as e:
+        ap.error(f"--committed: cannot read docs/results/saccades.csv at {args.committed!r} "
+                 f"({e.stderr.strip()})")
     env = BioEyeEnv()
     warm = make_policy(args.policy, **search)  # compile the kernels outside the timings
     run_set(env, warm, get_set("paper").saccades[:1], "zero", progress=False)
@@ -111,6 +131,11 @@ def main() -> int:
                 if ms.get("best") is not None:
                     spread_med.append(ms["median"] - ms["best"])
                     spread_max.append(ms["worst"] - ms["best"])
+            for row in rows[-len(recs):]:
+                diff = row["J_new"] - row["J_old"]
+                if args.per_saccade or diff > args.tol:
+                    print(f"  {row['index']:3d} {row['label']:8s} old {row['J_old']:.6f} new "
+                          f"{row['J_new']:.6f} {diff:+.2e}{'  WORSE' if diff > args.tol else ''}")
             d = np.array(d)
             worse = int(np.sum(d > args.tol))
             bad += worse

@@ -131,3 +131,38 @@ def test_reference_integrator_is_refused():
     with pytest.raises(ValueError, match="rk4"):
         plan_cost_grad(plant, np.r_[1.0, np.zeros(9)], np.ones((6, 6)), np.ones(6), (0.0, 0.1),
                        1, 3, BioEyeEnv().cost)
+
+
+def test_dead_zone_barrier_gradient_matches_central_differences(env):
+    """The barrier of plant-sqp's dead-zone polish: exact gradient through RK4 stage states
+    (every stage of a step, omega and torque rows, both branch directions)."""
+    from eye_gym.plant.adjoint import dead_zone_barrier_grad, dead_zone_stage_values
+
+    env.reset(options={"goal": (10.0, 0.0), "start": "zero"})
+    p = env.plant
+    rng = np.random.default_rng(2)
+    U = _random_plan(env, rng, 20, sd=0.5)
+    s0 = env.start_state.to_vector()
+    V = dead_zone_stage_values(p.P, p.substeps, env.n_ms, s0, U, 60)
+    steps = np.array([10, 30, 59, 59, 59, 44, 44, 20])
+    stages = np.array([0, 1, 2, 3, 0, 1, 3, 2])
+    comps = np.array([3, 4, 0, 1, 5, 3, 2, 4])
+    v = np.abs(V[steps, stages, comps])
+    a = np.where(np.arange(8) % 2 == 0, -1.0, 1.0)
+    b = np.where(a < 0, 1.5 * v, -0.5 * v)  # every margin positive
+
+    def B(X, grad=False):
+        return dead_zone_barrier_grad(p.P, p.substeps, env.n_ms, s0, X, steps, stages, comps,
+                                      a, b, 1e-3, grad)
+
+    _, m_min, G = B(U, True)
+    assert m_min > 0
+    eps = 1e-6
+    fd = np.zeros_like(U)
+    for k in range(U.shape[0]):
+        for m in range(6):
+            Up, Um = U.copy(), U.copy()
+            Up[k, m] += eps
+            Um[k, m] -= eps
+            fd[k, m] = (B(Up)[0] - B(Um)[0]) / (2 * eps)
+    assert np.abs(G - fd).max() / np.abs(fd).max() <= 3e-8  # measured 6.8e-9

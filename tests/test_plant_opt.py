@@ -151,3 +151,26 @@ def test_scan_stops_after_two_durations_above_its_best(env):
     assert scan_J(optimise(prob, [], scan_stop=0.02, **kw)) == full[:n]
     with pytest.raises(ValueError, match="walk solve"):
         optimise(prob, [], walk_solves=("basis", "newton"), **kw)
+
+
+def test_dead_zone_polish_reaches_the_committed_optimum_of_a_stalled_saccade(env):
+    """held10 (zero start): L-BFGS-B stalled at the edge of the dead-zone capture 2.6e-4 above
+    the finite-difference plant-sqp of commit fa571f1 (J 0.883374, docs/results/saccades.csv
+    there); the branch polish must end at or below it (issue 11: within 1e-4), and never
+    raises the fixed-T cost of the plan it starts from."""
+    from eye_gym.agents.plant_sqp import dead_zone_polish
+    from eye_gym.saccade_sets import get_set
+
+    s = get_set("heldout").saccades[10]
+    env.reset(seed=0, options={"goal": s.goal_azel, "start": "zero"})
+    pol = PlantSQPPolicy()
+    U = pol.plan(env)
+    J = pol.plan_info["J"]
+    assert J <= 0.8833739539712631 + 1e-4  # measured 0.883291
+    prob = PlantProblem.from_env(env.unwrapped)
+    T = pol.plan_info["T"]
+    U0 = U[:T + env.cost.window]
+    U1, info = dead_zone_polish(prob, U0, T, maxiter=10)
+    assert info["J_plan"] <= prob.fixed_T_cost(U0, T)
+    # the polish scores with the gradient pass, equal to the env rollout to ~1e-16
+    assert prob.fixed_T_cost(U1, T) == pytest.approx(info["J_plan"], rel=1e-12, abs=0)

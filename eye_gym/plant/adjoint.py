@@ -73,38 +73,11 @@ from eye_gym.plant.kernels import (
 )
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def _deriv_vjp(P, y, u, g, gy, gu):
-    """Vector-Jacobian product of the state derivative ``_deriv`` at y = (q, omega) (7,) with
-    command u (6,): adds g^T d(_deriv)/dy to gy (7,) and g^T d(_deriv)/du to gu (6,)."""
-    qw, qx, qy, qz, wx, wy, wz = y[0], y[1], y[2], y[3], y[4], y[5], y[6]
-    gqw, gqx, gqy, gqz, gax, gay, gaz = g[0], g[1], g[2], g[3], g[4], g[5], g[6]
-    # quaternion kinematics dq = q * (0, omega) / 2 (bilinear)
-    gy[0] += 0.5 * (gqx * wx + gqy * wy + gqz * wz)
-    gy[1] += 0.5 * (-gqw * wx - gqy * wz + gqz * wy)
-    gy[2] += 0.5 * (-gqw * wy + gqx * wz - gqz * wx)
-    gy[3] += 0.5 * (-gqw * wz - gqx * wy + gqy * wx)
-    gy[4] += 0.5 * (-gqw * qx + gqx * qw + gqy * qz - gqz * qy)
-    gy[5] += 0.5 * (-gqw * qy - gqx * qz + gqy * qw + gqz * qx)
-    gy[6] += 0.5 * (-gqw * qz + gqx * qy - gqy * qx + gqz * qw)
-    # Euler: a = Iinv (tau - omega x I omega)
-    Ix, Iy, Iz = P[_I], P[_I + 1], P[_I + 2]
-    cx, cy, cz = P[_IINV] * gax, P[_IINV + 1] * gay, P[_IINV + 2] * gaz
-    # gyroscopic term g = ((Iz-Iy) wy wz, (Ix-Iz) wz wx, (Iy-Ix) wx wy), enters with a minus
-    gy[4] -= cy * (Ix - Iz) * wz + cz * (Iy - Ix) * wy
-    gy[5] -= cx * (Iz - Iy) * wz + cz * (Iy - Ix) * wx
-    gy[6] -= cx * (Iz - Iy) * wy + cy * (Ix - Iz) * wx
-    # torque: elastic(q, u) - D omega, then the dead zone (zero torque: zero derivative)
-    dzw = P[_DZW]
-    # the dead zone needs every |omega_i| below dzw: test that first (cheap), the torque only then
-    if P[_DZON] > 0.0 and abs(wx) < dzw and abs(wy) < dzw and abs(wz) < dzw:
-        tx, ty, tz = elastic_torque(P, qw, qx, qy, qz, u)
-        tx -= P[_D] * wx
-        ty -= P[_D + 1] * wy
-        tz -= P[_D + 2] * wz
-        dzt = P[_DZT]
-        if abs(tx) < dzt and abs(ty) < dzt and abs(tz) < dzt:
-            return
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _torque_vjp(P, qw, qx, qy, qz, u, cx, cy, cz, gy, gu):
+    """Vector-Jacobian product of the torque before the dead zone, ``elastic(q, u) - D omega``:
+    adds (cx, cy, cz)^T d(torque)/d(q, omega) to gy (7,) and (cx, cy, cz)^T d(torque)/du to gu
+    (6,). Slack cables (stretch <= 0) contribute nothing (the left derivative)."""
     gy[4] -= P[_D] * cx
     gy[5] -= P[_D + 1] * cy
     gy[6] -= P[_D + 2] * cz
@@ -145,6 +118,41 @@ def _deriv_vjp(P, y, u, g, gy, gu):
         g12 += gdz * hy
         g22 += gdz * hz
     _rotation_vjp(qw, qx, qy, qz, g00, g01, g02, g10, g11, g12, g20, g21, g22, gy)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _deriv_vjp(P, y, u, g, gy, gu):
+    """Vector-Jacobian product of the state derivative ``_deriv`` at y = (q, omega) (7,) with
+    command u (6,): adds g^T d(_deriv)/dy to gy (7,) and g^T d(_deriv)/du to gu (6,)."""
+    qw, qx, qy, qz, wx, wy, wz = y[0], y[1], y[2], y[3], y[4], y[5], y[6]
+    gqw, gqx, gqy, gqz, gax, gay, gaz = g[0], g[1], g[2], g[3], g[4], g[5], g[6]
+    # quaternion kinematics dq = q * (0, omega) / 2 (bilinear)
+    gy[0] += 0.5 * (gqx * wx + gqy * wy + gqz * wz)
+    gy[1] += 0.5 * (-gqw * wx - gqy * wz + gqz * wy)
+    gy[2] += 0.5 * (-gqw * wy + gqx * wz - gqz * wx)
+    gy[3] += 0.5 * (-gqw * wz - gqx * wy + gqy * wx)
+    gy[4] += 0.5 * (-gqw * qx + gqx * qw + gqy * qz - gqz * qy)
+    gy[5] += 0.5 * (-gqw * qy - gqx * qz + gqy * qw + gqz * qx)
+    gy[6] += 0.5 * (-gqw * qz + gqx * qy - gqy * qx + gqz * qw)
+    # Euler: a = Iinv (tau - omega x I omega)
+    Ix, Iy, Iz = P[_I], P[_I + 1], P[_I + 2]
+    cx, cy, cz = P[_IINV] * gax, P[_IINV + 1] * gay, P[_IINV + 2] * gaz
+    # gyroscopic term g = ((Iz-Iy) wy wz, (Ix-Iz) wz wx, (Iy-Ix) wx wy), enters with a minus
+    gy[4] -= cy * (Ix - Iz) * wz + cz * (Iy - Ix) * wy
+    gy[5] -= cx * (Iz - Iy) * wz + cz * (Iy - Ix) * wx
+    gy[6] -= cx * (Iz - Iy) * wy + cy * (Ix - Iz) * wx
+    # torque: elastic(q, u) - D omega, then the dead zone (zero torque: zero derivative)
+    dzw = P[_DZW]
+    # the dead zone needs every |omega_i| below dzw: test that first (cheap), the torque only then
+    if P[_DZON] > 0.0 and abs(wx) < dzw and abs(wy) < dzw and abs(wz) < dzw:
+        tx, ty, tz = elastic_torque(P, qw, qx, qy, qz, u)
+        tx -= P[_D] * wx
+        ty -= P[_D + 1] * wy
+        tz -= P[_D + 2] * wz
+        dzt = P[_DZT]
+        if abs(tx) < dzt and abs(ty) < dzt and abs(tz) < dzt:
+            return
+    _torque_vjp(P, qw, qx, qy, qz, u, cx, cy, cz, gy, gu)
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -233,10 +241,12 @@ def _rk4_stages(P, s, u, nsub, Y, A):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _rk4_backward(P, u, nsub, lam, gu, Y, A, G, tmp):
+def _rk4_backward(P, u, nsub, lam, gu, Y, A, G, tmp, E, seeded):
     """Pull the adjoint ``lam`` (7,) of the state after one RK4 physics step back to the state
     before it (in place) and add the command's share to ``gu`` (6,), from the stages that
-    :func:`_rk4_stages` stored; G (4, 7) and tmp (7,) are work arrays."""
+    :func:`_rk4_stages` stored; G (4, 7) and tmp (7,) are work arrays. With ``seeded``, E
+    (nsub, 4, 7) is a further adjoint of each stage's input state Y[i, j] (a function of the
+    stage states, :func:`dead_zone_barrier_grad`); otherwise E is not read."""
     h = P[_DT] / nsub
     hh = 0.5 * h
     k6 = h / 6.0
@@ -264,6 +274,9 @@ def _rk4_backward(P, u, nsub, lam, gu, Y, A, G, tmp):
         for j in range(7):
             tmp[j] = 0.0
         _deriv_vjp(P, Y[i, 3], u, G[3], tmp, gu)
+        if seeded:
+            for j in range(7):
+                tmp[j] += E[i, 3, j]
         for j in range(7):
             lam[j] += tmp[j]
             G[2, j] += h * tmp[j]
@@ -271,6 +284,9 @@ def _rk4_backward(P, u, nsub, lam, gu, Y, A, G, tmp):
         for j in range(7):
             tmp[j] = 0.0
         _deriv_vjp(P, Y[i, 2], u, G[2], tmp, gu)
+        if seeded:
+            for j in range(7):
+                tmp[j] += E[i, 2, j]
         for j in range(7):
             lam[j] += tmp[j]
             G[1, j] += hh * tmp[j]
@@ -278,11 +294,17 @@ def _rk4_backward(P, u, nsub, lam, gu, Y, A, G, tmp):
         for j in range(7):
             tmp[j] = 0.0
         _deriv_vjp(P, Y[i, 1], u, G[1], tmp, gu)
+        if seeded:
+            for j in range(7):
+                tmp[j] += E[i, 1, j]
         for j in range(7):
             lam[j] += tmp[j]
             G[0, j] += hh * tmp[j]
         # a = f(y)
         _deriv_vjp(P, Y[i, 0], u, G[0], lam, gu)
+        if seeded:
+            for j in range(7):
+                lam[j] += E[i, 0, j]
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -392,10 +414,117 @@ def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, la
         if n >= T + 1 and lam_f > 0.0:  # d J_F / d x_n (into lam) and / d u_{n-1} (into gu)
             _fixation_vjp(P, S[n], U[k], f0, lam_f, lam, gu)
         for j in range(n_ms - 1, -1, -1):
-            _rk4_backward(P, U[k], nsub, lam, gu, YS[k * n_ms + j], AS[k * n_ms + j], Gs, tmp)
+            _rk4_backward(P, U[k], nsub, lam, gu, YS[k * n_ms + j], AS[k * n_ms + j], Gs, tmp,
+                          YS[0], False)
         for c in range(6):
             G[k, c] += gu[c]
     return ja, je, jf, S, G
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def dead_zone_stage_values(P, nsub, n_ms, s0, U, n_steps):
+    """The quantities of the dead-zone test at every RK4 stage of the first ``n_steps`` physics
+    steps of a command sequence.
+
+    The dead zone (:func:`~eye_gym.plant.kernels.total_torque`) zeroes the torque of a stage
+    whose input state has every ``|omega_i| < omega_dz`` and every ``|tau_i| < tau_dz`` (tau =
+    elastic(q, u) - D omega); the cost jumps where a plan moves a stage across that boundary.
+
+    Returns:
+        V (n_steps, 4 nsub, 6): omega (rad/s) then tau before the dead zone (N m) at the input
+        state of stage j of substep i (index 4 i + j) of step p (command ``U[p // n_ms]``).
+    """
+    V = np.empty((n_steps, 4 * nsub, 6))
+    Y = np.empty((nsub, 4, 7))
+    A = np.empty((nsub, 4, 7))
+    s = s0.copy()
+    for p in range(n_steps):
+        u = U[p // n_ms]
+        _rk4_stages(P, s, u, nsub, Y, A)
+        for i in range(nsub):
+            for j in range(4):
+                y = Y[i, j]
+                tx, ty, tz = elastic_torque(P, y[0], y[1], y[2], y[3], u)
+                r = V[p, 4 * i + j]
+                r[0], r[1], r[2] = y[4], y[5], y[6]
+                r[3] = tx - P[_D] * y[4]
+                r[4] = ty - P[_D + 1] * y[5]
+                r[5] = tz - P[_D + 2] * y[6]
+    return V
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def dead_zone_barrier_grad(P, nsub, n_ms, s0, U, steps, stages, comps, a, b, mu, want_grad):
+    """Log barrier ``B = -mu sum_r log(m_r)`` that keeps a plan's dead-zone branches, and its
+    exact gradient with respect to the commands (one forward and one backward pass).
+
+    Row r is the quantity ``v_r`` = component ``comps[r]`` (0-2 omega, 3-5 tau before the dead
+    zone, as :func:`dead_zone_stage_values`) at stage ``stages[r]`` (4 i + j) of physics step
+    ``steps[r]``, with margin ``m_r = a_r |v_r| + b_r`` (a = -1, b = threshold (1 - delta):
+    the stage stays in the dead zone; a = +1, b = -threshold (1 + delta): it stays out).
+
+    Returns:
+        (B, m_min, G): the barrier (inf where a margin is <= 0), the smallest margin and
+        dB/dU (K, 6) (zeros without want_grad or where B is inf).
+    """
+    K = U.shape[0]
+    R = steps.shape[0]
+    n_steps = 0
+    for r in range(R):
+        n_steps = max(n_steps, steps[r] + 1)
+    G = np.zeros((K, 6))
+    YS = np.empty((n_steps, nsub, 4, 7))
+    AS = np.empty((n_steps, nsub, 4, 7))
+    s = s0.copy()
+    for p in range(n_steps):
+        _rk4_stages(P, s, U[p // n_ms], nsub, YS[p], AS[p])
+    V = np.empty(R)
+    B = 0.0
+    m_min = np.inf
+    for r in range(R):
+        y = YS[steps[r], stages[r] // 4, stages[r] % 4]
+        c = comps[r]
+        if c < 3:
+            v = y[4 + c]
+        else:
+            tq = elastic_torque(P, y[0], y[1], y[2], y[3], U[steps[r] // n_ms])
+            v = tq[c - 3] - P[_D + c - 3] * y[1 + c]
+        V[r] = v
+        m = a[r] * abs(v) + b[r]
+        m_min = min(m_min, m)
+        if m <= 0.0:
+            B = np.inf
+        else:
+            B -= mu * math.log(m)
+    if not want_grad or not np.isfinite(B) or R == 0:
+        return B, m_min, G
+    # seeds dB/dv_r on the stage states, pulled back in one backward pass
+    E = np.zeros((n_steps, nsub, 4, 7))
+    EU = np.zeros((n_steps, 6))
+    for r in range(R):
+        y = YS[steps[r], stages[r] // 4, stages[r] % 4]
+        c = comps[r]
+        m = a[r] * abs(V[r]) + b[r]
+        w = -mu / m * a[r] * (1.0 if V[r] >= 0.0 else -1.0)
+        e = E[steps[r], stages[r] // 4, stages[r] % 4]
+        if c < 3:
+            e[4 + c] += w
+        else:
+            _torque_vjp(P, y[0], y[1], y[2], y[3], U[steps[r] // n_ms],
+                        w if c == 3 else 0.0, w if c == 4 else 0.0, w if c == 5 else 0.0,
+                        e, EU[steps[r]])
+    lam = np.zeros(7)
+    gu = np.zeros(6)
+    Gs = np.empty((4, 7))
+    tmp = np.empty(7)
+    for p in range(n_steps - 1, -1, -1):
+        k = p // n_ms
+        for j in range(6):
+            gu[j] = EU[p, j]
+        _rk4_backward(P, U[k], nsub, lam, gu, YS[p], AS[p], Gs, tmp, E[p], True)
+        for j in range(6):
+            G[k, j] += gu[j]
+    return B, m_min, G
 
 
 def check_integrator(integ: int) -> None:
