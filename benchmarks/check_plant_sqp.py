@@ -2,7 +2,7 @@
 
     PYTHONPATH=. python benchmarks/check_plant_sqp.py [--sets paper heldout]
         [--sequences zero continuous] [--limit N] [--policy plant-sqp] [--search JSON]
-        [--csv out.csv] [--committed fa571f1] [--per-saccade]
+        [--csv out.csv] [--committed fa571f1] [--per-saccade] [--same-starts]
 
 Plays ``--policy`` through the episode runner (:func:`eye_gym.evaluation.run_set`) on the
 sets and sequences, and compares each saccade's J with the row of the same policy name (default
@@ -18,7 +18,11 @@ default before issue 11's speed-up), to time and score another configuration. Ex
 when a saccade is worse than ``--tol``.
 
 In continuous sequences each saccade starts where this run's previous one ended, so its start is
-not exactly the committed run's; the comparison there is per position in the sequence.
+not exactly the committed run's; the comparison there is per position in the sequence. With
+``--same-starts`` each continuous saccade is also solved from the committed row's own start
+(its ``start_az_deg``, ``start_el_deg``, at rest with the pretension solved there, as a
+continuous start is; torsion in Listing's plane instead of the carried ~1e-4): the like-for-like
+comparison of the same problem, reported as the group ``<set>/continuous@committed-starts``.
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ import numpy as np  # noqa: E402
 from eye_gym.agents.registry import make_policy  # noqa: E402
 from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
 from eye_gym.evaluation import run_set  # noqa: E402
-from eye_gym.saccade_sets import get_set  # noqa: E402
+from eye_gym.saccade_sets import Saccade, get_set  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -56,7 +60,7 @@ def committed(path: Path, policy: str, rev: str = "") -> dict:
     out = {}
     for r in csv.DictReader(io.StringIO(text)):
         if r["policy"] == policy:
-            out[(r["set"], r["sequence"], int(r["index"]))] = float(r["J"])
+            out[(r["set"], r["sequence"], int(r["index"]))] = r
     return out
 
 
@@ -78,6 +82,8 @@ def main() -> int:
     ap.add_argument("--per-saccade", action="store_true",
                     help="print every saccade's old and new J (default: only the worse ones)")
     ap.add_argument("--no-anchor", action="store_true", help="skip the linear-qp timing")
+    ap.add_argument("--same-starts", action="store_true",
+                    help="also solve each continuous saccade from the committed row's start")
     args = ap.parse_args()
     if args.limit < 0:
         ap.error(f"--limit must be >= 0, got {args.limit}")
@@ -88,11 +94,12 @@ def main() -> int:
     if not isinstance(search, dict):
         ap.error(f"--search must be a JSON object, got {args.search!r}")
     try:
-        ref = committed(ROOT / "docs" / "results" / "saccades.csv", args.reference,
-                        args.committed)
+        ref_rows = committed(ROOT / "docs" / "results" / "saccades.csv", args.reference,
+                             args.committed)
     except subprocess.CalledProcessError as e:
         ap.error(f"--committed: cannot read docs/results/saccades.csv at {args.committed!r} "
                  f"({e.stderr.strip()})")
+    ref = {k: float(r["J"]) for k, r in ref_rows.items()}
     env = BioEyeEnv()
     warm = make_policy(args.policy, **search)  # compile the kernels outside the timings
     run_set(env, warm, get_set("paper").saccades[:1], "zero", progress=False)
@@ -104,21 +111,34 @@ def main() -> int:
     for set_name in args.sets:
         sset = get_set(set_name)
         items = sset.saccades[:args.limit] if args.limit else sset.saccades
-        for seq in args.sequences:
+        groups = list(args.sequences)
+        if args.same_starts and "continuous" in groups:
+            groups.append("continuous@committed-starts")
+        for group in groups:
+            seq = group.split("@")[0]
             pol = make_policy(args.policy, **search)
             t0 = time.perf_counter()
-            recs = run_set(env, pol, items, seq, progress=False, set_name=set_name)
+            if group.endswith("@committed-starts"):
+                given = []
+                for i, s in enumerate(items):
+                    r = ref_rows[(set_name, seq, i)]
+                    given.append(Saccade(s.goal_azel, (float(r["start_az_deg"]),
+                                                       float(r["start_el_deg"])), s.label))
+                recs = run_set(env, pol, given, "given", progress=False, set_name=set_name)
+            else:
+                recs = run_set(env, pol, items, seq, progress=False, set_name=set_name)
             wall = time.perf_counter() - t0
             lqp_s = float("nan")
             if not args.no_anchor:
-                lrecs = run_set(env, make_policy("linear-qp"), items, seq, progress=False,
+                lrecs = run_set(env, make_policy("linear-qp"), items,
+                                "given" if "@" in group else seq, progress=False,
                                 set_name=set_name)
                 lqp_s = float(np.mean([r.plan_time_s for r in lrecs]))
             d, old, new, spread_med, spread_max = [], [], [], [], []
             for r in recs:
                 key = (set_name, seq, r.index)
                 ms = r.plan_info.get("multistart", {})
-                row = {"set": set_name, "sequence": seq, "index": r.index, "label": r.label,
+                row = {"set": set_name, "sequence": group, "index": r.index, "label": r.label,
                        "J_new": r.J, "J_old": ref.get(key, float("nan")),
                        "plan_s": r.plan_time_s, "T": r.cost["T"],
                        "ms_best": ms.get("best"), "ms_median": ms.get("median"),
@@ -139,7 +159,7 @@ def main() -> int:
             d = np.array(d)
             worse = int(np.sum(d > args.tol))
             bad += worse
-            print(f"{set_name + '/' + seq:20s} {len(recs):3d} {np.mean(old):8.4f} "
+            print(f"{set_name + '/' + group:20s} {len(recs):3d} {np.mean(old):8.4f} "
                   f"{np.mean(new):8.4f} {np.mean(d):+9.2e} {np.max(d):+9.2e} {worse:5d} "
                   f"{np.mean([r.plan_time_s for r in recs]):7.3f} {lqp_s:7.3f} "
                   f"{np.median(spread_med):10.2e} {np.max(spread_max):10.2e}"
