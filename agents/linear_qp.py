@@ -80,11 +80,14 @@ class CondensedQP:
     the 6W accuracy outputs, g their value at du = 0 (goal, free response) and e = (u_hold -
     u_bar, 0, ...) the held command before the saccade.
 
-    With ``lambda_fixation`` > 0, G gains 6W fixation outputs below the accuracy ones: the
-    linearised tensions of the window samples, f_n ~ f_bar + F_eta eta_n + f_u * du_{n-1}
-    (:func:`eye_gym.models.linear.tension_jacobian` at the start), less f_0, each scaled by
-    sqrt(lambda_F / lambda_A), so that lam_A |.|^2 of those rows is lambda_F J_F of the model.
-    The QP keeps its form (a larger G); ``n_acc`` = 6W marks where the accuracy rows end."""
+    With ``lambda_fixation`` > 0, G gains fixation outputs below the accuracy ones: 6W rows of
+    the linearised tensions of the window samples, f_n ~ f_bar + F_eta eta_n + f_u * du_{n-1}
+    (:func:`eye_gym.models.linear.tension_jacobian` at the start), less f_0, and (with
+    ``fixation_torque_weight`` w_tau > 0) 3W rows of the linearised elastic torque, tau_n ~
+    tau_bar + K_eta eta_n + K_u du_{n-1} (:func:`eye_gym.models.linear.torque_jacobians`),
+    times sqrt(w_tau); all scaled by sqrt(lambda_F / lambda_A), so that lam_A |.|^2 of those
+    rows is lambda_F J_F of the model. The QP keeps its form (a larger G); ``n_acc`` = 6W marks
+    where the accuracy rows end."""
 
     def __init__(self, model: LinearModel, T: int, cost: CostParams) -> None:
         if T < 1:
@@ -93,9 +96,11 @@ class CondensedQP:
             raise ValueError(f"linear-qp prices the fixation cost through the accuracy outputs: "
                              f"lambda_fixation = {cost.lambda_fixation} needs lambda_accuracy > "
                              f"0, got {cost.lambda_accuracy}")
-        if cost.lambda_fixation > 0 and model.tension_eta is None:
+        if cost.lambda_fixation > 0 and (model.tension_eta is None or (
+                cost.fixation_torque_weight > 0 and model.torque_eta is None)):
             raise ValueError("linear-qp with lambda_fixation > 0 needs a LinearModel with its "
-                             "tension model (eye_gym.models.linear.linearize builds it)")
+                             "tension and torque models (eye_gym.models.linear.linearize builds "
+                             "them)")
         W = cost.window
         N = T + W
         self.T, self.W, self.N = T, W, N
@@ -124,6 +129,7 @@ class CondensedQP:
         self.G = np.einsum("ab,wbj->waj", M, Phi).reshape(6 * W, 6 * N)
         self.n_acc = 6 * W
         self.fix_scale = 0.0  # sqrt(lambda_F / lambda_A) of the fixation rows (0: none)
+        self.torque_scale = 0.0  # sqrt(w_tau) of the hold-torque rows (1/m; 0: none)
         if cost.lambda_fixation > 0:
             self.fix_scale = float(np.sqrt(cost.lambda_fixation / cost.lambda_accuracy))
             self.fixation_tension = cost.fixation_tension
@@ -131,6 +137,13 @@ class CondensedQP:
             for i, n in enumerate(range(T + 1, N + 1)):  # f_u du_{n-1}
                 Gf[i, :, 6 * (n - 1):6 * n] += np.diag(model.tension_u)
             self.G = np.vstack([self.G, self.fix_scale * Gf.reshape(6 * W, 6 * N)])
+            self.torque_scale = float(np.sqrt(cost.fixation_torque_weight))  # 1/m (0: none)
+            if self.torque_scale > 0:  # the hold part: K_eta eta_n + K_u du_{n-1}
+                Gt = np.einsum("ab,wbj->waj", model.torque_eta, Phi[:, :3])
+                for i, n in enumerate(range(T + 1, N + 1)):
+                    Gt[i, :, 6 * (n - 1):6 * n] += model.torque_u
+                self.G = np.vstack([self.G, (self.fix_scale * self.torque_scale)
+                                    * Gt.reshape(3 * W, 6 * N)])
         self.M = M
         self.Apow_out = Apow[T + 1:N + 1]
         self.csum_out = csum[T + 1:N + 1]
@@ -197,6 +210,9 @@ class CondensedQP:
         if self.fix_scale > 0:  # tensions of the free response, less f_0
             f_free = free[:, :3] @ model.tension_eta.T + model.tension_bar - self.fixation_tension
             g = np.concatenate([g, self.fix_scale * f_free.ravel()])
+            if self.torque_scale > 0:  # elastic torque of the free response
+                t_free = free[:, :3] @ model.torque_eta.T + model.torque_bar
+                g = np.concatenate([g, self.fix_scale * self.torque_scale * t_free.ravel()])
         return g
 
     def predict(self, du: np.ndarray, xi0: np.ndarray) -> np.ndarray:
@@ -335,7 +351,9 @@ class LinearQPPolicy(OpenLoopPolicy):
         key = (model.A.tobytes(), model.B.tobytes(), model.cd.tobytes(), model.dr_deta.tobytes(),
                model.dt_s, T, cost.lambda_accuracy, cost.lambda_energy, cost.omega_scale,
                cost.window, cost.torsion_weight, cost.lambda_fixation, cost.fixation_tension,
-               None if model.tension_eta is None else model.tension_eta.tobytes())
+               cost.fixation_torque_weight,
+               None if model.tension_eta is None else model.tension_eta.tobytes(),
+               None if model.torque_eta is None else model.torque_eta.tobytes())
         if key not in self._qps:
             if len(self._qps) >= _MAX_QPS:  # about 0.4 MB each at T = T_max
                 self._qps.pop(next(iter(self._qps)))
@@ -359,10 +377,12 @@ class LinearQPPolicy(OpenLoopPolicy):
                                  env.start_state.to_vector())
         idx = np.arange(env.n_ms - 1, n * env.n_ms, env.n_ms)
         r, w, f = traj.rotvec[idx], traj.omega[idx], traj.tension[idx]
+        tau = env.plant.elastic_torques(traj.quat[idx], Ufull) if cost.lambda_fixation > 0 \
+            else None
         at_T = episode_cost(r, w, Ufull, env.u_hold, env.goal_rotvec, env.control_dt_ms, cost,
-                            T=T, tension=f)
+                            T=T, tension=f, torque=tau)
         rule = episode_cost(r, w, Ufull, env.u_hold, env.goal_rotvec, env.control_dt_ms, cost,
-                            tension=f)
+                            tension=f, torque=tau)
         return {"plant_J": at_T.J, "plant_J_A": at_T.J_accuracy, "plant_J_E": at_T.J_energy,
                 "plant_J_D": at_T.J_duration, "rule_J": rule.J, "rule_T": rule.T,
                 "rule_T_ms": rule.T_ms}

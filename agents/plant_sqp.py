@@ -153,7 +153,8 @@ class PlantProblem:
             ja, je, jf, _, G = cost_terms_grad(
                 self.P, self.integ, self.nsub, self.n_ms, self.s0, np.ascontiguousarray(U),
                 self.u_hold, gy, gz, T, c.window, c.lambda_accuracy, c.lambda_energy,
-                c.omega_scale, c.torsion_weight, c.lambda_fixation, c.fixation_tension, True)
+                c.omega_scale, c.torsion_weight, c.lambda_fixation, c.fixation_tension,
+                c.fixation_torque_weight, True)
             return self._weighted(ja, je, jf) + const, G
         return fg
 
@@ -169,7 +170,8 @@ class PlantProblem:
             self.P, self.integ, self.nsub, self.n_ms, self.s0,
             np.ascontiguousarray(U, dtype=float), self.u_hold, float(self.goal[1]),
             float(self.goal[2]), T, c.window, c.lambda_accuracy, c.lambda_energy,
-            c.omega_scale, c.torsion_weight, c.lambda_fixation, c.fixation_tension, False)
+            c.omega_scale, c.torsion_weight, c.lambda_fixation, c.fixation_tension,
+            c.fixation_torque_weight, False)
         return self._weighted(ja, je, jf) + self._const(T)
 
     def true_terms(self, U: np.ndarray) -> CostTerms:

@@ -178,11 +178,17 @@ def true_cost(plant, s0: np.ndarray, U: np.ndarray, u_hold: np.ndarray, goal_rot
     traj = plant.rollout(np.repeat(Up, n_ms, axis=0), state=np.asarray(s0, float))
     idx = np.arange(n_ms - 1, n * n_ms, n_ms)
     rotvec, omega, tension = traj.rotvec[idx], traj.omega[idx], traj.tension[idx]
+    torque = None
+    if cost.lambda_fixation > 0 and cost.fixation_torque_weight > 0:  # J_F's hold part
+        torque = plant.elastic_torques(traj.quat[idx], Up)
     if n0 > 0:
         pre_w = np.zeros((n0, 3))
         pre_w[:, 0] = peak_speed
         rotvec = np.vstack([np.zeros((n0, 3)), rotvec])
         omega = np.vstack([pre_w, omega])
         tension = np.vstack([np.zeros((n0, 6)), tension])  # before T: never priced
+        if torque is not None:
+            torque = np.vstack([np.zeros((n0, 3)), torque])
         Up = np.vstack([np.tile(np.asarray(u_hold, float), (n0, 1)), Up])
-    return episode_cost(rotvec, omega, Up, u_hold, goal_rotvec, dt_ms, cost, tension=tension)
+    return episode_cost(rotvec, omega, Up, u_hold, goal_rotvec, dt_ms, cost, tension=tension,
+                        torque=torque)

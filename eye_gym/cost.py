@@ -23,19 +23,37 @@ state ``x_k`` and yields state ``x_{k+1}``; sample n = k + 1 is the state after 
 * ``J_E = sum_{k=0..T+W-1} |u_k - u_{k-1}|^2`` (rad^2). The paper writes the sum to T; the W
   window commands are counted too, so that nothing the controller does goes unpriced and the
   env's per-step energy reward sums to exactly this.
-* ``J_F = sum_{n=T+1..T+W} sum_m (f_{m,n} - f_0)^2`` (N^2): the fixation-force cost, on the six
-  cable tensions ``f_n`` (N; sample n: the state after command n-1, with that command, as the
-  env's ``info["tension"]``) during the accuracy window, relative to the resting tension level
-  ``f_0 = fixation_tension``. Weight ``lambda_fixation`` (1/N^2 per sample), 0 in every preset
-  but ``"gaze-2d-fixation"`` (docs/fixation.md). Why a level f_0 and not the plain total force
-  sum f^2: at primary position u = 0 leaves every cable exactly at its rest length (f = 0, an
-  equilibrium), and elsewhere sum f^2 is lowered by unwinding cables until they go slack, so it
-  favours a slack, uncontrolled eye rather than choosing a tensioned hold. In the authors'
-  earlier eye (Akhil 2021) each motor drove an agonist-antagonist pair, so the co-contraction
-  was fixed by the coupling and the fixation force was the change from the resting balance;
-  f - f_0 is that change for six free cables.
-  A single scalar f_0 (not Eq. (22)'s tension pattern) leaves the pattern across cables, the
-  torsion and the primary position to the optimisation.
+* ``J_F = sum_{n=T+1..T+W} [sum_m (f_{m,n} - f_0)^2 + w_tau |tau_n|^2]`` (N^2): the
+  fixation cost of the accuracy window, a force part and a hold part (docs/fixation.md).
+
+  - Force part: the six cable tensions ``f_n`` (N; sample n: the state after command n-1, with
+    that command, as the env's ``info["tension"]``) relative to the resting tension level
+    ``f_0 = fixation_tension``. Why a level f_0 and not the plain total force sum f^2: at
+    primary position u = 0 leaves every cable exactly at its rest length (f = 0, an
+    equilibrium), and elsewhere sum f^2 is lowered by unwinding cables until they go slack, so
+    it favours a slack, uncontrolled eye rather than choosing a tensioned hold. In the authors'
+    earlier eye (Akhil 2021) each motor drove an agonist-antagonist pair, so the co-contraction
+    was fixed by the coupling and the fixation force was the change from the resting balance;
+    f - f_0 is that change for six free cables. A single scalar f_0 (not Eq. (22)'s tension
+    pattern) leaves the pattern across cables, the torsion and the primary position to the
+    optimisation.
+  - Hold part: ``tau_n`` (N m, eye frame) is the cables' net elastic torque at the same state
+    and command, :func:`eye_gym.plant.kernels.elastic_torque` (no viscosity, no dead zone).
+    A fixation is an equilibrium: once on target the eye has zero velocity (J_A prices it) and
+    zero acceleration, and at zero velocity the acceleration is I^-1 tau. The force part alone
+    rewards relaxing the cables towards f_0 off equilibrium, a hold that drifts away after the
+    window; the hold part prices that. ``w_tau = fixation_torque_weight`` (1/m^2: N^2 per
+    (N m)^2), i.e. a torque tau costs as much as a tension deviation of |tau| / rho with the
+    lever arm rho = w_tau^-1/2 (3.2 mm by default: a 5 mN m torque, the dead zone's edge, costs
+    2.5 N^2, against about 7 N^2 of force part at a 30 deg fixation). On the overdamped plant
+    tau = D omega + I alpha (+ the gyroscopic term), so the hold part prices the velocity and
+    acceleration left in the window, the paper's "zero velocity and acceleration" once on
+    target; at the last window sample it is the torque of the held command. At an equilibrium
+    (tau = 0) J_F is the force part alone, so the static optimum
+    (:func:`eye_gym.plant.pretension.fixation_hold`) is unchanged;
+    ``fixation_torque_weight = 0`` is the force part alone (the J_F before the hold part).
+
+  Weight ``lambda_fixation`` (1/N^2 per sample), 0 in every preset but ``"gaze-2d-fixation"``.
 * ``J = lambda_A J_A + lambda_D J_D + lambda_E J_E + lambda_F J_F``.
 """
 
@@ -66,6 +84,7 @@ class CostParams:
     | ``torsion_weight`` | 1.0 | | weight of the torsion r_x in J_A (0: 2-D, torsion free) |
     | ``lambda_fixation`` | 0.0 | 1/N^2 | weight of J_F, per N^2 of each window sample |
     | ``fixation_tension`` | 6.5 | N | f_0, the resting tension level of J_F |
+    | ``fixation_torque_weight`` | 1e5 | 1/m^2 | w_tau, weight of the hold torque in J_F |
 
     The defaults are the calibration of ``docs/calibration.md``: with them the linear-QP
     controller played on our plant gives a human main sequence (D = 2.28 A + 23 ms, peak
@@ -93,11 +112,12 @@ class CostParams:
     torsion_weight: float = 1.0
     lambda_fixation: float = 0.0
     fixation_tension: float = 6.5
+    fixation_torque_weight: float = 1e5
 
     def __post_init__(self) -> None:
         for f in ("lambda_accuracy", "lambda_duration", "lambda_energy", "beta", "omega_scale",
                   "t_max_ms", "end_fraction", "min_peak_speed", "torsion_weight",
-                  "lambda_fixation", "fixation_tension"):
+                  "lambda_fixation", "fixation_tension", "fixation_torque_weight"):
             v = float(getattr(self, f))
             if not np.isfinite(v) or v < 0:
                 raise ValueError(f"CostParams.{f} must be finite and >= 0, got {v}")
@@ -221,13 +241,14 @@ def energy_sample(u, u_prev):
 
 
 @njit(cache=True, inline="always")
-def fixation_sample(tension, f0):
-    """sum_m (f_m - f_0)^2 (N^2) of one sample's cable tensions (N)."""
+def fixation_sample(tension, f0, tx, ty, tz, w_tau):
+    """J_F of one sample (N^2): sum_m (f_m - f_0)^2 of its cable tensions (N) plus
+    w_tau |tau|^2 of its elastic torque tau = (tx, ty, tz) (N m), w_tau in 1/m^2."""
     e = 0.0
     for m in range(tension.shape[0]):
         d = tension[m] - f0
         e += d * d
-    return e
+    return e + w_tau * (tx * tx + ty * ty + tz * tz)
 
 
 @njit(cache=True, inline="always")
@@ -284,7 +305,8 @@ class CostTerms:
 def episode_cost(rotvec: np.ndarray, omega: np.ndarray, commands: np.ndarray,
                  u_prev: np.ndarray, goal: np.ndarray, dt_ms: float,
                  cost: CostParams | str | None = None, T: int | None = None,
-                 tension: np.ndarray | None = None) -> CostTerms:
+                 tension: np.ndarray | None = None,
+                 torque: np.ndarray | None = None) -> CostTerms:
     """Paper cost of a sampled trajectory (with J_F where ``lambda_fixation`` > 0).
 
     Args:
@@ -299,10 +321,14 @@ def episode_cost(rotvec: np.ndarray, omega: np.ndarray, commands: np.ndarray,
         tension: (n, 6) cable tensions (N) at each sample (the env's ``info["tension"]``,
             :attr:`eye_gym.plant.Trajectory.tension`); needed only when ``lambda_fixation`` > 0
             (J_F is 0 without it otherwise).
+        torque: (n, 3) elastic torques (N m, eye frame) at the same samples, state and command
+            (:meth:`eye_gym.plant.EyePlant.elastic_torques`); needed only when
+            ``lambda_fixation`` and ``fixation_torque_weight`` are both > 0.
 
     Raises:
         ValueError: a trajectory shorter than T + W samples, or ``lambda_fixation`` > 0
-            without ``tension`` (or with too few rows).
+            without ``tension`` or (with ``fixation_torque_weight`` > 0) ``torque``, or with
+            too few rows.
     """
     cost = get_cost(cost)
     rotvec = np.asarray(rotvec, float)
@@ -336,8 +362,19 @@ def episode_cost(rotvec: np.ndarray, omega: np.ndarray, commands: np.ndarray,
         if ten.ndim != 2 or ten.shape[1] != 6 or len(ten) < T + W:
             raise ValueError(f"episode_cost: tension must be (n >= T + W = {T + W}, 6) N, got "
                              f"shape {ten.shape}")
+        w_tau = cost.fixation_torque_weight
+        tau = np.zeros((len(ten), 3))
+        if w_tau > 0.0:
+            if torque is None:
+                raise ValueError(f"episode_cost: torque (n, 3) N m is needed with "
+                                 f"fixation_torque_weight = {w_tau} > 0")
+            tau = np.asarray(torque, float)
+            if tau.ndim != 2 or tau.shape[1] != 3 or len(tau) < T + W:
+                raise ValueError(f"episode_cost: torque must be (n >= T + W = {T + W}, 3) N m, "
+                                 f"got shape {tau.shape}")
         for n in range(T + 1, T + W + 1):
-            J_F += fixation_sample(ten[n - 1], cost.fixation_tension)
+            t = tau[n - 1]
+            J_F += fixation_sample(ten[n - 1], cost.fixation_tension, t[0], t[1], t[2], w_tau)
         J = J + cost.lambda_fixation * J_F
     return CostTerms(J_D, float(J_A), float(J_E), float(J), int(T), float(T * dt_ms),
                      float(J_F))

@@ -206,7 +206,7 @@ def run_saccade(env, policy, goal, start="zero", *, policy_name: str | None = No
     start_quat = base.start_state.quat.copy()
     u_hold = base.u_hold
     rows: dict[str, list] = {k: [] for k in ("quat", "rotvec", "omega", "commands", "tension",
-                                             "actions", "rewards")}
+                                             "actions", "rewards", "elastic_torque")}
     act_time = 0.0
     reward_sum = 0.0
     terminated = truncated = False
@@ -221,6 +221,7 @@ def run_saccade(env, policy, goal, start="zero", *, policy_name: str | None = No
         rows["omega"].append(info["omega"])
         rows["commands"].append(info["motor_angles"])
         rows["tension"].append(info["tension"])
+        rows["elastic_torque"].append(info["elastic_torque"])
         rows["actions"].append(np.clip(a, -1.0, 1.0))
         rows["rewards"].append(tuple(info[f"reward_{k}"] for k in REWARD_TERMS))
         if terminated or truncated:
@@ -228,8 +229,10 @@ def run_saccade(env, policy, goal, start="zero", *, policy_name: str | None = No
     else:
         raise RuntimeError(f"episode did not terminate within {MAX_STEPS} steps")
     arr = {k: np.asarray(v, float) for k, v in rows.items()}
+    torque = arr.pop("elastic_torque")  # J_F's hold part; not a record field (from quat, u)
     terms = episode_cost(arr["rotvec"], arr["omega"], arr["commands"], u_hold,
-                         base.goal_rotvec, base.control_dt_ms, base.cost, tension=arr["tension"])
+                         base.goal_rotvec, base.control_dt_ms, base.cost, tension=arr["tension"],
+                         torque=torque)
     if check_reward and terminated and \
             abs(reward_sum + terms.J) > REWARD_TOLERANCE * max(1.0, abs(terms.J)):
         raise RuntimeError(f"sum of rewards {reward_sum!r} != -J = {-terms.J!r} "

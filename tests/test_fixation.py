@@ -74,22 +74,38 @@ def test_default_reward_has_no_fixation_term():
 
 def test_reward_is_minus_J_with_fixation():
     """gaze-2d-fixation: the return is -J (run_saccade checks it, rel 1e-9), the fixation reward
-    lives in the window only and sums to -lambda_F J_F, with J_F recomputed here from the
-    recorded tensions; the batched env gives the single env's fixation rewards exactly."""
+    lives in the window only and sums to -lambda_F J_F, with J_F (force and hold parts)
+    recomputed here from the recorded tensions and the plant's elastic torque at the recorded
+    states and commands (the env's info["elastic_torque"]); the batched env gives the single
+    env's fixation rewards exactly."""
     env = BioEyeEnv(cost="gaze-2d-fixation")
     rec = run_saccade(env, LinearQPPolicy(), GOAL, seed=0)
     c, T, W = env.cost, rec.cost["T"], env.cost.window
     assert rec.rewards.shape[1] == 4
     r_f = rec.rewards[:, 3]
     assert np.all(r_f[:T] == 0.0) and np.all(r_f[T:] < 0.0)
-    J_F = float(np.sum((rec.tension[T:T + W] - c.fixation_tension) ** 2))
-    assert rec.cost["J_fixation"] == pytest.approx(J_F, rel=6.6e-16)  # measured rel 2.2e-16
-    assert -r_f.sum() == pytest.approx(c.lambda_fixation * J_F, rel=3.3e-16)  # measured 1.1e-16
+    tau = env.plant.elastic_torques(rec.quat, rec.commands)
+    # the env's own last torque (the same kernel, compiled in another context: FMA contraction)
+    assert np.abs(tau[-1] - rec.info["elastic_torque"]).max() < 2e-16  # measured 6.6e-17 N m
+    force = float(np.sum((rec.tension[T:T + W] - c.fixation_tension) ** 2))
+    hold = c.fixation_torque_weight * float(np.sum(tau[T:T + W] ** 2))
+    assert hold > 3.0 * force  # measured hold / force 9.0 (linear-qp's model error in torque)
+    J_F = force + hold
+    # measured rel 3.9e-15 and 4.2e-15 (the env's torques, not bit-equal to the plant's here)
+    assert rec.cost["J_fixation"] == pytest.approx(J_F, rel=1.2e-14, abs=0)
+    assert -r_f.sum() == pytest.approx(c.lambda_fixation * J_F, rel=1.3e-14, abs=0)
     assert rec.reward_sum == pytest.approx(-rec.J, rel=3.7e-16)  # measured rel <= 1.2e-16
     assert rec.weighted["fixation"] > 0.05  # measured 0.17: the term matters
     with pytest.raises(ValueError, match="tension"):
         episode_cost(rec.rotvec, rec.omega, rec.commands, rec.u_hold, rec.goal_rotvec, rec.dt_ms,
                      c)
+    with pytest.raises(ValueError, match="torque"):
+        episode_cost(rec.rotvec, rec.omega, rec.commands, rec.u_hold, rec.goal_rotvec, rec.dt_ms,
+                     c, tension=rec.tension)
+    force_only = episode_cost(rec.rotvec, rec.omega, rec.commands, rec.u_hold, rec.goal_rotvec,
+                              rec.dt_ms, c.replace(fixation_torque_weight=0.0),
+                              tension=rec.tension)
+    assert force_only.J_fixation == pytest.approx(force, rel=6.6e-16, abs=0)  # measured 2.1e-16
     # the batched env shares the kernel: the same actions give the same rewards
     venv = BioEyeVectorEnv(num_envs=2, cost="gaze-2d-fixation")
     venv.reset(seed=0, options={"goal": GOAL})
@@ -98,26 +114,32 @@ def test_reward_is_minus_J_with_fixation():
         _, rew, _, _, info = venv.step(np.tile(acts[k], (2, 1)))
         assert np.all(info["reward_fixation"] == rec.rewards[k, 3])
         assert np.all(rew == rec.rewards[k].sum())
+    # under motor noise the hold part prices the played command's torque (info["elastic_torque"],
+    # not a function of the recorded command): the return is still -J
+    env_n = BioEyeEnv(cost="gaze-2d-fixation", motor_noise=0.39)
+    rec_n = run_saccade(env_n, LinearQPPolicy(), GOAL, seed=0)
+    assert rec_n.reward_sum == pytest.approx(-rec_n.J, rel=3.7e-16, abs=0)  # measured rel 0
 
 
-def _terms(env, U, T, lam_f, tw, want):
+def _terms(env, U, T, lam_f, tw, want, w_tau=None):
     p, c = env.plant, env.cost
+    w_tau = c.fixation_torque_weight if w_tau is None else w_tau
     return cost_terms_grad(p.P, p.integ_id, p.substeps, env.n_ms, env.start_state.to_vector(),
                            np.ascontiguousarray(U), env.u_hold, env.goal_rotvec[1],
                            env.goal_rotvec[2], T, c.window, c.lambda_accuracy, c.lambda_energy,
-                           c.omega_scale, tw, lam_f, c.fixation_tension, want)
+                           c.omega_scale, tw, lam_f, c.fixation_tension, w_tau, want)
 
 
-def _J(env, U, T, lam_f, tw):
+def _J(env, U, T, lam_f, tw, w_tau=None):
     c = env.cost
-    a, e, f, _, _ = _terms(env, U, T, lam_f, tw, False)
+    a, e, f, _, _ = _terms(env, U, T, lam_f, tw, False, w_tau)
     return c.lambda_accuracy * a + c.lambda_energy * e + lam_f * f
 
 
 def test_adjoint_fixation_gradient():
-    """The exact gradient with J_F (and torsion weight) against central differences; the
-    adjoint's J_F against episode_cost of the same plan played on the plant; without J_F the
-    old interface is the same function."""
+    """The exact gradient with J_F (its force part alone, and with the hold torque) and the
+    torsion weight against central differences; the adjoint's J_F against episode_cost of the
+    same plan played on the plant; without J_F the old interface is the same function."""
     env = BioEyeEnv(cost="gaze-2d-fixation")
     rng = np.random.default_rng(5)
     worst = 0.0
@@ -125,32 +147,60 @@ def test_adjoint_fixation_gradient():
         env.reset(options={"goal": goal})
         U = np.clip(env.u_hold + rng.normal(0.0, 0.4, (12, 6)), 0.05, env.u_max)
         T = 7
-        for lam_f, tw in ((FIXATION_WEIGHT, 0.0), (1.0, 0.3)):
+        for lam_f, tw, w_tau in ((FIXATION_WEIGHT, 0.0, None), (1.0, 0.3, 0.0),
+                                 (1.0, 0.3, 3e4)):
             c = env.cost
-            ja, je, jf, S, G = _terms(env, U, T, lam_f, tw, True)
+            ja, je, jf, S, G = _terms(env, U, T, lam_f, tw, True, w_tau)
             Gfd = np.zeros_like(U)
             for k in range(U.shape[0]):
                 for m in range(6):
                     Up, Um = U.copy(), U.copy()
                     Up[k, m] += 1e-6
                     Um[k, m] -= 1e-6
-                    Gfd[k, m] = (_J(env, Up, T, lam_f, tw) - _J(env, Um, T, lam_f, tw)) / 2e-6
+                    Gfd[k, m] = (_J(env, Up, T, lam_f, tw, w_tau)
+                                 - _J(env, Um, T, lam_f, tw, w_tau)) / 2e-6
             worst = max(worst, np.linalg.norm(G - Gfd) / np.linalg.norm(Gfd))
         # J_F of the adjoint == the cost module's J_F of the plant rollout at the same T
         ja, _, jf, _, _ = _terms(env, U, T, c.lambda_fixation, c.torsion_weight, False)
         traj = env.plant.rollout(np.repeat(U, env.n_ms, axis=0), env.start_state.to_vector())
         i = np.arange(env.n_ms - 1, len(U) * env.n_ms, env.n_ms)
         terms = episode_cost(traj.rotvec[i], traj.omega[i], U, env.u_hold, env.goal_rotvec,
-                             env.control_dt_ms, c, T=T, tension=traj.tension[i])
+                             env.control_dt_ms, c, T=T, tension=traj.tension[i],
+                             torque=env.plant.elastic_torques(traj.quat[i], U))
         assert jf == pytest.approx(terms.J_fixation, rel=3.3e-16)  # measured rel 1.1e-16
         assert ja == pytest.approx(terms.J_accuracy, rel=5.7e-16)  # measured rel <= 1.9e-16
         old = cost_grad(env.plant.P, 1, env.plant.substeps, env.n_ms,
                         env.start_state.to_vector(), U, env.u_hold, env.goal_rotvec[1],
                         env.goal_rotvec[2], T, c.window, c.lambda_accuracy, c.lambda_energy,
                         c.omega_scale, True)
-        new = _terms(env, U, T, 0.0, 1.0, True)
+        new = _terms(env, U, T, 0.0, 1.0, True, 0.0)
         assert old[0] == new[0] and old[1] == new[1] and np.array_equal(old[3], new[4])
-    assert worst < 1.1e-8  # measured 3.6e-9
+    assert worst < 6.3e-9  # measured 2.1e-9
+
+
+@pytest.mark.parametrize("policy, tau_max, drift_max", [
+    ("linear-qp", 1.4e-2, 0.9),  # measured 4.6e-3 N m, 0.30 deg
+    ("plant-sqp", 9e-4, 0.6),  # measured 3.0e-4 N m, 0.20 deg
+])
+def test_hold_part_makes_the_hold_sustainable(policy, tau_max, drift_max):
+    """The fix of the hold part: with the force part alone both controllers end the window
+    holding a command far off equilibrium (elastic torque 27-30 mN m, above the 5 mN m dead
+    zone) and the gaze drifts 8-9 deg in the next 300 ms; with the hold part the held command
+    is an equilibrium to within the dead zone and the drift is a few tenths of a degree."""
+    from eye_gym.agents.registry import make_policy
+    from eye_gym.analysis.fixation import hold_comparison
+
+    out = {}
+    for w_tau in (0.0, None):
+        c = get_cost("gaze-2d-fixation")
+        c = c if w_tau is None else c.replace(fixation_torque_weight=w_tau)
+        env = BioEyeEnv(cost=c)
+        rec = run_saccade(env, make_policy(policy), GOAL, seed=0)
+        out[w_tau] = hold_comparison([rec], env.plant, c)["rows"][0]
+    assert out[0.0]["tau_end_max"] > 9e-3  # measured 2.7e-2 (plant-sqp), 3.0e-2 N m
+    assert out[0.0]["drift_deg"] > 2.7  # measured 8.2 (plant-sqp), 9.0 deg
+    assert out[None]["tau_end_max"] < tau_max
+    assert out[None]["drift_deg"] < drift_max
 
 
 def test_tension_jacobian_central_differences():
@@ -180,22 +230,24 @@ def _right(q, eta):
 
 
 def test_linear_qp_fixation_rows():
-    """linear-qp with J_F: its predicted J_F is the linear tension model's sum over the window
-    of its own plan, the plan is the QP's optimum (no random perturbation lowers the
+    """linear-qp with J_F: its predicted J_F is the linear tension and torque models' sum over
+    the window of its own plan, the plan is the QP's optimum (no random perturbation lowers the
     objective), and without J_F the matrices keep their 6W accuracy rows."""
     env = BioEyeEnv(cost="gaze-2d-fixation")
     env.reset(seed=0, options={"goal": GOAL})
     model = LinearQPPolicy().model_for(env)
     c, T = env.cost, 20
     qp = CondensedQP(model, T, c)
-    assert qp.G.shape[0] == 12 * c.window
+    assert qp.G.shape[0] == 15 * c.window  # accuracy, tension and torque rows
     assert CondensedQP(model, T, get_cost("gaze-2d")).G.shape[0] == 6 * c.window
+    assert CondensedQP(model, T, c.replace(fixation_torque_weight=0.0)).G.shape[0] == 12 * c.window
     sol = solve_fixed_horizon(model, qp, env.goal_rotvec, env.u_hold, c, 3.0, env.u_max)
     du = sol.commands - model.u_bar
     f = (model.tension_bar + sol.xi[T:, :3] @ model.tension_eta.T
          + model.tension_u * du[T:])
-    # measured rel 6.7e-16
-    assert sol.J_F == pytest.approx(float(np.sum((f - c.fixation_tension) ** 2)), rel=2e-15)
+    tau = model.torque_bar + sol.xi[T:, :3] @ model.torque_eta.T + du[T:] @ model.torque_u.T
+    J_F = float(np.sum((f - c.fixation_tension) ** 2) + c.fixation_torque_weight * np.sum(tau**2))
+    assert sol.J_F == pytest.approx(J_F, rel=2e-15)  # measured rel 6.7e-16
     g = qp.offsets(model, env.goal_rotvec, np.zeros(6))
     e = np.zeros(du.size)
     e[:6] = env.u_hold - model.u_bar
@@ -208,7 +260,7 @@ def test_linear_qp_fixation_rows():
     lb, ub = -np.tile(model.u_bar, qp.N), np.tile(env.u_max - model.u_bar, qp.N)
     for _ in range(20):  # two commands sit at the bound 0 (clarabel path)
         x = np.clip(x0 + 1e-3 * rng.normal(size=x0.size), lb, ub)
-        assert obj(x) > obj(x0)  # measured: at least 1.35e-5 higher
+        assert obj(x) > obj(x0)  # measured: at least 2.4e-4 higher
     with pytest.raises(ValueError, match="fixation"):
         env_n = BioEyeEnv(cost="gaze-2d-fixation", motor_noise=0.39)
         run_saccade(env_n, MinVarQPPolicy(), GOAL, seed=0)

@@ -21,8 +21,8 @@ from eye_gym.plant import EyePlant, NoEquilibriumError, PlantState
 from eye_gym.plant.plant import DEFAULT_INTEGRATOR
 
 # info block slices (the layout's; bound once: the single env builds an info dict per step)
-_I_ROT, _I_QUAT, _I_OMEGA, _I_U, _I_TEN = (
-    L.INFO[k] for k in ("rotvec", "quat", "omega", "motor_angles", "tension"))
+_I_ROT, _I_QUAT, _I_OMEGA, _I_U, _I_TEN, _I_TAU = (
+    L.INFO[k] for k in ("rotvec", "quat", "omega", "motor_angles", "tension", "elastic_torque"))
 
 MAX_CONTROL_DT_MS = 1000
 """Largest control period (ms): one step then integrates 1000 physics steps (about 1 ms of
@@ -133,9 +133,11 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
       ``J_D(t) = 1 - 1/(1 + beta t)``;
     - ``reward_accuracy = -lambda_accuracy |x_G - x_n|^2`` for the W samples after T,
       ``x = (r, omega_scale * omega)``;
-    - ``reward_fixation = -lambda_fixation sum_m (f_m - fixation_tension)^2`` for the same W
-      samples, f the cable tensions of ``info["tension"]`` (N); 0 unless the cost's
-      ``lambda_fixation`` > 0 (preset ``"gaze-2d-fixation"``, docs/fixation.md).
+    - ``reward_fixation = -lambda_fixation [sum_m (f_m - fixation_tension)^2 +
+      fixation_torque_weight |tau|^2]`` for the same W samples, f the cable tensions of
+      ``info["tension"]`` (N) and tau the net elastic torque of ``info["elastic_torque"]``
+      (N m); 0 unless the cost's ``lambda_fixation`` > 0 (preset ``"gaze-2d-fixation"``,
+      :mod:`eye_gym.cost`, docs/fixation.md).
 
     The sum over an episode is ``-episode_cost(...).J``. Weights default to the calibrated
     ``CostParams()``; ``cost="paper-linear"`` or ``"paper-nonlinear"`` select Table II's rows.
@@ -427,7 +429,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
                 "reward_fixation": r_f,
                 "rotvec": buf[_I_ROT], "quat": buf[_I_QUAT], "omega": buf[_I_OMEGA],
                 "motor_angles": buf[_I_U], "tension": ten, "slack": ten <= 0.0,
-                "saccade_ended": ended,
+                "elastic_torque": buf[_I_TAU], "saccade_ended": ended,
                 "saccade_end_ms": float(w[EK.W_T] * self.control_dt_ms) if ended else None}
         return info
 

@@ -94,6 +94,8 @@ INFO_ENTRIES: tuple[Entry, ...] = chain_entries([
     ("omega", 3, "rad/s", -np.inf, np.inf, "angular velocity (eye frame)"),
     ("motor_angles", 6, "rad", 0.0, np.inf, "motor angles applied (IR..SO)"),
     ("tension", 6, "N", -np.inf, np.inf, "cable tensions (<= 0: slack)"),
+    ("elastic_torque", 3, "N m", -np.inf, np.inf,
+     "net elastic torque of the cables (eye frame; the hold part of J_F)"),
 ])
 """The per-step physical quantities the step kernel writes into each workspace row; the info
 dicts carry them under these names (plus ``slack = tension <= 0``)."""

@@ -23,7 +23,7 @@ from eye_gym.cost import (
 from eye_gym.envs import layout as L
 from eye_gym.envs.layout import OBS_SIZE, OMEGA_BOUND, OMEGA_OBS_SCALE, ROTVEC_BOUND
 from eye_gym.noise import played_command
-from eye_gym.plant.kernels import FASTMATH, step, tensions
+from eye_gym.plant.kernels import FASTMATH, elastic_torque, step, tensions
 
 __all__ = ["OBS_SIZE", "OMEGA_OBS_SCALE", "ROTVEC_BOUND", "OMEGA_BOUND", "env_step_kernel",
            "reset_row", "write_outputs", "action_to_command", "cost_vector"]
@@ -46,16 +46,18 @@ INFO_SIZE = L.INFO_SIZE
 W_SIZE = W_INFO + INFO_SIZE
 I_ROTVEC, I_QUAT, I_OMEGA = L.INFO["rotvec"].start, L.INFO["quat"].start, L.INFO["omega"].start
 I_U, I_TEN = L.INFO["motor_angles"].start, L.INFO["tension"].start
+I_TAU = L.INFO["elastic_torque"].start
 
 # cost vector entries
-C_LA, C_LD, C_LE, C_BETA, C_OS, C_W, C_TMAX, C_FRAC, C_MINPK, C_DT, C_TW, C_LF, C_F0 = range(13)
+(C_LA, C_LD, C_LE, C_BETA, C_OS, C_W, C_TMAX, C_FRAC, C_MINPK, C_DT, C_TW, C_LF, C_F0,
+ C_WT) = range(14)
 
 
 def cost_vector(cost, dt_ms: float) -> np.ndarray:
     return np.array([cost.lambda_accuracy, cost.lambda_duration, cost.lambda_energy, cost.beta,
                      cost.omega_scale, cost.window, cost.t_max_steps(dt_ms), cost.end_fraction,
                      cost.min_peak_speed, dt_ms, cost.torsion_weight, cost.lambda_fixation,
-                     cost.fixation_tension])
+                     cost.fixation_tension, cost.fixation_torque_weight])
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -135,6 +137,8 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
         for _ in range(n_ms):
             step(P, integ, nsub, s, up)
         tensions(P, s, up, w[W_INFO + I_TEN:W_INFO + I_TEN + 6])
+        it = W_INFO + I_TAU
+        w[it], w[it + 1], w[it + 2] = elastic_torque(P, s[0], s[1], s[2], s[3], up)
         n = w[W_N] + 1.0
         w[W_N] = n
         r_e = -C[C_LE] * energy_sample(u, w[W_UPREV:W_UPREV + 6])
@@ -158,8 +162,10 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
             r_a = -C[C_LA] * weighted_accuracy_sample(s[1] / qw, s[2] / qw, s[3] / qw, s[4],
                                                       s[5], s[6], w[W_GOAL], w[W_GOAL + 1],
                                                       C[C_OS], C[C_TW])
-            if C[C_LF] > 0.0:  # J_F on this sample's tensions (computed above)
-                r_f = -C[C_LF] * fixation_sample(w[W_INFO + I_TEN:W_INFO + I_TEN + 6], C[C_F0])
+            if C[C_LF] > 0.0:  # J_F on this sample's tensions and torque (computed above)
+                it = W_INFO + I_TAU
+                r_f = -C[C_LF] * fixation_sample(w[W_INFO + I_TEN:W_INFO + I_TEN + 6], C[C_F0],
+                                                 w[it], w[it + 1], w[it + 2], C[C_WT])
             w[W_WLEFT] -= 1.0
             if w[W_WLEFT] <= 0.0:
                 done = True
@@ -193,4 +199,6 @@ def reset_row(P, w, quat, u_hold, goal_yz, start_r, C, obs):
     for m in range(6):
         u[m] = u_hold[m]
     tensions(P, w[W_S:W_S + 10], u, w[W_INFO + I_TEN:W_INFO + I_TEN + 6])
+    it = W_INFO + I_TAU
+    w[it], w[it + 1], w[it + 2] = elastic_torque(P, quat[0], quat[1], quat[2], quat[3], u)
     write_outputs(w, u, C, obs)

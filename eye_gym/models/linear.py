@@ -252,8 +252,11 @@ class LinearModel:
     Attributes: ``A, B, c`` continuous; ``Ad, Bd, cd`` zero-order hold at ``dt_s``; ``r_bar``
     (3,) the equilibrium's rotation vector (rad/2) and ``dr_deta`` (3, 3) its Jacobian;
     ``tension_bar`` (6,) N, ``tension_eta`` (6, 3) N/rad and ``tension_u`` (6,) N/rad the
-    first-order tension model of :func:`tension_jacobian` at the equilibrium (the fixation cost
-    of linear-qp); None in a model built without them.
+    first-order tension model of :func:`tension_jacobian` at the equilibrium, and
+    ``torque_bar`` (3,) N m, ``torque_eta`` (3, 3) N m/rad and ``torque_u`` (3, 6) N m/rad the
+    elastic torque's, ``tau ~ torque_bar + torque_eta eta + torque_u du``
+    (:func:`torque_jacobians`; the fixation cost of linear-qp, its force and hold parts); None
+    in a model built without them.
     """
 
     quat_bar: np.ndarray
@@ -271,6 +274,9 @@ class LinearModel:
     tension_bar: np.ndarray | None = None
     tension_eta: np.ndarray | None = None
     tension_u: np.ndarray | None = None
+    torque_bar: np.ndarray | None = None
+    torque_eta: np.ndarray | None = None
+    torque_u: np.ndarray | None = None
 
     def simulate(self, commands: np.ndarray, xi0: np.ndarray | None = None) -> np.ndarray:
         """Local states (n, 6) after each command row of ``commands`` (n, 6) rad (held ``dt_s``
@@ -327,8 +333,10 @@ def linearize(plant: EyePlant | None = None, quat=(1.0, 0.0, 0.0, 0.0), u_bar=No
     dt_s = float(dt_ms) * 1e-3
     Ad, Bd, cd = discretise(A, B, c, dt_s)
     f, F_eta, f_u = tension_jacobian(plant, qb, ub)
+    K_eta, K_u = torque_jacobians(plant, qb, ub)
     return LinearModel(qb, ub.copy(), A, B, c, dt_s, Ad, Bd, cd, rot.quat_to_rotvec(qb),
-                       rotvec_jacobian(qb), method, f, F_eta, f_u)
+                       rotvec_jacobian(qb), method, f, F_eta, f_u,
+                       plant.elastic_torque(qb, ub), K_eta, K_u)
 
 
 # --- Table I: validity range of the linearisation -----------------------------------------------

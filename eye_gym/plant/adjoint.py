@@ -20,8 +20,9 @@ Timing convention (:mod:`eye_gym.cost`, :mod:`eye_gym.envs.step_kernel`): comman
 held for ``n_ms`` physics steps from state ``x_k``; sample ``n = k + 1`` is the state at the end
 of that control period. ``J_A = sum_{n=T+1..min(T+W, K)} |x_G - x_n|^2`` with ``x = (q_vec /
 q_w, omega_scale * omega)`` (r_x^2 weighted by ``torsion_weight``), ``J_E = sum_{k=0..K-1}
-|u_k - u_{k-1}|^2`` (``u_{-1}`` the command held before the sequence) and ``J_F = sum_n sum_m
-(f_m(x_n, u_{n-1}) - f_0)^2`` over the same samples as J_A. :func:`cost_grad` is the 3-D cost
+|u_k - u_{k-1}|^2`` (``u_{-1}`` the command held before the sequence) and ``J_F = sum_n [sum_m
+(f_m(x_n, u_{n-1}) - f_0)^2 + w_tau |tau(x_n, u_{n-1})|^2]`` over the same samples as J_A
+(tau the elastic torque). :func:`cost_grad` is the 3-D cost
 without J_F (its earlier interface).
 
 Kinks and their one-sided derivatives (the gradient is that of the branch the forward pass took):
@@ -108,6 +109,14 @@ def _deriv_vjp(P, y, u, g, gy, gu):
     gy[4] -= P[_D] * cx
     gy[5] -= P[_D + 1] * cy
     gy[6] -= P[_D + 2] * cz
+    _elastic_torque_vjp(P, qw, qx, qy, qz, u, cx, cy, cz, gy, gu)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _elastic_torque_vjp(P, qw, qx, qy, qz, u, cx, cy, cz, gq, gu):
+    """Adds c^T d tau / d q to gq[0:4] and c^T d tau / d u to gu (6,) for the elastic torque
+    tau(q, u) of :func:`~eye_gym.plant.kernels.elastic_torque` (N m) and a cotangent
+    c = (cx, cy, cz) (1/(N m) of whatever is differentiated)."""
     # elastic torque: sum over taut cables of e_m x F_m, F_m = (f_m / l_m) d_m
     R = rotation_matrix(qw, qx, qy, qz)
     g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
@@ -144,7 +153,7 @@ def _deriv_vjp(P, y, u, g, gy, gu):
         g02 += gdz * hx
         g12 += gdz * hy
         g22 += gdz * hz
-    _rotation_vjp(qw, qx, qy, qz, g00, g01, g02, g10, g11, g12, g20, g21, g22, gy)
+    _rotation_vjp(qw, qx, qy, qz, g00, g01, g02, g10, g11, g12, g20, g21, g22, gq)
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -291,13 +300,13 @@ def cost_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e, o
     """:func:`cost_terms_grad` of the 3-D accuracy without the fixation cost (torsion weight 1,
     lambda_F 0; the same numbers as before those terms existed): returns (J_A, J_E, S, G)."""
     ja, je, _, S, G = cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a,
-                                      lam_e, omega_scale, 1.0, 0.0, 0.0, want_grad)
+                                      lam_e, omega_scale, 1.0, 0.0, 0.0, 0.0, want_grad)
     return ja, je, S, G
 
 
 @njit(cache=True, fastmath=FASTMATH)
 def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e,
-                    omega_scale, torsion_weight, lam_f, f0, want_grad):
+                    omega_scale, torsion_weight, lam_f, f0, w_tau, want_grad):
     """Fixed-T cost of a command sequence on the plant and its exact gradient.
 
     Args:
@@ -311,8 +320,10 @@ def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, la
         lam_a, lam_e: weights of J_A and J_E.
         omega_scale: velocity weight inside J_A (s).
         torsion_weight: weight of r_x^2 in J_A (1: the paper's 3-D goal, 0: gaze-2d).
-        lam_f, f0: weight (1/N^2) and tension level (N) of J_F, the fixation cost on the window
-            samples' cable tensions f(x_n, u_{n-1}); lam_f = 0 skips it (J_F returned as 0).
+        lam_f, f0, w_tau: weight (1/N^2), tension level (N) and hold-torque weight (1/m^2) of
+            J_F, the fixation cost on the window samples' cable tensions f(x_n, u_{n-1}) and
+            elastic torque tau(x_n, u_{n-1}) (:func:`eye_gym.cost.fixation_sample`); lam_f = 0
+            skips it (J_F returned as 0).
         want_grad: False skips the backward pass.
 
     Returns:
@@ -348,9 +359,12 @@ def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, la
         x = S[n]
         ja += weighted_accuracy_sample(x[1] / x[0], x[2] / x[0], x[3] / x[0], x[4], x[5], x[6],
                                        gy, gz, omega_scale, torsion_weight)
-        if lam_f > 0.0:  # the env's tensions of sample n: state x_n, command u_{n-1}
+        if lam_f > 0.0:  # the env's tensions and torque of sample n: state x_n, command u_{n-1}
             tensions(P, x, U[n - 1], ten)
-            jf += fixation_sample(ten, f0)
+            tx = ty = tz = 0.0
+            if w_tau > 0.0:
+                tx, ty, tz = elastic_torque(P, x[0], x[1], x[2], x[3], U[n - 1])
+            jf += fixation_sample(ten, f0, tx, ty, tz, w_tau)
     je = 0.0
     for k in range(K):
         for c in range(6):
@@ -390,7 +404,13 @@ def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, la
         for c in range(6):
             gu[c] = 0.0
         if n >= T + 1 and lam_f > 0.0:  # d J_F / d x_n (into lam) and / d u_{n-1} (into gu)
-            _fixation_vjp(P, S[n], U[k], f0, lam_f, lam, gu)
+            x = S[n]
+            _fixation_vjp(P, x, U[k], f0, lam_f, lam, gu)
+            if w_tau > 0.0:  # the hold part: d (w_tau |tau|^2) = 2 w_tau tau . d tau
+                tx, ty, tz = elastic_torque(P, x[0], x[1], x[2], x[3], U[k])
+                c2 = 2.0 * lam_f * w_tau
+                _elastic_torque_vjp(P, x[0], x[1], x[2], x[3], U[k], c2 * tx, c2 * ty, c2 * tz,
+                                    lam, gu)
         for j in range(n_ms - 1, -1, -1):
             _rk4_backward(P, U[k], nsub, lam, gu, YS[k * n_ms + j], AS[k * n_ms + j], Gs, tmp)
         for c in range(6):
@@ -416,7 +436,7 @@ def plan_cost_grad(plant, s0: np.ndarray, U: np.ndarray, u_prev: np.ndarray, goa
         np.ascontiguousarray(U, float), np.ascontiguousarray(u_prev, float), float(goal_yz[0]),
         float(goal_yz[1]), int(T), cost.window, cost.lambda_accuracy, cost.lambda_energy,
         cost.omega_scale, cost.torsion_weight, cost.lambda_fixation, cost.fixation_tension,
-        bool(want_grad))
+        cost.fixation_torque_weight, bool(want_grad))
     J = cost.lambda_accuracy * ja + cost.lambda_energy * je
     if cost.lambda_fixation > 0:
         J = J + cost.lambda_fixation * jf

@@ -231,6 +231,15 @@ def tensions(P, s, u, out):
 
 
 @njit(cache=True, fastmath=FASTMATH)
+def elastic_torques(P, Q, U, out):
+    """Elastic torques (N m, eye frame) of n samples: row t at quaternion ``Q[t]`` (n, 4) with
+    commands ``U[t]`` (n, 6), written into ``out`` (n, 3) (the hold part of J_F)."""
+    for t in range(Q.shape[0]):
+        out[t, 0], out[t, 1], out[t, 2] = elastic_torque(P, Q[t, 0], Q[t, 1], Q[t, 2], Q[t, 3],
+                                                         U[t])
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def rollout_kernel(P, integ, nsub, s, U, out_q, out_w, out_f):
     """Integrate ``U`` (T, 6), one row per physics step; row t of the outputs is the state after
     command row t (quaternion canonicalised to w >= 0). ``s`` is updated in place."""

@@ -368,6 +368,26 @@ class EyePlant:
         return np.array(K.elastic_torque(self.P, q[0], q[1], q[2], q[3],
                                          check_commands(command, 1, "command")))
 
+    def elastic_torques(self, quat, commands) -> np.ndarray:
+        """Elastic torques (N m, eye frame) of n samples, (n, 3): row t at ``quat[t]`` (n, 4),
+        unit quaternions as a :class:`Trajectory` or the env's ``info["quat"]`` hold them (not
+        renormalised), with ``commands[t]`` (n, 6) rad. The hold part of the fixation cost J_F
+        (:func:`eye_gym.cost.episode_cost`'s ``torque``).
+
+        Raises:
+            ValueError: shapes other than (n, 4) and (n, 6), or values that are not finite.
+        """
+        Q = np.ascontiguousarray(quat, dtype=float)
+        U = np.ascontiguousarray(commands, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != 4 or U.shape != (len(Q), 6):
+            raise ValueError(f"elastic_torques: quat must be (n, 4) and commands (n, 6), got "
+                             f"{Q.shape} and {U.shape}")
+        if not (np.all(np.isfinite(Q)) and np.all(np.isfinite(U))):
+            raise ValueError("elastic_torques: quat and commands must be finite")
+        out = np.empty((len(Q), 3))
+        K.elastic_torques(self.P, Q, U, out)
+        return out
+
     def total_torque(self, quat, omega, command) -> np.ndarray:
         """Elastic - viscous torque after the dead zone (N m, eye frame) at ``quat`` and angular
         velocity ``omega`` (rad/s) with ``command`` (rad).
