@@ -59,7 +59,7 @@ __all__ = ["MinVarSQPPolicy", "expected_cost_grad", "saa_problem"]
 
 @njit(cache=True)
 def _saa_noisy_terms(P, integ, nsub, n_ms, s0, U, u_hold, Z, u_max, gy, gz, T, W, lam_a,
-                     omega_scale, torsion_weight, lam_f, f0, want_grad):
+                     omega_scale, torsion_weight, lam_f, f0, w_tau, want_grad):
     """Mean over the draws Z (S, >= K, 6) of lam_a J_A + lam_f J_F of the played commands, and
     its gradient with respect to the issued commands U (K, 6)."""
     S = Z.shape[0]
@@ -77,7 +77,7 @@ def _saa_noisy_terms(P, integ, nsub, n_ms, s0, U, u_hold, Z, u_max, gy, gz, T, W
         # lam_e = 0: the energy prices the issued commands, added by the caller
         ja, _, jf, _, Gs = cost_terms_grad(P, integ, nsub, n_ms, s0, Ut, u_hold, gy, gz, T, W,
                                            lam_a, 0.0, omega_scale, torsion_weight, lam_f, f0,
-                                           want_grad)
+                                           w_tau, want_grad)
         total += lam_a * ja + (lam_f * jf if lam_f > 0.0 else 0.0)
         if want_grad:
             for k in range(K):
@@ -120,7 +120,8 @@ def expected_cost_grad(prob: PlantProblem, U: np.ndarray, T: int, Z: np.ndarray,
         prob.P, prob.integ, prob.nsub, prob.n_ms, prob.s0, U, prob.u_hold,
         np.ascontiguousarray(Z, float), prob.env_u_max, float(prob.goal[1]),
         float(prob.goal[2]), int(T), c.window, c.lambda_accuracy, c.omega_scale,
-        c.torsion_weight, c.lambda_fixation, c.fixation_tension, bool(want_grad))
+        c.torsion_weight, c.lambda_fixation, c.fixation_tension, c.fixation_torque_weight,
+        bool(want_grad))
     je, ge = _energy(U, prob.u_hold)
     J = j_noisy + c.lambda_energy * je + duration_cost_const(c, T, prob.dt_ms)
     return J, (G + c.lambda_energy * ge if want_grad else G)
