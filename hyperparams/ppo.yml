@@ -57,7 +57,10 @@ BioEye-v1:
 # loop (eye_gym.envs.plan_vector). Starts: the mixture of zero, resting eccentric (up to 30 deg)
 # and continuous starts, goals 4-50 deg from the start (the held-out continuous sequence has
 # saccades up to 50 deg). The evaluation callback scores the fixed 24-target set from primary
-# with the exact cost.
+# with the exact cost. plan_duration_prior main-sequence: action 0 = 0 plans the human
+# main-sequence duration 2.2 A + 21 ms of the observed amplitude (x 2^a); with the default linear
+# range (15-180 ms) every planned duration stayed at 85-94 ms whatever the amplitude (3M plans:
+# 24-target J 0.874), with the prior 0.84 at 1.4M plans (docs/rl_plan.md).
 BioEyePlan-v0:
   callback:
     - eye_gym.agents.callbacks.BioEyeRunCallback
@@ -67,6 +70,7 @@ BioEyePlan-v0:
     start_mode: mix
     random_start_max_deg: 30.0
     goal_amplitude_deg: [4.0, 50.0]
+    plan_duration_prior: main-sequence
   n_envs: 256
   policy: 'MlpPolicy'
   n_timesteps: !!float 3e6
