@@ -210,8 +210,12 @@ def test_shipped_ppo_plan_keeps_its_recorded_score():
     # measured: identical to the recorded value on the shipping machine (0 difference); the
     # tolerance allows float32 rounding of other BLAS builds in the network's forward pass
     assert J == pytest.approx(reg["mean_J"], rel=1e-6), (J, reg["mean_J"])
-    # the same action through BioEyePlan-v0 gives the same J (the agent's plan is the env's)
-    env = BioEyePlanEnv()
+    # the same action through BioEyePlan-v0 (built with the agent's parametrisation, e.g. its
+    # main-sequence duration prior) gives the same J (the agent's plan is the env's)
+    from eye_gym.agents.plan_rl import PLAN_ARGUMENTS
+
+    kw = {k: v for k, v in pol.metadata["env_kwargs"].items() if k in PLAN_ARGUMENTS}
+    env = BioEyePlanEnv(**kw)
     for s, r in zip(sacc[:2], recs[:2], strict=False):
         obs, _ = env.reset(options={"goal": s.goal_azel, "start": "zero"})
         assert np.array_equal(obs, pol.observation(env.eye))
