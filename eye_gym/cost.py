@@ -302,6 +302,15 @@ class CostTerms:
         return dataclasses.asdict(self)
 
 
+def _window_rows(name: str, values, cols: int, n_min: int, unit: str) -> np.ndarray:
+    """``values`` as a float array (n >= n_min, cols), or a ValueError naming ``name``."""
+    a = np.asarray(values, float)
+    if a.ndim != 2 or a.shape[1] != cols or len(a) < n_min:
+        raise ValueError(f"episode_cost: {name} must be (n >= T + W = {n_min}, {cols}) {unit}, "
+                         f"got shape {a.shape}")
+    return a
+
+
 def episode_cost(rotvec: np.ndarray, omega: np.ndarray, commands: np.ndarray,
                  u_prev: np.ndarray, goal: np.ndarray, dt_ms: float,
                  cost: CostParams | str | None = None, T: int | None = None,
@@ -358,20 +367,14 @@ def episode_cost(rotvec: np.ndarray, omega: np.ndarray, commands: np.ndarray,
         if tension is None:
             raise ValueError(f"episode_cost: tension (n, 6) N is needed with lambda_fixation = "
                              f"{cost.lambda_fixation} > 0")
-        ten = np.asarray(tension, float)
-        if ten.ndim != 2 or ten.shape[1] != 6 or len(ten) < T + W:
-            raise ValueError(f"episode_cost: tension must be (n >= T + W = {T + W}, 6) N, got "
-                             f"shape {ten.shape}")
+        ten = _window_rows("tension", tension, 6, T + W, "N")
         w_tau = cost.fixation_torque_weight
         tau = np.zeros((len(ten), 3))
         if w_tau > 0.0:
             if torque is None:
                 raise ValueError(f"episode_cost: torque (n, 3) N m is needed with "
                                  f"fixation_torque_weight = {w_tau} > 0")
-            tau = np.asarray(torque, float)
-            if tau.ndim != 2 or tau.shape[1] != 3 or len(tau) < T + W:
-                raise ValueError(f"episode_cost: torque must be (n >= T + W = {T + W}, 3) N m, "
-                                 f"got shape {tau.shape}")
+            tau = _window_rows("torque", torque, 3, T + W, "N m")
         for n in range(T + 1, T + W + 1):
             t = tau[n - 1]
             J_F += fixation_sample(ten[n - 1], cost.fixation_tension, t[0], t[1], t[2], w_tau)

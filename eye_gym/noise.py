@@ -81,19 +81,11 @@ def motor_noise_coefficient(value) -> float:
 
 
 @njit(cache=True, inline="always")
-def played_command(u, u_hold, z, u_max):
-    """In place on ``z``: ``z <- clip(u + |u - u_hold| * z, 0, u_max)``, the played command (rad)
-    of the issued command ``u`` given the scaled draws ``z = s * eps`` (6,)."""
-    for m in range(u.shape[0]):
-        v = u[m] + abs(u[m] - u_hold[m]) * z[m]
-        z[m] = 0.0 if v < 0.0 else (u_max if v > u_max else v)
-
-
-@njit(cache=True, inline="always")
 def played_command_derivative(u: float, u_hold: float, z: float, u_max: float) -> tuple:
-    """(played command, d played / d issued) of one motor: the scalar :func:`played_command`
-    and its derivative ``1 + sign(u - u_hold) z`` inside the bounds, 0 where the clip is
-    active (one-sided at ``u = u_hold``: the right derivative, sign(0) = 0)."""
+    """(played command, d played / d issued) of one motor: the noise map itself (the one
+    definition; :func:`played_command` calls it) and its derivative ``1 + sign(u - u_hold) z``
+    inside the bounds, 0 where the clip is active (one-sided at ``u = u_hold``: the right
+    derivative, sign(0) = 0)."""
     v = u + abs(u - u_hold) * z
     if v < 0.0:
         return 0.0, 0.0
@@ -101,3 +93,11 @@ def played_command_derivative(u: float, u_hold: float, z: float, u_max: float) -
         return u_max, 0.0
     d = u - u_hold
     return v, 1.0 + (z if d > 0.0 else (-z if d < 0.0 else 0.0))
+
+
+@njit(cache=True, inline="always")
+def played_command(u, u_hold, z, u_max):
+    """In place on ``z``: ``z <- clip(u + |u - u_hold| * z, 0, u_max)``, the played command (rad)
+    of the issued command ``u`` given the scaled draws ``z = s * eps`` (6,)."""
+    for m in range(u.shape[0]):
+        z[m] = played_command_derivative(u[m], u_hold[m], z[m], u_max)[0]

@@ -15,6 +15,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import eye_gym
+from eye_gym import rotations as rot
 from eye_gym.agents.base import OpenLoopPolicy
 from eye_gym.envs.bioeye import BioEyeEnv
 from eye_gym.envs.plan import (
@@ -154,8 +155,6 @@ def test_main_sequence_duration_prior():
         obs, _ = env.reset(seed=seed)
         A = float(plan_amplitude_deg(obs)[0])
         eye = env.eye
-        from eye_gym import rotations as rot
-
         A_true = float(rot.angle_between_deg(rot.gaze_direction(eye.start_state.quat),
                                              rot.azel_to_gaze(*eye.goal_azel)))
         assert abs(A - A_true) < 0.05  # measured <= 0.02 deg (start torsion, float32 obs)

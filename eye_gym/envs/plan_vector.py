@@ -151,7 +151,7 @@ class BioEyePlanVectorEnv(VectorEnv):
         N, rows = self.num_envs, self.rows
         WS = rows.WS
         uh = WS[:, EK.W_UH:EK.W_UH + 6].copy()
-        obs = self._obs.copy()  # the plans' observations (the main-sequence prior reads them)
+        obs = self._obs  # the plans' observations (the main-sequence prior reads them)
         acts = command_to_action(self.basis.commands(a, uh, self.u_max, obs), uh[:, None, :],
                                  self.u_max)
         total = np.zeros(N)
