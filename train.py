@@ -31,6 +31,7 @@ import functools
 import inspect
 import json
 import os
+import re
 import shutil
 import sys
 import zipfile
@@ -237,6 +238,11 @@ def prepare(argv: list[str]) -> list[str]:
 
 # --- the zoo, subclassed where our layout needs it --------------------------------------------
 
+class MissingStatsError(ValueError):
+    """``-i`` names a model whose VecNormalize statistics cannot be found while the run
+    normalises observations."""
+
+
 @functools.lru_cache(maxsize=1)
 def _manager_class():
     from rl_zoo3.exp_manager import ExperimentManager
@@ -252,6 +258,30 @@ def _manager_class():
         def __init__(self, *args, **kwargs) -> None:
             super().__init__(*args, **kwargs)
             type(self).last = self
+            if not self.optimize_hyperparameters:
+                self._claim_run_folder()
+
+        def _claim_run_folder(self) -> None:
+            """Create the run folder now, taking the next free ``<env>_<N>``: the zoo only
+            picks N (the highest existing one + 1) here and creates the folder later, so two
+            runs started in the same second into one ``-f`` would share a folder. ``mkdir``
+            without ``exist_ok`` is atomic, so each run gets its own."""
+            name = Path(self.save_path).name
+            m = re.fullmatch(rf"{re.escape(str(self.env_name))}_(\d+)", name)
+            if m is None:  # --uuid names are unique already
+                return
+            log_path = Path(self.log_path)
+            log_path.mkdir(parents=True, exist_ok=True)
+            n = int(m.group(1))
+            while True:
+                path = log_path / f"{self.env_name}_{n}"
+                try:
+                    path.mkdir()
+                    break
+                except FileExistsError:
+                    n += 1
+            self.save_path = str(path)
+            self.params_path = f"{self.save_path}/{self.env_name}"
 
         def _own(self, kind: str) -> Path | None:
             ta = Path(self.trained_agent) if self.trained_agent else None
@@ -261,13 +291,38 @@ def _manager_class():
             own = ta.with_name(ta.stem.replace("rl_model_", f"rl_model_{kind}_", 1) + ".pkl")
             return own if own.is_file() else None
 
+        def _trained_stats(self) -> Path | None:
+            """The VecNormalize statistics saved with the ``-i`` model: a checkpoint's own
+            (``rl_model_vecnormalize_<N>_steps.pkl``), ``best_vecnormalize.pkl`` beside
+            ``best_model.zip``, ``vecnormalize.pkl`` beside a shipped agent's ``model.zip``
+            (``train.py ship``), or the zoo's ``<run>/BioEye-v1/vecnormalize.pkl``."""
+            if not self.trained_agent:
+                return None
+            ta = Path(self.trained_agent)
+            best = ta.with_name("best_vecnormalize.pkl") if ta.name == "best_model.zip" else None
+            for path in (self._own("vecnormalize"), best, ta.parent / "vecnormalize.pkl",
+                         ta.parent / str(self.env_name) / "vecnormalize.pkl"):
+                if path is not None and path.is_file():
+                    return path
+            return None
+
         def _maybe_normalize(self, env, eval_env: bool):
-            own = self._own("vecnormalize")
+            own = self._trained_stats()
             if own is None:
+                if self.trained_agent and self.normalize:
+                    # the zoo would start from fresh statistics: every input the model knew
+                    # would be rescaled (the v1 ppo-noise run started that way, J 1.0 -> 1.7)
+                    raise MissingStatsError(
+                        f"argument -i/--trained-agent: no VecNormalize statistics found for "
+                        f"{self.trained_agent} (looked for the checkpoint's own, "
+                        "best_vecnormalize.pkl, vecnormalize.pkl and "
+                        f"{self.env_name}/vecnormalize.pkl beside it); put the statistics it "
+                        "was trained with there, or pass -params normalize:False if it was "
+                        "trained without normalisation")
                 return super()._maybe_normalize(env, eval_env)
             from stable_baselines3.common.vec_env import VecNormalize
 
-            print(f"Loading the checkpoint's VecNormalize stats {own}")
+            print(f"Loading the trained agent's VecNormalize stats {own}")
             env = VecNormalize.load(str(own), env)
             if eval_env:
                 env.training, env.norm_reward = False, False
@@ -299,11 +354,13 @@ def run_zoo(argv: list[str]) -> Path | None:
     sys.argv = ["train.py", *argv]
     try:
         zoo_train.train()
-    except BaseException:
+    except BaseException as e:
         em = manager.last
         if em is not None and Path(em.save_path).is_dir() and \
                 not any(Path(em.save_path).glob("*.zip")):
             shutil.rmtree(em.save_path, ignore_errors=True)  # no model saved: a stub
+        if isinstance(e, MissingStatsError):
+            _check_parser().error(str(e))
         raise
     finally:
         sys.argv = old_argv
@@ -335,7 +392,9 @@ def zoo_hyperparams(algo: str, overrides: dict | None = None) -> dict[str, Any]:
 def _curves(argv: list[str]) -> Path:
     cp = argparse.ArgumentParser(prog="train.py curves",
                                  description="learning-curve figure from run folders")
-    cp.add_argument("run_dirs", nargs="+")
+    cp.add_argument("run_dirs", nargs="+",
+                    help="run folders, one per seed; A+B for a seed trained in two runs, B "
+                         "started with -i from A's checkpoint (B's steps offset by A's)")
     cp.add_argument("--out", default="docs/figures/learning_curves.png")
     cp.add_argument("--no-zero-reference", action="store_true",
                     help="do not draw the hold-still (zero) policy's J")

@@ -258,18 +258,32 @@ class BioEyeRunCallback(BaseCallback):
 
 
 def _wrapper_metadata(venv: VecEnv) -> dict[str, Any]:
-    """What a loader must know of the training wrappers: the DeltaAction scale, the shaping."""
-    from eye_gym.agents.rl import DeltaAction, PotentialShaping
+    """What a loader must know of the training wrappers: the action map (DeltaAction scale,
+    LowPassAction alpha) and the shaping."""
+    from eye_gym.agents.rl import DeltaAction, LowPassAction, PotentialShaping
     from eye_gym.agents.vec_env import BioEyeBatchedVecEnv
 
     base = _base_venv(venv)
-    out: dict[str, Any] = {"delta_action_scale": None, "reward_shaping": None}
+    out: dict[str, Any] = {"delta_action_scale": None, "lowpass_alpha": None,
+                           "reward_shaping": None}
     if isinstance(base, BioEyeBatchedVecEnv):
         out["delta_action_scale"] = base.delta_scale
+        out["lowpass_alpha"] = base.lowpass_alpha
         if base.shaping is not None:
             out["reward_shaping"] = {"type": "potential", "scale": base.shaping.scale,
                                      "gamma": base.shaping.gamma}
         return out
+    env = getattr(base, "envs", [None])[0]
+    while env is not None and hasattr(env, "env"):
+        if isinstance(env, DeltaAction):
+            out["delta_action_scale"] = env.scale
+        elif isinstance(env, LowPassAction):
+            out["lowpass_alpha"] = env.alpha
+        elif isinstance(env, PotentialShaping):
+            out["reward_shaping"] = {"type": "potential", "scale": env.scale,
+                                     "gamma": env.gamma}
+        env = env.env
+    return out
     env = getattr(base, "envs", [None])[0]
     while env is not None and hasattr(env, "env"):
         if isinstance(env, DeltaAction):

@@ -189,6 +189,56 @@ def apply_delta(prev: np.ndarray, delta: np.ndarray, scale: float) -> np.ndarray
     return np.clip(np.asarray(prev, np.float64) + scale * d, -1.0, 1.0).astype(np.float32)
 
 
+class LowPassAction(gym.Wrapper):
+    """Low-pass actions: the agent outputs a target ``t`` in [-1, 1]^6 and the env receives
+    ``a_prev + alpha (t - a_prev)``, a first-order filter of the targets with ``a_prev`` the held
+    action of the observation (``OBS["prev_action"]``), so the observation still holds the
+    filter's state and the problem stays Markov. Reward and cost are untouched (the exact
+    ``-J``). Why: the energy term bills ``|u_k - u_{k-1}|^2``, so one jump of size d costs d^2
+    while the filter spreads it over steps for ``alpha / (2 - alpha) d^2`` (1/3 at alpha 0.5);
+    unlike :class:`DeltaAction` the filter is stable, so exploration noise does not walk the
+    command away. Every command sequence whose steps stay within ``alpha`` of the distance to
+    the action bounds is reachable. :class:`SB3Policy` applies the same map when the metadata
+    records ``lowpass_alpha``.
+    """
+
+    def __init__(self, env: gym.Env, alpha: float = 0.5) -> None:
+        super().__init__(env)
+        if not (np.isfinite(alpha) and 0.0 < alpha <= 1.0):
+            raise ValueError(f"alpha must be in (0, 1], got {alpha}")
+        self.alpha = float(alpha)
+        self._prev = np.zeros(6, np.float32)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._prev = np.asarray(obs[PREV_ACTION_SLICE], np.float32)
+        return obs, info
+
+    def step(self, action):
+        a = apply_lowpass(self._prev, action, self.alpha)
+        obs, reward, terminated, truncated, info = self.env.step(a)
+        self._prev = np.asarray(obs[PREV_ACTION_SLICE], np.float32)
+        return obs, reward, terminated, truncated, info
+
+
+def apply_lowpass(prev: np.ndarray, target: np.ndarray, alpha: float) -> np.ndarray:
+    """``prev + alpha (clip(target, -1, 1) - prev)`` as float32 (see :class:`LowPassAction`)."""
+    t = np.clip(np.asarray(target, np.float64), -1.0, 1.0)
+    p = np.asarray(prev, np.float64)
+    return np.clip(p + alpha * (t - p), -1.0, 1.0).astype(np.float32)
+
+
+def map_action(prev: np.ndarray, action: np.ndarray, delta_scale: float | None = None,
+               lowpass_alpha: float | None = None) -> np.ndarray:
+    """The env action of a network output under the training action map: delta
+    (:class:`DeltaAction`), low-pass (:class:`LowPassAction`) or absolute (clipped)."""
+    if delta_scale is not None:
+        return apply_delta(prev, action, delta_scale)
+    if lowpass_alpha is not None:
+        return apply_lowpass(prev, action, lowpass_alpha)
+    return np.clip(np.asarray(action, np.float32), -1.0, 1.0)
+
+
 # --- policy wrapper ---------------------------------------------------------------------------
 
 class SB3Policy(SaccadePolicy):
@@ -201,8 +251,9 @@ class SB3Policy(SaccadePolicy):
         epsilon: ``VecNormalize.epsilon``.
         deterministic: act with the mean action (True) or sample.
         metadata: the training metadata (command, seed, cost, plant digest, ...); its
-            ``delta_action_scale`` (set when trained through :class:`DeltaAction`) makes
-            ``act`` map the network's output to an absolute action the same way.
+            ``delta_action_scale`` (set when trained through :class:`DeltaAction`) or
+            ``lowpass_alpha`` (:class:`LowPassAction`) makes ``act`` map the network's output
+            to the env's action the same way.
     """
 
     def __init__(self, model, algo: str, obs_rms: tuple[np.ndarray, np.ndarray] | None = None,
@@ -214,6 +265,11 @@ class SB3Policy(SaccadePolicy):
         self.metadata = dict(metadata or {})
         scale = self.metadata.get("delta_action_scale")
         self.delta_scale = None if scale is None else float(scale)
+        alpha = self.metadata.get("lowpass_alpha")
+        self.lowpass_alpha = None if alpha is None else float(alpha)
+        if self.delta_scale is not None and self.lowpass_alpha is not None:
+            raise ValueError("metadata records both delta_action_scale and lowpass_alpha; a run "
+                             "trains with one action map")
         self.clip_obs = float(clip_obs)
         self.epsilon = float(epsilon)
         if obs_rms is None:
@@ -246,9 +302,7 @@ class SB3Policy(SaccadePolicy):
             raise ValueError(f"observation shape {o.shape}, the policy expects "
                              f"{self.model.observation_space.shape}")
         a, _ = self.model.predict(self.normalize_obs(o), deterministic=self.deterministic)
-        if self.delta_scale is not None:
-            return apply_delta(o[PREV_ACTION_SLICE], a, self.delta_scale)
-        return np.clip(np.asarray(a, np.float32), -1.0, 1.0)
+        return map_action(o[PREV_ACTION_SLICE], a, self.delta_scale, self.lowpass_alpha)
 
 
 # --- locating and loading artefacts -----------------------------------------------------------
@@ -609,17 +663,38 @@ def _wall_time_at(run_dir: Path, steps: np.ndarray) -> np.ndarray:
     return np.interp(steps, np.cumsum(df["l"].to_numpy()), df["t"].to_numpy())
 
 
+def _chain_curve(spec: str | Path) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+    """(algo, eval steps, eval returns, wall time (s)) of one run, or of a chain of runs
+    ``"A+B"`` where B was started with ``-i`` from A's last checkpoint: the zoo counts B's steps
+    from 0 again, so B's steps and wall times are offset by A's totals (its ``metadata.json``
+    ``num_timesteps`` and ``wall_time_s``, else its last eval step and Monitor time)."""
+    algo = None
+    steps, returns, wall = [], [], []
+    step0 = wall0 = 0.0
+    for d in map(Path, str(spec).split("+")):
+        ev = np.load(d / "evaluations.npz")
+        meta_path = d / METADATA_FILE
+        meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+        algo = algo or meta.get("algo", d.parent.name)
+        t = ev["timesteps"]
+        w = _wall_time_at(d, t)
+        steps.append(t + step0)
+        returns.append(ev["results"].mean(axis=1))
+        wall.append(w + wall0)
+        step0 += float(meta.get("num_timesteps", t[-1]))
+        wall0 += float(meta.get("wall_time_s", w[-1]))
+    return algo, np.concatenate(steps), np.concatenate(returns), np.concatenate(wall)
+
+
 def learning_curves(run_dirs: Sequence[str | Path]) -> dict[str, dict[str, np.ndarray]]:
     """Eval return (= -J on the 24-target set) against steps and wall time, grouped by
     algorithm: ``{algo: {"steps": (n,), "returns": (n_seeds, n), "wall_s": (n_seeds, n)}}``,
-    truncated to the shortest run."""
+    truncated to the shortest run. An entry ``"A+B"`` is one seed trained in two runs, B
+    continuing A with ``-i`` (:func:`_chain_curve`)."""
     groups: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
-    for d in map(Path, run_dirs):
-        ev = np.load(d / "evaluations.npz")
-        meta_path = d / METADATA_FILE
-        algo = json.loads(meta_path.read_text())["algo"] if meta_path.is_file() else d.parent.name
-        groups.setdefault(algo, []).append((ev["timesteps"], ev["results"].mean(axis=1),
-                                            _wall_time_at(d, ev["timesteps"])))
+    for spec in run_dirs:
+        algo, steps, returns, wall = _chain_curve(spec)
+        groups.setdefault(algo, []).append((steps, returns, wall))
     out = {}
     for algo, runs in groups.items():
         n = min(len(t) for t, _, _ in runs)

@@ -29,7 +29,13 @@ from stable_baselines3.common.monitor import Monitor, ResultsWriter
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from eye_gym import PLAN_ENV_ID
-from eye_gym.agents.rl import PREV_ACTION_SLICE, DeltaAction, PotentialShaping, apply_delta
+from eye_gym.agents.rl import (
+    PREV_ACTION_SLICE,
+    DeltaAction,
+    LowPassAction,
+    PotentialShaping,
+    map_action,
+)
 from eye_gym.cost import REWARD_TERMS
 
 ENV_ID = "BioEye-v1"
@@ -50,8 +56,10 @@ class BioEyeBatchedVecEnv(VecEnv):
             ``Monitor(info_keywords=...)``); keys the vector env does not report are skipped.
         shaping: a :class:`eye_gym.agents.rl.PotentialShaping` template (its ``scale``, ``gamma``
             and ``_potential``) applied to every eye, or None.
-        delta_scale: the :class:`eye_gym.agents.rl.DeltaAction` scale, or None for absolute actions.
-        env_id: one of :data:`BATCHED_ENV_IDS`; shaping and delta actions are BioEye-v1's only.
+        delta_scale: the :class:`eye_gym.agents.rl.DeltaAction` scale, or None.
+        lowpass_alpha: the :class:`eye_gym.agents.rl.LowPassAction` alpha, or None (neither:
+            absolute actions).
+        env_id: one of :data:`BATCHED_ENV_IDS`; shaping and action maps are BioEye-v1's only.
 
     Raises:
         ValueError: ``n_envs`` < 1, an env id without a native batched env, shaping or delta
@@ -62,15 +70,19 @@ class BioEyeBatchedVecEnv(VecEnv):
                  monitor_dir: str | Path | None = None,
                  info_keywords: Sequence[str] = INFO_KEYWORDS,
                  shaping: PotentialShaping | None = None,
-                 delta_scale: float | None = None, env_id: str = ENV_ID) -> None:
+                 delta_scale: float | None = None, env_id: str = ENV_ID,
+                 lowpass_alpha: float | None = None) -> None:
         from gymnasium.envs.registration import load_env_creator
 
         if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
         if env_id not in BATCHED_ENV_IDS:
             raise ValueError(f"env_id must be one of {BATCHED_ENV_IDS}, got {env_id!r}")
-        if env_id != ENV_ID and (shaping is not None or delta_scale is not None):
-            raise ValueError(f"reward shaping and delta actions are {ENV_ID} wrappers; {env_id} "
+        if delta_scale is not None and lowpass_alpha is not None:
+            raise ValueError("delta actions and low-pass actions exclude each other")
+        if env_id != ENV_ID and (shaping is not None or delta_scale is not None
+                                 or lowpass_alpha is not None):
+            raise ValueError(f"reward shaping and action maps are {ENV_ID} wrappers; {env_id} "
                              "takes neither")
         self.env_kwargs = dict(env_kwargs or {})
         vector_class = load_env_creator(gym.spec(env_id).vector_entry_point)
@@ -87,6 +99,7 @@ class BioEyeBatchedVecEnv(VecEnv):
         self.info_keywords = tuple(info_keywords)
         self.shaping = shaping
         self.delta_scale = None if delta_scale is None else float(delta_scale)
+        self.lowpass_alpha = None if lowpass_alpha is None else float(lowpass_alpha)
         N = self.num_envs
         self._ep_ret = np.zeros(N)
         self._ep_len = np.zeros(N, np.int64)
@@ -125,8 +138,9 @@ class BioEyeBatchedVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         a = np.asarray(actions, np.float32).reshape(self.num_envs, -1)
-        if self.delta_scale is not None:
-            a = apply_delta(self._obs[:, PREV_ACTION_SLICE], a, self.delta_scale)
+        if self.delta_scale is not None or self.lowpass_alpha is not None:
+            a = map_action(self._obs[:, PREV_ACTION_SLICE], a, self.delta_scale,
+                           self.lowpass_alpha)
         self._actions = a
 
     def step_wait(self):
@@ -249,7 +263,7 @@ def batched(venv: VecEnv, **_: Any) -> BioEyeBatchedVecEnv:
     """``vec_env_wrapper`` of the zoo: replace the ``DummyVecEnv`` that the zoo built with a
     :class:`BioEyeBatchedVecEnv` of the same number of eyes, env kwargs, seeds, Monitor folder
     and training wrappers (``eye_gym.agents.rl.PotentialShaping``,
-    ``eye_gym.agents.rl.DeltaAction``).
+    ``eye_gym.agents.rl.DeltaAction``, ``eye_gym.agents.rl.LowPassAction``).
 
     Raises:
         ValueError: ``venv`` is not a DummyVecEnv of BioEye-v1 (or BioEyePlan-v0) envs, or its
@@ -266,13 +280,15 @@ def batched(venv: VecEnv, **_: Any) -> BioEyeBatchedVecEnv:
     if spec is None or spec.id not in BATCHED_ENV_IDS:
         raise ValueError(f"eye_gym.agents.vec_env.batched only batches {BATCHED_ENV_IDS}, got "
                          f"{getattr(spec, 'id', None)}")
-    shaping, delta, monitor_file, info_keywords = None, None, None, INFO_KEYWORDS
+    shaping, delta, lowpass, monitor_file, info_keywords = None, None, None, None, INFO_KEYWORDS
     env = first
     while isinstance(env, gym.Wrapper):
         if isinstance(env, PotentialShaping):
             shaping = env
         elif isinstance(env, DeltaAction):
             delta = env.scale
+        elif isinstance(env, LowPassAction):
+            lowpass = env.alpha
         elif isinstance(env, Monitor):
             info_keywords = env.info_keywords
             if env.results_writer is not None:
@@ -294,6 +310,6 @@ def batched(venv: VecEnv, **_: Any) -> BioEyeBatchedVecEnv:
             if isinstance(w, Monitor) and w.results_writer is not None:
                 Path(w.results_writer.file_handler.name).unlink(missing_ok=True)
     out = BioEyeBatchedVecEnv(venv.num_envs, kwargs, monitor_dir, info_keywords, shaping, delta,
-                              env_id=spec.id)
+                              env_id=spec.id, lowpass_alpha=lowpass)
     out._seeds = seeds
     return out

@@ -3,6 +3,7 @@ the loader's errors, and train.py's zoo layout and resume."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -26,9 +27,12 @@ from eye_gym.agents.rl import (  # noqa: E402
     SHIPPED_DIR,
     FixedGoalWrapper,
     GoalCycleWrapper,
+    LowPassAction,
     PotentialShaping,
     SB3Policy,
+    apply_lowpass,
     load_policy,
+    map_action,
     paper_goals,
 )
 from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
@@ -257,22 +261,41 @@ def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
     assert train.latest_checkpoint(run).name == "rl_model_200_steps.zip"
 
 
+def test_runs_started_together_get_their_own_folders(tmp_path: Path):
+    # the zoo picks <env>_<N> when its manager is built and creates the folder only when the
+    # run starts: two runs started in the same second into one -f shared BioEye-v1_3 (logs/vf)
+    manager = train._manager_class()
+    conf = str(train.HYPERPARAMS_DIR / "ppo.yml")
+    (tmp_path / "ppo" / "BioEye-v1_4").mkdir(parents=True)  # an earlier run
+    a, b = (manager(argparse.Namespace(), "ppo", "BioEye-v1", str(tmp_path), config=conf,
+                    verbose=0) for _ in range(2))
+    assert Path(a.save_path) == tmp_path / "ppo" / "BioEye-v1_5"
+    assert Path(b.save_path) == tmp_path / "ppo" / "BioEye-v1_6"
+    assert Path(b.save_path).is_dir() and b.params_path == f"{b.save_path}/BioEye-v1"
+
+
 def test_batched_vec_env_equals_dummy_vec_env():
     """BioEyeBatchedVecEnv == DummyVecEnv of N Monitor-wrapped single envs with the same
-    seeds, bit for bit across autoresets, with and without potential shaping."""
+    seeds, bit for bit across autoresets, with and without potential shaping and low-pass
+    actions (the zoo's route: the batched factory reads the wrappers off the DummyVecEnv)."""
     from stable_baselines3.common.monitor import Monitor
 
     from eye_gym.agents.vec_env import BioEyeBatchedVecEnv
+    from eye_gym.agents.vec_env import batched as to_batched
 
     n = 5
-    for kw, shaped in (({}, False), ({"start_mode": "random"}, True)):
-        def make(kw=kw, shaped=shaped):
+    for kw, shaped, alpha in (({}, False, None), ({"start_mode": "random"}, True, None),
+                              ({"start_mode": "mixture"}, False, 0.5)):
+        def make(kw=kw, shaped=shaped, alpha=alpha):
             env = Monitor(gym.make("BioEye-v1", **kw))
-            return PotentialShaping(env, gamma=0.99) if shaped else env
+            env = PotentialShaping(env, gamma=0.99) if shaped else env
+            return LowPassAction(env, alpha) if alpha is not None else env
 
         dummy = DummyVecEnv([make] * n)
         tmpl = PotentialShaping(gym.make("BioEye-v1", **kw), gamma=0.99) if shaped else None
-        batched = BioEyeBatchedVecEnv(n, kw, shaping=tmpl)
+        batched = BioEyeBatchedVecEnv(n, kw, shaping=tmpl, lowpass_alpha=alpha)
+        if alpha is not None:
+            assert to_batched(DummyVecEnv([make] * n)).lowpass_alpha == alpha
         dummy.seed(11)
         batched.seed(11)
         assert np.array_equal(dummy.reset(), batched.reset())
@@ -296,6 +319,38 @@ def test_batched_vec_env_equals_dummy_vec_env():
                     for k in ("gaze_error_deg", "is_success", "saccade_end_ms"):
                         assert i1[i].get(k) == i2[i].get(k), k  # None: saccade not ended
         assert n_done >= 10  # measured 13 and 14: autoresets are exercised
+
+
+def test_lowpass_action_spreads_jumps_and_keeps_the_exact_cost():
+    """LowPassAction(alpha): env action a_prev + alpha (t - a_prev). A constant target t
+    from the hold (a = 0) approaches t geometrically, its billed squared steps summing to
+    alpha / (2 - alpha) of the jump's (1/3 at alpha 0.5); the return is still -J of the
+    commands played (run_saccade checks it), and SB3Policy's map is the wrapper's."""
+
+    class Constant:
+        name = "constant"
+
+        def reset(self, env, obs, info):
+            pass
+
+        def act(self, obs):
+            return np.array([0.6, -0.4, 0.3, -0.2, 0.5, -0.5], np.float32)
+
+    energy, played = {}, {}
+    for alpha in (1.0, 0.5):
+        rec = run_saccade(LowPassAction(BioEyeEnv(), alpha), Constant(), GOAL)
+        assert abs(rec.reward_sum + rec.cost["J"]) < 1e-12 * max(1.0, rec.cost["J"])
+        energy[alpha] = rec.cost["J_energy"]
+        played[alpha] = rec.commands
+    assert len(played[0.5]) >= 20  # 20+ steps of 3 ms: the geometric tail is negligible
+    # measured 0.333333 (alpha / (2 - alpha))
+    assert abs(energy[0.5] / energy[1.0] - 1.0 / 3.0) < 1e-5
+    prev = np.zeros(6, np.float32)
+    t = Constant().act(None)
+    assert np.array_equal(map_action(prev, t, None, 0.5), apply_lowpass(prev, t, 0.5))
+    assert np.allclose(map_action(prev, 3 * t, None, 0.5), 0.5 * np.clip(3 * t, -1, 1))
+    with pytest.raises(ValueError, match="alpha"):
+        LowPassAction(BioEyeEnv(), 0.0)
 
 
 def _run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
@@ -380,13 +435,28 @@ def test_optimize_with_shared_storage(tmp_path: Path):
     assert all(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
 
 
-def test_ship_agent_round_trip(tmp_path: Path):
+def test_ship_agent_round_trip(tmp_path: Path, capsys):
     run = _cli(tmp_path, "ppo", "-n", "256", *TINY_PPO)
     out = train.main(["ship", "--algo", "ppo", str(run), "--out", str(tmp_path / "shipped")])
     assert {p.name for p in out.iterdir()} >= {"model.zip", "vecnormalize.pkl", "metadata.json"}
     pol = load_policy("ppo", out)
     assert pol.metadata["shipped_from"]["model"] == "best_model.zip"
     assert SHIPPED_DIR.name == "agents"
+    # -i from a shipped agent continues with its own VecNormalize statistics (the zoo looks
+    # only in <dir>/BioEye-v1/ and would silently start from fresh ones)
+    run2 = _cli(tmp_path, "ppo", "-i", str(out / "model.zip"), "-n", "256", *TINY_PPO[:4])
+    assert train._manager_class().last._trained_stats() == out / "vecnormalize.pkl"
+    assert (run2 / "BioEye-v1.zip").is_file()
+    # a model whose statistics are nowhere to be found is an error, not fresh statistics
+    lone = tmp_path / "lone"
+    lone.mkdir()
+    (lone / "model.zip").write_bytes((out / "model.zip").read_bytes())
+    with pytest.raises(SystemExit) as e:
+        train.main(["--algo", "ppo", "-f", str(tmp_path / "l"), "-i", str(lone / "model.zip"),
+                    "-n", "256", *TINY_PPO[:4]])
+    assert e.value.code == 2
+    assert "no VecNormalize statistics found" in capsys.readouterr().err
+    assert not list((tmp_path / "l" / "ppo").glob("BioEye-v1_*"))  # no stub run folder
 
 
 def test_train_narx_subcommand(monkeypatch):
@@ -498,6 +568,14 @@ def test_learning_curves_map_eval_steps_to_wall_time(tmp_path):
     np.testing.assert_array_equal(c[algo]["returns"], [[-3.0, -1.0], [-6.0, -2.0]])
     # 100 steps end at t = 10 s; 300 steps lie halfway through the third episode (200 -> 400)
     np.testing.assert_allclose(c[algo]["wall_s"], [[10.0, 30.0], [10.0, 30.0]])
+    # a chain "run0+run1" (run1 continued run0 with -i): run1's steps and wall times follow
+    # run0's totals from its metadata (the zoo counts a continuation's steps from 0 again)
+    (tmp_path / "run0" / "metadata.json").write_text(
+        json.dumps({"algo": "ppo", "num_timesteps": 400, "wall_time_s": 50.0}))
+    c = learning_curves([f"{tmp_path / 'run0'}+{tmp_path / 'run1'}"])
+    np.testing.assert_array_equal(c["ppo"]["steps"], [100, 300, 500, 700])
+    np.testing.assert_array_equal(c["ppo"]["returns"], [[-3.0, -1.0, -6.0, -2.0]])
+    np.testing.assert_allclose(c["ppo"]["wall_s"], [[10.0, 30.0, 60.0, 80.0]])
 
 
 def test_shipped_ppo_keeps_its_score_in_continuous_sequences():
