@@ -6,8 +6,8 @@ BioEyePlan-v0, whose episodes are one plan each).
 
 * makes the zoo's ``EvalCallback`` score the exact cost on the fixed 24-target zero-initial set:
   its eval env is rebuilt from the zoo's eval env kwargs (``--eval-env-kwargs``, default the
-  training ones) without the training-only wrappers (reward shaping), cycling the fixed goals,
-  with ``n_eval_episodes`` a multiple of 24;
+  training ones) without reward shaping but with the training's action map (DeltaAction,
+  LowPassAction), cycling the fixed goals, with ``n_eval_episodes`` a multiple of 24;
 * saves the VecNormalize statistics with every checkpoint and with the best model
   (``best_vecnormalize.pkl``), and keeps only the latest checkpoint's replay buffer;
 * writes ``metadata.json`` in the run folder (plant digest, cost, versions, seed, command),
@@ -151,8 +151,9 @@ class BioEyeRunCallback(BaseCallback):
 
         old = cb.eval_env
         spec = old.get_attr("spec")[0]
+        maps = _wrapper_metadata(self.training_env)  # the action map, never the shaping
         new = make_eval_vec_env(dict(spec.kwargs), old if isinstance(old, VecNormalize) else None,
-                                spec.id)
+                                spec.id, maps["delta_action_scale"], maps["lowpass_alpha"])
         old.close()
         cb.eval_env = new
         n = max(N_GOALS, int(math.ceil(cb.n_eval_episodes / N_GOALS)) * N_GOALS)

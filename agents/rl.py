@@ -444,17 +444,28 @@ def check_model_zip(path: Path) -> None:
                          "(the file was damaged after it was saved)")
 
 
-def make_eval_vec_env(env_kwargs: dict | None = None, like: Any = None, env_id: str = ENV_ID):
+def make_eval_vec_env(env_kwargs: dict | None = None, like: Any = None, env_id: str = ENV_ID,
+                      delta_scale: float | None = None, lowpass_alpha: float | None = None):
     """The evaluation VecEnv of every run: one ``Monitor``-wrapped ``env_id`` (BioEye-v1 or
-    BioEyePlan-v0) with the exact cost (no training wrapper, no shaping), cycling the fixed
-    24-target zero-initial set (:class:`GoalCycleWrapper`), normalised like ``like`` (a
-    training-side ``VecNormalize``, frozen: ``training=False, norm_reward=False``) when
-    given."""
+    BioEyePlan-v0) with the exact cost (no shaping), cycling the fixed 24-target zero-initial
+    set (:class:`GoalCycleWrapper`), with the training's action map (``delta_scale``:
+    :class:`DeltaAction`, ``lowpass_alpha``: :class:`LowPassAction`; the network's outputs
+    mean nothing without it), normalised like ``like`` (a training-side ``VecNormalize``,
+    frozen: ``training=False, norm_reward=False``) when given."""
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     kwargs = {k: v for k, v in (env_kwargs or {}).items() if k != "render_mode"}
-    venv = DummyVecEnv([lambda: Monitor(GoalCycleWrapper(gym.make(env_id, **kwargs)))])
+
+    def make() -> gym.Env:
+        env: gym.Env = GoalCycleWrapper(gym.make(env_id, **kwargs))
+        if delta_scale is not None:
+            env = DeltaAction(env, delta_scale)
+        elif lowpass_alpha is not None:
+            env = LowPassAction(env, lowpass_alpha)
+        return Monitor(env)
+
+    venv = DummyVecEnv([make])
     if like is None:
         return venv
     out = VecNormalize(venv, training=False, norm_obs=like.norm_obs, norm_reward=False,

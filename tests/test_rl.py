@@ -527,6 +527,23 @@ def test_eval_is_exact_cost_on_fixed_set(tmp_path: Path):
     assert -best == pytest.approx(J, abs=1e-5), (best, J)  # Monitor rounds returns to 1e-6
 
 
+def test_eval_keeps_the_training_action_map(tmp_path: Path):
+    """A PPO trained through LowPassAction is evaluated through it too: the best evaluation
+    equals run_set's mean J of the loaded best model (SB3Policy applies the recorded map).
+    Before, the eval env dropped every training wrapper, so a low-pass agent was scored (and
+    its best model chosen) on absolute actions: 1.03-1.12 where it plays 0.90-0.91."""
+    run = _cli(tmp_path, "ppo", "-n", "512", *TINY_PPO,
+               "env_wrapper:{'eye_gym.agents.rl.LowPassAction': {'alpha': 0.5}}")
+    meta = json.loads((run / "metadata.json").read_text())
+    assert meta["lowpass_alpha"] == 0.5 and meta["delta_action_scale"] is None
+    ev = np.load(run / "evaluations.npz")
+    best = ev["results"].mean(axis=1)[list(ev["timesteps"]).index(meta["best"]["num_timesteps"])]
+    pol = load_policy("ppo", run, which="best")
+    assert pol.lowpass_alpha == 0.5
+    J = float(np.mean([r.J for r in run_set(BioEyeEnv(), pol, paper_set(), progress=False)]))
+    assert -best == pytest.approx(J, abs=1e-5), (best, J)  # Monitor rounds returns to 1e-6
+
+
 def test_zoo_cli_and_train_py_train_identically(tmp_path: Path):
     """The same yml, seed and flags through the zoo's ``train()`` and ``train.py`` give
     bit-identical weights and both write metadata.json (the callback named in the yml)."""
