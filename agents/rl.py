@@ -645,10 +645,13 @@ def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None
     return out
 
 
-def _initial_agent_metadata(run_dir: Path, env_id: str = ENV_ID) -> dict | None:
+def _initial_agent_metadata(run_dir: Path, env_id: str = ENV_ID, depth: int = 0) -> dict | None:
     """The ``metadata.json`` of the agent a zoo run was continued from (``-i``; its
-    ``trained_agent`` in ``<run>/<env_id>/args.yml``) with the path, or None."""
+    ``trained_agent`` in ``<run>/<env_id>/args.yml``) with the path, or None; a chain of
+    ``-i`` runs nests, each level with its own ``initialised_from`` (up to 16 levels)."""
     args = run_dir / env_id / "args.yml"
+    if depth >= 16:
+        return None
     if not args.is_file():
         return None
     agent = read_zoo_config(args).get("trained_agent") or ""
@@ -659,6 +662,9 @@ def _initial_agent_metadata(run_dir: Path, env_id: str = ENV_ID) -> dict | None:
         out = json.loads(meta.read_text())
     except (OSError, json.JSONDecodeError) as e:
         raise ValueError(f"corrupt metadata {meta} of the initial agent {agent}: {e}") from e
+    earlier = _initial_agent_metadata(Path(agent).parent, env_id, depth + 1)
+    if earlier is not None:  # else keep what the metadata holds (a shipped agent's record)
+        out["initialised_from"] = earlier
     return {"trained_agent": agent, **out}
 
 
@@ -676,24 +682,44 @@ def _wall_time_at(run_dir: Path, steps: np.ndarray) -> np.ndarray:
 
 def _chain_curve(spec: str | Path) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
     """(algo, eval steps, eval returns, wall time (s)) of one run, or of a chain of runs
-    ``"A+B"`` where B was started with ``-i`` from A's last checkpoint: the zoo counts B's steps
-    from 0 again, so B's steps and wall times are offset by A's totals (its ``metadata.json``
-    ``num_timesteps`` and ``wall_time_s``, else its last eval step and Monitor time)."""
+    ``"A+B"`` where B was started with ``-i`` from A: the zoo counts B's steps from 0 again, so
+    B's steps and wall times are offset by A's at the model B started from (the checkpoint
+    ``rl_model_<N>_steps.zip`` of B's ``args.yml``: A's evaluations after N are dropped; A's
+    final model: A's ``num_timesteps`` and ``wall_time_s``, else its last eval and Monitor
+    time)."""
     algo = None
-    steps, returns, wall = [], [], []
+    steps: list[np.ndarray] = []
+    returns: list[np.ndarray] = []
+    wall: list[np.ndarray] = []
     step0 = wall0 = 0.0
-    for d in map(Path, str(spec).split("+")):
+    runs = [Path(p) for p in str(spec).split("+")]
+    for k, d in enumerate(runs):
         ev = np.load(d / "evaluations.npz")
         meta_path = d / METADATA_FILE
         meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
         algo = algo or meta.get("algo", d.parent.name)
         t = ev["timesteps"]
         w = _wall_time_at(d, t)
+        end_step = float(meta.get("num_timesteps") or t[-1])
+        end_wall = float(meta.get("wall_time_s") or w[-1])
+        if k + 1 < len(runs):  # where the next run started from
+            args = runs[k + 1] / ENV_ID / "args.yml"
+            agent = Path(read_zoo_config(args).get("trained_agent") or "") \
+                if args.is_file() else Path()
+            if agent.stem.startswith("rl_model_") and agent.stem.endswith("_steps"):
+                end_step = float(agent.stem.split("_")[-2])
+                end_wall = float(_wall_time_at(d, np.array([end_step]))[0])
+                keep = t <= end_step
+                t, w, ev_r = t[keep], w[keep], ev["results"][keep]
+            else:
+                ev_r = ev["results"]
+        else:
+            ev_r = ev["results"]
         steps.append(t + step0)
-        returns.append(ev["results"].mean(axis=1))
+        returns.append(ev_r.mean(axis=1))
         wall.append(w + wall0)
-        step0 += float(meta.get("num_timesteps", t[-1]))
-        wall0 += float(meta.get("wall_time_s", w[-1]))
+        step0 += end_step
+        wall0 += end_wall
     return algo, np.concatenate(steps), np.concatenate(returns), np.concatenate(wall)
 
 

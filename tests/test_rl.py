@@ -447,6 +447,13 @@ def test_ship_agent_round_trip(tmp_path: Path, capsys):
     run2 = _cli(tmp_path, "ppo", "-i", str(out / "model.zip"), "-n", "256", *TINY_PPO[:4])
     assert train._manager_class().last._trained_stats() == out / "vecnormalize.pkl"
     assert (run2 / "BioEye-v1.zip").is_file()
+    # a chain of -i runs ships with its whole history: run3 <- run2 <- run
+    run3 = _cli(tmp_path, "ppo", "-i", str(run2 / "BioEye-v1.zip"), "-n", "256", *TINY_PPO[:4])
+    meta3 = json.loads((train.main(["ship", "--algo", "ppo", str(run3), "--out",
+                                    str(tmp_path / "s3")]) / "metadata.json").read_text())
+    assert meta3["initialised_from"]["trained_agent"] == str(run2 / "BioEye-v1.zip")
+    assert meta3["initialised_from"]["initialised_from"]["trained_agent"] == \
+        str(out / "model.zip")
     # a model whose statistics are nowhere to be found is an error, not fresh statistics
     lone = tmp_path / "lone"
     lone.mkdir()
@@ -593,6 +600,15 @@ def test_learning_curves_map_eval_steps_to_wall_time(tmp_path):
     np.testing.assert_array_equal(c["ppo"]["steps"], [100, 300, 500, 700])
     np.testing.assert_array_equal(c["ppo"]["returns"], [[-3.0, -1.0, -6.0, -2.0]])
     np.testing.assert_allclose(c["ppo"]["wall_s"], [[10.0, 30.0, 60.0, 80.0]])
+    # run1 started from run0's 200-step checkpoint: run0's eval at 300 is not in the chain
+    (tmp_path / "run1" / "BioEye-v1").mkdir()
+    (tmp_path / "run1" / "BioEye-v1" / "args.yml").write_text(
+        "!!python/object/apply:collections.OrderedDict\n- - - trained_agent\n"
+        f"    - {tmp_path / 'run0' / 'rl_model_200_steps.zip'}\n")
+    c = learning_curves([f"{tmp_path / 'run0'}+{tmp_path / 'run1'}"])
+    np.testing.assert_array_equal(c["ppo"]["steps"], [100, 300, 500])
+    np.testing.assert_array_equal(c["ppo"]["returns"], [[-3.0, -6.0, -2.0]])
+    np.testing.assert_allclose(c["ppo"]["wall_s"], [[10.0, 30.0, 50.0]])  # 200 steps at 20 s
 
 
 def test_shipped_ppo_keeps_its_score_in_continuous_sequences():
