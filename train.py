@@ -411,8 +411,9 @@ def _curves(argv: list[str]) -> Path:
         if not label:
             cp.error(f"argument --reference: expected LABEL=J, got {r!r}")
     for d in a.run_dirs:
-        if not (Path(d) / "evaluations.npz").is_file():
-            cp.error(f"argument run_dirs: {d} has no evaluations.npz")
+        for part in d.split("+"):
+            if not (Path(part) / "evaluations.npz").is_file():
+                cp.error(f"argument run_dirs: {part} has no evaluations.npz")
     import numpy as np
 
     from eye_gym.agents.base import ZeroPolicy

@@ -16,11 +16,21 @@
 # - observation + reward normalisation (per-step rewards span 1e-3..10); every observation
 #   entry varies over the mixture (tests/test_env.py checks it);
 # - no reward shaping (8-env probe: J 7.2 at 140k steps with it, 1.9 without);
-# - gamma 0.999, gae_lambda 0.98: the objective is the undiscounted episode cost (<= 75 steps);
-#   gamma 0.99 discounts the accuracy window at the end by ~0.5;
+# - gamma 1.0, gae_lambda 0.98: the objective is the undiscounted episode cost (<= 75 steps);
+#   gamma 0.99 discounts the accuracy window at the end by ~0.5; with a [256, 256] value
+#   network (policy [64, 64]): the value of an undiscounted return of <= 75 steps over the
+#   whole start x goal mixture; at 20M steps seeds 0 / 1 reached 24-target J 1.014 / 0.982
+#   where gamma 0.999 with a [64, 64] value network reached 1.069 / 1.100;
 # - batch 1024 and lr 1e-4: with batch 4096 / lr 3e-4 target_kl stopped every update after 1-2
 #   epochs (~5 gradient steps per 16k samples) and the 24-target J stalled at 1.4-1.5 from 5M
 #   to 19M steps; batch 1024 / lr 1e-4 reached 1.14 at 4M and was still falling.
+# The shipped PPO then fine-tunes this entry's model through a low-pass action map (the
+# second phase, docs/rl.md "v2"): `-i <run> -n 4000000 -params "env_wrapper:{'eye_gym.agents.
+# rl.LowPassAction': {'alpha': 0.25}}"`. The energy term bills |u_k - u_{k-1}|^2, and the
+# absolute-action policy jumped: its 3 largest command steps were 70% of its J_E. Through the
+# filter its J_E fell from 0.175 to about 0.06 and the 24-target J from 0.976 to 0.889 in 2M
+# steps (alpha 0.7 / 0.5 / 0.35 / 0.25 / 0.18 from the same model: 0.93 / 0.91 / 0.890 / 0.888 /
+# 0.95 at 2M). From scratch through the filter is untried.
 # Every run: eye_gym.agents.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
 # exact cost (never the shaping), saves VecNormalize with checkpoints and the best model, and
 # writes metadata.json; the Monitor CSV keeps the gaze error, saccade end and success.
@@ -40,7 +50,7 @@ BioEye-v1:
   n_steps: 64
   batch_size: 1024
   gae_lambda: 0.98
-  gamma: 0.999
+  gamma: 1.0
   n_epochs: 10
   ent_coef: 0.0
   learning_rate: !!float 1e-4
@@ -49,7 +59,7 @@ BioEye-v1:
   target_kl: 0.02
   use_sde: True
   sde_sample_freq: -1
-  policy_kwargs: "dict(log_std_init=-3.5, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
+  policy_kwargs: "dict(log_std_init=-3.5, ortho_init=True, activation_fn=nn.Tanh, net_arch=dict(pi=[64, 64], vf=[256, 256]))"
 
 # PPO on BioEyePlan-v0 (RL over whole open-loop plans; eye_gym/envs/plan.py, docs/rl_plan.md):
 # one step per episode = one saccade, reward -J of the whole plan, so gamma and gae_lambda do

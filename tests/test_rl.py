@@ -145,7 +145,7 @@ def test_save_load_round_trip(tmp_path: Path):
 @pytest.mark.parametrize("algo", ["ppo", "sac", "ppo-bc", "ppo-noise"])
 def test_shipped_agent_regression(algo: str):
     """Each shipped agent's mean J on fixed goals stays within 5 % of the value measured when
-    it was shipped (metadata ``regression_J``: PPO 0.9614, SAC 1.4547, ppo-bc 1.6761, ppo-noise
+    it was shipped (metadata ``regression_J``: PPO 0.8777, SAC 1.4547, ppo-bc 1.6761, ppo-noise
     0.9652 on 6 goals, noise-free env); the policy is deterministic, so any change of env, cost
     or loader shows here."""
     pol = load_policy(algo)
@@ -613,11 +613,12 @@ def test_learning_curves_map_eval_steps_to_wall_time(tmp_path):
 
 def test_shipped_ppo_keeps_its_score_in_continuous_sequences():
     """The v0 agents failed where the last saccade ended (held-out continuous J 23.8, the
-    start-torsion entry blown up by VecNormalize); the v1 agent, trained on the start mixture,
-    stays near its zero-initial cost there. Measured: 1.1411 on these 8 held-out saccades."""
+    start-torsion entry blown up by VecNormalize); the v2 agent, trained on the start mixture,
+    stays near its zero-initial cost there. Measured: 0.9151 on these 8 held-out saccades
+    (the v1 agent: 1.1411)."""
     from eye_gym.saccade_sets import heldout_set
 
     sacc = heldout_set().saccades[:8]
     recs = run_set(BioEyeEnv(), load_policy("ppo"), sacc, "continuous", progress=False)
     J = float(np.mean([r.J for r in recs]))
-    assert J == pytest.approx(1.1411, rel=0.05), J
+    assert J == pytest.approx(0.9151, rel=0.05), J
