@@ -27,10 +27,11 @@
 # The shipped PPO then fine-tunes this entry's model through a low-pass action map (the
 # second phase, docs/rl.md "v2"): `-i <run> -n 4000000 -params "env_wrapper:{'eye_gym.agents.
 # rl.LowPassAction': {'alpha': 0.25}}"`. The energy term bills |u_k - u_{k-1}|^2, and the
-# absolute-action policy jumped: its 3 largest command steps were 70% of its J_E. Through the
-# filter its J_E fell from 0.175 to about 0.06 and the 24-target J from 0.976 to 0.889 in 2M
+# absolute-action policy jumped (v1's 3 largest command steps were 70% of its J_E). Through the
+# filter lambda_E J_E fell from 0.175 to 0.03 and the 24-target J from 0.976 to 0.889 in 2M
 # steps (alpha 0.7 / 0.5 / 0.35 / 0.25 / 0.18 from the same model: 0.93 / 0.91 / 0.890 / 0.888 /
-# 0.95 at 2M). From scratch through the filter is untried.
+# 0.95 at 2M). From scratch through the filter it learns faster early (0.96 at 4M) but stays at
+# 0.92-0.93 (16M), so the two phases.
 # Every run: eye_gym.agents.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
 # exact cost (never the shaping), saves VecNormalize with checkpoints and the best model, and
 # writes metadata.json; the Monitor CSV keeps the gaze error, saccade end and success.
