@@ -48,7 +48,14 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from functools import partial
 from pathlib import Path
 
-import numpy as np
+# One BLAS / OpenMP thread per process unless the user sets them: the work is split over
+# --jobs processes (the workers inherit this environment), and per-process thread pools on
+# these small problems only contend. Measured on 2 cores: the main job took 246 s with the
+# default thread pools and 60 s with one thread each.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402  (after the thread settings, which numpy reads on import)
 
 ROOT = Path(__file__).resolve().parent
 if str(ROOT) not in sys.path:  # this checkout first (eye_gym.agents needs `pip install -e .`)

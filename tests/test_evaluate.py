@@ -558,3 +558,24 @@ def test_seeds_pools_runs_and_saccades(tmp_path, capsys):
     with pytest.raises(SystemExit):
         ev.main(["seeds", "--runs", "ppo"])
     assert "NAME=DIR" in capsys.readouterr().err
+
+
+def test_evaluate_runs_one_thread_per_process_unless_told():
+    """evaluate.py sets OMP / OpenBLAS / MKL to one thread before numpy is imported (its
+    --jobs workers inherit it; measured: the main job 246 s with the default thread pools, 60 s
+    with one), and leaves a value the user set alone."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import evaluate, os, numpy; "
+            "print(os.environ['OMP_NUM_THREADS'], os.environ['OPENBLAS_NUM_THREADS'])")
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
+                         text=True, timeout=120, check=True).stdout.split()
+    assert out == ["1", "1"]
+    env["OMP_NUM_THREADS"] = "2"
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
+                         text=True, timeout=120, check=True).stdout.split()
+    assert out == ["2", "1"]
