@@ -258,6 +258,11 @@ class BioEyeRunCallback(BaseCallback):
             self.write_metadata()
 
 
+def _shaping_record(shaping) -> dict[str, Any]:
+    """The metadata of a :class:`eye_gym.agents.rl.PotentialShaping` (wrapper or template)."""
+    return {"type": "potential", "scale": shaping.scale, "gamma": shaping.gamma}
+
+
 def _wrapper_metadata(venv: VecEnv) -> dict[str, Any]:
     """What a loader must know of the training wrappers: the action map (DeltaAction scale,
     LowPassAction alpha) and the shaping."""
@@ -271,8 +276,7 @@ def _wrapper_metadata(venv: VecEnv) -> dict[str, Any]:
         out["delta_action_scale"] = base.delta_scale
         out["lowpass_alpha"] = base.lowpass_alpha
         if base.shaping is not None:
-            out["reward_shaping"] = {"type": "potential", "scale": base.shaping.scale,
-                                     "gamma": base.shaping.gamma}
+            out["reward_shaping"] = _shaping_record(base.shaping)
         return out
     env = getattr(base, "envs", [None])[0]
     while env is not None and hasattr(env, "env"):
@@ -281,16 +285,6 @@ def _wrapper_metadata(venv: VecEnv) -> dict[str, Any]:
         elif isinstance(env, LowPassAction):
             out["lowpass_alpha"] = env.alpha
         elif isinstance(env, PotentialShaping):
-            out["reward_shaping"] = {"type": "potential", "scale": env.scale,
-                                     "gamma": env.gamma}
-        env = env.env
-    return out
-    env = getattr(base, "envs", [None])[0]
-    while env is not None and hasattr(env, "env"):
-        if isinstance(env, DeltaAction):
-            out["delta_action_scale"] = env.scale
-        elif isinstance(env, PotentialShaping):
-            out["reward_shaping"] = {"type": "potential", "scale": env.scale,
-                                     "gamma": env.gamma}
+            out["reward_shaping"] = _shaping_record(env)
         env = env.env
     return out

@@ -154,22 +154,18 @@ class PotentialShaping(gym.Wrapper):
 PREV_ACTION_SLICE = OBS["prev_action"]  # BioEyeEnv observation: the previous (held) action
 
 
-class DeltaAction(gym.Wrapper):
-    """Incremental actions: the agent outputs a change ``d`` in [-1, 1]^6 and the env receives
-    ``clip(a_prev + scale * d, -1, 1)``, with ``a_prev`` the held action of the observation
-    (``OBS["prev_action"]`` of :mod:`eye_gym.envs.layout`). Reward and cost are untouched (the
-    exact ``-J``); only the action is re-parametrised so that ``d = 0`` means "hold the last
-    command" and costs no energy, the natural default of a pulse-step controller. With ``scale
-    >= 1`` every absolute action sequence stays reachable within two steps of the previous one;
-    :class:`SB3Policy` applies the same map when the metadata records ``delta_action_scale``.
-    """
+class _HeldActionMap(gym.Wrapper):
+    """Base of the action maps that re-parametrise the agent's output relative to the held
+    action ``a_prev`` of the observation (``OBS["prev_action"]`` of
+    :mod:`eye_gym.envs.layout`); the observation holds that state, so the problem stays
+    Markov. Reward and cost are untouched (the exact ``-J``)."""
 
-    def __init__(self, env: gym.Env, scale: float = 1.0) -> None:
+    def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
-        if not np.isfinite(scale) or scale <= 0:
-            raise ValueError(f"scale must be finite and > 0, got {scale}")
-        self.scale = float(scale)
         self._prev = np.zeros(6, np.float32)
+
+    def _map(self, prev: np.ndarray, action: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
@@ -177,10 +173,29 @@ class DeltaAction(gym.Wrapper):
         return obs, info
 
     def step(self, action):
-        a = apply_delta(self._prev, action, self.scale)
-        obs, reward, terminated, truncated, info = self.env.step(a)
+        obs, reward, terminated, truncated, info = self.env.step(self._map(self._prev, action))
         self._prev = np.asarray(obs[PREV_ACTION_SLICE], np.float32)
         return obs, reward, terminated, truncated, info
+
+
+class DeltaAction(_HeldActionMap):
+    """Incremental actions: the agent outputs a change ``d`` in [-1, 1]^6 and the env receives
+    ``clip(a_prev + scale * d, -1, 1)``, with ``a_prev`` the held action of the observation
+    (:class:`_HeldActionMap`). Only the action is re-parametrised, so that ``d = 0`` means
+    "hold the last command" and costs no energy, the natural default of a pulse-step
+    controller. With ``scale >= 1`` every absolute action sequence stays reachable within two
+    steps of the previous one; :class:`SB3Policy` applies the same map when the metadata
+    records ``delta_action_scale``.
+    """
+
+    def __init__(self, env: gym.Env, scale: float = 1.0) -> None:
+        super().__init__(env)
+        if not np.isfinite(scale) or scale <= 0:
+            raise ValueError(f"scale must be finite and > 0, got {scale}")
+        self.scale = float(scale)
+
+    def _map(self, prev: np.ndarray, action: np.ndarray) -> np.ndarray:
+        return apply_delta(prev, action, self.scale)
 
 
 def apply_delta(prev: np.ndarray, delta: np.ndarray, scale: float) -> np.ndarray:
@@ -189,17 +204,16 @@ def apply_delta(prev: np.ndarray, delta: np.ndarray, scale: float) -> np.ndarray
     return np.clip(np.asarray(prev, np.float64) + scale * d, -1.0, 1.0).astype(np.float32)
 
 
-class LowPassAction(gym.Wrapper):
+class LowPassAction(_HeldActionMap):
     """Low-pass actions: the agent outputs a target ``t`` in [-1, 1]^6 and the env receives
-    ``a_prev + alpha (t - a_prev)``, a first-order filter of the targets with ``a_prev`` the held
-    action of the observation (``OBS["prev_action"]``), so the observation still holds the
-    filter's state and the problem stays Markov. Reward and cost are untouched (the exact
-    ``-J``). Why: the energy term bills ``|u_k - u_{k-1}|^2``, so one jump of size d costs d^2
-    while the filter spreads it over steps for ``alpha / (2 - alpha) d^2`` (1/3 at alpha 0.5);
-    unlike :class:`DeltaAction` the filter is stable, so exploration noise does not walk the
-    command away. Every command sequence whose steps stay within ``alpha`` of the distance to
-    the action bounds is reachable. :class:`SB3Policy` applies the same map when the metadata
-    records ``lowpass_alpha``.
+    ``a_prev + alpha (t - a_prev)``, a first-order filter of the targets whose state is the
+    held action of the observation (:class:`_HeldActionMap`). Why: the energy term bills
+    ``|u_k - u_{k-1}|^2``, so one jump of size d costs d^2 while the filter spreads it over
+    steps for ``alpha / (2 - alpha) d^2`` (1/3 at alpha 0.5); unlike :class:`DeltaAction` the
+    filter is stable, so exploration noise does not walk the command away. Every command
+    sequence whose steps stay within ``alpha`` of the distance to the action bounds is
+    reachable. :class:`SB3Policy` applies the same map when the metadata records
+    ``lowpass_alpha``.
     """
 
     def __init__(self, env: gym.Env, alpha: float = 0.5) -> None:
@@ -207,18 +221,9 @@ class LowPassAction(gym.Wrapper):
         if not (np.isfinite(alpha) and 0.0 < alpha <= 1.0):
             raise ValueError(f"alpha must be in (0, 1], got {alpha}")
         self.alpha = float(alpha)
-        self._prev = np.zeros(6, np.float32)
 
-    def reset(self, **kwargs):
-        obs, info = self.env.reset(**kwargs)
-        self._prev = np.asarray(obs[PREV_ACTION_SLICE], np.float32)
-        return obs, info
-
-    def step(self, action):
-        a = apply_lowpass(self._prev, action, self.alpha)
-        obs, reward, terminated, truncated, info = self.env.step(a)
-        self._prev = np.asarray(obs[PREV_ACTION_SLICE], np.float32)
-        return obs, reward, terminated, truncated, info
+    def _map(self, prev: np.ndarray, action: np.ndarray) -> np.ndarray:
+        return apply_lowpass(prev, action, self.alpha)
 
 
 def apply_lowpass(prev: np.ndarray, target: np.ndarray, alpha: float) -> np.ndarray:
@@ -700,6 +705,7 @@ def _chain_curve(spec: str | Path) -> tuple[str, np.ndarray, np.ndarray, np.ndar
         algo = algo or meta.get("algo", d.parent.name)
         t = ev["timesteps"]
         w = _wall_time_at(d, t)
+        r = ev["results"]
         end_step = float(meta.get("num_timesteps") or t[-1])
         end_wall = float(meta.get("wall_time_s") or w[-1])
         if k + 1 < len(runs):  # where the next run started from
@@ -710,13 +716,9 @@ def _chain_curve(spec: str | Path) -> tuple[str, np.ndarray, np.ndarray, np.ndar
                 end_step = float(agent.stem.split("_")[-2])
                 end_wall = float(_wall_time_at(d, np.array([end_step]))[0])
                 keep = t <= end_step
-                t, w, ev_r = t[keep], w[keep], ev["results"][keep]
-            else:
-                ev_r = ev["results"]
-        else:
-            ev_r = ev["results"]
+                t, w, r = t[keep], w[keep], r[keep]
         steps.append(t + step0)
-        returns.append(ev_r.mean(axis=1))
+        returns.append(r.mean(axis=1))
         wall.append(w + wall0)
         step0 += end_step
         wall0 += end_wall
