@@ -12,9 +12,9 @@ Usage (flags in the style of rl-baselines3-zoo's ``enjoy.py``)::
     python evaluate.py                                  # paper set, both sequences, every
                                                         # available default policy
     python evaluate.py --policies linear-qp zero --sets paper oculomotor
-    python evaluate.py --algo ppo --exp-id 0 --load-best    # latest logs/ppo/BioEye-v1_N run
+    python evaluate.py --algo ppo --exp-id 0 --load-best    # latest logs/ppo/BioEye-v0_N run
     python evaluate.py --quick --no-figures -f /tmp/out
-    python evaluate.py seeds --runs ppo=logs/ppo/BioEye-v1_1,logs/ppo/BioEye-v1_2 \
+    python evaluate.py seeds --runs ppo=logs/ppo/BioEye-v0_1,logs/ppo/BioEye-v0_2 \
         --reference docs/results/saccades.csv -f docs/results/rl_seeds   # seeds x saccades
 
 Note: unlike ``enjoy.py``, ``-f`` is the *output* folder (default ``results/``); the folder of
@@ -63,7 +63,7 @@ if str(ROOT) not in sys.path:  # this checkout first (eye_gym.agents needs `pip 
 
 import gymnasium as gym  # noqa: E402
 
-import eye_gym  # noqa: E402, F401  (registers BioEye-v1)
+import eye_gym  # noqa: E402, F401  (registers BioEye-v0)
 from eye_gym.agents import registry  # noqa: E402
 from eye_gym.analysis import figures as F  # noqa: E402
 from eye_gym.analysis.pairing import pulling_directions  # noqa: E402
@@ -138,7 +138,7 @@ def parse_kwargs(items: list[str] | None) -> dict:
             raise UsageError(f"--env-kwargs: expected KEY:VALUE, got {item!r} (no colon)")
         k, v = item.split(":", 1)
         if k not in allowed:
-            raise UsageError(f"--env-kwargs: {k!r} is not a BioEye-v1 keyword argument; "
+            raise UsageError(f"--env-kwargs: {k!r} is not a BioEye-v0 keyword argument; "
                              f"allowed: {', '.join(allowed)}")
         try:
             out[k] = ast.literal_eval(v)
@@ -177,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(so running the same command twice works). A folder holding files "
                         "evaluate.py does not write is refused")
     p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY:VALUE",
-                   help="BioEye-v1 keyword arguments, e.g. cost:'paper-linear' lambda_energy:0.2")
+                   help="BioEye-v0 keyword arguments, e.g. cost:'paper-linear' lambda_energy:0.2")
     p.add_argument("--jobs", "-j", type=_positive_int, default=DEFAULT_JOBS, metavar="N",
                    help="worker processes; each (policy, set, sequence) group runs in one, with "
                         "its own env and policy, so the results equal a serial run (--jobs 1) "
@@ -185,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--algo", choices=["ppo", "sac"], default=None,
                    help="RL agent the loading flags apply to (added to --policies)")
     p.add_argument("--log-folder", type=Path, default=Path("logs"),
-                   help="folder of train.py runs (<log-folder>/<algo>/BioEye-v1_<N>)")
+                   help="folder of train.py runs (<log-folder>/<algo>/BioEye-v0_<N>)")
     p.add_argument("--exp-id", type=int, default=None,
                    help="run N of --log-folder (0: the latest); default: the shipped agent")
     p.add_argument("--load-best", action="store_true", help="load best_model.zip of the run")
@@ -212,19 +212,19 @@ def build_parser() -> argparse.ArgumentParser:
 # --- RL loading flags -------------------------------------------------------------------------
 
 def run_folder(log_folder: Path, algo: str, exp_id: int) -> Path:
-    """``<log_folder>/<algo>/BioEye-v1_<exp_id>``; exp_id 0 is the highest N present.
+    """``<log_folder>/<algo>/BioEye-v0_<exp_id>``; exp_id 0 is the highest N present.
 
     Raises:
         UsageError: no such run.
     """
     base = log_folder / algo
-    ids = sorted(int(m.group(1)) for d in base.glob("BioEye-v1_*")
-                 if (m := re.fullmatch(r"BioEye-v1_(\d+)", d.name)) and d.is_dir())
+    ids = sorted(int(m.group(1)) for d in base.glob("BioEye-v0_*")
+                 if (m := re.fullmatch(r"BioEye-v0_(\d+)", d.name)) and d.is_dir())
     if exp_id == 0:
         if not ids:
             raise UsageError(f"--exp-id 0: no {algo} runs in {base}")
         exp_id = ids[-1]
-    d = base / f"BioEye-v1_{exp_id}"
+    d = base / f"BioEye-v0_{exp_id}"
     if not d.is_dir():
         have = ", ".join(map(str, ids)) if ids else "none"
         raise UsageError(f"--exp-id {exp_id}: no run folder {d} (runs of {algo} there: {have})")
@@ -272,8 +272,8 @@ def sequences_for(s: SaccadeSet, requested: list[str]) -> list[str]:
 
 
 def make_env(env_kwargs: dict):
-    """A fresh BioEye-v1."""
-    return gym.make("BioEye-v1", **env_kwargs)
+    """A fresh BioEye-v0."""
+    return gym.make("BioEye-v0", **env_kwargs)
 
 
 def requested_policies(args) -> set[str]:
@@ -704,7 +704,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _check_inputs(args) -> tuple[dict, object]:
-    """Validated env kwargs and a BioEye-v1 built with them."""
+    """Validated env kwargs and a BioEye-v0 built with them."""
     env_kwargs = parse_kwargs(args.env_kwargs)
     try:
         env = make_env(env_kwargs)
@@ -755,7 +755,7 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
     for name, factory in policies:
         for s in sets:
             for seq in sequences_for(s, args.sequences):
-                make = partial(gym.make, "BioEye-v1", **env_kwargs)
+                make = partial(gym.make, "BioEye-v0", **env_kwargs)
                 tasks[(name, s.name, seq)] = GroupTask(make, factory, name, s, seq, args.seed)
     results: dict[tuple[str, str, str], list] = {}
     reused: dict[str, int] = {}

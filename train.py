@@ -1,25 +1,25 @@
 """Train the RL agents of eye_gym with rl-baselines3-zoo, and regenerate the NARX model.
 
-Training is the zoo's own ``ExperimentManager`` (its flags, ``logs/<algo>/BioEye-v1_<N>/``
+Training is the zoo's own ``ExperimentManager`` (its flags, ``logs/<algo>/BioEye-v0_<N>/``
 layout, ``-optimize`` with Optuna, ``enjoy``, ``record_video`` and ``plots``); this script checks
 the arguments first (one argparse-style line and exit 2 for a bad one, before any run folder
 exists), reads ``hyperparams/<algo>.yml`` of this repository, adds ``--n-envs`` and
 ``--vec-env batched`` and resumes a checkpoint with its own VecNormalize statistics::
 
-    python train.py --algo ppo --env BioEye-v1 -n 300000 --seed 0 -tb logs/tb -P
+    python train.py --algo ppo --env BioEye-v0 -n 300000 --seed 0 -tb logs/tb -P
     python train.py --algo ppo --vec-env batched --n-envs 256 -params n_steps:64 batch_size:4096
-    python train.py --algo sac -i logs/sac/BioEye-v1_1/rl_model_20000_steps.zip -n 20000
+    python train.py --algo sac -i logs/sac/BioEye-v0_1/rl_model_20000_steps.zip -n 20000
     python train.py --algo ppo -optimize --n-trials 20 --storage sqlite:///logs/optuna.db \\
         --study-name ppo-bioeye                                     # several processes at once
-    python train.py ship --algo ppo logs/ppo/BioEye-v1_1           # -> eye_gym/data/agents
+    python train.py ship --algo ppo logs/ppo/BioEye-v0_1           # -> eye_gym/data/agents
     python train.py bc --teacher linear-qp --saccades 3000 --seed 0 -f logs  # ppo-bc init
-    python train.py ship --algo ppo --name ppo-bc logs/ppo/BioEye-v1_2     # -> .../ppo-bc
+    python train.py ship --algo ppo --name ppo-bc logs/ppo/BioEye-v0_2     # -> .../ppo-bc
     python train.py narx [narx_train options]                      # NARX data + weights
-    python train.py curves logs/ppo/BioEye-v1_{1,2,3}              # learning-curve figure
-    python train.py zoo record_video --algo ppo --env BioEye-v1 -f logs --exp-id 1 -n 300
-    python train.py zoo plots.plot_train --algo ppo --env BioEye-v1 -f logs
+    python train.py curves logs/ppo/BioEye-v0_{1,2,3}              # learning-curve figure
+    python train.py zoo record_video --algo ppo --env BioEye-v0 -f logs --exp-id 1 -n 300
+    python train.py zoo plots.plot_train --algo ppo --env BioEye-v0 -f logs
 
-The same yml trains identically through ``python -m rl_zoo3.train --algo ppo --env BioEye-v1
+The same yml trains identically through ``python -m rl_zoo3.train --algo ppo --env BioEye-v0
 --gym-packages eye_gym -conf hyperparams/ppo.yml``: the evaluation on the fixed goal set and the
 run's ``metadata.json`` come from ``eye_gym.agents.callbacks.BioEyeRunCallback``, named in the yml.
 """
@@ -42,7 +42,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")  # shared CPUs; set before torch i
 
 ROOT = Path(__file__).resolve().parent
 HYPERPARAMS_DIR = ROOT / "hyperparams"
-ENV_ID = "BioEye-v1"
+ENV_ID = "BioEye-v0"
 ALGOS = ("ppo", "sac")
 BATCHED_WRAPPER = "eye_gym.agents.vec_env.batched"
 
@@ -251,7 +251,7 @@ def _manager_class():
         """The zoo's ExperimentManager; ``-i`` from a checkpoint uses that checkpoint's own
         VecNormalize statistics and replay buffer (``rl_model_vecnormalize_<N>_steps.pkl``,
         ``rl_model_replay_buffer_<N>_steps.pkl``) where the zoo would take the run's final
-        ones from ``<run>/BioEye-v1/``."""
+        ones from ``<run>/BioEye-v0/``."""
 
         last: BioEyeExperimentManager | None = None
 
@@ -295,7 +295,7 @@ def _manager_class():
             """The VecNormalize statistics saved with the ``-i`` model: a checkpoint's own
             (``rl_model_vecnormalize_<N>_steps.pkl``), ``best_vecnormalize.pkl`` beside
             ``best_model.zip``, ``vecnormalize.pkl`` beside a shipped agent's ``model.zip``
-            (``train.py ship``), or the zoo's ``<run>/BioEye-v1/vecnormalize.pkl``."""
+            (``train.py ship``), or the zoo's ``<run>/BioEye-v0/vecnormalize.pkl``."""
             if not self.trained_agent:
                 return None
             ta = Path(self.trained_agent)
@@ -344,7 +344,7 @@ def run_zoo(argv: list[str]) -> Path | None:
     folder (None for ``-optimize``). A run that fails leaves no stub folder behind."""
     import rl_zoo3.train as zoo_train
 
-    import eye_gym  # noqa: F401  (registers BioEye-v1)
+    import eye_gym  # noqa: F401  (registers BioEye-v0)
 
     manager = _manager_class()
     manager.last = None
@@ -376,7 +376,7 @@ def zoo_hyperparams(algo: str, overrides: dict | None = None) -> dict[str, Any]:
     ``hyperparams/<algo>.yml`` with ``overrides``: used by the benchmarks."""
     import tempfile
 
-    import eye_gym  # noqa: F401  (registers BioEye-v1)
+    import eye_gym  # noqa: F401  (registers BioEye-v0)
 
     manager = _manager_class()
     with tempfile.TemporaryDirectory() as tmp:
@@ -484,7 +484,7 @@ def _bc(argv: list[str]) -> Path:
     bp.add_argument("--val-fraction", type=float, default=0.1,
                     help="fraction of the episodes held out for the validation losses")
     bp.add_argument("-params", "--hyperparams", nargs="+", action=StoreDict, default=None,
-                    help="overrides of ppo.yml's BioEye-v1 entries, as for training "
+                    help="overrides of ppo.yml's BioEye-v0 entries, as for training "
                          "(e.g. n_envs:4)")
     bp.add_argument("-conf", "--conf-file", default=str(HYPERPARAMS_DIR / "ppo.yml"))
     a = bp.parse_args(argv)
@@ -511,7 +511,7 @@ def _bc(argv: list[str]) -> Path:
 
     import numpy as np
 
-    import eye_gym  # noqa: F401  (registers BioEye-v1)
+    import eye_gym  # noqa: F401  (registers BioEye-v0)
     from eye_gym.agents.callbacks import BioEyeRunCallback
     from eye_gym.evaluation import atomic_write
 
@@ -594,7 +594,7 @@ ZOO_TOOLS = ("enjoy", "record_video", "record_training", "plots.plot_train",
 
 
 def _zoo_tool(argv: list[str]) -> None:
-    """``train.py zoo <tool> ...``: one of the zoo's scripts with BioEye-v1 registered (its
+    """``train.py zoo <tool> ...``: one of the zoo's scripts with BioEye-v0 registered (its
     ``record_video`` and ``plots`` have no ``--gym-packages``)."""
     import runpy
 
@@ -602,7 +602,7 @@ def _zoo_tool(argv: list[str]) -> None:
         zp = argparse.ArgumentParser(prog="train.py zoo")
         zp.error(f"argument tool: choose from {', '.join(ZOO_TOOLS)}, got "
                  f"{argv[0] if argv else 'nothing'!r}")
-    import eye_gym  # noqa: F401  (registers BioEye-v1)
+    import eye_gym  # noqa: F401  (registers BioEye-v0)
 
     old_argv = sys.argv
     sys.argv = [f"rl_zoo3.{argv[0]}", *argv[1:]]

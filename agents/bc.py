@@ -72,7 +72,7 @@ class TeacherData:
 
     | field | shape | unit |
     |---|---|---|
-    | ``obs`` | (N, 21) float32 | BioEye-v1 observation before each action (raw) |
+    | ``obs`` | (N, 21) float32 | BioEye-v0 observation before each action (raw) |
     | ``actions`` | (N, 6) float32 | normalised action the teacher sent |
     | ``rewards`` | (N,) | the env's reward of that step (sum of the three cost terms) |
     | ``episode`` | (N,) int | episode index of the row |

@@ -1,4 +1,4 @@
-"""Stable-Baselines3 callbacks for runs of the rl-baselines3-zoo trainer on BioEye-v1 (and
+"""Stable-Baselines3 callbacks for runs of the rl-baselines3-zoo trainer on BioEye-v0 (and
 BioEyePlan-v0, whose episodes are one plan each).
 
 :class:`BioEyeRunCallback` is named in ``hyperparams/<algo>.yml`` (``callback:``), so both
@@ -194,7 +194,7 @@ class BioEyeRunCallback(BaseCallback):
         env = _base_venv(self.training_env)
         spec = env.get_attr("spec")[0]
         env_kwargs = {k: v for k, v in (spec.kwargs or {}).items() if k != "render_mode"}
-        # the env's own class (BioEye-v1, BioEyePlan-v0): its plant and cost
+        # the env's own class (BioEye-v0, BioEyePlan-v0): its plant and cost
         e = gymnasium.make(spec.id, disable_env_checker=True, **env_kwargs).unwrapped
         vn = self.model.get_vec_normalize_env()
         shaping = _wrapper_metadata(self.training_env)

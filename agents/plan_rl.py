@@ -1,5 +1,5 @@
 """``ppo-plan``: an SB3 agent trained on BioEyePlan-v0 (RL over whole open-loop plans), played
-on BioEye-v1 as a :class:`~eye_gym.agents.base.SaccadePolicy`.
+on BioEye-v0 as a :class:`~eye_gym.agents.base.SaccadePolicy`.
 
 At ``reset`` it builds the plan observation of the BioEye episode (the start's Listing
 coordinates and the goal, :func:`eye_gym.envs.plan.plan_observation`), runs the policy network

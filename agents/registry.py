@@ -20,7 +20,7 @@ name                    object                                      kind
 
 ``ppo-plan`` (kind ``"rl-plan"``) is trained on BioEyePlan-v0 (one whole open-loop plan per
 episode, :mod:`eye_gym.envs.plan`): an amortised optimiser, reported apart from the pure-RL
-agents (kind ``"rl"``), which act closed loop on BioEye-v1. ``ppo-bc`` (kind ``"rl-teacher"``)
+agents (kind ``"rl"``), which act closed loop on BioEye-v0. ``ppo-bc`` (kind ``"rl-teacher"``)
 is PPO initialised by behaviour cloning of linear-qp (:mod:`eye_gym.agents.bc`), then
 fine-tuned on the exact cost: it uses an optimal controller, so it is reported apart too.
 

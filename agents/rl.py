@@ -1,12 +1,12 @@
-"""PPO and SAC agents (Stable-Baselines3) on BioEye-v1: env wrappers for training and
+"""PPO and SAC agents (Stable-Baselines3) on BioEye-v0: env wrappers for training and
 evaluation, the optional potential-based shaping, and the loader of trained agents.
 
 Layouts a policy can be loaded from (:func:`load_policy`):
 
 * the shipped agents, ``eye_gym/data/agents/<algo>/`` with ``model.zip``,
   ``vecnormalize.pkl`` (optional) and ``metadata.json``;
-* a zoo run folder ``logs/<algo>/BioEye-v1_<N>/`` written by ``train.py`` (``best_model.zip`` +
-  ``best_vecnormalize.pkl``, the final ``BioEye-v1.zip`` + ``vecnormalize.pkl``, checkpoints
+* a zoo run folder ``logs/<algo>/BioEye-v0_<N>/`` written by ``train.py`` (``best_model.zip`` +
+  ``best_vecnormalize.pkl``, the final ``BioEye-v0.zip`` + ``vecnormalize.pkl``, checkpoints
   ``rl_model_<steps>_steps.zip`` + ``rl_model_vecnormalize_<steps>_steps.pkl``, and
   ``metadata.json``);
 * a model ``.zip`` file; its normalisation statistics and metadata are looked up beside it.
@@ -34,10 +34,10 @@ import eye_gym
 from eye_gym.agents.base import SaccadePolicy
 from eye_gym.envs.layout import OBS
 
-ENV_ID = "BioEye-v1"
+ENV_ID = eye_gym.ENV_ID
 ALGO_NAMES: tuple[str, ...] = ("ppo", "sac")
 AGENT_ALGOS: dict[str, str] = {"ppo": "ppo", "sac": "sac", "ppo-bc": "ppo", "ppo-noise": "ppo"}
-"""Shipped BioEye-v1 agent name -> its SB3 algorithm; the agent lives in
+"""Shipped BioEye-v0 agent name -> its SB3 algorithm; the agent lives in
 ``eye_gym/data/agents/<name>`` (``ppo-bc``: PPO initialised by behaviour cloning of linear-qp,
 ``train.py bc``, docs/rl_bc.md)."""
 SHIPPED_DIR = Path(eye_gym.__file__).resolve().parent / "data" / "agents"
@@ -312,7 +312,7 @@ class SB3Policy(SaccadePolicy):
 
 # --- locating and loading artefacts -----------------------------------------------------------
 
-ZOO_PARAMS_DIR = ENV_ID  # the zoo keeps vecnormalize.pkl and config.yml in <run>/BioEye-v1/
+ZOO_PARAMS_DIR = ENV_ID  # the zoo keeps vecnormalize.pkl and config.yml in <run>/BioEye-v0/
 
 
 def _vecnormalize_for(model_path: Path, env_id: str = ENV_ID) -> Path | None:
@@ -451,7 +451,7 @@ def check_model_zip(path: Path) -> None:
 
 def make_eval_vec_env(env_kwargs: dict | None = None, like: Any = None, env_id: str = ENV_ID,
                       delta_scale: float | None = None, lowpass_alpha: float | None = None):
-    """The evaluation VecEnv of every run: one ``Monitor``-wrapped ``env_id`` (BioEye-v1 or
+    """The evaluation VecEnv of every run: one ``Monitor``-wrapped ``env_id`` (BioEye-v0 or
     BioEyePlan-v0) with the exact cost (no shaping), cycling the fixed 24-target zero-initial
     set (:class:`GoalCycleWrapper`), with the training's action map (``delta_scale``:
     :class:`DeltaAction`, ``lowpass_alpha``: :class:`LowPassAction`; the network's outputs
@@ -566,7 +566,7 @@ def load_policy(algo: str, path: str | Path | None = None, deterministic: bool =
 
     Raises:
         ValueError: unknown algo, missing/corrupt file, a model of another algorithm, spaces
-            that differ from BioEye-v1's, or a plant digest that differs from the metadata's.
+            that differ from BioEye-v0's, or a plant digest that differs from the metadata's.
     """
     name = str(algo).lower()
     algo = AGENT_ALGOS.get(name, name)
@@ -586,7 +586,7 @@ def _expected_vecnormalize(model_path: Path, env_id: str = ENV_ID) -> str:
 
 def run_env_id(run_dir: str | Path) -> str:
     """The env id a run folder (or a model file's folder) was trained on: its
-    ``metadata.json``'s ``env``, else BioEye-v1."""
+    ``metadata.json``'s ``env``, else BioEye-v0."""
     d = Path(run_dir)
     meta = (d if d.is_dir() else d.parent) / METADATA_FILE
     try:
@@ -597,7 +597,7 @@ def run_env_id(run_dir: str | Path) -> str:
 
 def shipped_name(algo: str, env_id: str = ENV_ID) -> str:
     """The shipped folder (and registry name) of an ``algo`` agent of ``env_id``: ``"ppo"``
-    for BioEye-v1, ``"ppo-plan"`` for BioEyePlan-v0."""
+    for BioEye-v0, ``"ppo-plan"`` for BioEyePlan-v0."""
     from eye_gym import PLAN_ENV_ID
 
     return f"{algo}-plan" if env_id == PLAN_ENV_ID else str(algo)
@@ -615,7 +615,7 @@ def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None
     ``initialised_from`` (for ``ppo-bc``: the behaviour-cloning run, its teacher and data).
 
     Raises:
-        ValueError: no model in ``run_dir``, or ``name`` is not a shipped BioEye-v1 agent of
+        ValueError: no model in ``run_dir``, or ``name`` is not a shipped BioEye-v0 agent of
             ``algo`` (:data:`AGENT_ALGOS`).
     """
     env_id = run_env_id(run_dir)
@@ -774,7 +774,7 @@ def plot_learning_curves(run_dirs: Sequence[str | Path], out: str | Path,
             a_.legend(fontsize=8, loc="upper right")
         ax.set_xlabel("environment steps")
         axt.set_xlabel("wall time (min, this run's machine)")
-        ax.set_title(f"{algo.upper()} on BioEye-v1")
+        ax.set_title(f"{algo.upper()} on BioEye-v0")
     fig.tight_layout()
     from eye_gym.analysis.figures import save_figure
 

@@ -2,7 +2,7 @@
 N eyes stepped in one compiled call instead of N Python ``step`` calls. The same class batches
 BioEyePlan-v0 (:class:`eye_gym.envs.plan_vector.BioEyePlanVectorEnv`, one plan per step).
 
-It behaves like ``DummyVecEnv`` of N ``Monitor``-wrapped ``BioEye-v1`` envs with the same seeds,
+It behaves like ``DummyVecEnv`` of N ``Monitor``-wrapped ``BioEye-v0`` envs with the same seeds,
 bit for bit (``tests/test_rl.py`` checks it across autoresets): same-step autoreset with the
 finished episode's last observation in ``infos[i]["terminal_observation"]``, rewards as float32,
 ``infos[i]["TimeLimit.truncated"]``, Monitor-style ``infos[i]["episode"] = {"r", "l", "t", ...}``
@@ -28,7 +28,7 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.monitor import Monitor, ResultsWriter
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from eye_gym import PLAN_ENV_ID
+from eye_gym import ENV_ID, PLAN_ENV_ID
 from eye_gym.agents.rl import (
     PREV_ACTION_SLICE,
     DeltaAction,
@@ -38,7 +38,6 @@ from eye_gym.agents.rl import (
 )
 from eye_gym.cost import REWARD_TERMS
 
-ENV_ID = "BioEye-v1"
 BATCHED_ENV_IDS: tuple[str, ...] = (ENV_ID, PLAN_ENV_ID)
 """The env ids with a native batched env (their ``vector_entry_point``) that this VecEnv runs."""
 INFO_KEYWORDS: tuple[str, ...] = ("gaze_error_deg", "saccade_end_ms", "is_success")
@@ -46,7 +45,7 @@ COST_TERMS: tuple[str, ...] = REWARD_TERMS  # the env's info["reward_<term>"] ke
 
 
 class BioEyeBatchedVecEnv(VecEnv):
-    """``n_envs`` BioEye-v1 eyes as one SB3 ``VecEnv`` (same-step autoreset).
+    """``n_envs`` BioEye-v0 eyes as one SB3 ``VecEnv`` (same-step autoreset).
 
     Args:
         n_envs: number of eyes (>= 1).
@@ -59,11 +58,11 @@ class BioEyeBatchedVecEnv(VecEnv):
         delta_scale: the :class:`eye_gym.agents.rl.DeltaAction` scale, or None.
         lowpass_alpha: the :class:`eye_gym.agents.rl.LowPassAction` alpha, or None (neither:
             absolute actions).
-        env_id: one of :data:`BATCHED_ENV_IDS`; shaping and action maps are BioEye-v1's only.
+        env_id: one of :data:`BATCHED_ENV_IDS`; shaping and action maps are BioEye-v0's only.
 
     Raises:
         ValueError: ``n_envs`` < 1, an env id without a native batched env, shaping or delta
-            actions for another env than BioEye-v1, or bad env kwargs (from the env).
+            actions for another env than BioEye-v0, or bad env kwargs (from the env).
     """
 
     def __init__(self, n_envs: int, env_kwargs: dict | None = None,
@@ -266,7 +265,7 @@ def batched(venv: VecEnv, **_: Any) -> BioEyeBatchedVecEnv:
     ``eye_gym.agents.rl.DeltaAction``, ``eye_gym.agents.rl.LowPassAction``).
 
     Raises:
-        ValueError: ``venv`` is not a DummyVecEnv of BioEye-v1 (or BioEyePlan-v0) envs, or its
+        ValueError: ``venv`` is not a DummyVecEnv of BioEye-v0 (or BioEyePlan-v0) envs, or its
             sub-envs carry a wrapper the batched env cannot reproduce.
     """
     if isinstance(venv, BioEyeBatchedVecEnv):

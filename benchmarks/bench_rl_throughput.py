@@ -48,12 +48,12 @@ def make_venv(kind: str, n: int, gamma: float, norm_reward: bool, shaping: bool 
     from eye_gym.agents.vec_env import BioEyeBatchedVecEnv
 
     if kind == "batched":
-        tmpl = PotentialShaping(gym.make("BioEye-v1"), gamma=gamma) if shaping else None
+        tmpl = PotentialShaping(gym.make("BioEye-v0"), gamma=gamma) if shaping else None
         venv = BioEyeBatchedVecEnv(n, shaping=tmpl)
         venv.seed(0)
     else:
         wrap = (lambda e: PotentialShaping(e, gamma=gamma)) if shaping else None
-        venv = make_vec_env("BioEye-v1", n_envs=n, seed=0, wrapper_class=wrap)
+        venv = make_vec_env("BioEye-v0", n_envs=n, seed=0, wrapper_class=wrap)
     return VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, gamma=gamma)
 
 

@@ -1,11 +1,12 @@
 """eye_gym: the ORIENT cable-driven biomimetic eye (arXiv 2203.00488) as a research instrument.
 
-Importing the package registers ``BioEye-v1`` with Gymnasium::
+Importing the package registers ``BioEye-v0`` (:data:`ENV_ID`) and ``BioEyePlan-v0``
+(:data:`PLAN_ENV_ID`) with Gymnasium::
 
     import gymnasium as gym
     import eye_gym  # noqa: F401
 
-    env = gym.make("BioEye-v1")
+    env = gym.make("BioEye-v0")
 """
 
 import gymnasium as _gym
@@ -14,11 +15,15 @@ from eye_gym.params import CABLES, DEFAULT_PARAMS, PlantParams
 from eye_gym.plant import EyePlant
 
 __version__ = "0.1.0"
-__all__ = ["EyePlant", "PlantParams", "DEFAULT_PARAMS", "CABLES", "__version__"]
+__all__ = ["EyePlant", "PlantParams", "DEFAULT_PARAMS", "CABLES", "ENV_ID", "PLAN_ENV_ID",
+           "__version__"]
 
-if "BioEye-v1" not in _gym.registry:
+ENV_ID = "BioEye-v0"
+"""The saccade env (:class:`eye_gym.envs.bioeye.BioEyeEnv`): one control step per period; the
+only ``BioEye-v*`` id (the design card's)."""
+if ENV_ID not in _gym.registry:
     _gym.register(
-        id="BioEye-v1",
+        id=ENV_ID,
         entry_point="eye_gym.envs.bioeye:BioEyeEnv",
         vector_entry_point="eye_gym.envs.vector:BioEyeVectorEnv",
         # episodes always terminate (at most T_max + W control steps); no TimeLimit needed

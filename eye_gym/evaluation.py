@@ -182,7 +182,7 @@ def run_saccade(env, policy, goal, start="zero", *, policy_name: str | None = No
     """Play one saccade and record it.
 
     Args:
-        env: ``gymnasium.make("BioEye-v1", ...)`` or a :class:`eye_gym.envs.BioEyeEnv`.
+        env: ``gymnasium.make("BioEye-v0", ...)`` or a :class:`eye_gym.envs.BioEyeEnv`.
         policy: a :class:`eye_gym.agents.base.SaccadePolicy`.
         goal: (azimuth, elevation) deg.
         start: ``"zero"``, ``"continuous"``, ``"random"``, (azimuth, elevation) deg or a
@@ -536,7 +536,7 @@ class GroupTask:
     in a worker process (``concurrent.futures.ProcessPoolExecutor``).
 
     Attributes:
-        make_env: builds a fresh env, e.g. ``functools.partial(gym.make, "BioEye-v1", ...)``.
+        make_env: builds a fresh env, e.g. ``functools.partial(gym.make, "BioEye-v0", ...)``.
         make_policy: builds a fresh policy, e.g. ``functools.partial(registry.make_policy,
             "linear-qp")``.
         policy_name: name written into the records.

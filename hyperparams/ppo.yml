@@ -1,5 +1,5 @@
-# PPO on BioEye-v1 (rl-baselines3-zoo syntax: `python -m rl_zoo3.train --algo ppo
-# --gym-packages eye_gym --env BioEye-v1` reads this file too).
+# PPO on BioEye-v0 (rl-baselines3-zoo syntax: `python -m rl_zoo3.train --algo ppo
+# --gym-packages eye_gym --env BioEye-v0` reads this file too).
 # Trained where the env is fast: 256 eyes in one batched VecEnv (vec_env_wrapper below; one
 # compiled step for all eyes), 64 steps each = 16,384 steps per update, 10 epochs of batch 1024.
 # Chosen on the project's 2-core machine (docs/rl.md has every probe and its number):
@@ -35,7 +35,7 @@
 # Every run: eye_gym.agents.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
 # exact cost (never the shaping), saves VecNormalize with checkpoints and the best model, and
 # writes metadata.json; the Monitor CSV keeps the gaze error, saccade end and success.
-BioEye-v1:
+BioEye-v0:
   callback:
     - eye_gym.agents.callbacks.BioEyeRunCallback
   monitor_kwargs: "dict(info_keywords=('gaze_error_deg', 'saccade_end_ms', 'is_success'))"

@@ -1,4 +1,4 @@
-# SAC on BioEye-v1 (rl-baselines3-zoo syntax).
+# SAC on BioEye-v0 (rl-baselines3-zoo syntax).
 # Chosen on the project's 2-core machine (docs/rl.md has the probes and their numbers):
 # - throughput: 8 envs stepped together and one gradient step (batch 256) per vector step,
 #   i.e. 1 update per 8 transitions, [128, 128] networks: 110-330 env steps/s here (load
@@ -19,7 +19,7 @@
 # v1: batched VecEnv (one compiled step for all eyes) of 32 eyes with 4 gradient steps per
 # vector step keeps sac.yml's replay ratio of 1 update per 8 transitions; the start mixture
 # and goal range of ppo.yml (the evaluation's starts); budget 400k steps (v0 plateaued by 35k-60k).
-BioEye-v1:
+BioEye-v0:
   callback:
     - eye_gym.agents.callbacks.BioEyeRunCallback
   monitor_kwargs: "dict(info_keywords=('gaze_error_deg', 'saccade_end_ms', 'is_success'))"

@@ -30,8 +30,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _yml_env_kwargs() -> dict:
-    """The training env kwargs of hyperparams/ppo.yml's BioEye-v1 section."""
-    return yaml.safe_load((ROOT / "hyperparams" / "ppo.yml").read_text())["BioEye-v1"][
+    """The training env kwargs of hyperparams/ppo.yml's BioEye-v0 section."""
+    return yaml.safe_load((ROOT / "hyperparams" / "ppo.yml").read_text())["BioEye-v0"][
         "env_kwargs"]
 
 
@@ -102,7 +102,7 @@ def test_bc_checkpoint_pair_fine_tunes_through_dash_i(data: bc.TeacherData, tmp_
                        "-params", *small, "learning_rate:0.0", "--eval-freq", "100000"])
     em = train._manager_class().last
     assert em._own("vecnormalize") == run / "rl_model_vecnormalize_0_steps.pkl"
-    final_vn = VecNormalize.load(str(run2 / "BioEye-v1" / "vecnormalize.pkl"),
+    final_vn = VecNormalize.load(str(run2 / "BioEye-v0" / "vecnormalize.pkl"),
                                  DummyVecEnv([BioEyeEnv]))
     # restored, then updated: the teacher's rows plus the fine-tune's (a fresh VecNormalize
     # would count only ~70 observations)
@@ -140,4 +140,4 @@ def test_bc_cli_errors(tmp_path: Path, capsys, argv: list[str], message: str):
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith("train.py bc: error: ") and message in err, err
-    assert not list((tmp_path / "ppo").glob("BioEye-v1_*"))
+    assert not list((tmp_path / "ppo").glob("BioEye-v0_*"))

@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import eye_gym  # noqa: F401  registers BioEye-v1
+import eye_gym  # noqa: F401  registers BioEye-v0
 from eye_gym.cost import PRESETS, CostParams, episode_cost
 from eye_gym.plant import EyePlant
 
@@ -98,7 +98,7 @@ CASES = [  # (start_mode, cost, actions, goal, how the saccade ends: rule / t_ma
 def episode_errors(start_mode: str, cost: str, actions: str, goal, seed: int) -> dict:
     """Play one episode and compare it with the reference; returns every measured deviation
     (printed by ``python tests/test_cost_reference.py``) and the facts the test asserts."""
-    env = gym.make("BioEye-v1", start_mode=start_mode, cost=cost)
+    env = gym.make("BioEye-v0", start_mode=start_mode, cost=cost)
     base = env.unwrapped
     c, dt, n_ms = PRESETS[cost], base.control_dt_ms, base.n_ms
     rng = np.random.default_rng(seed)

@@ -1,4 +1,4 @@
-"""BioEye-v1: checkers, determinism, reward = -cost, docs vs signature, fuzz, batched env."""
+"""BioEye-v0: checkers, determinism, reward = -cost, docs vs signature, fuzz, batched env."""
 
 import inspect
 import pickle
@@ -11,10 +11,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import eye_gym  # noqa: F401  (registers BioEye-v1)
+import eye_gym  # noqa: F401  (registers BioEye-v0)
 from eye_gym import rotations as rot
 from eye_gym.cost import episode_cost
 from eye_gym.envs import BioEyeEnv
+from eye_gym.envs.layout import OBSERVATION_STRUCTURE
 
 # The observation is float32: a float64 value rounded to it is off by at most half an ulp
 # (2**-24 relative); one ulp leaves room for one extra float64 rounding before the cast.
@@ -54,8 +55,8 @@ def test_checkers_pass_without_warnings():
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        gym_check(gym.make("BioEye-v1").unwrapped)
-        sb3_check(gym.make("BioEye-v1"))
+        gym_check(gym.make("BioEye-v0").unwrapped)
+        sb3_check(gym.make("BioEye-v0"))
 
 
 @pytest.mark.parametrize("policy", ["pulse", "random"])
@@ -189,11 +190,11 @@ def test_docstring_arguments_table_matches_signature():
 
 
 def test_make_in_fresh_interpreter_and_make_vec():
-    code = ("import gymnasium as gym; e = gym.make('eye_gym:BioEye-v1'); o, _ = e.reset(seed=0); "
+    code = ("import gymnasium as gym; e = gym.make('eye_gym:BioEye-v0'); o, _ = e.reset(seed=0); "
             "print(o.shape)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert "(21,)" in out.stdout
-    venv = gym.make_vec("BioEye-v1", num_envs=3, vectorization_mode="sync")
+    venv = gym.make_vec("BioEye-v0", num_envs=3, vectorization_mode="sync")
     obs, _ = venv.reset(seed=0)
     assert obs.shape == (3, 21)
     venv.step(np.zeros((3, 6), np.float32))
@@ -221,7 +222,7 @@ def test_batched_env_equals_single_envs(start_mode):
     """Next-step autoreset, every start mode (fallbacks included), infos, reset options that
     hold for one reset only (autoresets draw new goals, as SyncVectorEnv does)."""
     N = 4
-    venv = gym.make_vec("BioEye-v1", num_envs=N, vectorization_mode="vector_entry_point",
+    venv = gym.make_vec("BioEye-v0", num_envs=N, vectorization_mode="vector_entry_point",
                         start_mode=start_mode)
     singles = [BioEyeEnv(start_mode=start_mode) for _ in range(N)]
     obs, vinfo = venv.reset(seed=11, options={"goal": (20.0, 5.0)})
@@ -531,7 +532,7 @@ def test_copied_batched_env_continues():
 
     from gymnasium.vector import AutoresetMode
 
-    venv = gym.make_vec("BioEye-v1", num_envs=3, vectorization_mode="vector_entry_point",
+    venv = gym.make_vec("BioEye-v0", num_envs=3, vectorization_mode="vector_entry_point",
                         autoreset_mode=AutoresetMode.SAME_STEP, start_mode="chain")
     assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
     venv.reset(seed=0)
@@ -609,8 +610,16 @@ def test_start_mixture_draws_the_documented_modes():
             BioEyeEnv(start_mode="mixture", start_mixture=bad)
 
 
-def test_v0_is_deprecated_in_favour_of_v1():
-    """v1 changed the observation (start_yz, speed_to_peak): asking for v0 names v1."""
-    with pytest.raises(gym.error.DeprecatedEnv, match="BioEye-v1"), warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        gym.make("BioEye-v0")
+def test_bioeye_v0_is_the_env_and_the_only_version():
+    """The design card's id: ``BioEye-v0`` makes today's env with no warning (every warning
+    is an error here), and no other ``BioEye-v*`` id is registered (issue 18)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env = gym.make("BioEye-v0")
+        obs, _ = env.reset(seed=0)
+    assert eye_gym.ENV_ID == "BioEye-v0"
+    assert isinstance(env.unwrapped, BioEyeEnv) and obs.shape == (21,)
+    assert env.unwrapped.observation_structure == dict(OBSERVATION_STRUCTURE)
+    ids = sorted(k for k in gym.registry if re.fullmatch(r"BioEye-v\d+", k))
+    assert ids == ["BioEye-v0"]
+    assert gym.spec(eye_gym.PLAN_ENV_ID).id == "BioEyePlan-v0"  # stays as it is

@@ -1,4 +1,4 @@
-"""Every bad input of BioEye-v1 is a clear error where it enters (issue 9, item 4 and the env
+"""Every bad input of BioEye-v0 is a clear error where it enters (issue 9, item 4 and the env
 parts of 2, 3 and 7): the message names the argument, the bad value and what is allowed."""
 
 import numpy as np

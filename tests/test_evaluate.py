@@ -39,7 +39,7 @@ class PulseStep(OpenLoopPolicy):
 
 @pytest.fixture(scope="module")
 def env():
-    e = gym.make("BioEye-v1")
+    e = gym.make("BioEye-v0")
     yield e
     e.close()
 
@@ -220,18 +220,18 @@ def test_optimality_gap_and_rl_flags(env, tmp_path):
 
     ev = _load_evaluate()
     for n in (1, 3, 12):
-        (tmp_path / "ppo" / f"BioEye-v1_{n}").mkdir(parents=True)
+        (tmp_path / "ppo" / f"BioEye-v0_{n}").mkdir(parents=True)
     args = ev.build_parser().parse_args(["--algo", "ppo", "--exp-id", "0", "--load-best",
                                          "--log-folder", str(tmp_path)])
     kw = ev.rl_kwargs(args, "ppo")
-    assert kw["path"] == tmp_path / "ppo" / "BioEye-v1_12" and kw["which"] == "best"
+    assert kw["path"] == tmp_path / "ppo" / "BioEye-v0_12" and kw["which"] == "best"
     assert kw["deterministic"] is True
     assert "path" not in ev.rl_kwargs(args, "sac")  # the other agent: shipped
-    (tmp_path / "ppo" / "BioEye-v1_3" / "rl_model_5000_steps.zip").write_bytes(b"")
+    (tmp_path / "ppo" / "BioEye-v0_3" / "rl_model_5000_steps.zip").write_bytes(b"")
     args = ev.build_parser().parse_args(["--exp-id", "3", "--load-checkpoint", "5000",
                                          "--stochastic", "--log-folder", str(tmp_path)])
     kw = ev.rl_kwargs(args, "ppo")
-    assert kw["path"] == tmp_path / "ppo" / "BioEye-v1_3" / "rl_model_5000_steps.zip"
+    assert kw["path"] == tmp_path / "ppo" / "BioEye-v0_3" / "rl_model_5000_steps.zip"
     assert kw["deterministic"] is False
     assert ev.parse_kwargs(["lambda_energy:0.2", "cost:paper-linear"]) == {
         "lambda_energy": 0.2, "cost": "paper-linear"}
@@ -281,10 +281,10 @@ def test_fingerprint_names_what_differs(env):
     assert fp["saccades"]["n"] == 2 and fp["policy"]["name"] == "zero"
     assert fingerprint_differences(fp, fp) == []
     # the repro of the bug: records of another cost were reused as the default-cost result
-    e2 = gym.make("BioEye-v1", cost="paper-linear")
+    e2 = gym.make("BioEye-v0", cost="paper-linear")
     diff = fingerprint_differences(group_fingerprint(e2, ZeroPolicy(), SACCADES, "zero", 0), fp)
     assert diff == ["cost.lambda_accuracy: 0.33 != 100.0", "cost.lambda_energy: 0.67 != 0.04"]
-    e3 = gym.make("BioEye-v1", control_dt_ms=2)
+    e3 = gym.make("BioEye-v0", control_dt_ms=2)
     assert fingerprint_differences(group_fingerprint(e3, ZeroPolicy(), SACCADES, "zero", 0),
                                    fp) == ["env.control_dt_ms: 2 != 3"]
     other_goal = [SACCADES[0], Saccade((10.0, 9.0), "zero", "RU")]
@@ -368,7 +368,7 @@ def test_reuse_errors(tmp_path, capsys):
     assert len(err) == 1 and str(path) in err[0] and "not a complete record file" in err[0]
     assert not (tmp_path / "b").exists()  # nothing half-written
     # records without a fingerprint (an older evaluate.py) are not trusted
-    old = run_set(gym.make("BioEye-v1"), ZeroPolicy(), SACCADES, "zero", progress=False)
+    old = run_set(gym.make("BioEye-v0"), ZeroPolicy(), SACCADES, "zero", progress=False)
     for r in old:
         r.fingerprint = {}
     save_records(path, old)
@@ -440,7 +440,7 @@ def load_records_J(path: Path) -> float:
 
 @pytest.mark.parametrize("argv, names", [
     (["--env-kwargs", "badkey"], "--env-kwargs: expected KEY:VALUE, got 'badkey'"),
-    (["--env-kwargs", "foo:1"], "'foo' is not a BioEye-v1 keyword argument; allowed: "
+    (["--env-kwargs", "foo:1"], "'foo' is not a BioEye-v0 keyword argument; allowed: "
                                 "control_dt_ms"),
     (["--env-kwargs", "cost:nope"], "unknown cost preset 'nope'"),
     (["--exp-id", "7", "--algo", "ppo"], "--exp-id 7: no run folder"),

@@ -1,4 +1,4 @@
-"""Property-based fuzz of BioEye-v1 (issue 9): env kwargs, reset options and actions, single and
+"""Property-based fuzz of BioEye-v0 (issue 9): env kwargs, reset options and actions, single and
 batched env. Every case gives a valid finite step inside the observation bounds, or a
 ``ValueError``/``TypeError`` whose message names the argument; never NaN/inf, a hang or a crash.
 

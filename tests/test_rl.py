@@ -45,7 +45,7 @@ GOAL = (15.0, 0.0)  # the easy fixed goal: 15 deg rightward from primary
 
 def _fixed_env(n: int = 1, seed: int = 0, shaping: bool = False) -> DummyVecEnv:
     def make():
-        env = FixedGoalWrapper(gym.make("BioEye-v1"), GOAL)
+        env = FixedGoalWrapper(gym.make("BioEye-v0"), GOAL)
         return PotentialShaping(env, gamma=0.99) if shaping else env
 
     venv = DummyVecEnv([make for _ in range(n)])
@@ -232,9 +232,9 @@ def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
     # ppo.yml trains on the batched VecEnv (its Monitor CSV: batched.monitor.csv)
     run = _cli(tmp_path, "ppo", "-n", "512", "-tb", str(tmp_path / "tb"), *TINY_PPO,
                "--env-kwargs", "beta:0.005")
-    assert run == tmp_path / "ppo" / "BioEye-v1_1"
-    for name in ("BioEye-v1.zip", "best_model.zip", "best_vecnormalize.pkl",
-                 "BioEye-v1/vecnormalize.pkl", "BioEye-v1/config.yml", "evaluations.npz",
+    assert run == tmp_path / "ppo" / "BioEye-v0_1"
+    for name in ("BioEye-v0.zip", "best_model.zip", "best_vecnormalize.pkl",
+                 "BioEye-v0/vecnormalize.pkl", "BioEye-v0/config.yml", "evaluations.npz",
                  "batched.monitor.csv", "metadata.json", "rl_model_400_steps.zip",
                  "rl_model_vecnormalize_400_steps.pkl"):
         assert (run / name).is_file(), name
@@ -249,11 +249,11 @@ def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
     ckpt = run / "rl_model_200_steps.zip"
     own = VecNormalize.load(str(run / "rl_model_vecnormalize_200_steps.pkl"),
                             DummyVecEnv([lambda: BioEyeEnv()]))
-    final = VecNormalize.load(str(run / "BioEye-v1" / "vecnormalize.pkl"),
+    final = VecNormalize.load(str(run / "BioEye-v0" / "vecnormalize.pkl"),
                               DummyVecEnv([lambda: BioEyeEnv()]))
     assert not np.allclose(own.obs_rms.mean, final.obs_rms.mean)
     run2 = _cli(tmp_path, "ppo", "-i", str(ckpt), "-n", "256", *TINY_PPO[:4])
-    assert run2 == tmp_path / "ppo" / "BioEye-v1_2"
+    assert run2 == tmp_path / "ppo" / "BioEye-v0_2"
     em = train._manager_class().last
     assert em._own("vecnormalize") == run / "rl_model_vecnormalize_200_steps.pkl"
     # a run folder as -i resolves to its latest complete checkpoint
@@ -263,15 +263,15 @@ def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
 
 def test_runs_started_together_get_their_own_folders(tmp_path: Path):
     # the zoo picks <env>_<N> when its manager is built and creates the folder only when the
-    # run starts: two runs started in the same second into one -f shared BioEye-v1_3 (logs/vf)
+    # run starts: two runs started in the same second into one -f shared BioEye-v0_3 (logs/vf)
     manager = train._manager_class()
     conf = str(train.HYPERPARAMS_DIR / "ppo.yml")
-    (tmp_path / "ppo" / "BioEye-v1_4").mkdir(parents=True)  # an earlier run
-    a, b = (manager(argparse.Namespace(), "ppo", "BioEye-v1", str(tmp_path), config=conf,
+    (tmp_path / "ppo" / "BioEye-v0_4").mkdir(parents=True)  # an earlier run
+    a, b = (manager(argparse.Namespace(), "ppo", "BioEye-v0", str(tmp_path), config=conf,
                     verbose=0) for _ in range(2))
-    assert Path(a.save_path) == tmp_path / "ppo" / "BioEye-v1_5"
-    assert Path(b.save_path) == tmp_path / "ppo" / "BioEye-v1_6"
-    assert Path(b.save_path).is_dir() and b.params_path == f"{b.save_path}/BioEye-v1"
+    assert Path(a.save_path) == tmp_path / "ppo" / "BioEye-v0_5"
+    assert Path(b.save_path) == tmp_path / "ppo" / "BioEye-v0_6"
+    assert Path(b.save_path).is_dir() and b.params_path == f"{b.save_path}/BioEye-v0"
 
 
 def test_batched_vec_env_equals_dummy_vec_env():
@@ -287,12 +287,12 @@ def test_batched_vec_env_equals_dummy_vec_env():
     for kw, shaped, alpha in (({}, False, None), ({"start_mode": "random"}, True, None),
                               ({"start_mode": "mixture"}, False, 0.5)):
         def make(kw=kw, shaped=shaped, alpha=alpha):
-            env = Monitor(gym.make("BioEye-v1", **kw))
+            env = Monitor(gym.make("BioEye-v0", **kw))
             env = PotentialShaping(env, gamma=0.99) if shaped else env
             return LowPassAction(env, alpha) if alpha is not None else env
 
         dummy = DummyVecEnv([make] * n)
-        tmpl = PotentialShaping(gym.make("BioEye-v1", **kw), gamma=0.99) if shaped else None
+        tmpl = PotentialShaping(gym.make("BioEye-v0", **kw), gamma=0.99) if shaped else None
         batched = BioEyeBatchedVecEnv(n, kw, shaping=tmpl, lowpass_alpha=alpha)
         if alpha is not None:
             assert to_batched(DummyVecEnv([make] * n)).lowpass_alpha == alpha
@@ -376,7 +376,7 @@ def test_train_cli_errors_are_one_line(tmp_path: Path, capsys, extra: list[str],
     assert e.value.code == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert lines[-1].startswith("train.py: error: ") and message in lines[-1], lines
-    assert not list((tmp_path / "ppo").glob("BioEye-v1_*"))  # no stub run folder
+    assert not list((tmp_path / "ppo").glob("BioEye-v0_*"))  # no stub run folder
 
 
 def test_train_cli_error_in_a_fresh_process(tmp_path: Path):
@@ -411,7 +411,7 @@ def test_train_cli_errors_in_process(tmp_path: Path):
     with pytest.raises(TypeError):
         train.main(["--algo", "ppo", "-f", str(tmp_path), "-n", "64", "-params",
                     "no_such_arg:1"])
-    assert not list((tmp_path / "ppo").glob("BioEye-v1_*"))
+    assert not list((tmp_path / "ppo").glob("BioEye-v0_*"))
 
 
 def test_optimize_with_shared_storage(tmp_path: Path):
@@ -443,15 +443,15 @@ def test_ship_agent_round_trip(tmp_path: Path, capsys):
     assert pol.metadata["shipped_from"]["model"] == "best_model.zip"
     assert SHIPPED_DIR.name == "agents"
     # -i from a shipped agent continues with its own VecNormalize statistics (the zoo looks
-    # only in <dir>/BioEye-v1/ and would silently start from fresh ones)
+    # only in <dir>/BioEye-v0/ and would silently start from fresh ones)
     run2 = _cli(tmp_path, "ppo", "-i", str(out / "model.zip"), "-n", "256", *TINY_PPO[:4])
     assert train._manager_class().last._trained_stats() == out / "vecnormalize.pkl"
-    assert (run2 / "BioEye-v1.zip").is_file()
+    assert (run2 / "BioEye-v0.zip").is_file()
     # a chain of -i runs ships with its whole history: run3 <- run2 <- run
-    run3 = _cli(tmp_path, "ppo", "-i", str(run2 / "BioEye-v1.zip"), "-n", "256", *TINY_PPO[:4])
+    run3 = _cli(tmp_path, "ppo", "-i", str(run2 / "BioEye-v0.zip"), "-n", "256", *TINY_PPO[:4])
     meta3 = json.loads((train.main(["ship", "--algo", "ppo", str(run3), "--out",
                                     str(tmp_path / "s3")]) / "metadata.json").read_text())
-    assert meta3["initialised_from"]["trained_agent"] == str(run2 / "BioEye-v1.zip")
+    assert meta3["initialised_from"]["trained_agent"] == str(run2 / "BioEye-v0.zip")
     assert meta3["initialised_from"]["initialised_from"]["trained_agent"] == \
         str(out / "model.zip")
     # a model whose statistics are nowhere to be found is an error, not fresh statistics
@@ -463,7 +463,7 @@ def test_ship_agent_round_trip(tmp_path: Path, capsys):
                     "-n", "256", *TINY_PPO[:4]])
     assert e.value.code == 2
     assert "no VecNormalize statistics found" in capsys.readouterr().err
-    assert not list((tmp_path / "l" / "ppo").glob("BioEye-v1_*"))  # no stub run folder
+    assert not list((tmp_path / "l" / "ppo").glob("BioEye-v0_*"))  # no stub run folder
 
 
 def test_train_narx_subcommand(monkeypatch):
@@ -554,7 +554,7 @@ def test_eval_keeps_the_training_action_map(tmp_path: Path):
 def test_zoo_cli_and_train_py_train_identically(tmp_path: Path):
     """The same yml, seed and flags through the zoo's ``train()`` and ``train.py`` give
     bit-identical weights and both write metadata.json (the callback named in the yml)."""
-    args = ["--algo", "ppo", "--env", "BioEye-v1", "-n", "256", "--seed", "0",
+    args = ["--algo", "ppo", "--env", "BioEye-v0", "-n", "256", "--seed", "0",
             "--eval-freq", "-1", "--verbose", "0", "-params", "n_envs:2", "n_steps:128",
             "n_epochs:1", "policy_kwargs:dict(net_arch=[8])"]
     import rl_zoo3.train as zoo_train
@@ -567,8 +567,8 @@ def test_zoo_cli_and_train_py_train_identically(tmp_path: Path):
     finally:
         sys.argv = argv
     train.main(["-f", str(tmp_path / "ours"), *args])
-    runs = [tmp_path / d / "ppo" / "BioEye-v1_1" for d in ("zoo", "ours")]
-    a, b = (PPO.load(r / "BioEye-v1.zip", device="cpu").policy.state_dict() for r in runs)
+    runs = [tmp_path / d / "ppo" / "BioEye-v0_1" for d in ("zoo", "ours")]
+    a, b = (PPO.load(r / "BioEye-v0.zip", device="cpu").policy.state_dict() for r in runs)
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
     for r in runs:
         assert json.loads((r / "metadata.json").read_text())["num_timesteps"] == 256
@@ -601,8 +601,8 @@ def test_learning_curves_map_eval_steps_to_wall_time(tmp_path):
     np.testing.assert_array_equal(c["ppo"]["returns"], [[-3.0, -1.0, -6.0, -2.0]])
     np.testing.assert_allclose(c["ppo"]["wall_s"], [[10.0, 30.0, 60.0, 80.0]])
     # run1 started from run0's 200-step checkpoint: run0's eval at 300 is not in the chain
-    (tmp_path / "run1" / "BioEye-v1").mkdir()
-    (tmp_path / "run1" / "BioEye-v1" / "args.yml").write_text(
+    (tmp_path / "run1" / "BioEye-v0").mkdir()
+    (tmp_path / "run1" / "BioEye-v0" / "args.yml").write_text(
         "!!python/object/apply:collections.OrderedDict\n- - - trained_agent\n"
         f"    - {tmp_path / 'run0' / 'rl_model_200_steps.zip'}\n")
     c = learning_curves([f"{tmp_path / 'run0'}+{tmp_path / 'run1'}"])

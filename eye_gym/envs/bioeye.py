@@ -1,4 +1,4 @@
-"""BioEye-v1: saccades of the 6-cable biomimetic eye, rewarded by the paper's negative cost."""
+"""BioEye-v0: saccades of the 6-cable biomimetic eye, rewarded by the paper's negative cost."""
 
 from __future__ import annotations
 
@@ -193,9 +193,11 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     |  |  | random 0.25, continuous 0.5; ``eye_gym.envs.episode.DEFAULT_START_MIXTURE``) |
 
     ## Version History
-    - v1: observation entries 17 ``speed_to_peak`` (new) and 19-20 ``start_yz`` (the start's
-      Listing coordinates) replace v0's 18-20 ``start_rotvec``; ``start_mode="mixture"``.
-    - v0: initial release.
+    - v0: initial release. Before the first release the observation changed: entries 17
+      ``speed_to_peak`` (new) and 19-20 ``start_yz`` (the start's Listing coordinates) replaced
+      the first layout's 18-20 ``start_rotvec``, and ``start_mode="mixture"`` was added. That
+      development layout was registered as ``BioEye-v1`` for a while; no release carried
+      another id, so the env kept v0 (issue 18).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}

@@ -1,4 +1,4 @@
-"""The one named layout of BioEye-v1's observation vector and info block.
+"""The one named layout of BioEye-v0's observation vector and info block.
 
 Every reader of an observation entry or an info array (the env's docstring table, the
 observation bounds, the compiled step kernel, the info dicts of the single and the batched env,

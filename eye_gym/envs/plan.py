@@ -1,5 +1,5 @@
 """BioEyePlan-v0: one saccade decision per episode, a whole open-loop plan chosen at once and
-played on the true plant through BioEye-v1's compiled step, rewarded by the exact -J."""
+played on the true plant through BioEye-v0's compiled step, rewarded by the exact -J."""
 
 from __future__ import annotations
 
@@ -237,7 +237,7 @@ class BioEyePlanEnv(gym.Env, EzPickle):
     :class:`~eye_gym.envs.BioEyeEnv`'s compiled step with its cost, and the episode ends with
     ``reward = -J`` of that saccade (one step, ``terminated=True``). A policy is then an
     amortised optimiser that plans in one forward pass. The plant, the cost, the starts and the
-    goals are BioEye-v1's: every BioEye argument is accepted and passed on, and ``-reward``
+    goals are BioEye-v0's: every BioEye argument is accepted and passed on, and ``-reward``
     equals the J that :func:`eye_gym.evaluation.run_saccade` gives for the same commands.
 
     ## Action Space
@@ -282,7 +282,7 @@ class BioEyePlanEnv(gym.Env, EzPickle):
     ``saccade_ended``, ``planned_duration_ms`` (T_p) and ``n_steps`` (control steps played).
 
     ## Starting State
-    BioEye-v1's, at rest with Eq. (22)'s pretension: ``"zero"`` primary position, ``"random"``
+    BioEye-v0's, at rest with Eq. (22)'s pretension: ``"zero"`` primary position, ``"random"``
     a resting orientation in Listing's plane up to ``random_start_max_deg``, ``"continuous"``
     where the last saccade of this env ended (pretension re-solved there; the same fallback of
     invalid carried starts, ``info["start_fallback"]``), or ``"mix"``: each episode draws one of

@@ -1,4 +1,4 @@
-"""Native batched BioEyePlan-v0: N plans played in one compiled loop (BioEye-v1's step kernel
+"""Native batched BioEyePlan-v0: N plans played in one compiled loop (BioEye-v0's step kernel
 over N workspace rows, each row stepped until its saccade's episode ends)."""
 
 from __future__ import annotations

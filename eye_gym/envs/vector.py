@@ -1,4 +1,4 @@
-"""Native batched BioEye-v1: N eyes stepped in one compiled call (the same kernel as the single
+"""Native batched BioEye-v0: N eyes stepped in one compiled call (the same kernel as the single
 env), with Gymnasium's next-step (default) or same-step autoreset."""
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ def per_eye_goals(rows, opts: dict, n: int) -> list | None:
 
 
 class BioEyeVectorEnv(VectorEnv):
-    """``num_envs`` independent BioEye-v1 eyes; accepts every :class:`BioEyeEnv` argument.
+    """``num_envs`` independent BioEye-v0 eyes; accepts every :class:`BioEyeEnv` argument.
 
     Sub-env ``i`` draws from its own generator seeded ``seed + i`` (as ``SyncVectorEnv`` of
     single envs does), so the batch reproduces N single envs exactly.
