@@ -65,6 +65,12 @@ import gymnasium as gym  # noqa: E402
 
 import eye_gym  # noqa: E402, F401  (registers BioEye-v0)
 from eye_gym.agents import registry  # noqa: E402
+from eye_gym.agents.conditions import (  # noqa: E402
+    CONDITION_NAMES,
+    ConditionMismatch,
+    describe,
+    records_mismatch,
+)
 from eye_gym.analysis import figures as F  # noqa: E402
 from eye_gym.analysis.pairing import pulling_directions  # noqa: E402
 from eye_gym.analysis.tables import (  # noqa: E402
@@ -147,14 +153,23 @@ def parse_kwargs(items: list[str] | None) -> dict:
     return out
 
 
-def _positive_int(text: str) -> int:
+def _whole_number(text: str, low: int) -> int:
     try:
         n = int(text)
     except ValueError:
-        n = 0
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+        n = low - 1
+    if n < low:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= {low}, got {text!r}")
     return n
+
+
+def _positive_int(text: str) -> int:
+    return _whole_number(text, 1)
+
+
+def _nonnegative_int(text: str) -> int:
+    """Seeds (numpy and Gymnasium take none below 0), run ids, checkpoint steps."""
+    return _whole_number(text, 0)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -169,8 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
                    choices=["zero", "continuous"],
                    help="sequences for the paper and held-out sets (the oculomotor grid always "
                         "runs from its own starts)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seed of the env, the random policy and the oculomotor grid")
+    p.add_argument("--seed", type=_nonnegative_int, default=0,
+                   help="seed of the env, the random policy and the oculomotor grid (>= 0)")
     p.add_argument("-f", "--output-folder", type=Path, default=Path("results"),
                    help="output folder. It only ever holds one whole run: the run is written "
                         "beside it and swapped in at the end, replacing an earlier run there "
@@ -186,11 +201,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="RL agent the loading flags apply to (added to --policies)")
     p.add_argument("--log-folder", type=Path, default=Path("logs"),
                    help="folder of train.py runs (<log-folder>/<algo>/BioEye-v0_<N>)")
-    p.add_argument("--exp-id", type=int, default=None,
+    p.add_argument("--exp-id", type=_nonnegative_int, default=None,
                    help="run N of --log-folder (0: the latest); default: the shipped agent")
-    p.add_argument("--load-best", action="store_true", help="load best_model.zip of the run")
-    p.add_argument("--load-checkpoint", type=int, default=None, metavar="N",
-                   help="load the checkpoint at N steps of the run")
+    load = p.add_mutually_exclusive_group()
+    load.add_argument("--load-best", action="store_true",
+                      help="load best_model.zip of the --exp-id run (an error if it saved none, "
+                           "as in the zoo's enjoy.py); default: its final model")
+    load.add_argument("--load-checkpoint", type=_nonnegative_int, default=None, metavar="N",
+                      help="load the checkpoint at N steps of the --exp-id run")
+    p.add_argument("--allow-env-mismatch", nargs="+", default=None, metavar="CONDITION",
+                   choices=[*CONDITION_NAMES, "all"],
+                   help="let the RL agents run on an env (--env-kwargs) that differs from "
+                        "their training env in these task conditions (choices: "
+                        f"{', '.join(CONDITION_NAMES)}, all); without it such an agent is "
+                        "refused (asked for by name) or skipped. Starts and goals may always "
+                        "differ. The report names every condition overridden")
     det = p.add_mutually_exclusive_group()
     det.add_argument("--deterministic", dest="deterministic", action="store_true", default=True,
                      help="RL agents act with their mean action")
@@ -231,12 +256,25 @@ def run_folder(log_folder: Path, algo: str, exp_id: int) -> Path:
     return d
 
 
-def rl_kwargs(args, algo: str) -> dict:
-    """:func:`eye_gym.agents.rl.load_policy` arguments of ``algo`` from the loading flags."""
+def rl_kwargs(args, name: str) -> dict:
+    """:func:`eye_gym.agents.registry.make_policy` ``rl`` arguments of the trained agent
+    ``name`` from the flags: ``--deterministic``/``--stochastic`` and
+    ``--allow-env-mismatch`` for every one, the run-folder flags (``--exp-id``,
+    ``--load-best``, ``--load-checkpoint``) for ``--algo`` (or, without it, ppo and sac).
+
+    Raises:
+        UsageError: no such run, or no such model in it (checked here, before anything runs).
+    """
+    from eye_gym.agents.rl import ALGO_NAMES, run_models
+
     kw: dict = {"deterministic": args.deterministic}
-    if args.algo not in (None, algo) or args.exp_id is None:
+    if args.allow_env_mismatch:
+        kw["allow_mismatch"] = tuple(args.allow_env_mismatch)
+    if name not in ALGO_NAMES or args.algo not in (None, name) or args.exp_id is None:
         return kw  # the shipped agent
-    d = run_folder(args.log_folder, algo, args.exp_id)
+    d = run_folder(args.log_folder, name, args.exp_id)
+    models = run_models(d)
+    have = ", ".join(m.name for m in models.values()) or "no model"
     if args.load_checkpoint is not None:
         kw["path"] = d / f"rl_model_{args.load_checkpoint}_steps.zip"
         if not kw["path"].is_file():
@@ -244,7 +282,45 @@ def rl_kwargs(args, algo: str) -> dict:
     else:
         kw["path"] = d
         kw["which"] = "best" if args.load_best else "final"
+        if kw["which"] not in models:
+            flag, fix = (("--load-best", "drop --load-best for its final model or use "
+                          "--load-checkpoint N") if args.load_best else
+                         (f"--exp-id {args.exp_id}", "use --load-best or --load-checkpoint N"))
+            what = "best_model.zip" if args.load_best else "final model BioEye-v0.zip"
+            raise UsageError(f"{flag}: the run {d} saved no {what} (it has {have}); {fix}")
     return kw
+
+
+def check_training_conditions(args, policies: list[tuple[str, partial]], env) -> list:
+    """The (name, factory) pairs whose trained agents may play ``env`` (their metadata against
+    the env's task conditions, :func:`eye_gym.agents.registry.check_env_conditions`), checked
+    here so that a refusal is one line before anything runs: an agent asked for by name that
+    differs without ``--allow-env-mismatch``, or cannot be found, is an error; a default one
+    is skipped with a note.
+
+    Raises:
+        UsageError: as above, or no policy left.
+    """
+    requested = requested_policies(args)
+    out = []
+    for name, factory in policies:
+        try:
+            registry.check_env_conditions(name, env, factory.keywords.get("rl"))
+        except ConditionMismatch as e:
+            msg = (f"policy {name!r} was trained under other conditions than this run's env "
+                   f"(--env-kwargs): {describe(e.mismatches)}; to run it anyway: "
+                   f"--allow-env-mismatch {' '.join(e.conditions)}")
+        except registry.PolicyUnavailable as e:
+            msg = str(e)
+        else:
+            out.append((name, factory))
+            continue
+        if name in requested:
+            raise UsageError(msg)
+        print(f"note: skipping {name}: {msg}")
+    if not out:
+        raise UsageError("no policy could be built")
+    return out
 
 
 # --- what to run ------------------------------------------------------------------------------
@@ -313,7 +389,7 @@ def resolve_policies(args) -> list[tuple[str, partial]]:
                 raise UsageError(msg)
             print(f"note: skipping {name}: {msg}")
             continue
-        rl = rl_kwargs(args, name) if spec.kind == "rl" else None
+        rl = rl_kwargs(args, name) if registry.is_rl(name) else None
         out.append((name, partial(registry.make_policy, name, seed=args.seed, rl=rl)))
     if not out:
         raise UsageError("no policy could be built")
@@ -629,6 +705,8 @@ def seeds_main(argv: list[str]) -> int:
         try:
             policies = [load_policy("ppo" if "ppo" in name else "sac", path=d, which=a.which)
                         for d in dirs]
+            for pol in policies:
+                pol.check_env(env)  # here, not at the first saccade: one line, not a traceback
         except (ValueError, FileNotFoundError) as e:
             p.error(f"argument --runs: {name}: {e}")
         for set_name in a.sets:
@@ -706,6 +784,13 @@ def main(argv: list[str] | None = None) -> int:
 def _check_inputs(args) -> tuple[dict, object]:
     """Validated env kwargs and a BioEye-v0 built with them."""
     env_kwargs = parse_kwargs(args.env_kwargs)
+    if args.exp_id is None:
+        for flag, given in (("--load-best", args.load_best),
+                            ("--load-checkpoint", args.load_checkpoint is not None)):
+            if given:
+                raise UsageError(f"{flag} picks a model of a training run: give the run with "
+                                 "--exp-id N (0: the latest); without it the shipped agents, "
+                                 "which hold one model each, are loaded")
     try:
         env = make_env(env_kwargs)
     except (ValueError, TypeError) as e:
@@ -718,7 +803,7 @@ def _main(args, argv: list[str] | None) -> int:
     t_start = time.perf_counter()
     env_kwargs, env = _check_inputs(args)
     sets = sets_to_run(args)
-    policies = resolve_policies(args)
+    policies = check_training_conditions(args, resolve_policies(args), env)
     out: Path = args.output_folder
     tmp = new_run_folder(out)
     try:
@@ -812,6 +897,7 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
 
         all_records: dict[str, list] = {}
         analyses: dict[str, dict] = {}
+        mismatches: dict[str, dict] = {}  # policy -> the training conditions it overrode
         fig_futures: list[Future] = []
         for name, _ in policies:
             if name in skipped:
@@ -829,6 +915,11 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
             n_re = reused.get(name, 0)
             say(f"  ({len(recs)} saccades in {timings.get(name, 0.0):.1f} s"
                 + (f"; {n_re} reused from {args.reuse})" if n_re else ")"))
+            outside = records_mismatch(recs)
+            if outside:
+                mismatches[name] = outside
+                say(f"  note: {name} played outside its training conditions "
+                    f"(--allow-env-mismatch): {describe(outside)}")
         table1_rows: list[dict] = []
         if t1_fut is not None and "linear-qp" in analyses:
             t1, seconds = t1_fut.result()
@@ -885,6 +976,7 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
         "argv": sys.argv if argv is None else [PROG, *argv],
         "elapsed_s": elapsed, "jobs": args.jobs, "timings_s": timings, "wall_s": wall,
         "env_kwargs": env_kwargs, "policies": list(analyses), "sets": [s.name for s in sets],
+        "training_mismatch": mismatches,
         "reused": reused, "reuse_folder": str(args.reuse) if args.reuse else None,
         "versions": {"eye_gym": eye_gym.__version__, "numpy": np.__version__,
                      "gymnasium": gym.__version__, "python": sys.version.split()[0]},

@@ -144,6 +144,81 @@ def model_algo(path: Path) -> str | None:
     return None
 
 
+def read_conf(conf: Path, error) -> dict[str, Any]:
+    """A zoo hyperparameter yml as {env id: its entry}; a file that cannot be read is one
+    ``error`` line."""
+    from eye_gym.agents.rl import read_zoo_config
+
+    try:
+        return {str(k): v for k, v in read_zoo_config(conf).items()}
+    except ValueError as e:
+        error(f"argument -conf/--conf-file: {e}")
+    return {}
+
+
+def check_env_id(env_id: str, conf: Path, entries: dict, algo: str, error) -> None:
+    """``env_id`` must have an entry in ``conf`` (the zoo trains only those) and be registered
+    with Gymnasium, else one ``error`` line listing the ids there are (before the zoo fails on
+    it with a traceback)."""
+    import gymnasium as gym
+
+    import eye_gym  # noqa: F401  (registers the envs)
+
+    if env_id not in entries:
+        error(f"argument --env: {env_id!r} is not an env of {conf} (--algo {algo}); supported: "
+              f"{', '.join(entries) or 'none'}")
+    try:
+        gym.spec(env_id)
+    except gym.error.Error as e:
+        error(f"argument --env: {env_id!r} has an entry in {conf} but is not a registered "
+              f"Gymnasium env ({e})")
+
+
+def model_space_shapes(path: Path) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
+    """(observation shape, action shape) recorded in an SB3 model zip's ``data`` entry, or
+    None where it does not say."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            data = json.loads(z.read("data"))
+        obs, act = (tuple(int(n) for n in data[k]["_shape"])  # a JSON list of ints
+                    for k in ("observation_space", "action_space"))
+        return obs, act
+    except (OSError, KeyError, TypeError, ValueError, zipfile.BadZipFile,
+            UnicodeDecodeError):
+        return None
+
+
+def check_model_spaces(path: Path, env_id: str, entries: dict, env_kwargs: dict,
+                       error) -> None:
+    """A model continued with ``-i`` must have the observation and action spaces of
+    ``env_id`` built as the zoo will build it (the yml entry's ``env_kwargs`` updated by
+    ``--env-kwargs``): a ``ppo-plan`` model, trained on BioEyePlan-v0's (4,) observations,
+    cannot continue on BioEye-v0's (21,). Else one ``error`` line, naming the envs of
+    ``entries`` whose spaces it has."""
+    import gymnasium as gym
+
+    shapes = model_space_shapes(path)
+    if shapes is None:
+        return  # not recorded: the zoo's own check applies
+
+    def env_shapes(eid: str, kwargs: dict) -> tuple[tuple[int, ...], tuple[int, ...]]:
+        base = (entries.get(eid) or {}).get("env_kwargs") or {}
+        env = gym.make(eid, disable_env_checker=True, **{**base, **kwargs})
+        try:
+            return env.observation_space.shape, env.action_space.shape
+        finally:
+            env.close()
+
+    want = env_shapes(env_id, env_kwargs)
+    if shapes == want:
+        return
+    fits = [e for e in entries if e != env_id and env_shapes(e, {}) == shapes]
+    hint = f"; it is a model of {', '.join(fits)} (--env)" if fits else ""
+    error(f"argument -i/--trained-agent: {path} has observations {shapes[0]} and actions "
+          f"{shapes[1]}, {env_id} (--env) has {want[0]} and {want[1]}: a model of another env "
+          f"cannot continue on this one{hint}")
+
+
 def latest_checkpoint(run_dir: Path) -> Path:
     """Newest checkpoint of a run that was written completely: a valid zip and, when the run
     normalises, its VecNormalize file (saved after the zip).
@@ -203,9 +278,16 @@ def prepare(argv: list[str]) -> list[str]:
                 "(leave it out to use the hyperparameter file's n_timesteps)")
     if a.n_envs is not None and a.n_envs < 1:
         p.error(f"argument --n-envs: must be >= 1, got {a.n_envs}")
+    conf = Path(a.conf_file) if a.conf_file else HYPERPARAMS_DIR / f"{a.algo}.yml"
+    if not conf.is_file():
+        p.error(f"argument -conf/--conf-file: no such file {conf}")
+    entries = read_conf(conf, p.error)
+    check_env_id(a.env, conf, entries, a.algo, p.error)
+    env_kwargs: dict[str, Any] = {}
     for flag, items in (("--env-kwargs", a.env_kwargs), ("--eval-env-kwargs", a.eval_env_kwargs)):
         if items:
-            parse_kwargs(items, flag, p.error, a.env)
+            kw = parse_kwargs(items, flag, p.error, a.env)
+            env_kwargs = kw if flag == "--env-kwargs" else env_kwargs
     check_writable(Path(a.log_folder) / a.algo, p.error)
     if a.trained_agent:
         ta = Path(a.trained_agent)
@@ -221,9 +303,7 @@ def prepare(argv: list[str]) -> list[str]:
         if held != a.algo:
             p.error(f"argument -i/--trained-agent: {ta} holds a {held or 'unknown'} model, "
                     f"not {a.algo} (--algo)")
-    conf = Path(a.conf_file) if a.conf_file else HYPERPARAMS_DIR / f"{a.algo}.yml"
-    if not conf.is_file():
-        p.error(f"argument -conf/--conf-file: no such file {conf}")
+        check_model_spaces(ta, a.env, entries, env_kwargs, p.error)
     argv = _set_option(argv, ("-conf", "--conf-file"), str(conf))
     argv = _set_option(_set_option(argv, ("--algo",), a.algo), ("--env",), a.env)
     params = []

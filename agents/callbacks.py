@@ -10,8 +10,9 @@ BioEyePlan-v0, whose episodes are one plan each).
   LowPassAction), cycling the fixed goals, with ``n_eval_episodes`` a multiple of 24;
 * saves the VecNormalize statistics with every checkpoint and with the best model
   (``best_vecnormalize.pkl``), and keeps only the latest checkpoint's replay buffer;
-* writes ``metadata.json`` in the run folder (plant digest, cost, versions, seed, command),
-  updated at the end with the step count, wall time and best evaluation;
+* writes ``metadata.json`` in the run folder (plant digest, cost, the task conditions the
+  loader checks, versions, seed, command), updated at the end with the step count, wall time
+  and best evaluation;
 
 and during training it logs the cost terms of the finished episodes.
 """
@@ -190,6 +191,7 @@ class BioEyeRunCallback(BaseCallback):
         import torch
 
         import eye_gym
+        from eye_gym.agents.conditions import env_conditions
 
         env = _base_venv(self.training_env)
         spec = env.get_attr("spec")[0]
@@ -210,6 +212,10 @@ class BioEyeRunCallback(BaseCallback):
                 "clip_obs": vn.clip_obs, "epsilon": vn.epsilon, "gamma": vn.gamma},
             **shaping,
             "plant_digest": e.plant.params.digest(), "cost_params": e.cost.to_dict(),
+            # the resolved task conditions the loader checks envs against (defaults included,
+            # so a later change of a default does not change what this agent was trained on)
+            "task_conditions": {k: v for k, v in env_conditions(getattr(e, "eye", e)).items()
+                                if k not in ("plant", "cost")},
             "num_timesteps": int(self.model.num_timesteps),
             "wall_time_s": round(time.time() - self.t0, 1),
             "best": json.loads(best_file.read_text()) if best_file and best_file.is_file()

@@ -135,6 +135,57 @@ def _load(spec: PolicySpec) -> Callable:
     return getattr(importlib.import_module(spec.module), spec.attr)
 
 
+def is_rl(name: str) -> bool:
+    """Whether ``name`` is a trained agent (kind ``rl``, ``rl-plan`` or ``rl-teacher``)."""
+    return _spec(name).kind.startswith("rl")
+
+
+def _rl_agent(name: str) -> tuple[str, str]:
+    """(SB3 algorithm, env id) of the trained agent ``name``."""
+    from eye_gym import ENV_ID, PLAN_ENV_ID
+    from eye_gym.agents.rl import AGENT_ALGOS
+
+    if _spec(name).kind == "rl-plan":
+        return name.removesuffix("-plan"), PLAN_ENV_ID
+    return AGENT_ALGOS.get(name, name), ENV_ID
+
+
+def check_env_conditions(name: str, env, rl: dict | None = None) -> dict[str, dict]:
+    """The check every trained agent makes when it meets ``env``
+    (:meth:`eye_gym.agents.rl.SB3Policy.check_env`), from its metadata alone (no torch, no
+    model loaded): for checks before a run. Other policies have no training conditions.
+
+    Args:
+        name: a key of :data:`POLICIES`.
+        env: the env (or its unwrapped BioEyeEnv) the policy will play.
+        rl: as :func:`make_policy` (``path``, ``which``, ``allow_mismatch``,
+            ``allow_missing_metadata``; the others do not matter here).
+
+    Returns:
+        The allowed differences (``{key: {"trained": ..., "env": ...}}``), empty when none.
+
+    Raises:
+        eye_gym.agents.conditions.ConditionMismatch: a difference that is not allowed.
+        PolicyUnavailable: no trained agent where asked (missing or corrupt metadata).
+    """
+    if not is_rl(name):
+        return {}
+    from eye_gym.agents import conditions
+    from eye_gym.agents.rl import agent_metadata
+
+    rl = dict(rl or {})
+    algo, env_id = _rl_agent(name)
+    try:
+        meta = agent_metadata(algo, rl.get("path"), rl.get("which", "best"), env_id,
+                              shipped=name, allow_missing_metadata=bool(
+                                  rl.get("allow_missing_metadata", False)))
+        trained = None if meta is None else conditions.training_conditions(meta)
+        allow = conditions.allowed_conditions(rl.get("allow_mismatch"))
+    except (FileNotFoundError, ValueError) as e:
+        raise PolicyUnavailable(f"policy {name!r}: {e}") from e
+    return conditions.check(name, trained, env, allow)
+
+
 def make_policy(name: str, seed: int = 0, rl: dict | None = None, **kwargs) -> SaccadePolicy:
     """Build a policy by name.
 
@@ -142,8 +193,11 @@ def make_policy(name: str, seed: int = 0, rl: dict | None = None, **kwargs) -> S
         name: a key of :data:`POLICIES`.
         seed: seed of the ``random`` policy.
         rl: keyword arguments for :func:`eye_gym.agents.rl.load_policy` (``path``,
-            ``deterministic``, ``which``, ...) for ``ppo`` / ``sac``, and for
-            :func:`eye_gym.agents.plan_rl.load_plan_policy` for ``ppo-plan``.
+            ``deterministic``, ``which``, ``allow_mismatch``, ``allow_missing_metadata``, ...)
+            for the BioEye-v0 agents, and for :func:`eye_gym.agents.plan_rl.load_plan_policy`
+            for ``ppo-plan``. ``allow_mismatch`` names the task conditions in which the env
+            may differ from the agent's training env (:mod:`eye_gym.agents.conditions`); a
+            difference it does not name raises at the first ``reset``.
         kwargs: constructor arguments of the optimal-control policies.
 
     Raises:

@@ -11,6 +11,14 @@ Layouts a policy can be loaded from (:func:`load_policy`):
   ``metadata.json``);
 * a model ``.zip`` file; its normalisation statistics and metadata are looked up beside it.
 
+``metadata.json`` is required (``allow_missing_metadata=True`` loads a model without one, with
+absolute actions and no checks, and its records say so): it holds the action map the agent was
+trained through and the conditions it was trained under. Those conditions (control period,
+integrator, plant, cost, pretension, ``u_max``, motor noise: :mod:`eye_gym.agents.conditions`)
+are checked against the env's at every ``reset``; an env that differs in one is a
+:class:`~eye_gym.agents.conditions.ConditionMismatch` unless ``allow_mismatch`` names it.
+Starts and goals are the evaluation's choice and are not checked.
+
 The observation normalisation of ``VecNormalize`` is applied by :class:`SB3Policy` itself
 (frozen statistics, the equivalent of ``training=False, norm_reward=False``), so a policy acts on
 the raw observations of a plain ``BioEyeEnv`` like every other :class:`SaccadePolicy`.
@@ -32,6 +40,8 @@ import numpy as np
 
 import eye_gym
 from eye_gym.agents.base import SaccadePolicy
+from eye_gym.agents.conditions import allowed_conditions, check_values, training_conditions
+from eye_gym.agents.conditions import check as check_conditions
 from eye_gym.envs.layout import OBS
 
 ENV_ID = eye_gym.ENV_ID
@@ -255,19 +265,34 @@ class SB3Policy(SaccadePolicy):
         clip_obs: ``VecNormalize.clip_obs``.
         epsilon: ``VecNormalize.epsilon``.
         deterministic: act with the mean action (True) or sample.
-        metadata: the training metadata (command, seed, cost, plant digest, ...); its
-            ``delta_action_scale`` (set when trained through :class:`DeltaAction`) or
+        metadata: the training metadata (command, seed, cost, plant digest, env kwargs, ...);
+            its ``delta_action_scale`` (set when trained through :class:`DeltaAction`) or
             ``lowpass_alpha`` (:class:`LowPassAction`) makes ``act`` map the network's output
-            to the env's action the same way.
+            to the env's action the same way, and its training conditions
+            (:func:`eye_gym.agents.conditions.training_conditions`) are checked against the
+            env's at every ``reset``. None: a model without a record (one built in this
+            process; the loaders refuse a model without ``metadata.json`` unless told): nothing
+            is checked, absolute actions, and every ``plan_info`` says so.
+        allow_mismatch: task conditions the env may differ in (names of
+            :data:`eye_gym.agents.conditions.CONDITION_NAMES`, or ``"all"``); the allowed
+            differences met are in ``plan_info["training_mismatch"]`` after each ``reset``.
+
+    Raises:
+        ValueError: as :func:`eye_gym.agents.conditions.training_conditions`; at ``reset``, a
+            :class:`eye_gym.agents.conditions.ConditionMismatch`.
     """
 
     def __init__(self, model, algo: str, obs_rms: tuple[np.ndarray, np.ndarray] | None = None,
                  clip_obs: float = 10.0, epsilon: float = 1e-8, deterministic: bool = True,
-                 metadata: dict | None = None) -> None:
+                 metadata: dict | None = None,
+                 allow_mismatch: str | Sequence[str] | None = None) -> None:
         self.model = model
         self.name = str(algo).lower()
         self.deterministic = bool(deterministic)
+        self.allow_mismatch = allowed_conditions(allow_mismatch)
+        self._trained = None if metadata is None else training_conditions(metadata)
         self.metadata = dict(metadata or {})
+        self.plan_info: dict = {}
         scale = self.metadata.get("delta_action_scale")
         self.delta_scale = None if scale is None else float(scale)
         alpha = self.metadata.get("lowpass_alpha")
@@ -294,12 +319,18 @@ class SB3Policy(SaccadePolicy):
         return np.clip((o - self._mean) / self._std, -self.clip_obs, self.clip_obs).astype(
             np.float32)
 
+    def check_env(self, env) -> dict[str, dict]:
+        """The allowed differences between the env's task conditions and the training ones
+        (``{key: {"trained": ..., "env": ...}}``, empty when none).
+
+        Raises:
+            ConditionMismatch: a difference ``allow_mismatch`` does not allow.
+        """
+        return check_conditions(self.name, self._trained, env, self.allow_mismatch)
+
     def reset(self, env, obs, info) -> None:
-        digest = self.metadata.get("plant_digest")
-        plant = getattr(getattr(env, "unwrapped", env), "plant", None)
-        if digest and plant is not None and plant.params.digest() != digest:
-            raise ValueError(f"{self.name} policy was trained on plant {digest}, the env's plant "
-                             f"is {plant.params.digest()}")
+        mismatch = self.check_env(env)
+        self.plan_info = {"training_mismatch": mismatch} if mismatch else {}
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs)
@@ -365,34 +396,64 @@ def read_zoo_config(path: Path) -> dict:
         raise ValueError(f"could not read the zoo config {path}: {e}") from e
 
 
+WHICH = ("best", "final", "last-checkpoint")
+"""The models of a zoo run folder :func:`resolve_artifacts` picks from (``which``)."""
+
+
+def run_models(run_dir: str | Path, env_id: str = ENV_ID) -> dict[str, Path]:
+    """The models a zoo run folder holds, by ``which``: ``"best"`` ``best_model.zip`` (saved by
+    the EvalCallback when an evaluation improved), ``"final"`` ``<env_id>.zip`` (saved at the
+    end of training), ``"last-checkpoint"`` the ``rl_model_<N>_steps.zip`` with the largest N;
+    only those present."""
+    d = Path(run_dir)
+    ckpts = sorted(d.glob("rl_model_*_steps.zip"), key=lambda f: int(f.stem.split("_")[-2]))
+    found = {"best": d / "best_model.zip", "final": d / f"{env_id}.zip",
+             "last-checkpoint": ckpts[-1] if ckpts else None}
+    return {k: v for k, v in found.items() if v is not None and v.is_file()}
+
+
 def resolve_artifacts(algo: str, path: str | Path | None = None, which: str = "best",
                       env_id: str = ENV_ID, shipped: str | None = None
                       ) -> tuple[Path, Path | None, Path | None]:
     """(model zip, VecNormalize pickle or None, metadata JSON or None) for ``path``.
 
     ``path`` None is the shipped agent ``shipped`` (default ``algo``, the folder name under
-    ``eye_gym/data/agents/``); a folder is the shipped layout (``model.zip``) or a zoo run
-    folder of ``env_id``, from which ``which`` picks ``"best"`` (``best_model.zip``),
-    ``"final"`` (``<env_id>.zip``) or ``"last-checkpoint"``.
+    ``eye_gym/data/agents/``); a folder is the shipped layout (``model.zip``, its one model:
+    ``which`` must stay ``"best"``, the default) or a zoo run folder of ``env_id``, from which
+    ``which`` picks ``"best"`` (``best_model.zip``), ``"final"`` (``<env_id>.zip``) or
+    ``"last-checkpoint"`` (:func:`run_models`). As the zoo's ``enjoy --load-best``, a model
+    that is not there is an error naming the ones that are, never another model.
 
     Raises:
-        ValueError: unknown ``algo`` or ``which``, or no model at ``path``.
+        ValueError: unknown ``algo`` or ``which``, or no such model at ``path``.
     """
     algo = str(algo).lower()
     if algo not in ALGO_NAMES:
         raise ValueError(f"unknown algo {algo!r}; choose from {ALGO_NAMES}")
-    if which not in ("best", "final", "last-checkpoint"):
-        raise ValueError(f"which must be 'best', 'final' or 'last-checkpoint', got {which!r}")
+    if which not in WHICH:
+        raise ValueError(f"which must be one of {', '.join(map(repr, WHICH))}, got {which!r}")
     p = SHIPPED_DIR / (shipped or algo) if path is None else Path(path)
     if p.is_dir():
-        ckpts = sorted(p.glob("rl_model_*_steps.zip"), key=lambda f: int(f.stem.split("_")[-2]))
-        order = {"best": ["model.zip", "best_model.zip", f"{env_id}.zip"],
-                 "final": ["model.zip", f"{env_id}.zip"], "last-checkpoint": []}[which]
-        found = [p / n for n in order if (p / n).is_file()] + ckpts[-1:]
-        if not found:
-            raise ValueError(f"no model found in {p} (expected model.zip, best_model.zip, "
-                             f"{env_id}.zip or rl_model_<N>_steps.zip)")
-        model = found[0]
+        if (p / "model.zip").is_file():
+            if which != "best":
+                raise ValueError(f"{p} is a shipped agent folder (model.zip): it holds one "
+                                 f"model, which which={which!r} cannot choose; leave which at "
+                                 "its default ('best') to load it")
+            model = p / "model.zip"
+        else:
+            models = run_models(p, env_id)
+            if which not in models:
+                if not models:
+                    raise ValueError(f"no model found in {p} (expected model.zip, "
+                                     f"best_model.zip, {env_id}.zip or rl_model_<N>_steps.zip)")
+                have = ", ".join(f"{m.name} (which={k!r})" for k, m in models.items())
+                why = {"best": "best_model.zip: the run saved no best model (its evaluation "
+                               "never ran or never finished)",
+                       "final": f"{env_id}.zip: the run saved no final model (it did not "
+                                "finish)",
+                       "last-checkpoint": "checkpoint rl_model_<N>_steps.zip"}[which]
+                raise ValueError(f"which={which!r}: no {why} in {p}; it has {have}")
+            model = models[which]
     elif p.is_file():
         model = p
     elif p.with_suffix(".zip").is_file():
@@ -402,6 +463,49 @@ def resolve_artifacts(algo: str, path: str | Path | None = None, which: str = "b
         raise ValueError(f"no {algo} model at {p}{hint}")
     meta = model.parent / METADATA_FILE
     return model, _vecnormalize_for(model, env_id), meta if meta.is_file() else None
+
+
+def read_metadata(model_path: Path, meta_path: Path | None,
+                  allow_missing_metadata: bool = False) -> dict | None:
+    """The training metadata of a model: ``meta_path`` read, or None where there is none and
+    ``allow_missing_metadata`` is set.
+
+    Raises:
+        ValueError: corrupt metadata, or none (unless ``allow_missing_metadata``): it records
+            the action map the agent was trained through and its training conditions, so
+            without it the agent would act on another action map unnoticed (the shipped PPO,
+            trained through a low-pass map, scores J 1.120 instead of 0.878).
+    """
+    if meta_path is None:
+        if allow_missing_metadata:
+            return None
+        raise ValueError(
+            f"{model_path} has no {METADATA_FILE} beside it: it records the action map the "
+            "agent was trained through (low-pass, delta), its normalisation and its training "
+            "conditions, and a train.py run folder always has one; copy it next to the model, "
+            "or pass allow_missing_metadata=True to load the model with absolute actions and "
+            "no condition checks (its records then say so)")
+    try:
+        metadata = json.loads(meta_path.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"corrupt metadata {meta_path}: {e}") from e
+    if not isinstance(metadata, dict):
+        raise ValueError(f"corrupt metadata {meta_path}: a {type(metadata).__name__}, not an "
+                         "object")
+    return metadata
+
+
+def agent_metadata(algo: str, path: str | Path | None = None, which: str = "best",
+                   env_id: str = ENV_ID, shipped: str | None = None,
+                   allow_missing_metadata: bool = False) -> dict | None:
+    """The training metadata of the agent :func:`load_artifacts` would load, read without
+    loading the model (no torch): for checks before anything is run (``evaluate.py``).
+
+    Raises:
+        ValueError: as :func:`resolve_artifacts` and :func:`read_metadata`.
+    """
+    model, _, meta = resolve_artifacts(algo, path, which, env_id, shipped)
+    return read_metadata(model, meta, allow_missing_metadata)
 
 
 def read_obs_rms(path: Path) -> tuple[tuple[np.ndarray, np.ndarray], float, float]:
@@ -491,10 +595,12 @@ def _same_box(a, b) -> bool:
 
 
 def load_artifacts(algo: str, path: str | Path | None = None, which: str = "best",
-                   plant_params=None, check_plant: bool = True, env_id: str = ENV_ID,
+                   plant_params=None, *, allow_mismatch: str | Sequence[str] | None = None,
+                   allow_missing_metadata: bool = False, env_id: str = ENV_ID,
                    shipped: str | None = None, space_kwargs: Sequence[str] = ()):
     """The checked pieces of a trained agent of ``env_id``: ``(model, obs_rms, clip_obs,
-    epsilon, metadata)``, ``obs_rms`` the ``(mean, var)`` of its VecNormalize or None.
+    epsilon, metadata)``, ``obs_rms`` the ``(mean, var)`` of its VecNormalize or None,
+    ``metadata`` None only without ``metadata.json`` and with ``allow_missing_metadata``.
 
     Args: as :func:`load_policy`; ``env_id`` the env the agent acts on (its spaces are
     checked, built with the run's env kwargs named in ``space_kwargs``, e.g. BioEyePlan-v0's
@@ -503,17 +609,14 @@ def load_artifacts(algo: str, path: str | Path | None = None, which: str = "best
     Raises:
         ValueError: as :func:`load_policy`.
     """
+    allow = allowed_conditions(allow_mismatch)
     model_path, vn_path, meta_path = resolve_artifacts(algo, path, which, env_id, shipped)
-    metadata: dict = {}
-    if meta_path is not None:
-        try:
-            metadata = json.loads(meta_path.read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise ValueError(f"corrupt metadata {meta_path}: {e}") from e
-    if metadata.get("algo") and metadata["algo"] != algo.lower():
-        raise ValueError(f"{model_path} holds a {metadata['algo']} agent, not {algo}")
     check_model_zip(model_path)
-    normalized = _run_normalized(model_path, metadata, env_id)
+    metadata = read_metadata(model_path, meta_path, allow_missing_metadata)
+    meta = metadata or {}
+    if meta.get("algo") and meta["algo"] != algo.lower():
+        raise ValueError(f"{model_path} holds a {meta['algo']} agent, not {algo}")
+    normalized = _run_normalized(model_path, meta, env_id)
     if normalized and vn_path is None:
         raise ValueError(f"{model_path} was trained with normalised observations but its "
                          "VecNormalize statistics are missing (expected "
@@ -527,7 +630,7 @@ def load_artifacts(algo: str, path: str | Path | None = None, which: str = "best
     except Exception as e:
         raise ValueError(f"could not load a {algo} model from {model_path}: "
                          f"{type(e).__name__}: {e}") from e
-    run_kwargs = metadata.get("env_kwargs") or {}
+    run_kwargs = meta.get("env_kwargs") or {}
     obs_space, act_space, digest = _reference_spaces(
         {k: v for k, v in run_kwargs.items() if k in space_kwargs}, env_id)
     if plant_params is not None:
@@ -538,11 +641,10 @@ def load_artifacts(algo: str, path: str | Path | None = None, which: str = "best
     if not _same_box(model.action_space, act_space):
         raise ValueError(f"{model_path}: action space {model.action_space} does not match "
                          f"{env_id}'s {act_space}")
-    if check_plant and metadata.get("plant_digest") and metadata["plant_digest"] != digest:
-        raise ValueError(f"{model_path} was trained on plant {metadata['plant_digest']}, "
-                         f"this plant is {digest}")
-    if not check_plant:
-        metadata.pop("plant_digest", None)
+    if meta.get("plant_digest"):  # early, as at every reset (SB3Policy.check_env)
+        where = "plant_params'" if plant_params is not None else "the default plant's"
+        check_values(f"{model_path}", {"plant": meta["plant_digest"]}, {"plant": digest},
+                     allow, where)
     if vn_path is not None and normalized is not False:
         obs_rms, clip_obs, eps = read_obs_rms(vn_path)
         return model, obs_rms, clip_obs, eps, metadata
@@ -550,7 +652,9 @@ def load_artifacts(algo: str, path: str | Path | None = None, which: str = "best
 
 
 def load_policy(algo: str, path: str | Path | None = None, deterministic: bool = True,
-                which: str = "best", plant_params=None, check_plant: bool = True) -> SB3Policy:
+                which: str = "best", plant_params=None, *,
+                allow_mismatch: str | Sequence[str] | None = None,
+                allow_missing_metadata: bool = False) -> SB3Policy:
     """Load a trained PPO/SAC agent as an :class:`SB3Policy`.
 
     Args:
@@ -559,20 +663,33 @@ def load_policy(algo: str, path: str | Path | None = None, deterministic: bool =
         path: None (the agent shipped in ``eye_gym/data/agents/<algo>``), a run folder of
             ``train.py``, a shipped-layout folder, or a model ``.zip``.
         deterministic: act with the mean action.
-        which: for a run folder, "best", "final" or "last-checkpoint".
+        which: for a run folder, "best" (``best_model.zip``), "final" (``BioEye-v0.zip``) or
+            "last-checkpoint"; one that the folder lacks is an error naming those it has.
         plant_params: the :class:`eye_gym.PlantParams` the policy will act on (None: the
-            default plant); its digest must match the one recorded in the metadata.
-        check_plant: set False to skip the plant-digest check (e.g. robustness studies).
+            default plant); its digest is checked against the metadata's at once.
+        allow_mismatch: task conditions (:data:`eye_gym.agents.conditions.CONDITION_NAMES`:
+            ``"control_dt_ms"``, ``"integrator"``, ``"plant"``, ``"cost"``,
+            ``"pretension_theta"``, ``"u_max"``, ``"motor_noise"``; or ``"all"``) in which the
+            env may differ from the training env. Without it every ``reset`` on an env that
+            differs in one raises :class:`eye_gym.agents.conditions.ConditionMismatch`; with
+            it the differences go into ``plan_info["training_mismatch"]`` of every record.
+            ``"plant"`` also skips the check against ``plant_params`` (robustness studies).
+        allow_missing_metadata: load a model without ``metadata.json`` (absolute actions, no
+            condition checks; the records say so) instead of refusing it.
 
     Raises:
-        ValueError: unknown algo, missing/corrupt file, a model of another algorithm, spaces
-            that differ from BioEye-v0's, or a plant digest that differs from the metadata's.
+        ValueError: unknown algo, missing/corrupt file, no ``metadata.json`` (unless
+            allowed), a model of another algorithm, spaces that differ from BioEye-v0's, or a
+            plant digest that differs from the metadata's (unless ``"plant"`` is allowed).
     """
     name = str(algo).lower()
     algo = AGENT_ALGOS.get(name, name)
     model, obs_rms, clip_obs, eps, metadata = load_artifacts(
-        algo, path, which, plant_params, check_plant, shipped=name if name != algo else None)
-    return SB3Policy(model, name, obs_rms, clip_obs, eps, deterministic, metadata)
+        algo, path, which, plant_params, allow_mismatch=allow_mismatch,
+        allow_missing_metadata=allow_missing_metadata,
+        shipped=name if name != algo else None)
+    return SB3Policy(model, name, obs_rms, clip_obs, eps, deterministic, metadata,
+                     allow_mismatch)
 
 
 def _expected_vecnormalize(model_path: Path, env_id: str = ENV_ID) -> str:
@@ -615,14 +732,15 @@ def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None
     ``initialised_from`` (for ``ppo-bc``: the behaviour-cloning run, its teacher and data).
 
     Raises:
-        ValueError: no model in ``run_dir``, or ``name`` is not a shipped BioEye-v0 agent of
-            ``algo`` (:data:`AGENT_ALGOS`).
+        ValueError: no such model (``which``) or no ``metadata.json`` in ``run_dir``, or
+            ``name`` is not a shipped BioEye-v0 agent of ``algo`` (:data:`AGENT_ALGOS`).
     """
     env_id = run_env_id(run_dir)
     if name is not None and (AGENT_ALGOS.get(name) != str(algo).lower() or env_id != ENV_ID):
         raise ValueError(f"name {name!r} is not a shipped {env_id} agent of algo {algo!r}; "
                          f"known {ENV_ID} agents: {AGENT_ALGOS}")
     model, vn, meta = resolve_artifacts(algo, run_dir, which, env_id)
+    metadata = read_metadata(model, meta)  # a shipped agent without one would not load
     out = SHIPPED_DIR / (name or shipped_name(algo, env_id)) if out_dir is None else \
         Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -631,7 +749,6 @@ def ship_agent(run_dir: str | Path, algo: str, out_dir: str | Path | None = None
         shutil.copyfile(vn, out / "vecnormalize.pkl")
     elif (out / "vecnormalize.pkl").exists():
         (out / "vecnormalize.pkl").unlink()
-    metadata = json.loads(meta.read_text()) if meta is not None else {}
     metadata["shipped_from"] = {"run_dir": str(run_dir), "model": model.name,
                                 "vecnormalize": vn.name if vn is not None else None}
     if name is not None:

@@ -97,7 +97,8 @@ def test_bc_checkpoint_pair_fine_tunes_through_dash_i(data: bc.TeacherData, tmp_
     bc_vn = VecNormalize.load(str(run / "rl_model_vecnormalize_0_steps.pkl"),
                               DummyVecEnv([BioEyeEnv]))
     assert bc_vn.obs_rms.count == pytest.approx(len(data.obs), abs=1e-3)
-    bc_policy = load_policy("ppo", run)  # the BC policy alone, from its run folder
+    # the BC policy alone, from its run folder (its only model: the checkpoint pair)
+    bc_policy = load_policy("ppo", run, which="last-checkpoint")
     run2 = train.main(["--algo", "ppo", "-i", str(ckpt), "-n", "64", "-f", str(tmp_path),
                        "-params", *small, "learning_rate:0.0", "--eval-freq", "100000"])
     em = train._manager_class().last

@@ -221,6 +221,7 @@ def test_optimality_gap_and_rl_flags(env, tmp_path):
     ev = _load_evaluate()
     for n in (1, 3, 12):
         (tmp_path / "ppo" / f"BioEye-v0_{n}").mkdir(parents=True)
+    (tmp_path / "ppo" / "BioEye-v0_12" / "best_model.zip").write_bytes(b"")
     args = ev.build_parser().parse_args(["--algo", "ppo", "--exp-id", "0", "--load-best",
                                          "--log-folder", str(tmp_path)])
     kw = ev.rl_kwargs(args, "ppo")
@@ -445,7 +446,19 @@ def load_records_J(path: Path) -> float:
     (["--env-kwargs", "cost:nope"], "unknown cost preset 'nope'"),
     (["--exp-id", "7", "--algo", "ppo"], "--exp-id 7: no run folder"),
     (["--jobs", "0"], "argument --jobs/-j: must be a whole number >= 1, got '0'"),
-], ids=["no-colon", "unknown-key", "bad-cost", "missing-run", "jobs-0"])
+    (["--seed", "-1"], "argument --seed: must be a whole number >= 0, got '-1'"),
+    (["--seed", "1.5"], "argument --seed: must be a whole number >= 0, got '1.5'"),
+    (["--exp-id", "-1"], "argument --exp-id: must be a whole number >= 0, got '-1'"),
+    (["--exp-id", "0", "--load-checkpoint", "-5"],
+     "argument --load-checkpoint: must be a whole number >= 0, got '-5'"),
+    (["--load-best"], "--load-best picks a model of a training run: give the run with --exp-id"),
+    (["--load-checkpoint", "5"], "--load-checkpoint picks a model of a training run"),
+    (["--exp-id", "0", "--load-best", "--load-checkpoint", "5"],
+     "argument --load-checkpoint: not allowed with argument --load-best"),
+    (["--allow-env-mismatch", "dt"], "argument --allow-env-mismatch: invalid choice: 'dt'"),
+], ids=["no-colon", "unknown-key", "bad-cost", "missing-run", "jobs-0", "seed-negative",
+        "seed-float", "exp-id-negative", "checkpoint-negative", "best-without-run",
+        "checkpoint-without-run", "best-and-checkpoint", "unknown-condition"])
 def test_cli_errors_are_one_line(tmp_path, capsys, argv, names):
     ev = _load_evaluate()
     with pytest.raises(SystemExit) as e:
@@ -579,3 +592,78 @@ def test_evaluate_runs_one_thread_per_process_unless_told():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
                          text=True, timeout=120, check=True).stdout.split()
     assert out == ["2", "1"]
+
+
+def test_rl_agent_outside_its_training_conditions(tmp_path, capsys):
+    """``--env-kwargs control_dt_ms:1 u_max:3.0`` used to run ppo silently (J 1.27, exit 0):
+    it is one error line naming each condition and the flag; with the flag it runs, and the
+    report, run.json and the records name what was overridden."""
+    pytest.importorskip("torch")
+    from eye_gym.evaluation import load_records
+
+    ev = _load_evaluate()
+    args = [*QUICK, "--policies", "ppo", "--sequences", "zero", "--env-kwargs",
+            "control_dt_ms:1", "u_max:3.0"]
+    with pytest.raises(SystemExit) as e:
+        ev.main([*args, "-f", str(tmp_path / "o")])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["evaluate.py: error: policy 'ppo' was trained under other conditions than "
+                   "this run's env (--env-kwargs): control_dt_ms: trained 3.0, env 1.0; u_max: "
+                   "trained 4.0, env 3.0; to run it anyway: --allow-env-mismatch control_dt_ms "
+                   "u_max"]
+    assert not (tmp_path / "o").exists()
+    out = tmp_path / "ok"
+    assert ev.main([*args, "-f", str(out), "--allow-env-mismatch", "control_dt_ms",
+                    "u_max"]) == 0
+    note = ("note: ppo played outside its training conditions (--allow-env-mismatch): "
+            "control_dt_ms: trained 3.0, env 1.0; u_max: trained 4.0, env 3.0")
+    assert note in (out / "report.txt").read_text()
+    expected = {"control_dt_ms": {"trained": 3.0, "env": 1.0},
+                "u_max": {"trained": 4.0, "env": 3.0}}
+    assert json.loads((out / "run.json").read_text())["training_mismatch"] == {"ppo": expected}
+    recs = load_records(out / "records" / "ppo_paper_zero.json")
+    assert len(recs) == 6 and all(r.plan_info["training_mismatch"] == expected for r in recs)
+
+
+def test_default_rl_agents_outside_their_conditions_are_skipped(capsys):
+    """A default (not asked for) agent whose training conditions differ is skipped with a
+    note saying why and how to run it; the others run."""
+    from functools import partial
+
+    ev = _load_evaluate()
+    args = ev.build_parser().parse_args(["--env-kwargs", "u_max:3.0"])
+    env = gym.make("BioEye-v0", u_max=3.0)
+    pols = [(n, partial(registry.make_policy, n, rl={})) for n in ("zero", "ppo", "ppo-plan")]
+    assert [n for n, _ in ev.check_training_conditions(args, pols, env)] == ["zero"]
+    out = capsys.readouterr().out
+    assert "note: skipping ppo: policy 'ppo' was trained under other conditions" in out
+    assert "note: skipping ppo-plan:" in out and "--allow-env-mismatch u_max" in out
+    args = ev.build_parser().parse_args(["--allow-env-mismatch", "u_max"])
+    pols = [(n, partial(registry.make_policy, n, rl=ev.rl_kwargs(args, n)))
+            for n in ("ppo", "ppo-plan", "ppo-bc")]
+    assert len(ev.check_training_conditions(args, pols, env)) == 3
+    assert all(f.keywords["rl"]["allow_mismatch"] == ("u_max",) for _, f in pols)
+
+
+def test_load_best_without_a_best_model(tmp_path, capsys):
+    """``--load-best`` on a run that saved no best model used to evaluate the final model
+    with no note; as the zoo's enjoy.py it is an error naming what the run has."""
+    ev = _load_evaluate()
+    run = tmp_path / "ppo" / "BioEye-v0_1"
+    run.mkdir(parents=True)
+    (run / "BioEye-v0.zip").write_bytes(b"")
+    (run / "rl_model_64_steps.zip").write_bytes(b"")
+    with pytest.raises(SystemExit) as e:
+        ev.main([*QUICK, "--algo", "ppo", "--exp-id", "1", "--load-best", "--log-folder",
+                 str(tmp_path), "-f", str(tmp_path / "o")])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"evaluate.py: error: --load-best: the run {run} saved no best_model.zip "
+                   "(it has BioEye-v0.zip, rl_model_64_steps.zip); drop --load-best for its "
+                   "final model or use --load-checkpoint N"]
+    (run / "BioEye-v0.zip").unlink()
+    args = ev.build_parser().parse_args(["--algo", "ppo", "--exp-id", "1", "--log-folder",
+                                         str(tmp_path)])
+    with pytest.raises(ev.UsageError, match="saved no final model BioEye-v0.zip"):
+        ev.rl_kwargs(args, "ppo")

@@ -134,11 +134,15 @@ def test_save_load_round_trip(tmp_path: Path):
     venv.save(str(run / "best_vecnormalize.pkl"))
     obs = np.stack([BioEyeEnv().reset(seed=s)[0] for s in range(8)])
     ref = model.predict(venv.normalize_obs(obs), deterministic=True)[0]
-    pol = load_policy("ppo", run, check_plant=False)
+    # a model saved by hand has no metadata.json: loaded only when told (absolute actions,
+    # which is how this one was trained)
+    with pytest.raises(ValueError, match="no metadata.json beside it"):
+        load_policy("ppo", run)
+    pol = load_policy("ppo", run, allow_missing_metadata=True)
     got = np.stack([pol.act(o) for o in obs])
     np.testing.assert_allclose(got, np.clip(ref, -1, 1), atol=1e-6)
     # the same model again via the zip path: the normalisation is found beside it
-    pol2 = load_policy("ppo", run / "best_model.zip")
+    pol2 = load_policy("ppo", run / "best_model.zip", allow_missing_metadata=True)
     np.testing.assert_allclose(np.stack([pol2.act(o) for o in obs]), got, atol=0)
 
 
@@ -148,10 +152,12 @@ def test_shipped_agent_regression(algo: str):
     it was shipped (metadata ``regression_J``: PPO 0.8777, SAC 1.4547, ppo-bc 1.6761, ppo-noise
     0.9652 on 6 goals, noise-free env); the policy is deterministic, so any change of env, cost
     or loader shows here."""
-    pol = load_policy(algo)
+    # ppo-noise was trained under motor_noise="human"; its regression value is noise-free
+    noise_free = algo == "ppo-noise"
+    pol = load_policy(algo, allow_mismatch="motor_noise" if noise_free else None)
     meta = pol.metadata
     for key in ("command", "seed", "num_timesteps", "eye_gym_version", "cost_params",
-                "plant_digest", "regression_J"):
+                "plant_digest", "env_kwargs", "regression_J"):
         assert key in meta, key
     reg = meta["regression_J"]
     goals = {tuple(g) for g in reg["goals_azel_deg"]}
@@ -160,6 +166,11 @@ def test_shipped_agent_regression(algo: str):
     recs = run_set(BioEyeEnv(), pol, sacc, reg["start"], progress=False)
     J = float(np.mean([r.J for r in recs]))
     assert J == pytest.approx(reg["mean_J"], rel=0.05), (J, reg["mean_J"])
+    # under its own conditions nothing is overridden; ppo-noise's records say what was
+    from eye_gym.noise import HUMAN_MOTOR_NOISE
+
+    expected = {"motor_noise": {"trained": HUMAN_MOTOR_NOISE, "env": 0.0}} if noise_free else {}
+    assert all(r.plan_info.get("training_mismatch", {}) == expected for r in recs)
 
 
 class _Hold(SB3Policy):
@@ -190,6 +201,7 @@ def test_loader_errors(tmp_path: Path):
 
     with zipfile.ZipFile(trunc / "model.zip", "w") as z:
         z.writestr("data", "{}")
+    (trunc / "metadata.json").write_text(json.dumps({"algo": "ppo"}))
     with pytest.raises(ValueError, match="could not load"):
         load_policy("ppo", trunc)
     # wrong observation space (a Pendulum agent)
@@ -197,6 +209,7 @@ def test_loader_errors(tmp_path: Path):
     other.mkdir()
     PPO("MlpPolicy", "Pendulum-v1", n_steps=64, device="cpu",
         policy_kwargs=dict(net_arch=[8])).save(other / "model.zip")
+    (other / "metadata.json").write_text(json.dumps({"algo": "ppo"}))
     with pytest.raises(ValueError, match="observation space"):
         load_policy("ppo", other)
     # a model trained on another plant (digest in the metadata)
@@ -205,9 +218,9 @@ def test_loader_errors(tmp_path: Path):
     PPO("MlpPolicy", BioEyeEnv(), n_steps=64, device="cpu",
         policy_kwargs=dict(net_arch=[8])).save(good / "model.zip")
     (good / "metadata.json").write_text(json.dumps({"algo": "ppo", "plant_digest": "0" * 16}))
-    with pytest.raises(ValueError, match="trained on plant"):
+    with pytest.raises(ValueError, match="plant: trained '0000000000000000', env '[0-9a-f]{16}'"):
         load_policy("ppo", good)
-    assert load_policy("ppo", good, check_plant=False).name == "ppo"
+    assert load_policy("ppo", good, allow_mismatch="plant").name == "ppo"
     # metadata says sac, asked for ppo
     (good / "metadata.json").write_text(json.dumps({"algo": "sac"}))
     with pytest.raises(ValueError, match="holds a sac agent"):
@@ -242,6 +255,17 @@ def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
     assert meta["num_timesteps"] == 512 and meta["seed"] == 3 and meta["normalize"] is True
     assert meta["cost_params"]["beta"] == 0.005 and meta["plant_digest"]
     assert "-n 512" in meta["command"]
+    # the resolved task conditions: the loaded agent plays an env with its cost, and refuses
+    # the default one (another beta)
+    from eye_gym.agents.conditions import ConditionMismatch
+
+    assert meta["task_conditions"] == {"control_dt_ms": 3.0, "integrator": "rk4",
+                                       "pretension_theta": 2.0, "u_max": 4.0,
+                                       "motor_noise": 0.0}
+    pol = load_policy("ppo", run)
+    assert run_saccade(BioEyeEnv(beta=0.005), pol, GOAL).plan_info == {}
+    with pytest.raises(ConditionMismatch, match=r"cost\.beta: trained 0\.005, env 0\.06"):
+        run_saccade(BioEyeEnv(), pol, GOAL)
     # the evaluation: the exact cost on the fixed 24-target set (5 episodes asked -> 24)
     ev = np.load(run / "evaluations.npz")
     assert ev["results"].shape[1] == 24
@@ -368,11 +392,19 @@ def _run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess
     (["-n", "-5"], "-n/--n-timesteps: must be > 0"),
     (["-i", "MISSING.zip"], "is not a saved model"),
     (["-f", "/dev/null/logs"], "-f/--log-folder: cannot write"),
+    (["--env", "Foo-v0"], "--env: 'Foo-v0' is not an env of"),
+    (["--env", "Foo-v0"], "(--algo ppo); supported: BioEye-v0, BioEyePlan-v0"),
+    (["--algo", "sac", "--env", "BioEyePlan-v0"], "(--algo sac); supported: BioEye-v0"),
+    (["-i", str(SHIPPED_DIR / "ppo-plan" / "model.zip")],
+     "has observations (4,) and actions (19,), BioEye-v0 (--env) has (21,) and (6,): a model "
+     "of another env cannot continue on this one; it is a model of BioEyePlan-v0 (--env)"),
+    (["--env", "BioEyePlan-v0", "-i", str(SHIPPED_DIR / "ppo" / "model.zip")],
+     "it is a model of BioEye-v0 (--env)"),
 ])
 def test_train_cli_errors_are_one_line(tmp_path: Path, capsys, extra: list[str],
                                        message: str):
     with pytest.raises(SystemExit) as e:
-        train.main(["--algo", "ppo", "-f", str(tmp_path), *extra])
+        train.main(["--algo", "ppo", "-f", str(tmp_path), "-n", "64", *extra])
     assert e.value.code == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert lines[-1].startswith("train.py: error: ") and message in lines[-1], lines
@@ -622,3 +654,166 @@ def test_shipped_ppo_keeps_its_score_in_continuous_sequences():
     recs = run_set(BioEyeEnv(), load_policy("ppo"), sacc, "continuous", progress=False)
     J = float(np.mean([r.J for r in recs]))
     assert J == pytest.approx(0.9151, rel=0.05), J
+
+
+# --- training conditions (issue 18): an agent runs only under the task it learned -------------
+
+def test_conditions_table_classifies_every_env_argument():
+    """Every BioEye-v0 / BioEyePlan-v0 argument has one role; changing a task argument changes
+    exactly its condition in the env's reading, and an evaluation argument changes none."""
+    import inspect
+
+    from eye_gym.agents import conditions as C
+    from eye_gym.envs.plan import BioEyePlanEnv
+    from eye_gym.params import DEFAULT_PARAMS
+
+    names = set()
+    for cls in (BioEyeEnv, BioEyePlanEnv):
+        names |= {p.name for p in inspect.signature(cls).parameters.values()
+                  if p.kind is not inspect.Parameter.VAR_KEYWORD}
+    assert names == set(C.ENV_ARGUMENT_ROLES)
+    base = C.env_conditions(BioEyeEnv())
+    task = {"control_dt_ms": 1, "integrator": "reference",
+            "plant_params": DEFAULT_PARAMS.replace(cable_k=21.0), "cost": "paper-linear",
+            "lambda_energy": 0.2, "beta": 0.01, "pretension_theta": 1.5, "u_max": 3.0,
+            "motor_noise": 0.3}
+    assert set(task) | {"lambda_accuracy", "lambda_duration", "omega_scale"} == {
+        a for c in C.CONDITIONS for a in c.arguments}
+    for arg, value in task.items():
+        diff = C.differences(base, C.env_conditions(BioEyeEnv(**{arg: value})))
+        assert {C.condition_of(k) for k in diff} == {C.ENV_ARGUMENT_ROLES[arg]}, arg
+    for arg, value in {"start_mode": "mixture", "random_start_max_deg": 5.0,
+                       "goal_amplitude_deg": (2.0, 10.0), "oculomotor_range_deg": 45.0,
+                       "start_mixture": {"zero": 1.0}}.items():
+        assert C.differences(base, C.env_conditions(BioEyeEnv(**{arg: value}))) == {}, arg
+    # the shipped agents' records read back as the default env's conditions (ppo-noise: but
+    # its noise), whatever their starts and goals
+    for name in ("ppo", "sac", "ppo-bc", "ppo-plan"):
+        meta = json.loads((SHIPPED_DIR / name / "metadata.json").read_text())
+        assert C.training_conditions(meta) == base, name
+    with pytest.raises(ValueError, match="unknown condition 'dt'; allowed: control_dt_ms"):
+        C.allowed_conditions(["dt"])
+    assert C.allowed_conditions("all") == C.CONDITION_NAMES
+    assert C.allowed_conditions(("u_max", "plant")) == ("plant", "u_max")
+
+
+@pytest.mark.parametrize("name", ["ppo", "sac", "ppo-bc", "ppo-noise", "ppo-plan"])
+def test_rl_agents_refuse_other_task_conditions(name: str):
+    """Every trained agent, at the first reset of an env that differs from its training env
+    in a task condition, raises a ValueError naming the condition, both values and the
+    override; the registry's torch-free pre-check says the same. Allowed, it plays and every
+    record names what was overridden. (Before: the shipped PPO at u_max 3 played silently
+    with 0.96 deg of gaze error; ppo-plan at pretension_theta 1.5 with 1.45 deg.)"""
+    from eye_gym.agents.conditions import ConditionMismatch
+    from eye_gym.agents.registry import check_env_conditions, make_policy
+    from eye_gym.noise import HUMAN_MOTOR_NOISE
+
+    own = {"motor_noise": "human"} if name == "ppo-noise" else {}
+    pol = make_policy(name)
+    # its own conditions and other starts and goals are fine (the env built by hand, wrapped)
+    env = LowPassAction(gym.make("BioEye-v0", start_mode="random", oculomotor_range_deg=45.0,
+                                 **own), 0.5)
+    assert check_env_conditions(name, env) == {}
+    assert run_saccade(env, pol, (30.0, 10.0), "random", seed=3).plan_info.get(
+        "training_mismatch") is None
+    other = BioEyeEnv(u_max=3.0, pretension_theta=1.5, **own)
+    message = "pretension_theta: trained 2.0, env 1.5; u_max: trained 4.0, env 3.0."
+    for check in (lambda: run_saccade(other, pol, GOAL), lambda: check_env_conditions(name, other)):
+        with pytest.raises(ConditionMismatch) as e:
+            check()
+        assert isinstance(e.value, ValueError) and f"{name} was trained under other " \
+            f"conditions than this env's: {message}" in str(e.value)
+        assert "allow_mismatch=('pretension_theta', 'u_max')" in str(e.value)
+        assert "--allow-env-mismatch pretension_theta u_max" in str(e.value)
+    allowed = make_policy(name, rl={"allow_mismatch": ["u_max", "pretension_theta"]})
+    rec = run_saccade(other, allowed, GOAL)
+    assert rec.plan_info["training_mismatch"] == {
+        "pretension_theta": {"trained": 2.0, "env": 1.5}, "u_max": {"trained": 4.0, "env": 3.0}}
+    assert check_env_conditions(name, other, {"allow_mismatch": "all"}) == \
+        rec.plan_info["training_mismatch"]
+    if name == "ppo-noise":  # noise-free is outside its training conditions too
+        with pytest.raises(ConditionMismatch, match=f"motor_noise: trained {HUMAN_MOTOR_NOISE}"):
+            run_saccade(BioEyeEnv(), pol, GOAL)
+
+
+def test_cost_and_plant_are_conditions_too():
+    """The cost field by field and the plant digest, at every reset (a user-built env)."""
+    from eye_gym.agents.conditions import ConditionMismatch
+    from eye_gym.params import DEFAULT_PARAMS
+
+    pol = load_policy("ppo")
+    with pytest.raises(ConditionMismatch, match=r"cost\.lambda_energy: trained 0\.04, env 0\.2"):
+        run_saccade(BioEyeEnv(lambda_energy=0.2), pol, GOAL)
+    plant = DEFAULT_PARAMS.replace(cable_k=21.0)
+    with pytest.raises(ConditionMismatch, match=f"plant: trained '89380c094122ed7e', env "
+                                                f"'{plant.digest()}'"):
+        run_saccade(BioEyeEnv(plant_params=plant), pol, GOAL)
+    # "plant" allowed: the load-time check against plant_params is skipped as well
+    pol = load_policy("ppo", plant_params=plant, allow_mismatch="plant")
+    rec = run_saccade(BioEyeEnv(plant_params=plant), pol, GOAL)
+    assert set(rec.plan_info["training_mismatch"]) == {"plant"}
+
+
+def test_agent_without_metadata_is_refused(tmp_path: Path):
+    """A shipped-layout folder without metadata.json used to load without its low-pass action
+    map (PPO: J 0.878 -> 1.120 on the regression goals); it is refused, or loaded on request
+    with absolute actions and records that say so. Shipping a run without one is refused."""
+    import shutil
+
+    from eye_gym.agents.rl import ship_agent
+
+    bare = tmp_path / "ppo"
+    shutil.copytree(SHIPPED_DIR / "ppo", bare)
+    (bare / "metadata.json").unlink()
+    with pytest.raises(ValueError, match="has no metadata.json beside it: it records the action "
+                                         "map.*allow_missing_metadata=True"):
+        load_policy("ppo", bare)
+    pol = load_policy("ppo", bare, allow_missing_metadata=True)
+    assert pol.lowpass_alpha is None and load_policy("ppo").lowpass_alpha == 0.25
+    rec = run_saccade(BioEyeEnv(u_max=3.0), pol, GOAL)  # nothing can be checked
+    assert set(rec.plan_info["training_mismatch"]) == {"metadata"}
+    with pytest.raises(ValueError, match="plan agent cannot be loaded without"):
+        from eye_gym.agents.plan_rl import load_plan_policy
+
+        load_plan_policy(allow_missing_metadata=True)
+    run = tmp_path / "run"
+    run.mkdir()
+    shutil.copyfile(bare / "model.zip", run / "best_model.zip")
+    with pytest.raises(ValueError, match="no metadata.json"):
+        ship_agent(run, "ppo", tmp_path / "out")
+
+
+def test_which_names_the_models_a_run_has(tmp_path: Path):
+    """As the zoo's enjoy --load-best: a run folder without the model asked for is an error
+    naming the models it has (it used to load the final model or the last checkpoint
+    silently); a shipped folder's one model is not chosen by which."""
+    import shutil
+
+    from eye_gym.agents.rl import resolve_artifacts
+
+    run = tmp_path / "BioEye-v0_1"
+    run.mkdir()
+    shutil.copyfile(SHIPPED_DIR / "ppo" / "model.zip", run / "BioEye-v0.zip")
+    shutil.copyfile(SHIPPED_DIR / "ppo" / "model.zip", run / "rl_model_200_steps.zip")
+    with pytest.raises(ValueError, match=r"which='best': no best_model.zip: the run saved no "
+                                         r"best model .* it has BioEye-v0.zip \(which='final'\), "
+                                         r"rl_model_200_steps.zip \(which='last-checkpoint'\)"):
+        resolve_artifacts("ppo", run, "best")
+    assert resolve_artifacts("ppo", run, "final")[0] == run / "BioEye-v0.zip"
+    assert resolve_artifacts("ppo", run, "last-checkpoint")[0] == run / "rl_model_200_steps.zip"
+    (run / "BioEye-v0.zip").unlink()
+    with pytest.raises(ValueError, match="which='final': no BioEye-v0.zip"):
+        load_policy("ppo", run, which="final")
+    with pytest.raises(ValueError, match="shipped agent folder .* which='final' cannot"):
+        load_policy("ppo", which="final")
+
+
+def test_noise_study_runs_agents_at_other_noise_explicitly():
+    """eye_gym.analysis.noise plays ppo (trained noise-free) under the noise on purpose: it
+    passes the override, and its rows say so."""
+    from eye_gym.analysis import noise as N
+
+    rows, _, _ = N.run_controller("ppo", 0.39, 2, saccades=paper_set().saccades[:1])
+    assert rows[0]["training_mismatch"] == "motor_noise: trained 0.0, env 0.39"
+    rows, _, _ = N.run_controller("linear-qp", 0.39, 2, saccades=paper_set().saccades[:1])
+    assert rows[0]["training_mismatch"] == ""

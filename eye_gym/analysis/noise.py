@@ -37,6 +37,7 @@ import numpy as np
 
 from eye_gym import rotations as rot
 from eye_gym.agents.base import OpenLoopPolicy
+from eye_gym.agents.conditions import describe, records_mismatch
 from eye_gym.analysis.figures import _new, save_figure
 from eye_gym.analysis.tables import PAPER, main_sequence_of, record_metrics
 from eye_gym.envs import BioEyeEnv
@@ -76,9 +77,12 @@ class _Replay(OpenLoopPolicy):
 
 
 def _policy(name: str):
+    """The policy ``name``; a trained agent may play at another motor noise than it was trained
+    at (the point of the study: ppo was trained without noise), which its records then say
+    (``plan_info["training_mismatch"]``, the report's notes)."""
     from eye_gym.agents.registry import make_policy
 
-    return make_policy(name)
+    return make_policy(name, rl={"allow_mismatch": ("motor_noise",)})
 
 
 def _endpoint(rec, T: int) -> np.ndarray:
@@ -147,7 +151,9 @@ def run_controller(name: str, motor_noise: float, repeats: int, saccades=None,
                               seed=SEED0 + 1000 * i + j)
             recs.append(rec)
             ms.append(record_metrics(rec))
-        rows.append({"policy": name, "motor_noise": motor_noise, **saccade_stats(recs, ms)})
+        outside = describe(records_mismatch(recs))
+        rows.append({"policy": name, "motor_noise": motor_noise, **saccade_stats(recs, ms),
+                     "training_mismatch": outside})
         allm.extend(ms)
         if keep_records:
             kept[s.label] = recs[:keep_records]
@@ -356,6 +362,9 @@ def report(summary: dict) -> str:
                 f"  mean endpoint SD along / across: {tr['sd_along_pct_mean']:.2f}% / "
                 f"{tr['sd_across_pct_mean']:.2f}% of amplitude; mean cost J on the plant: "
                 f"{tr['J_mean']:.4f}"]
+        if t.get("training_mismatch"):
+            out.append(f"  note: played outside its training conditions: "
+                       f"{t['training_mismatch']}")
     if summary.get("comparison"):
         out += ["\n== expected cost under the noise (mean realised J over saccades x repeats; "
                 "CI over the 24 saccades) ==", _fmt_compare(summary["comparison"])]
@@ -417,7 +426,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             r["policy"] = name
         rows_all += rows
         tables[name] = {"by_amplitude": by_amplitude(rows), "trend": amplitude_trend(rows),
-                        "main_sequence": main_sequence_of(ms)}
+                        "main_sequence": main_sequence_of(ms),
+                        "training_mismatch": next((r["training_mismatch"] for r in rows
+                                                   if r["training_mismatch"]), "")}
         allm[name], kept[name] = ms, kp
         print(f"{name}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     summary = {"motor_noise": s, "repeats": args.repeats, "seed0": SEED0, "tables": tables,
