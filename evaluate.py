@@ -14,6 +14,8 @@ Usage (flags in the style of rl-baselines3-zoo's ``enjoy.py``)::
     python evaluate.py --policies linear-qp zero --sets paper oculomotor
     python evaluate.py --algo ppo --exp-id 0 --load-best    # latest logs/ppo/BioEye-v0_N run
     python evaluate.py --quick --no-figures -f /tmp/out
+    python evaluate.py --policies ppo --env-kwargs u_max:3.0 --allow-env-mismatch u_max
+                                    # an agent outside its training conditions, on purpose
     python evaluate.py seeds --runs ppo=logs/ppo/BioEye-v0_1,logs/ppo/BioEye-v0_2 \
         --reference docs/results/saccades.csv -f docs/results/rl_seeds   # seeds x saccades
 
