@@ -68,3 +68,21 @@ def test_linear_qp_2d_is_optimal_for_its_cost():
         + c2.lambda_duration * duration_cost(T * 3.0, c2.beta)
     assert s2.J <= J3_in_2d + 1e-12
     assert abs(s2.xi[-1, 0]) > abs(s3.xi[-1, 0])  # torsion (eta_x) left free
+
+
+def test_cost2d_cli_refuses_an_agent_trained_on_another_cost(tmp_path, capsys):
+    """``--runs ppo@gaze-2d`` ran the shipped PPO (trained on the 3-D cost) under the 2-D one
+    without a word; it is one error line naming the differing cost field (read from the
+    agent's metadata, before anything runs), as is an unknown policy."""
+    from eye_gym.analysis import cost2d
+
+    for run, message in (("ppo@gaze-2d", "argument --runs: ppo was trained under other "
+                                         "conditions than this env's: cost.torsion_weight: "
+                                         "trained 1.0, env 0.0."),
+                         ("nope@gaze-2d", "argument --runs: unknown policy 'nope'")):
+        with pytest.raises(SystemExit) as e:
+            cost2d.main(["--runs", run, "--out", str(tmp_path / "o")])
+        assert e.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert message in err[-1] and err[-1].startswith("python -m eye_gym.analysis.cost2d: ")
+        assert not (tmp_path / "o").exists()

@@ -667,3 +667,25 @@ def test_load_best_without_a_best_model(tmp_path, capsys):
                                          str(tmp_path)])
     with pytest.raises(ev.UsageError, match="saved no final model BioEye-v0.zip"):
         ev.rl_kwargs(args, "ppo")
+
+
+def test_seeds_refuses_runs_of_other_conditions(tmp_path, capsys):
+    """``evaluate.py seeds`` plays each run on the default env: a run trained at u_max 3 is
+    one error line before any saccade, not a traceback at the first one."""
+    pytest.importorskip("torch")
+    import shutil
+
+    from eye_gym.agents.rl import SHIPPED_DIR
+
+    ev = _load_evaluate()
+    run = tmp_path / "u3"
+    shutil.copytree(SHIPPED_DIR / "ppo", run)
+    meta = json.loads((run / "metadata.json").read_text())
+    meta["env_kwargs"]["u_max"] = 3.0
+    (run / "metadata.json").write_text(json.dumps(meta))
+    with pytest.raises(SystemExit) as e:
+        ev.main(["seeds", "--runs", f"ppo={run}", "-f", str(tmp_path / "o"), "--no-progress"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.startswith("evaluate.py seeds: error: argument --runs: ppo: ppo was trained "
+                          "under other conditions than this env's: u_max: trained 3.0, env 4.0")

@@ -205,11 +205,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="saccade sets (default: both)")
     ap.add_argument("--progress", action="store_true", help="print each run's time")
     args = ap.parse_args(argv)
+    from eye_gym.agents.registry import PolicyUnavailable, check_env_conditions
+
     try:
         for r in args.runs:
-            parse_run(r)
-    except ValueError as e:
-        ap.error(str(e))
+            policy, _, cost = parse_run(r)
+            # a trained agent learned one cost: another is refused here, in one line (its
+            # reset would raise it at the first saccade)
+            check_env_conditions(policy, BioEyeEnv(cost=cost))
+    except (ValueError, PolicyUnavailable) as e:
+        ap.error(f"argument --runs: {e}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
