@@ -28,25 +28,51 @@ fingerprint), ``figures/*.png`` and ``run.json`` (command, timing, versions).
 
 The output folder only ever holds one whole run: the run is written into a new hidden folder
 beside it (``.<name>.new-*``) and swapped in at the end, replacing an earlier run there. A folder
-that holds anything ``evaluate.py`` does not write is refused, so nothing else is deleted. A run
-that fails leaves the records of its finished groups in ``<name>.incomplete`` (for ``--reuse``).
+that holds anything ``evaluate.py`` does not write is refused, so nothing else is deleted. ``-f``
+through a symlink writes into the link's target (the link stays); a symlink to nowhere is an
+error (the target is not created). The folder cannot be the current folder, one holding it
+(``.``, ``..``, ``/``) or the home folder: it is replaced as a whole, so it is refused before
+anything runs (``use e.g. -f results``).
+
+A run that fails, or is stopped by Ctrl-C, SIGTERM or SIGHUP, keeps the records of every group
+that had finished in ``<name>.incomplete`` (for ``--reuse``; ``<name>.incomplete-*`` if that holds
+other files), leaves the output folder as it was and no hidden folder behind. A stop ends the
+worker processes at once (they ignore Ctrl-C, which the main process handles), prints one line
+saying what was kept and where, and exits with 130, 143 or 129 (128 + the signal number). A
+whole run that cannot be swapped in (a file appeared in the folder meanwhile) is kept in
+``<name>.new``. ``evaluate.py seeds`` writes its three files into ``-f`` (created, symlinks
+followed) only at the end, and checks that it can before the runs.
 """
 
 from __future__ import annotations
 
 import argparse
 import ast
+import contextlib
 import inspect
 import multiprocessing
 import os
 import re
 import shutil
+import signal
 import sys
 import tempfile
+import threading
 import time
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from functools import partial
 from pathlib import Path
+
+if __name__ == "__main__":  # a stop signal during the imports below (2-3 s), before main()
+    def _stopped_early(signum: int, frame) -> None:  # takes over: nothing is written yet
+        print(f"evaluate.py: stopped by {signal.Signals(signum).name}; nothing was written",
+              file=sys.stderr)
+        raise SystemExit(128 + signum)
+
+    for _s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(_s, _stopped_early)
+elif __name__ == "__mp_main__":  # a --jobs worker importing this script: Ctrl-C is for the
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # main process (see eye_gym.cli.worker_init)
 
 # One BLAS / OpenMP thread per process unless the user sets them: the work is split over
 # --jobs processes (the workers inherit this environment), and per-process thread pools on
@@ -74,6 +100,14 @@ from eye_gym.analysis.tables import (  # noqa: E402
     format_overview,
     format_policy_report,
     optimality_gaps,
+)
+from eye_gym.cli import (  # noqa: E402
+    Stopped,
+    StopSignals,
+    check_dangling,
+    signals_deferred,
+    worker_init,
+    writable_folder,
 )
 from eye_gym.envs import BioEyeEnv  # noqa: E402
 from eye_gym.evaluation import (  # noqa: E402
@@ -175,7 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output folder. It only ever holds one whole run: the run is written "
                         "beside it and swapped in at the end, replacing an earlier run there "
                         "(so running the same command twice works). A folder holding files "
-                        "evaluate.py does not write is refused")
+                        "evaluate.py does not write is refused, and so are the current folder, "
+                        "one holding it and the home folder; a symlink is followed to its "
+                        "target. A failed or stopped run keeps its finished groups in "
+                        "<folder>.incomplete")
     p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY:VALUE",
                    help="BioEye-v0 keyword arguments, e.g. cost:'paper-linear' lambda_energy:0.2")
     p.add_argument("--jobs", "-j", type=_positive_int, default=DEFAULT_JOBS, metavar="N",
@@ -398,8 +435,41 @@ def foreign_entries(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if p.name not in OUTPUT_NAMES)
 
 
+def resolve_output_folder(out: Path) -> Path:
+    """The folder a run is swapped into: ``-f out`` made absolute with its symlinks followed,
+    so that a run into a symlink to a folder lands in the link's target and the link stays.
+
+    Checked before anything runs, since the swap at the end replaces the folder as a whole.
+
+    Raises:
+        UsageError: ``out`` runs through a symlink whose target does not exist (the target is
+            not created: see :func:`eye_gym.cli.check_dangling`); ``out`` is the current folder
+            or a folder holding it (``.``, ``..``, ``/``: the current folder cannot be renamed
+            away under the shell that runs in it); ``out`` is the home folder.
+    """
+    try:
+        check_dangling(out, "-f")
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    real = out.resolve()
+    cwd = Path.cwd().resolve()
+    try:
+        home = Path.home().resolve()
+    except RuntimeError:  # no home folder known
+        home = None
+    if real == cwd or real in cwd.parents or real == home:
+        what = ("the current folder" if real == cwd else
+                f"a folder holding the current folder {cwd}" if real in cwd.parents else
+                "the home folder")
+        fix = "results" if real == cwd else os.path.join(out, "results")
+        raise UsageError(f"-f: {out} is {what}; a run replaces its output folder as a whole, so "
+                         f"it must be a folder of its own: use e.g. -f {fix}")
+    return real
+
+
 def new_run_folder(out: Path) -> Path:
-    """A fresh hidden folder beside ``out`` for this run (swapped in by :func:`swap_in`).
+    """A fresh hidden folder beside ``out`` (from :func:`resolve_output_folder`) for this run,
+    swapped in by :func:`swap_in` or set aside by :func:`set_aside`.
 
     Raises:
         UsageError: ``out`` is a file, holds other files, or its parent is not writable.
@@ -420,41 +490,71 @@ def new_run_folder(out: Path) -> Path:
 
 def swap_in(tmp: Path, out: Path) -> None:
     """Replace ``out`` (an earlier run, or nothing) by the finished run in ``tmp``: two renames
-    in one folder, so ``out`` is at no time a mix of both runs."""
-    old = None
-    if out.exists():
-        other = foreign_entries(out)  # checked again: something may have appeared meanwhile
-        if other:
-            raise RuntimeError(f"{out} now holds files evaluate.py does not write "
-                               f"({', '.join(other)}); this run is in {tmp}")
-        old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
-        os.replace(out, old / "run")
-    try:
-        # mkdtemp creates 0700; the run folder gets the mode a plain mkdir would have given it
-        os.chmod(tmp, 0o777 & ~current_umask())
-        os.replace(tmp, out)
-    except OSError:
-        if old is not None:  # put the earlier run back
-            os.replace(old / "run", out)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+    in one folder, so ``out`` is at no time a mix of both runs (stop signals are held back
+    meanwhile).
+
+    Raises:
+        OSError: a rename failed (``out`` is as it was; ``tmp`` is left for :func:`set_aside`).
+        RuntimeError: ``out`` now holds files evaluate.py does not write.
+    """
+    with signals_deferred():
+        old = None
+        if out.exists():
+            other = foreign_entries(out)  # checked again: something may have appeared meanwhile
+            if other:
+                raise RuntimeError(f"{out} now holds files evaluate.py does not write "
+                                   f"({', '.join(other)})")
+            old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old-"))
+            os.replace(out, old / "run")
+        try:
+            # mkdtemp creates 0700; the run folder gets the mode a plain mkdir would have given
+            os.chmod(tmp, 0o777 & ~current_umask())
+            os.replace(tmp, out)
+        except OSError:
+            if old is not None:  # put the earlier run back
+                os.replace(old / "run", out)
+                old.rmdir()
+            raise
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+def set_aside(tmp: Path, out: Path, suffix: str) -> Path:
+    """Rename the hidden run folder ``tmp`` to ``<out>.<suffix>`` beside ``out``, replacing an
+    earlier one that holds only what evaluate.py writes, else to a new ``<out>.<suffix>-XXXX``;
+    returns where it went (``tmp`` itself only if no rename in that folder works)."""
+    dest = out.with_name(f"{out.name}.{suffix}")
+    with signals_deferred():
+        try:
+            if dest.is_symlink() or foreign_entries(dest):
+                raise FileExistsError(dest)
+            if dest.exists():
+                shutil.rmtree(dest)
+            os.replace(tmp, dest)
+        except OSError:
+            try:
+                dest = Path(tempfile.mkdtemp(dir=out.parent, prefix=f"{out.name}.{suffix}-"))
+                os.replace(tmp, dest)  # onto the empty folder just made
+            except OSError:
+                return tmp
+        with contextlib.suppress(OSError):
+            os.chmod(dest, 0o777 & ~current_umask())
+    return dest
+
+
+def finished_groups(folder: Path) -> int:
+    """How many groups' records ``folder`` holds."""
+    return sum(1 for _ in (folder / "records").glob("*.json"))
 
 
 def keep_incomplete(tmp: Path, out: Path) -> Path | None:
-    """After a failure: the finished groups' records of ``tmp`` go to ``<out>.incomplete``
-    (replacing an earlier one); nothing is kept when no group finished."""
-    if not any((tmp / "records").glob("*.json")):
+    """After a failure or a stop signal: the run folder ``tmp``, with the records of the groups
+    that finished, becomes ``<out>.incomplete`` (for ``--reuse``; see :func:`set_aside`); it is
+    removed when no group finished. Returns where the records are, or None."""
+    if not finished_groups(tmp):
         shutil.rmtree(tmp, ignore_errors=True)
         return None
-    dest = out.with_name(out.name + ".incomplete")
-    try:
-        if dest.exists() and not foreign_entries(dest):
-            shutil.rmtree(dest)
-        os.replace(tmp, dest)
-        return dest
-    except OSError:
-        return tmp
+    return set_aside(tmp, out, "incomplete")
 
 
 # --- workers ----------------------------------------------------------------------------------
@@ -473,6 +573,43 @@ class SerialExecutor:
 
     def shutdown(self, wait: bool = True, cancel_futures: bool = False) -> None:
         pass
+
+
+WORKER_STOP_S = 5.0
+"""Seconds :func:`stop_workers` waits for the terminated workers before it kills them."""
+
+
+def start_workers(n: int, rl: bool = False) -> ProcessPoolExecutor:
+    """``n`` worker processes (:func:`worker_context`) set up by
+    :func:`eye_gym.cli.worker_init`: they ignore SIGINT, which only this process handles, and
+    are ended by :func:`stop_workers`."""
+    return ProcessPoolExecutor(n, mp_context=worker_context(rl=rl), initializer=worker_init)
+
+
+def stop_workers(pool) -> None:
+    """End a pool at once, after a failure or a stop signal: cancel the calls not started and
+    terminate the workers (SIGTERM, then SIGKILL after :data:`WORKER_STOP_S`), whose results
+    would be thrown away. ``shutdown(wait=True)`` would wait for the running groups instead
+    (minutes for plant-sqp), and a worker left running holds up the exit of this process, which
+    joins the pool's threads then."""
+    if not isinstance(pool, ProcessPoolExecutor):
+        return
+    # the pool's own handle on its processes (private; Python 3.14 adds terminate_workers)
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        with contextlib.suppress(OSError, ValueError):
+            proc.terminate()
+    deadline = time.monotonic() + WORKER_STOP_S
+    for proc in procs:
+        with contextlib.suppress(OSError, ValueError):
+            proc.join(max(0.0, deadline - time.monotonic()))
+            if proc.is_alive():
+                proc.kill()
+                proc.join(1.0)
+    if manager is not None:  # it sees the workers gone and releases the pool's queues
+        manager.join(WORKER_STOP_S)
 
 
 WORKER_PRELOAD = ("numpy", "scipy.stats", "scipy.optimize", "scipy.sparse", "numba",
@@ -579,7 +716,9 @@ def seeds_parser() -> argparse.ArgumentParser:
                    help="saccades.csv of an earlier evaluate.py run holding the reference "
                         "policy's per-saccade J (e.g. docs/results/saccades.csv)")
     p.add_argument("--reference-policy", default="plant-sqp")
-    p.add_argument("-f", "--output-folder", type=Path, default=Path("results_seeds"))
+    p.add_argument("-f", "--output-folder", type=Path, default=Path("results_seeds"),
+                   help="folder of seeds_table.csv, seeds_saccades.csv and report.txt (created; "
+                        "a symlink is followed), written at the end")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -623,6 +762,11 @@ def seeds_main(argv: list[str]) -> int:
     a = p.parse_args(argv)
     runs = _parse_runs(p, a.runs)
     ref = _reference_J(p, a.reference, a.reference_policy) if a.reference else None
+    out = a.output_folder
+    try:  # before the runs: it is written only at the end
+        writable_folder(out, "argument -f/--output-folder")
+    except ValueError as e:
+        p.error(str(e))
     env = make_env({})
     rows, table, lines = [], [], []
     for name, dirs in runs.items():
@@ -677,30 +821,38 @@ def seeds_main(argv: list[str]) -> int:
                          f"{100 * row['ended_fraction']:.0f}%")
                 print(line, flush=True)
                 lines.append(line)
-    out = a.output_folder
-    out.mkdir(parents=True, exist_ok=True)
-    write_csv(out / "seeds_saccades.csv", rows)
-    write_csv(out / "seeds_table.csv", table)
-    atomic_write(out / "report.txt", "\n".join(
-        [f"{PROG} seeds {' '.join(argv)}",
-         "IQM / mean J over seeds x saccades, 95% stratified bootstrap intervals "
-         "(saccades resampled, seeds resampled within each saccade)", *lines]) + "\n")
+    with signals_deferred():  # the three files of one run, not a stop signal between them
+        write_csv(out / "seeds_saccades.csv", rows)
+        write_csv(out / "seeds_table.csv", table)
+        atomic_write(out / "report.txt", "\n".join(
+            [f"{PROG} seeds {' '.join(argv)}",
+             "IQM / mean J over seeds x saccades, 95% stratified bootstrap intervals "
+             "(saccades resampled, seeds resampled within each saccade)", *lines]) + "\n")
     print(f"wrote {out}/seeds_table.csv, seeds_saccades.csv, report.txt")
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; a bad one prints one ``evaluate.py: error: ...`` line and raises
-    ``SystemExit(2)``."""
+    ``SystemExit(2)``. A stop signal (Ctrl-C, SIGTERM, SIGHUP) ends the run at once with one
+    line saying what was kept and where, and returns the shell's status for it, 128 + the
+    signal number (130, 143, 129)."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv and argv[0] == "seeds":
-        return seeds_main(argv[1:])
-    args = build_parser().parse_args(argv)
-    try:
-        return _main(args, argv)
-    except UsageError as e:
-        print(f"{PROG}: error: {e}", file=sys.stderr)
-        raise SystemExit(2) from None
+    with StopSignals():
+        try:
+            if argv and argv[0] == "seeds":
+                return seeds_main(argv[1:])
+            args = build_parser().parse_args(argv)
+            try:
+                return _main(args, argv)
+            except UsageError as e:
+                print(f"{PROG}: error: {e}", file=sys.stderr)
+                raise SystemExit(2) from None
+        except Stopped as e:
+            with contextlib.suppress(OSError):  # SIGHUP: the terminal may be gone
+                print(f"{PROG}: stopped by {e.signame}; {e.kept or 'nothing was written'}",
+                      file=sys.stderr, flush=True)
+            return e.exit_status
 
 
 def _check_inputs(args) -> tuple[dict, object]:
@@ -719,21 +871,49 @@ def _main(args, argv: list[str] | None) -> int:
     env_kwargs, env = _check_inputs(args)
     sets = sets_to_run(args)
     policies = resolve_policies(args)
-    out: Path = args.output_folder
-    tmp = new_run_folder(out)
+    out = resolve_output_folder(args.output_folder)
+    tmp: Path | None = None
+    swapping = False
     try:
+        with signals_deferred():  # a stop signal finds the new folder made and its name kept
+            tmp = new_run_folder(out)
         code = _run(args, argv, env_kwargs, env, sets, policies, tmp, t_start)
+        swapping = True
+        swap_in(tmp, out)
     except UsageError:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
         raise
-    except BaseException:
-        kept = keep_incomplete(tmp, out)
-        if kept is not None:
-            print(f"note: the records of the groups that finished are in {kept} (use --reuse "
-                  f"{kept})", file=sys.stderr)
+    except (OSError, RuntimeError) as e:
+        if not swapping:
+            _fail(e, tmp, out)
+            raise
+        kept = set_aside(tmp, out, "new")  # the whole run, which could not be swapped in
+        raise SystemExit(f"{PROG}: error: -f: cannot replace {args.output_folder} by this run "
+                         f"({e}); this run is in {kept}") from None
+    except BaseException as e:
+        _fail(e, tmp, out)
+        if isinstance(e, Stopped) and swapping and not tmp.exists():
+            e.kept = f"the run had finished and is in {args.output_folder}"
         raise
-    swap_in(tmp, out)
     return code
+
+
+def _fail(e: BaseException, tmp: Path | None, out: Path) -> None:
+    """After a failure or a stop signal in :func:`_main`: keep the finished groups' records (see
+    :func:`keep_incomplete`) and say where, on the :class:`~eye_gym.cli.Stopped` for its one
+    line, else as a note before the traceback."""
+    if tmp is None or not tmp.exists():  # nothing made yet, or swapped in already
+        return
+    kept = keep_incomplete(tmp, out)
+    n = finished_groups(kept) if kept is not None else 0
+    what = (f"the records of the {n} group{'s' if n != 1 else ''} that finished are in {kept} "
+            f"(use --reuse {kept})" if kept is not None else
+            "no group had finished; nothing was kept")
+    if isinstance(e, Stopped):
+        e.kept = what
+    elif kept is not None:
+        print(f"note: {what}", file=sys.stderr)
 
 
 def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: list, tmp: Path,
@@ -771,13 +951,20 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
 
     wall = {"setup": time.perf_counter() - t_start}  # seconds since the start, per phase
     n_workers = min(args.jobs, max(1, len(todo) + want_table1))
-    pool = SerialExecutor() if n_workers == 1 else ProcessPoolExecutor(
-        n_workers, mp_context=worker_context(
-            rl=any(registry.POLICIES[k[0]].kind.startswith("rl") for k in todo)))
+    pool = SerialExecutor() if n_workers == 1 else start_workers(
+        n_workers, rl=any(registry.POLICIES[k[0]].kind.startswith("rl") for k in todo))
+    futures: dict[tuple[str, str, str], Future] = {}
+    saved: set[tuple[str, str, str]] = set()
+
+    def keep(k: tuple[str, str, str], recs: list) -> None:
+        # written as soon as the group finishes, so that a later failure or stop signal loses
+        # nothing of it (see keep_incomplete)
+        save_records(record_path(tmp, *k), recs)
+        saved.add(k)
+
     try:
         # Table I (about 8 s of one core) goes in where its length puts it
         t1_fut = None
-        futures = {}
         for k in todo:
             if want_table1 and t1_fut is None and _weight(k[0], len(tasks[k].saccades)) < \
                     TABLE1_WEIGHT:
@@ -788,27 +975,39 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
         timings: dict[str, float] = {}
         if t1_fut is not None:
             timings["table_I"] = 0.0
+        rank = {k: i for i, k in enumerate(todo)}
+        pending = {futures[k]: k for k in todo}
+        finished: dict[tuple[str, str, str], list] = {}
+        errors: dict[tuple[str, str, str], Exception] = {}
+        while pending:  # the groups as they finish, in whatever order
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in sorted(done, key=lambda f: rank[pending[f]]):
+                k = pending.pop(fut)
+                try:
+                    recs, seconds = fut.result()
+                except (ValueError, OSError, ImportError, registry.PolicyUnavailable) as e:
+                    # a default policy whose artefacts (e.g. trained weights) are missing is
+                    # skipped; one asked for by name is an error
+                    if k[0] in requested:
+                        raise
+                    errors[k] = e
+                    continue
+                timings[k[0]] = timings.get(k[0], 0.0) + seconds
+                finished[k] = recs
+                keep(k, recs)
+                wall["groups_done"] = time.perf_counter() - t_start
+                if progress and n_workers > 1:
+                    print(f"  [{len(todo) - len(pending)}/{len(todo)}] {k[0]} {k[1]}/{k[2]}: "
+                          f"{len(recs)} saccades in {seconds:.1f} s", file=sys.stderr,
+                          flush=True)
         skipped: set[str] = set()
-        for i, k in enumerate(todo):
-            try:
-                recs, seconds = futures[k].result()
-            except (ValueError, OSError, ImportError, registry.PolicyUnavailable) as e:
-                # a default policy whose artefacts (e.g. trained weights) are missing is
-                # skipped; one asked for by name is an error
-                if k[0] in requested:
-                    raise
-                if k[0] not in skipped:
-                    say(f"note: skipping {k[0]}: {type(e).__name__}: {e}")
+        for k in todo:  # in a fixed order, so the report does not depend on which ended first
+            if k in errors and k[0] not in skipped:
+                e = errors[k]
+                say(f"note: skipping {k[0]}: {type(e).__name__}: {e}")
                 skipped.add(k[0])
-                continue
-            timings[k[0]] = timings.get(k[0], 0.0) + seconds
-            results[k] = recs
-            # written at once, so that a later failure loses nothing (see keep_incomplete)
-            save_records(record_path(tmp, *k), recs)
-            wall["groups_done"] = time.perf_counter() - t_start
-            if progress and n_workers > 1:
-                print(f"  [{i + 1}/{len(todo)}] {k[0]} {k[1]}/{k[2]}: {len(recs)} saccades in "
-                      f"{seconds:.1f} s", file=sys.stderr, flush=True)
+            if k in finished:
+                results[k] = finished[k]
 
         all_records: dict[str, list] = {}
         analyses: dict[str, dict] = {}
@@ -874,8 +1073,16 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
                 fig_paths += paths
                 timings["figures"] += seconds
         wall["figures_done"] = time.perf_counter() - t_start
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+    except BaseException:
+        # keep the groups that finished but were not yet written, then end the workers now
+        for k, fut in futures.items():
+            if k not in saved and fut.done() and not fut.cancelled() and \
+                    fut.exception() is None:
+                with contextlib.suppress(OSError):
+                    keep(k, fut.result()[0])
+        stop_workers(pool)
+        raise
+    pool.shutdown(wait=True)
     elapsed = time.perf_counter() - t_start
     say("")
     say(f"wrote {args.output_folder}/: saccades.csv/json, tables/*.csv, analysis.json, "
@@ -892,5 +1099,17 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
     return 0
 
 
+EXIT_WATCHDOG_S = 10.0
+"""After a stop signal, seconds the exit of the process may take (the interpreter joins the
+worker pool's threads) before it is cut short."""
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    status = main()
+    if status > 128:  # stopped by a signal: nothing is left to write, so no exit hook may hang
+        for _s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(_s, signal.SIG_IGN)
+        _watchdog = threading.Timer(EXIT_WATCHDOG_S, os._exit, (status,))
+        _watchdog.daemon = True  # it must not itself hold up the exit
+        _watchdog.start()
+    raise SystemExit(status)

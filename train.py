@@ -22,6 +22,10 @@ exists), reads ``hyperparams/<algo>.yml`` of this repository, adds ``--n-envs`` 
 The same yml trains identically through ``python -m rl_zoo3.train --algo ppo --env BioEye-v0
 --gym-packages eye_gym -conf hyperparams/ppo.yml``: the evaluation on the fixed goal set and the
 run's ``metadata.json`` come from ``eye_gym.agents.callbacks.BioEyeRunCallback``, named in the yml.
+
+Ctrl-C, SIGTERM or SIGHUP during training saves the model trained so far into the run folder (the
+zoo does so on Ctrl-C; here the others do the same), then one line says where and the exit status
+is 130, 143 or 129; a stop before any model was saved removes the run folder.
 """
 
 from __future__ import annotations
@@ -33,12 +37,24 @@ import json
 import os
 import re
 import shutil
+import signal
 import sys
 import zipfile
 from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # shared CPUs; set before torch is imported
+
+if __name__ == "__main__":  # a stop signal during the import below (~1 s), before main()
+    def _stopped_early(signum: int, frame) -> None:  # takes over: nothing is written yet
+        print(f"train.py: stopped by {signal.Signals(signum).name}; nothing was written",
+              file=sys.stderr)
+        raise SystemExit(128 + signum)
+
+    for _s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(_s, _stopped_early)
+
+from eye_gym.cli import Stopped, StopSignals, writable_folder  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent
 HYPERPARAMS_DIR = ROOT / "hyperparams"
@@ -51,14 +67,12 @@ BATCHED_WRAPPER = "eye_gym.agents.vec_env.batched"
 
 def check_writable(log: Path, error) -> None:
     """Create the run folder ``log`` and check it can be written, else ``error(...)`` (the
-    parser's one-line exit 2)."""
+    parser's one-line exit 2); a symlink on the way is followed, one to nowhere is an error
+    (see :func:`eye_gym.cli.writable_folder`)."""
     try:
-        log.mkdir(parents=True, exist_ok=True)
-        probe = log / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        error(f"argument -f/--log-folder: cannot write to {log}: {e.strerror or e}")
+        writable_folder(log, "argument -f/--log-folder")
+    except ValueError as e:
+        error(str(e))
 
 
 def _check_parser() -> argparse.ArgumentParser:
@@ -613,7 +627,50 @@ def _zoo_tool(argv: list[str]) -> None:
 
 
 def main(argv: list[str] | None = None) -> Path | None:
+    """Run the command line; returns the run folder (None where there is none).
+
+    A stop signal (Ctrl-C, SIGTERM, SIGHUP) during training ends it as Ctrl-C does in the zoo:
+    the model trained so far is saved in the run folder. Then, or at a stop at any other time,
+    one line says what was kept and the process exits with 128 + the signal number (130, 143,
+    129), no traceback.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
+    with StopSignals() as stop:
+        try:
+            run = _dispatch(argv)
+        except Stopped as e:
+            _stopped(e.signum, None, argv)
+        if stop.signum is not None:  # caught on the way: the zoo saved the model
+            _stopped(stop.signum, run, argv)
+    return run
+
+
+def _stopped(signum: int, run: Path | None, argv: list[str]) -> None:
+    """One line on what a stop signal left, then ``SystemExit(128 + signum)``."""
+    e = Stopped(signum)
+    em = _manager_class().last if _manager_class.cache_info().currsize else None
+    if run is not None:
+        kept = f"the model trained so far is saved in {run}"
+    elif em is not None and em.optimize_hyperparameters:
+        kept = "the trials that finished are in the Optuna study (its --storage, if given)"
+    else:
+        folder = Path(em.save_path) if em is not None else None
+        if folder is not None and folder.is_dir():  # run_zoo keeps a folder with models only
+            models = ", ".join(sorted(p.name for p in folder.glob("*.zip")))
+            kept = f"the run folder {folder} keeps the models saved before the stop ({models})"
+        elif argv[:1] in (["narx"], ["curves"], ["ship"], ["zoo"]):
+            kept = f"train.py {argv[0]} did not finish"
+        else:
+            kept = "no model had been saved; nothing was kept"
+    try:
+        print(f"train.py: stopped by {e.signame}; {kept}", file=sys.stderr, flush=True)
+    except OSError:  # SIGHUP: the terminal may be gone
+        pass
+    raise SystemExit(e.exit_status)
+
+
+def _dispatch(argv: list[str]) -> Path | None:
+    """A subcommand, or a zoo training run."""
     if argv and argv[0] == "narx":
         try:
             from eye_gym.models import narx_train

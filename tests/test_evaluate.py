@@ -432,6 +432,232 @@ def test_output_folder_holds_one_run(tmp_path, capsys, monkeypatch):
     assert "notes.txt" in capsys.readouterr().err
 
 
+ZERO = [*QUICK, "--policies", "zero", "--sequences", "zero"]
+
+
+def _one_error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("evaluate.py: error: "), err
+    return err[0]
+
+
+def test_output_folder_through_a_symlink(tmp_path, capsys):
+    """-f LINK: the run lands in the link's target and the link stays a link (it was replaced
+    by a folder, the target left empty); a link to nowhere is refused up front, and not
+    followed by a mkdir."""
+    import os
+
+    ev = _load_evaluate()
+    target, link = tmp_path / "target", tmp_path / "link"
+    target.mkdir()
+    link.symlink_to("target")
+    assert ev.main([*ZERO, "-f", str(link)]) == 0
+    assert link.is_symlink() and os.readlink(link) == "target"
+    assert sorted(p.name for p in (target / "records").iterdir()) == ["zero_paper_zero.json"]
+    # a second run replaces the first in the target, here with a trailing slash
+    assert ev.main([*QUICK, "--policies", "random", "--sequences", "zero",
+                    "-f", f"{link}/"]) == 0
+    assert link.is_symlink()
+    assert sorted(p.name for p in (target / "records").iterdir()) == ["random_paper_zero.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "target"]  # nothing hidden
+    capsys.readouterr()
+    dangling = tmp_path / "dangling"
+    dangling.symlink_to("nowhere")
+    for out in (dangling, dangling / "sub"):
+        with pytest.raises(SystemExit) as e:
+            ev.main([*ZERO, "-f", str(out)])
+        assert e.value.code == 2
+        assert _one_error_line(capsys) == (
+            f"evaluate.py: error: -f: {dangling} is a symlink to {tmp_path / 'nowhere'}, which "
+            f"does not exist; create it (mkdir -p {tmp_path / 'nowhere'}) or name another "
+            "folder")
+    assert dangling.is_symlink() and not (tmp_path / "nowhere").exists()
+
+
+@pytest.mark.parametrize("form", [".", "./", "..", "CWD", "CWD/", "/", "HOME", "HOME/"])
+def test_output_folder_cannot_be_the_current_folder(tmp_path, monkeypatch, capsys, form):
+    """-f ., .., /, the current folder's absolute path, the home folder: refused before anything
+    runs (the run was finished, then failed, leaving it in a hidden ..new-* folder inside)."""
+    ev = _load_evaluate()
+    cwd, home = tmp_path / "w" / "e", tmp_path / "home"
+    cwd.mkdir(parents=True)
+    home.mkdir()
+    monkeypatch.chdir(cwd)
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.setattr(ev, "_run", lambda *a: pytest.fail("the run started"))
+    out = form.replace("CWD", str(cwd)).replace("HOME", str(home))
+    with pytest.raises(SystemExit) as e:
+        ev.main([*ZERO, "-f", out])
+    assert e.value.code == 2
+    line = _one_error_line(capsys)
+    assert line.startswith(f"evaluate.py: error: -f: {out.rstrip('/') or '/'} is ")
+    what = {".": "the current folder", "..": "a folder holding the current folder",
+            "/": "a folder holding the current folder", "HOME": "the home folder",
+            "CWD": "the current folder"}[form.rstrip("/") or "/"]
+    assert what in line and "use e.g. -f " in line
+    assert list(cwd.iterdir()) == list(home.iterdir()) == []
+    assert sorted(p.name for p in cwd.parent.iterdir()) == ["e"]
+
+
+def test_results_are_never_left_hidden(tmp_path, capsys, monkeypatch):
+    """A run that cannot be swapped in (a file appeared in the output folder meanwhile) is kept
+    whole in a visible <name>.new with a one-line error, the intruder untouched; a failed run
+    whose <name>.incomplete holds other files goes to a new <name>.incomplete-XXXX."""
+    import shutil
+
+    ev = _load_evaluate()
+    out = tmp_path / "res"
+    assert ev.main([*ZERO, "-f", str(out)]) == 0
+    analyse = ev.analyse_records
+
+    def intrude(recs):
+        (out / "mine.txt").write_text("keep")
+        return analyse(recs)
+
+    monkeypatch.setattr(ev, "analyse_records", intrude)
+    with pytest.raises(SystemExit) as e:
+        ev.main([*QUICK, "--policies", "random", "--sequences", "zero", "-f", str(out)])
+    assert str(e.value.code) == (
+        f"evaluate.py: error: -f: cannot replace {out} by this run ({out} now holds files "
+        f"evaluate.py does not write (mine.txt)); this run is in {tmp_path / 'res.new'}")
+    assert (out / "mine.txt").read_text() == "keep"
+    assert sorted(p.name for p in (out / "records").iterdir()) == ["zero_paper_zero.json"]
+    assert (tmp_path / "res.new" / "report.txt").is_file()  # the whole run
+    assert sorted(p.name for p in (tmp_path / "res.new" / "records").iterdir()) == \
+        ["random_paper_zero.json"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res", "res.new"]
+    (out / "mine.txt").unlink()
+    shutil.rmtree(tmp_path / "res.new")
+    (tmp_path / "res.incomplete").mkdir()
+    (tmp_path / "res.incomplete" / "notes.txt").write_text("keep")
+    monkeypatch.setattr(ev, "analyse_records", lambda recs: 1 / 0)
+    capsys.readouterr()
+    with pytest.raises(ZeroDivisionError):
+        ev.main([*QUICK, "--policies", "random", "--sequences", "zero", "-f", str(out)])
+    (kept,) = [p for p in tmp_path.iterdir() if p.name.startswith("res.incomplete-")]
+    assert f"note: the records of the 1 group that finished are in {kept} (use --reuse " \
+        f"{kept})" in capsys.readouterr().err
+    assert (kept / "records" / "random_paper_zero.json").is_file()
+    assert (tmp_path / "res.incomplete" / "notes.txt").read_text() == "keep"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_stop_signals_are_held_back_in_deferred_steps():
+    """eye_gym.cli: a stop signal inside signals_deferred() is raised as Stopped when the step
+    is done, not in its middle; later signals are ignored until StopSignals exits, which puts
+    the handlers back; a signal ignored on entry stays ignored."""
+    import os
+    import signal
+
+    from eye_gym.cli import Stopped, StopSignals, signals_deferred
+
+    before = signal.getsignal(signal.SIGTERM)
+    steps = []
+    with StopSignals() as stop:
+        with pytest.raises(Stopped) as e:
+            with signals_deferred():
+                os.kill(os.getpid(), signal.SIGTERM)
+                steps.append("after the signal")  # the handler has run by now: held back
+                os.kill(os.getpid(), signal.SIGINT)  # ignored from the first signal on
+                steps.append("done")
+        assert steps == ["after the signal", "done"]
+        assert e.value.signum == signal.SIGTERM and e.value.exit_status == 143
+        assert e.value.signame == "SIGTERM" and isinstance(e.value, KeyboardInterrupt)
+        assert stop.signum == signal.SIGTERM
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    assert signal.getsignal(signal.SIGTERM) is before
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with StopSignals():  # no deferral: raised where it lands
+        with pytest.raises(Stopped):
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):  # Python runs the handler between two bytecodes
+                pass
+    old = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        with StopSignals():
+            assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGHUP, old)
+
+
+SLOW_POLICY = """
+import time
+
+import numpy as np
+
+from eye_gym.agents.base import ZeroPolicy
+
+
+class SlowPolicy(ZeroPolicy):
+    name = "slow"
+
+    def act(self, obs):
+        time.sleep(0.2)  # a group of 6 saccades takes about 100 s
+        return np.zeros(6, np.float32)
+"""
+
+SLOW_EVALUATE = """
+import sys
+
+sys.path.insert(0, {root!r})
+from eye_gym.agents import registry
+
+# here, so that the --jobs workers (which import this script as __mp_main__) know it too
+registry.POLICIES["slow"] = registry.PolicySpec("slow", "slowpolicy", "SlowPolicy", "baseline",
+                                                "sleeps 0.2 s a step", default=False)
+if __name__ == "__main__":
+    import evaluate
+
+    raise SystemExit(evaluate.main())
+"""
+
+
+@pytest.mark.parametrize("sig, group", [("SIGINT", True), ("SIGTERM", False)],
+                         ids=["ctrl-c-to-the-job", "sigterm-to-the-process"])
+def test_stop_signal_keeps_the_finished_groups(tmp_path, capsys, sig, group):
+    """Ctrl-C (SIGINT to every process of the job, as a terminal sends it) or SIGTERM (to the
+    main process) while a slow group runs and another has finished: exit 130 / 143 at once with
+    one line saying where the finished group is, no traceback, the finished group in
+    res.incomplete (and reusable), no hidden folder, and no worker left running (before: the
+    finished group was lost, a worker ran on, tracebacks; SIGTERM left .res.new-*)."""
+    import signal
+    import sys
+
+    from conftest import StoppableRun
+
+    from eye_gym.evaluation import load_records
+
+    bin_, work = tmp_path / "bin", tmp_path / "work"
+    bin_.mkdir()
+    work.mkdir()
+    (bin_ / "slowpolicy.py").write_text(SLOW_POLICY)
+    (bin_ / "slow_evaluate.py").write_text(SLOW_EVALUATE.format(root=str(ROOT)))
+    run = StoppableRun([sys.executable, str(bin_ / "slow_evaluate.py"), "--quick", "--no-figures",
+                        "--policies", "slow", "zero", "--sequences", "zero", "--jobs", "2",
+                        "-f", "res"], cwd=work, logs=tmp_path / "logs")
+    run.wait_for(lambda: any(work.glob(".res.new-*/records/zero_paper_zero.json")), 120,
+                 "finished zero group")
+    signum = getattr(signal, sig)
+    run.send(signum, group)
+    rc, seconds = run.finish(30)
+    err = run.stderr()
+    assert rc == 128 + signum and "Traceback" not in err, err
+    assert seconds < 5.0  # measured 0.3-0.8 s (the slow group had about 100 s to go)
+    kept = work / "res.incomplete"
+    lines = [x for x in err.splitlines() if not x.startswith("  [")]  # not the progress lines
+    assert lines == [f"evaluate.py: stopped by {sig}; the records of the 1 group that finished "
+                     f"are in {kept} (use --reuse {kept})"], err
+    assert sorted(p.name for p in work.iterdir()) == ["res.incomplete"]
+    assert sorted(p.name for p in (kept / "records").iterdir()) == ["zero_paper_zero.json"]
+    assert len(load_records(kept / "records" / "zero_paper_zero.json")) == 6
+    assert run.left_behind() == []
+    # the promise: the kept records serve --reuse
+    assert _load_evaluate().main([*ZERO, "-f", str(tmp_path / "again"), "--reuse",
+                                  str(kept)]) == 0
+    assert f"reused 6 records of zero paper/zero from {kept / 'records'}" in \
+        capsys.readouterr().out
+
+
 def load_records_J(path: Path) -> float:
     from eye_gym.evaluation import load_records
 
@@ -558,6 +784,28 @@ def test_seeds_pools_runs_and_saccades(tmp_path, capsys):
     with pytest.raises(SystemExit):
         ev.main(["seeds", "--runs", "ppo"])
     assert "NAME=DIR" in capsys.readouterr().err
+
+
+def test_seeds_output_folder_is_checked_before_the_runs(tmp_path, capsys, monkeypatch):
+    """evaluate.py seeds writes only at the end: a -f through a symlink to nowhere, or one that
+    cannot be written, is an error before any run (it was a traceback after all of them)."""
+    from eye_gym.agents.rl import SHIPPED_DIR
+
+    ev = _load_evaluate()
+    monkeypatch.setattr(ev, "make_env", lambda kw: pytest.fail("the runs started"))
+    dangling = tmp_path / "dangling"
+    dangling.symlink_to("nowhere")
+    (tmp_path / "file").write_text("")
+    for out, message in ((dangling, f"{dangling} is a symlink to {tmp_path / 'nowhere'}, "
+                                    "which does not exist"),
+                         (tmp_path / "file" / "x", f"cannot write to {tmp_path / 'file' / 'x'}")):
+        with pytest.raises(SystemExit) as e:
+            ev.main(["seeds", "--runs", f"ppo={SHIPPED_DIR / 'ppo'}", "-f", str(out)])
+        assert e.value.code == 2
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        assert last.startswith("evaluate.py seeds: error: argument -f/--output-folder: ") and \
+            message in last, last
+    assert not (tmp_path / "nowhere").exists()
 
 
 def test_evaluate_runs_one_thread_per_process_unless_told():

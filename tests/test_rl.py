@@ -386,6 +386,55 @@ def test_train_cli_error_in_a_fresh_process(tmp_path: Path):
     assert r.stderr.strip().splitlines()[-1].startswith("train.py: error: argument --env-kwargs")
 
 
+def test_train_log_folder_through_a_symlink(tmp_path: Path, capsys):
+    """-f LINK writes the run folders into the link's target; a link to nowhere is one line
+    naming it (it was "cannot write to ...: File exists")."""
+    (tmp_path / "target").mkdir()
+    (tmp_path / "link").symlink_to("target")
+    train.check_writable(tmp_path / "link" / "ppo", lambda m: pytest.fail(m))
+    assert (tmp_path / "link").is_symlink() and (tmp_path / "target" / "ppo").is_dir()
+    (tmp_path / "dangling").symlink_to("nowhere")
+    with pytest.raises(SystemExit) as e:
+        train.main(["--algo", "ppo", "-f", str(tmp_path / "dangling")])
+    assert e.value.code == 2
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert last == (f"train.py: error: argument -f/--log-folder: {tmp_path / 'dangling'} is a "
+                    f"symlink to {tmp_path / 'nowhere'}, which does not exist; create it "
+                    f"(mkdir -p {tmp_path / 'nowhere'}) or name another folder")
+    assert not (tmp_path / "nowhere").exists()
+
+
+@pytest.mark.parametrize("sig, group", [("SIGINT", True), ("SIGTERM", False)],
+                         ids=["ctrl-c-to-the-job", "sigterm-to-the-process"])
+def test_train_stop_signal_saves_the_model(tmp_path: Path, sig: str, group: bool):
+    """Ctrl-C or SIGTERM during training: the model so far is saved, as the zoo does on Ctrl-C,
+    one line says where, exit 130 / 143, no traceback, no process left (before: SIGTERM killed
+    the run with no model saved, and Ctrl-C exited 0)."""
+    import signal
+
+    from conftest import StoppableRun
+
+    work = tmp_path / "work"
+    work.mkdir()
+    run = StoppableRun([sys.executable, str(ROOT / "train.py"), "--algo", "ppo", "-f", "logs",
+                        "-n", "10000000", "--seed", "0"], cwd=work, logs=tmp_path / "out",
+                       env=dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT)))
+    run.wait_for(lambda: "total_timesteps" in run.out.read_text(), 120, "a PPO update")
+    signum = getattr(signal, sig)
+    run.send(signum, group)
+    rc, seconds = run.finish(60)
+    err = run.stderr()
+    assert rc == 128 + signum and "Traceback" not in err, err
+    folder = Path("logs") / "ppo" / "BioEye-v0_1"
+    assert err.strip().splitlines()[-1] == (
+        f"train.py: stopped by {sig}; the model trained so far is saved in {folder}")
+    assert seconds < 20.0  # measured 1-3 s: the PPO update under way, then the save
+    model = PPO.load(work / folder / "BioEye-v0.zip", device="cpu")
+    assert model.num_timesteps > 0
+    assert (work / folder / "BioEye-v0" / "vecnormalize.pkl").is_file()
+    assert run.left_behind() == []
+
+
 def test_train_cli_errors_in_process(tmp_path: Path):
     ro = tmp_path / "ro"
     ro.mkdir()
