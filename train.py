@@ -54,7 +54,7 @@ if __name__ == "__main__":  # a stop signal during the import below (~1 s), befo
     for _s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(_s, _stopped_early)
 
-from eye_gym.cli import Stopped, StopSignals, writable_folder  # noqa: E402
+from eye_gym.cli import Stopped, StopSignals, check_dangling, writable_folder  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent
 HYPERPARAMS_DIR = ROOT / "hyperparams"
@@ -415,6 +415,10 @@ def _curves(argv: list[str]) -> Path:
     cp.add_argument("--reference", action="append", default=[], metavar="LABEL=J",
                     help="a horizontal line at J (e.g. plant-sqp's 24-target mean); repeatable")
     a = cp.parse_args(argv)
+    try:
+        check_dangling(Path(a.out), "argument --out")
+    except ValueError as e:
+        cp.error(str(e))
     extra = {}
     for r in a.reference:
         label, _, value = r.rpartition("=")
@@ -456,6 +460,11 @@ def _ship(argv: list[str]) -> Path:
                          "eye_gym/data/agents/<name>")
     sp.add_argument("--out", default=None)
     a = sp.parse_args(argv)
+    if a.out is not None:
+        try:
+            check_dangling(Path(a.out), "argument --out")
+        except ValueError as e:
+            sp.error(str(e))
     from eye_gym.agents.rl import AGENT_ALGOS, ship_agent
 
     if a.name is not None and AGENT_ALGOS.get(a.name) != a.algo:

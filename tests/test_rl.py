@@ -401,6 +401,15 @@ def test_train_log_folder_through_a_symlink(tmp_path: Path, capsys):
     assert last == (f"train.py: error: argument -f/--log-folder: {tmp_path / 'dangling'} is a "
                     f"symlink to {tmp_path / 'nowhere'}, which does not exist; create it "
                     f"(mkdir -p {tmp_path / 'nowhere'}) or name another folder")
+    # the --out of curves and ship, checked before any work (they were tracebacks at the end)
+    for cmd, out in ((["curves", str(tmp_path)], tmp_path / "dangling" / "c.png"),
+                     (["ship", "--algo", "ppo", str(tmp_path)], tmp_path / "dangling")):
+        with pytest.raises(SystemExit) as e:
+            train.main([*cmd, "--out", str(out)])
+        assert e.value.code == 2
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        assert last.startswith(f"train.py {cmd[0]}: error: argument --out: "
+                               f"{tmp_path / 'dangling'} is a symlink to"), last
     assert not (tmp_path / "nowhere").exists()
 
 
