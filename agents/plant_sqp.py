@@ -31,6 +31,26 @@ durations next to the winner's are tried (its measured T need not be its plannin
 winner is re-solved with one variable per command (``raw_polish``). ``plan_info["multistart"]``
 records, per start kind, the best true J it reached over all durations and its spread.
 
+Tiny saccades and goal == start. The env ends a saccade at the first sample whose speed is below
+``end_fraction`` (10 %) of the peak so far, and only once that peak has reached
+``min_peak_speed`` (0.5 rad/s); a plan that never moves that fast pays J_D(T_max) = 0.926 (the
+whole 210 ms) whatever it does. The fixed-T inner problems price J_D at their planning T as if
+the rule fired there, so for goal == start (their optimum: hold still) and goals up to ~0.5 deg
+(their optima move too slowly) every candidate sat on that plateau and plant-sqp returned
+J 0.926, while a hand-made flick scores 0.39. The cheapest plan that fires the rule is a flick
+that ends the saccade at the earliest sample the rule allows (T0 = 2 samples, 6 ms: one sample
+to pass ``min_peak_speed``, one to stop, J_D(6 ms) = 0.265), then holds. :func:`optimise`'s
+step 0 solves for it: per-sample solves at T0 with :meth:`PlantProblem.end_penalty` (the rule's
+two conditions at T0, with the exact gradient of the speeds,
+:func:`eye_gym.plant.adjoint.omega_vjp`) from :func:`flick_plans` (a pulse and a brake from the
+plant's one-period response), then the walk and the dead-zone polish as for any plan. At the
+default cost the flick is the optimum from goal == start (J 0.285) to about 3 deg (0.611; a
+real saccade takes over at 3.5 deg, 0.703): below that the flick, which stops short of the
+goal, costs less than reaching it (it also beat the old plant-sqp's 0.577-0.681 at 1-3 deg).
+That is the env's cost as defined (``min_peak_speed`` guards against jitter, not against a
+deliberate 6 ms flick); normal saccades are unchanged (the flick loses there and the rest of the
+search is untouched).
+
 Mid-saccade states. :func:`optimal_plan` takes ``elapsed`` (control samples since the episode
 started) and ``peak_speed`` (rad/s so far). With ``elapsed = 0`` it minimises a fresh saccade's
 cost from the given state (the env's episode cost of a ``"chain"`` start at that state holding
@@ -69,10 +89,12 @@ from eye_gym.plant.adjoint import (
     cost_terms_grad,
     dead_zone_barrier_grad,
     dead_zone_stage_values,
+    omega_vjp,
 )
 
 __all__ = ["PlantMPCPolicy", "PlantProblem", "PlantSQPPolicy", "PlantSQPChainPolicy",
-           "FAST_SEARCH", "env_episode_state", "optimal_plan", "true_cost"]
+           "FAST_SEARCH", "earliest_end", "env_episode_state", "flick_plans", "optimal_plan",
+           "true_cost"]
 
 START_KINDS = ("warm", "prev", "paper", "hold", "jitter")
 """Initial plans of the multi-start (see the module docstring)."""
@@ -84,6 +106,24 @@ relabelling many states): multi-start at one duration, one walker."""
 
 WALK_SOLVES = ("basis", "stretch", "basis_raw")
 """The inner solves of each step of the walk in T (see :func:`optimise`'s ``walk_solves``)."""
+
+END_MARGIN = 1e-3
+"""Relative margin of :meth:`PlantProblem.end_penalty`: the plan's peak speed is pushed to
+``(1 + END_MARGIN) min_peak_speed`` and its speed at T below ``(1 - END_MARGIN) end_fraction``
+of the peak, so that rounding does not decide whether the env's rule fires."""
+
+FLICK_SPEED = 2.0
+"""The speed of :func:`flick_plans`' first sample, in units of ``min_peak_speed`` (the solve
+lowers it to the cheapest; on 10 tiny saccades 2 and 3 reached the same J, 1.5 up to 1e-3
+higher and 1.1 up to 0.09 higher)."""
+
+END_WEIGHT = 1e3
+"""Weight of :meth:`PlantProblem.end_penalty` (cost per (rad/s)^2). A quadratic penalty's
+optimum violates its condition by about multiplier / (2 weight); the flicks' multiplier (the
+cost of a faster peak, ~0.08 per rad/s) then leaves 4e-5 rad/s, well inside the margin
+``END_MARGIN min_peak_speed`` = 5e-4 rad/s. At 1e2 it is not: the flicks ended 1-3 samples after T
+(goal == start: J 0.439 instead of 0.285); 1e4 reached the same J on 10 tiny saccades but for
+one (1 deg: 0.335 instead of 0.321)."""
 
 DEFAULT_STARTS = ("warm", "prev", "paper", "jitter")
 """The multi-start's default kinds (``"hold"`` starts in the dead zone at rest, where the
@@ -105,11 +145,13 @@ class PlantProblem:
         env_u_max: the env's command clip (rad; default ``u_max``).
         elapsed, peak_speed: episode samples already played and the peak speed so far (rad/s);
             see the module docstring (mid-saccade replanning).
+        end_weight: weight of :meth:`end_penalty` (cost per (rad/s)^2; 0: off).
     """
 
     def __init__(self, plant, s0: np.ndarray, u_prev: np.ndarray, goal_rotvec, n_ms: int,
                  dt_ms: float, cost: CostParams, u_max: float, env_u_max: float | None = None,
-                 elapsed: int = 0, peak_speed: float = 0.0) -> None:
+                 elapsed: int = 0, peak_speed: float = 0.0,
+                 end_weight: float = END_WEIGHT) -> None:
         check_integrator(plant.integ_id)
         self.plant = plant
         self.P = plant.P
@@ -130,6 +172,10 @@ class PlantProblem:
         self.env_u_max = float(u_max if env_u_max is None else env_u_max)
         self.elapsed = int(elapsed)
         self.peak_speed = float(peak_speed)
+        self.end_weight = float(end_weight)
+        if not np.isfinite(self.end_weight) or self.end_weight < 0.0:
+            raise ValueError(f"end_weight must be finite and >= 0 (cost per (rad/s)^2), got "
+                             f"{end_weight!r}")
         t_max = self.cost.t_max_steps(self.dt_ms)
         if not 0 <= self.elapsed < t_max:
             raise ValueError(f"elapsed must be in [0, T_max = {t_max}) samples, got {elapsed}")
@@ -149,19 +195,68 @@ class PlantProblem:
         """lambda_D J_D at the absolute end elapsed + T, less what is already paid."""
         return duration_cost_const(self.cost, self.elapsed + T, self.dt_ms) - self._J_D_paid
 
-    def fun_grad(self, T: int):
-        """A closure U (T + W, 6) -> (fixed-T J, exact dJ/dU) for planning duration T."""
+    def end_penalty(self, S: np.ndarray, T: int, want_grad: bool = True):
+        """A penalty that is 0 where the env's saccade-end rule fires at planning sample T.
+
+        The fixed-T cost prices J_D(T), which the env charges only if its 10 %-of-peak rule
+        (:func:`eye_gym.cost.end_update`) fires at sample T: (i) the peak speed so far reaches
+        ``min_peak_speed`` and (ii) the speed at T is below ``end_fraction`` of that peak. A plan
+        that fails (i) never ends the saccade and pays J_D(T_max) whatever T it was planned for;
+        one that fails (ii) ends later. The penalty is ``end_weight (h_1+^2 + h_2+^2)`` with
+        ``h_1 = v_min (1 + m) - peak`` and ``h_2 = s_T - f (1 - m) peak`` (s_n = |omega_n|;
+        the peak over samples 1..T and the episode's peak so far; v_min, f: ``min_peak_speed``,
+        ``end_fraction``; m = :data:`END_MARGIN`), exactly 0 where both conditions hold with
+        the margin. (The earlier samples' own end tests are left to the true cost.)
+
+        Args:
+            S: states (K + 1, 10) at the ends of the control periods (row 0 = s0), K >= T.
+            T: planning end (samples from s0).
+
+        Returns:
+            (value, C): the penalty and its cotangent on omega (K + 1, 3) for
+            :func:`eye_gym.plant.adjoint.omega_vjp` (None where the penalty is 0 or without
+            ``want_grad``).
+        """
+        c = self.cost
+        w = S[1:T + 1, 4:7]
+        s = np.sqrt(np.einsum("ij,ij->i", w, w))
+        p = int(np.argmax(s))
+        peak = max(float(s[p]), self.peak_speed)
+        a = c.end_fraction * (1.0 - END_MARGIN)
+        h1 = max(0.0, c.min_peak_speed * (1.0 + END_MARGIN) - peak)
+        h2 = max(0.0, float(s[-1]) - a * peak)
+        val = self.end_weight * (h1 * h1 + h2 * h2)
+        if val == 0.0 or not want_grad:
+            return val, None
+        C = np.zeros((len(S), 3))
+        if s[p] >= self.peak_speed and s[p] > 0.0:  # the peak is this plan's: d/d omega_p
+            C[p + 1] += self.end_weight * (-2.0 * h1 - 2.0 * a * h2) * w[p] / s[p]
+        if s[-1] > 0.0:
+            C[T] += self.end_weight * 2.0 * h2 * w[-1] / s[-1]
+        return val, C
+
+    def fun_grad(self, T: int, end_at_T: bool = False):
+        """A closure U (T + W, 6) -> (fixed-T J, exact dJ/dU) for planning duration T; with
+        ``end_at_T`` plus :meth:`end_penalty` (its gradient through
+        :func:`eye_gym.plant.adjoint.omega_vjp`, a second pass only where it is not 0)."""
         c = self.cost
         const = self._const(T)
         gy, gz = float(self.goal[1]), float(self.goal[2])
 
         def fg(U):
-            ja, je, jf, _, G = cost_terms_grad(
-                self.P, self.integ, self.nsub, self.n_ms, self.s0, np.ascontiguousarray(U),
+            U = np.ascontiguousarray(U)
+            ja, je, jf, S, G = cost_terms_grad(
+                self.P, self.integ, self.nsub, self.n_ms, self.s0, U,
                 self.u_hold, gy, gz, T, c.window, c.lambda_accuracy, c.lambda_energy,
                 c.omega_scale, c.torsion_weight, c.lambda_fixation, c.fixation_tension,
                 c.fixation_torque_weight, True)
-            return self._weighted(ja, je, jf) + const, G
+            J = self._weighted(ja, je, jf) + const
+            if end_at_T:
+                pen, C = self.end_penalty(S, T)
+                J += pen
+                if C is not None:
+                    G = G + omega_vjp(self.P, self.nsub, self.n_ms, self.s0, U, C)
+            return J, G
         return fg
 
     def _weighted(self, ja: float, je: float, jf: float) -> float:
@@ -170,15 +265,17 @@ class PlantProblem:
         J = c.lambda_accuracy * ja + c.lambda_energy * je
         return J + c.lambda_fixation * jf if c.lambda_fixation > 0 else J
 
-    def fixed_T_cost(self, U: np.ndarray, T: int) -> float:
+    def fixed_T_cost(self, U: np.ndarray, T: int, end_at_T: bool = False) -> float:
+        """The value of :meth:`fun_grad`'s closure (without the gradient)."""
         c = self.cost
-        ja, je, jf, _, _ = cost_terms_grad(
+        ja, je, jf, S, _ = cost_terms_grad(
             self.P, self.integ, self.nsub, self.n_ms, self.s0,
             np.ascontiguousarray(U, dtype=float), self.u_hold, float(self.goal[1]),
             float(self.goal[2]), T, c.window, c.lambda_accuracy, c.lambda_energy,
             c.omega_scale, c.torsion_weight, c.lambda_fixation, c.fixation_tension,
             c.fixation_torque_weight, False)
-        return self._weighted(ja, je, jf) + self._const(T)
+        J = self._weighted(ja, je, jf) + self._const(T)
+        return J + self.end_penalty(S, T, False)[0] if end_at_T else J
 
     def true_terms(self, U: np.ndarray) -> CostTerms:
         """The env's cost terms of playing ``U`` then holding its last row (T absolute)."""
@@ -203,6 +300,69 @@ def stretch_plan(U: np.ndarray, T_from: int, T_to: int, W: int) -> np.ndarray:
     src = np.clip(src, 0.0, T_from - 1.0)
     move = np.stack([np.interp(src, np.arange(T_from), U[:T_from, c]) for c in range(6)], 1)
     return np.vstack([move, U[T_from:T_from + W]])
+
+
+def earliest_end(prob: PlantProblem) -> int:
+    """The first sample (from ``prob.s0``) at which the env's saccade-end rule can fire: the
+    speed at the sample must be below ``end_fraction`` of the peak so far, so a fresh saccade
+    (peak so far under ``min_peak_speed``) needs one sample to reach the peak and ends at the
+    second at the earliest; a saccade whose peak is already past ``min_peak_speed`` can end at
+    the first."""
+    return 1 if prob.peak_speed >= prob.cost.min_peak_speed else 2
+
+
+def flick_plans(prob: PlantProblem, hold: np.ndarray | None = None) -> list[np.ndarray]:
+    """Initial plans of the earliest saccade end (:func:`earliest_end`): the shortest command
+    sequences that make the env's rule fire, for the penalised inner solve to refine.
+
+    A fresh saccade: command ``u_0`` drives the eye to ``FLICK_SPEED`` times ``min_peak_speed``
+    at sample 1, ``u_1`` brakes it to rest at sample 2, then ``hold`` (default the held
+    command) is held. A saccade already past the peak speed: ``u_0`` brakes at sample 1. The
+    commands come from the one-period response ``omega_1 ~ omega_1^free + B (u_0 - u_held)``,
+    B (3, 6) by finite differences of the true plant from ``s0`` (a 0.1 rad step, well outside
+    the static-friction dead zone, where the response to a small change is 0), inverted with
+    the least-norm (least-energy) pseudo-inverse; the brake uses the same B. One plan moves the
+    eye towards the goal (if the goal is off the start), one in the direction of the largest
+    gain of B (the least energy per speed; its sign towards the goal).
+
+    Returns:
+        plans (T_min + W, 6) rad, clipped to [0, u_max].
+    """
+    c, W = prob.cost, prob.cost.window
+    u0 = prob.u_hold
+    hold = u0 if hold is None else np.asarray(hold, float)
+
+    def omega_after(U) -> np.ndarray:
+        x = prob.s0.copy()
+        for u in U:
+            prob.plant.step(x, np.clip(u, 0.0, prob.env_u_max), prob.n_ms)
+        return x[4:7].copy()
+
+    w_free = omega_after([u0])
+    h = 0.1
+    B = np.stack([(omega_after([u0 + h * e]) - w_free) / h for e in np.eye(6)], 1)
+    Binv = np.linalg.pinv(B)
+    T_min = earliest_end(prob)
+    r0 = prob.s0[1:4] / prob.s0[0]
+    to_goal = np.r_[0.0, prob.goal[1:]] - r0
+    to_goal[0] = 0.0
+    dirs = []
+    if np.any(to_goal != 0.0):
+        dirs.append(to_goal / np.linalg.norm(to_goal))
+    e_gain = np.linalg.svd(B)[0][:, 0]
+    dirs.append(e_gain if e_gain @ to_goal >= 0.0 else -e_gain)
+    plans = []
+    for e in dirs:
+        if T_min == 2:
+            first = u0 + Binv @ (FLICK_SPEED * c.min_peak_speed * e - w_free)
+            brake = u0 + Binv @ (-omega_after([first, u0]))
+            U = np.vstack([first, brake, np.tile(hold, (W, 1))])
+        else:
+            U = np.vstack([u0 + Binv @ (-w_free), np.tile(hold, (W, 1))])
+        plans.append(np.clip(U, 0.0, prob.u_max))
+        if T_min == 1:
+            break
+    return plans
 
 
 def _initial_plan(kind: str, K: int, prob: PlantProblem, warm: np.ndarray | None,
@@ -232,12 +392,22 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
              restarts: int = 1, scan_stop: float | None = 0.02,
              walk_solves: tuple[str, ...] = WALK_SOLVES, maxls: int = 5,
              polish_method: str | None = None, branch_polish: int = 1,
-             durations: list[int] | None = None, seed: int = 0) -> dict:
+             durations: list[int] | None = None, earliest: bool = True,
+             flick_maxls: int = 20, walk_end_rule: bool = False, seed: int = 0) -> dict:
     """Alg. 1 with multi-start on ``prob``; returns the best plan by true cost and a log.
 
+    0. Earliest end (``earliest``): the saccade ended at the first sample the env's end rule
+       allows (:func:`earliest_end`, T0 = 2 for a fresh saccade): per-sample solves
+       (``maxiter`` iterations) at T0 with the end-rule penalty
+       (:meth:`PlantProblem.end_penalty`) from :func:`flick_plans`. A flick
+       that reaches ``min_peak_speed`` and stops pays J_D(T0) (0.26 at 6 ms) where a plan whose
+       speed stays under ``min_peak_speed`` pays J_D(T_max) (0.93), which the fixed-T problems
+       of steps 1-3 cannot see (they price J_D at their planning T whether the rule fires
+       there or not; for a tiny goal or goal == start their optima never move fast enough).
     1. Scan: at every planning duration one inner solve (``scan_maxiter`` iterations) from the
        cheaper (fixed-T cost) of the best warm start and the previous duration's solution,
-       shortest first, until J has risen past ``scan_stop`` twice in a row.
+       shortest first, until J has risen past ``scan_stop`` (over the best J of the scan and
+       of step 0) twice in a row.
     2. Multi-start: at the ``refine`` durations whose scan plans have the lowest true cost (all
        of them with ``refine=None``), one solve (``maxiter``) from each start kind in ``starts``
        plus the scan's own plan (``"scan"``).
@@ -245,6 +415,8 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
        command at their planning T and the durations next to it; then walks in T (basis and
        per-sample solves from the plan time-stretched to the neighbouring durations) from the
        best plan and from the best at another planning T, while that lowers the true cost.
+       Durations below T0 are not tried (no saccade can end there).
+    4. Branch polish (``branch_polish``): see below; at T0 with the end-rule penalty.
 
     Args:
         candidates: warm starts (label, commands (n, 6) rad); each is scored as it is.
@@ -277,6 +449,14 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
             durations) re-solved per sample inside their dead-zone branch
             (:func:`dead_zone_polish`; 0: off).
         durations: planning durations (samples from the state) instead of the grid.
+        earliest: run step 0.
+        flick_maxls: L-BFGS-B's line-search steps in step 0 (on the 6 ms flicks SciPy's 20
+            reach lower J than 5: 0.321 instead of 0.358 at a 1 deg goal, 0.290 instead of
+            0.322 at (0.3, 0.3) deg).
+        walk_end_rule: the per-sample solves of the walk (``"stretch"``) with the end-rule
+            penalty at their planning T. Off by default: on the 24 zero-start paper saccades it
+            lowers the mean J by 1.8e-3 (up to 7.1e-3 at 11.3 deg) but raises D5's by 4.9e-5
+            (``benchmarks/check_plant_sqp.py --search '{"walk_end_rule": true}'``).
         seed: generator of the ``"jitter"`` starts.
 
     Returns:
@@ -319,14 +499,15 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
         if J < J_warm:
             best_warm, J_warm = U, J
 
-    def solve(T: int, U0: np.ndarray, raw: bool, label: str, kind: str, iters: int):
+    def solve(T: int, U0: np.ndarray, raw: bool, label: str, kind: str, iters: int,
+              ls: int = maxls, end_at_T: bool = False):
         K = T + W
         Phi = np.eye(K) if raw else gaussian_basis(n_basis(T, c_basis), K)
         M0 = np.clip(U0, 0.0, prob.u_max).T if raw else fit_coefficients(U0, Phi, prob.u_max)
-        fg = prob.fun_grad(T)
+        fg = prob.fun_grad(T, end_at_T)
         meth = (polish_method or method) if kind == "polish" else method
         res = solve_inner(fg, Phi, M0, prob.u_max, maxiter=iters, ftol=ftol, T=T, method=meth,
-                          maxls=maxls)
+                          maxls=ls)
         nit, secs, J0 = res.nit, res.seconds, res.J_init
         # the cost has kinks (slack cables) and jumps (the dead zone); L-BFGS-B's line search
         # stalls at them ("ABNORMAL"), and a restart with a fresh Hessian model often goes on
@@ -335,7 +516,7 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
                 break
             M1 = res.commands.T if raw else fit_coefficients(res.commands, Phi, prob.u_max)
             r2 = solve_inner(fg, Phi, M1, prob.u_max, maxiter=iters - nit, ftol=ftol, T=T,
-                             method=meth, maxls=maxls)
+                             method=meth, maxls=ls)
             nit, secs = nit + r2.nit, secs + r2.seconds
             if r2.J_plan >= res.J_plan - 1e-12 * abs(res.J_plan):
                 break
@@ -347,13 +528,22 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
             sols.append((J, T, res.commands))
         return res.commands, J
 
+    # 0. the earliest end the rule allows, from flicks (tiny saccades, goal == start: the scan's
+    # plans there never reach the rule's minimum peak speed, so they pay J_D(T_max))
+    T0 = earliest_end(prob)
+    J_early = np.inf
+    if earliest and T0 <= prob.t_max_left:
+        hold = best_warm[-1] if best_warm is not None else None
+        for U0 in flick_plans(prob, hold):
+            J_early = min(J_early, solve(T0, U0, True, f"earliest T={T0}", "flick", maxiter,
+                                         flick_maxls, True)[1])
     grid = durations or [T for T in duration_grid(prob.cost, prob.dt_ms, d)
                          if T <= prob.t_max_left]
     grid = sorted(set(grid)) or [prob.t_max_left]
     # 1. scan
     scan: dict[int, tuple[np.ndarray, float]] = {}
     prev = None
-    J_scan_best, n_above = np.inf, 0
+    J_scan_best, n_above = J_early, 0  # J rising past the earliest end's too stops the scan
     for T in grid:
         if scan_stop is not None and n_above >= 2:
             break
@@ -389,7 +579,7 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
         top = sorted(sols, key=lambda r: r[0])[:max(1, int(polish))]
         for _, Tp, U in top:
             for T in (Tp - 1, Tp, Tp + 1):
-                if 1 <= T <= prob.t_max_left:
+                if T0 <= T <= prob.t_max_left:
                     solve(T, stretch_plan(U, Tp, T, W), True, f"raw T={T}", "polish", maxiter)
         # walkers: the best plan and the best one at another planning T (a second basin)
         ranked = sorted(((e["J_true"], e["T_plan"], i) for i, e in enumerate(log)
@@ -407,7 +597,7 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
                 step = None
                 for T in sorted(range(Tc - walk_radius, Tc + walk_radius + 1),
                                 key=lambda t: abs(t - Tc)):
-                    if 1 <= T <= prob.t_max_left and T not in done:
+                    if T0 <= T <= prob.t_max_left and T not in done:
                         done.add(T)
                         U0 = stretch_plan(Uc, Tc, T, W)
                         tries = []
@@ -415,7 +605,7 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
                             tries.append(solve(T, U0, False, f"walk T={T}", "polish", maxiter))
                         if "stretch" in walk_solves:
                             tries.append(solve(T, U0, True, f"walk raw T={T}", "polish",
-                                               maxiter))
+                                               maxiter, end_at_T=walk_end_rule))
                         if "basis_raw" in walk_solves and tries and "basis" in walk_solves:
                             tries.append(solve(T, tries[0][0], True, f"walk raw T={T}",
                                                "polish", maxiter))
@@ -439,7 +629,7 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
                 break
         for Tp, i in picked:
             U0 = resample_commands(np.clip(plans[i], 0.0, prob.u_max), Tp + W)
-            U, info = dead_zone_polish(prob, U0, Tp)
+            U, info = dead_zone_polish(prob, U0, Tp, end_at_T=Tp == T0)
             consider(f"branch T={Tp}", "polish", U, Tp, info)
     kinds = [k for k in ("scan", *starts) if k in reached]
     vals = np.array([reached[k] for k in kinds])
@@ -481,7 +671,8 @@ def _branch_rows(prob: PlantProblem, U: np.ndarray, frac: float, delta: float):
 
 
 def dead_zone_polish(prob: PlantProblem, U: np.ndarray, T: int, mus=(1e-7,),
-                     maxiter: int = 100, frac: float = 1.0, delta: float = 1e-6):
+                     maxiter: int = 100, frac: float = 1.0, delta: float = 1e-6,
+                     end_at_T: bool = False):
     """The fixed-T problem re-solved per sample inside the plan's dead-zone branch.
 
     Why: the optima end with the eye caught by the static-friction dead zone in the accuracy
@@ -502,13 +693,14 @@ def dead_zone_polish(prob: PlantProblem, U: np.ndarray, T: int, mus=(1e-7,),
             threshold (1: all six; 0.5 let an unguarded component cross its wall), stages
             outside it the component furthest out where that is within 1 + frac of it.
         delta: relative distance from the thresholds that the margins keep (rounding).
+        end_at_T: with the end-rule penalty (:meth:`PlantProblem.end_penalty`) at T.
 
     Returns:
         (U, info): the plan with the lowest fixed-T cost found (``U`` itself when nothing is
         lower) and a log entry (``J_plan``, ``J_init``, ``nit``, ``seconds``, ``rows``).
     """
     t0 = time.perf_counter()
-    fg = prob.fun_grad(T)
+    fg = prob.fun_grad(T, end_at_T)
     K, u_max = len(U), prob.u_max
     U = np.clip(np.asarray(U, float), 0.0, u_max)
     J0 = fg(U)[0]
@@ -690,7 +882,8 @@ class PlantMPCPolicy(SaccadePolicy):
     the plan plays on.
 
     The re-plan solves at the remaining planning duration and its neighbours (per-sample
-    commands, no dead-zone polish: ``replan`` overrides the :func:`optimise` arguments). The
+    commands, no dead-zone polish, no earliest-end step: the first plan has compared the
+    earliest end already; ``replan`` overrides the :func:`optimise` arguments). The
     model is the env's own plant, so without disturbances the re-plans can only lower the cost
     still to pay; the policy exists as the template for disturbed or learned-model use and for
     DAgger-style teachers.
@@ -714,7 +907,7 @@ class PlantMPCPolicy(SaccadePolicy):
         self.every = int(every)
         self._first = PlantSQPPolicy(warm_policies=warm_policies, **search)
         self.replan = {"starts": (), "refine": 0, "polish": 1, "max_walk": 2, "maxiter": 100,
-                       "branch_polish": 0,
+                       "branch_polish": 0, "earliest": False,
                        **(replan or {})}
         self.plan_info: dict = {}
         self._env = None

@@ -23,7 +23,8 @@ q_w, omega_scale * omega)`` (r_x^2 weighted by ``torsion_weight``), ``J_E = sum_
 |u_k - u_{k-1}|^2`` (``u_{-1}`` the command held before the sequence) and ``J_F = sum_n [sum_m
 (f_m(x_n, u_{n-1}) - f_0)^2 + w_tau |tau(x_n, u_{n-1})|^2]`` over the same samples as J_A
 (tau the elastic torque). :func:`cost_grad` is the 3-D cost
-without J_F (its earlier interface).
+without J_F (its earlier interface). :func:`omega_vjp` is the gradient of a linear functional of
+the sampled angular velocities (for penalties on the speeds, e.g. the saccade-end rule's).
 
 Kinks and their one-sided derivatives (the gradient is that of the branch the forward pass took):
 
@@ -439,6 +440,49 @@ def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, la
         for c in range(6):
             G[k, c] += gu[c]
     return ja, je, jf, S, G
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def omega_vjp(P, nsub, n_ms, s0, U, C):
+    """The gradient of a linear functional of the sampled angular velocities,
+    ``d(sum_n C[n] . omega_n) / dU`` (K, 6), by one forward and one backward pass.
+
+    ``omega_n`` (rad/s, eye frame) is the state's omega at sample n (the end of control period
+    n - 1, as :func:`cost_terms_grad`'s ``S[n, 4:7]``), ``C`` (K + 1, 3) its cotangent (row 0,
+    the start, does not depend on U). Rows past the last non-zero one are not rolled out. The
+    SQP controllers chain a penalty on the speeds |omega_n| (the saccade-end rule's
+    conditions, :mod:`eye_gym.agents.plant_sqp`) through it.
+    """
+    K = U.shape[0]
+    n_hi = 0
+    for n in range(1, K + 1):
+        if C[n, 0] != 0.0 or C[n, 1] != 0.0 or C[n, 2] != 0.0:
+            n_hi = n
+    G = np.zeros((K, 6))
+    if n_hi == 0:
+        return G
+    nphys = n_hi * n_ms
+    YS = np.empty((nphys, nsub, 4, 7))
+    AS = np.empty((nphys, nsub, 4, 7))
+    s = s0.copy()
+    for k in range(n_hi):
+        for j in range(n_ms):
+            _rk4_stages(P, s, U[k], nsub, YS[k * n_ms + j], AS[k * n_ms + j])
+    lam = np.zeros(7)
+    Gs = np.empty((4, 7))
+    tmp = np.empty(7)
+    gu = np.zeros(6)
+    for k in range(n_hi - 1, -1, -1):
+        for j in range(3):
+            lam[4 + j] += C[k + 1, j]
+        for c in range(6):
+            gu[c] = 0.0
+        for j in range(n_ms - 1, -1, -1):
+            _rk4_backward(P, U[k], nsub, lam, gu, YS[k * n_ms + j], AS[k * n_ms + j], Gs, tmp,
+                          YS[0], False)
+        for c in range(6):
+            G[k, c] += gu[c]
+    return G
 
 
 @njit(cache=True, fastmath=FASTMATH)
