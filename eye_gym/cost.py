@@ -65,26 +65,50 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from eye_gym.checks import integer_arg, real_arg
+
+MAX_T_MAX_MS = 1000.0
+"""Largest ``t_max_ms`` (ms): five times the paper's 210 ms and far beyond any saccade (human
+ones last < 150 ms). The planners hold arrays of the T_max + W samples of an episode
+(linear-qp needs about 10 kB per ms of T_max, measured from 210 to 30,000 ms: 1e6 ms took 10 GB
+and 75 s for one saccade, 1e7 ms a MemoryError); with this bound a plan needs ~10 MB."""
+MAX_WINDOW = 1000
+"""Largest accuracy window W (samples; the paper's is 5): with :data:`MAX_T_MAX_MS` an episode
+has at most 2000 control samples at 1 ms."""
+MAX_COST_CONSTANT = 1e9
+"""Largest value of every other constant of :class:`CostParams` (weights, beta, omega_scale,
+...): far beyond any useful weight (the calibrated ones are 0.04-100), and small enough that
+every cost term and J stay finite: a sample's term is a product of at most three such constants
+with plant quantities (|omega| <= 1000 rad/s, tensions, angles), below ~1e37 over 2000
+samples, where a weight of 1e308 overflows the reward to inf."""
+
 
 @dataclass(frozen=True)
 class CostParams:
     """Weights and constants of the saccade cost.
 
-    | field | default | unit | meaning |
-    |---|---|---|---|
-    | ``lambda_accuracy`` | 100.0 | 1/(rad/2)^2 | weight of J_A |
-    | ``lambda_duration`` | 1.0 | | weight of J_D |
-    | ``lambda_energy`` | 0.04 | 1/rad^2 | weight of J_E |
-    | ``beta`` | 0.06 | 1/ms | hyperbolic discount rate of J_D |
-    | ``omega_scale`` | 0.02 | s | weight of omega inside the accuracy error |
-    | ``window`` | 5 | samples | W, accuracy window after T (paper: 5) |
-    | ``t_max_ms`` | 210 | ms | T_max (paper: 210 ms) |
-    | ``end_fraction`` | 0.1 | | saccade ends below this fraction of the peak speed |
-    | ``min_peak_speed`` | 0.5 | rad/s | peak speed below which no saccade end is declared |
-    | ``torsion_weight`` | 1.0 | | weight of the torsion r_x in J_A (0: 2-D, torsion free) |
-    | ``lambda_fixation`` | 0.0 | 1/N^2 | weight of J_F, per N^2 of each window sample |
-    | ``fixation_tension`` | 6.5 | N | f_0, the resting tension level of J_F |
-    | ``fixation_torque_weight`` | 1e5 | 1/m^2 | w_tau, weight of the hold torque in J_F |
+    | field | default | unit | allowed | meaning |
+    |---|---|---|---|---|
+    | ``lambda_accuracy`` | 100.0 | 1/(rad/2)^2 | [0, 1e9] | weight of J_A |
+    | ``lambda_duration`` | 1.0 | | [0, 1e9] | weight of J_D |
+    | ``lambda_energy`` | 0.04 | 1/rad^2 | [0, 1e9] | weight of J_E |
+    | ``beta`` | 0.06 | 1/ms | [0, 1e9] | hyperbolic discount rate of J_D |
+    | ``omega_scale`` | 0.02 | s | [0, 1e9] | weight of omega inside the accuracy error |
+    | ``window`` | 5 | samples | 1-1000, whole | W, accuracy window after T (paper: 5) |
+    | ``t_max_ms`` | 210 | ms | (0, 1000] | T_max (paper: 210 ms) |
+    | ``end_fraction`` | 0.1 | | (0, 1) | saccade ends below this fraction of the peak speed |
+    | ``min_peak_speed`` | 0.5 | rad/s | [0, 1e9] | peak speed below which no end is declared |
+    | ``torsion_weight`` | 1.0 | | [0, 1e9] | weight of the torsion r_x in J_A (0: 2-D) |
+    | ``lambda_fixation`` | 0.0 | 1/N^2 | [0, 1e9] | weight of J_F, per N^2 of each window sample |
+    | ``fixation_tension`` | 6.5 | N | [0, 1e9] | f_0, the resting tension level of J_F |
+    | ``fixation_torque_weight`` | 1e5 | 1/m^2 | [0, 1e9] | w_tau, weight of the hold torque |
+
+    Every field is checked at construction (so every entry point: presets, dicts, env
+    arguments, :func:`parse_cost_spec`): a value that is not a real number (a bool, a string,
+    None) is a ``TypeError``, one outside its range (NaN and inf included) or a ``window`` that
+    is not a whole number a ``ValueError``. The upper bounds keep an episode and the planners'
+    arrays small (:data:`MAX_T_MAX_MS`, :data:`MAX_WINDOW`: linear-qp needs ~10 kB per ms of
+    T_max) and every cost finite (:data:`MAX_COST_CONSTANT`).
 
     The defaults are the calibration of ``docs/calibration.md``: with them the linear-QP
     controller played on our plant gives a human main sequence (D = 2.28 A + 23 ms, peak
@@ -115,20 +139,19 @@ class CostParams:
     fixation_torque_weight: float = 1e5
 
     def __post_init__(self) -> None:
-        for f in ("lambda_accuracy", "lambda_duration", "lambda_energy", "beta", "omega_scale",
-                  "t_max_ms", "end_fraction", "min_peak_speed", "torsion_weight",
-                  "lambda_fixation", "fixation_tension", "fixation_torque_weight"):
-            v = float(getattr(self, f))
-            if not np.isfinite(v) or v < 0:
-                raise ValueError(f"CostParams.{f} must be finite and >= 0, got {v}")
+        for f in _BOUNDED_FIELDS:
+            v = real_arg(f"CostParams.{f}", getattr(self, f),
+                         f"in [0, {MAX_COST_CONSTANT:g}]",
+                         lambda x: 0.0 <= x <= MAX_COST_CONSTANT)
             object.__setattr__(self, f, v)
-        if int(self.window) < 1:
-            raise ValueError(f"CostParams.window must be >= 1, got {self.window}")
-        object.__setattr__(self, "window", int(self.window))
-        if not 0.0 < self.end_fraction < 1.0:
-            raise ValueError("CostParams.end_fraction must be in (0, 1)")
-        if self.t_max_ms <= 0:
-            raise ValueError("CostParams.t_max_ms must be positive")
+        object.__setattr__(self, "window", integer_arg(
+            "CostParams.window", self.window, f"of samples in [1, {MAX_WINDOW}]",
+            lambda n: 1 <= n <= MAX_WINDOW))
+        object.__setattr__(self, "t_max_ms", real_arg(
+            "CostParams.t_max_ms", self.t_max_ms, f"in (0, {MAX_T_MAX_MS:g}] ms",
+            lambda x: 0.0 < x <= MAX_T_MAX_MS))
+        object.__setattr__(self, "end_fraction", real_arg(
+            "CostParams.end_fraction", self.end_fraction, "in (0, 1)", lambda x: 0.0 < x < 1.0))
 
     def replace(self, **changes) -> CostParams:
         return dataclasses.replace(self, **changes)
@@ -139,6 +162,11 @@ class CostParams:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+_BOUNDED_FIELDS = ("lambda_accuracy", "lambda_duration", "lambda_energy", "beta", "omega_scale",
+                   "min_peak_speed", "torsion_weight", "lambda_fixation", "fixation_tension",
+                   "fixation_torque_weight")
 
 
 REWARD_TERMS: tuple[str, ...] = ("duration", "accuracy", "energy", "fixation")

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from eye_gym.checks import is_real_number, real_array
+
 CABLES: tuple[str, ...] = ("IR", "MR", "SR", "LR", "IO", "SO")
 """Motor / cable order used by every array in the package."""
 
@@ -43,7 +45,7 @@ _H_DEFAULT = (
 
 
 def _frozen(a, shape: tuple[int, ...], name: str) -> np.ndarray:
-    arr = np.array(a, dtype=np.float64)
+    arr = real_array(a, f"PlantParams.{name}", f"an array of shape {shape}")
     if arr.shape != shape:
         raise ValueError(f"PlantParams.{name} must have shape {shape}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -97,7 +99,10 @@ class PlantParams:
         set_(self, "head_points", _frozen(self.head_points, (6, 3), "head_points"))
         for name in ("cable_k", "spindle_radius", "eye_radius", "deadzone_omega",
                      "deadzone_torque", "dt"):
-            v = float(getattr(self, name))
+            v = getattr(self, name)
+            if not is_real_number(v):
+                raise TypeError(f"PlantParams.{name} must be a real number, got {v!r}")
+            v = float(v)
             if not np.isfinite(v):
                 raise ValueError(f"PlantParams.{name} must be finite, got {v}")
             set_(self, name, v)
@@ -118,6 +123,8 @@ class PlantParams:
             raise ValueError("PlantParams dead-zone thresholds must be >= 0")
         if np.any(np.linalg.norm(self.head_points - self.eye_points, axis=1) < 1e-6):
             raise ValueError("PlantParams: a head point coincides with its eye insertion point")
+        if not isinstance(self.deadzone, (bool, np.bool_)):
+            raise TypeError(f"PlantParams.deadzone must be a bool, got {self.deadzone!r}")
         set_(self, "deadzone", bool(self.deadzone))
 
     # -- derived quantities ------------------------------------------------------------------
