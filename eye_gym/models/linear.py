@@ -351,17 +351,16 @@ def free_response_error(plant: EyePlant, model: LinearModel, eta0=(0.0, 0.0, 0.0
     max_t |eta_nonlin(t)| (t = 0 included), eta the local orientation in rad.
     ``plant`` is simulated as given (pass the dead-zone-free plant to isolate linearisation).
     """
-    n_ms = int(round(model.dt_s * 1000.0))
-    if n_ms < 1 or abs(model.dt_s * 1000.0 - n_ms) > 1e-9:
-        raise ValueError("model.dt_s must be a whole number of ms")
-    n = int(horizon_ms) // n_ms
+    # physics steps (plant.dt, not necessarily 1 ms) per model sample
+    n_phys = plant.physics_steps(model.dt_s * 1000.0, "model.dt_s (in ms)", max_steps=10**6)
+    n = int(np.floor(float(horizon_ms) / (model.dt_s * 1000.0) + 1e-9))  # whole samples
     eta0 = np.asarray(eta0, float)
     omega0 = np.asarray(omega0, float)
     q0 = model.to_quat(eta0)
     state = np.concatenate([q0, omega0, np.zeros(3)])
-    U = np.tile(model.u_bar, (n * n_ms, 1))
+    U = np.tile(model.u_bar, (n * n_phys, 1))
     traj = plant.rollout(U, state)
-    eta_nl = model.local_state(traj.quat[n_ms - 1::n_ms])[:, :3]
+    eta_nl = model.local_state(traj.quat[n_phys - 1::n_phys])[:, :3]
     xi0 = np.concatenate([eta0, omega0])
     eta_lin = model.simulate(np.tile(model.u_bar, (n, 1)), xi0)[:, :3]
     err = np.max(np.linalg.norm(eta_lin - eta_nl, axis=1))

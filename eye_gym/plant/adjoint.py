@@ -333,7 +333,7 @@ def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, la
 
     Args:
         P, integ, nsub: packed parameters, integrator id (must be 1, RK4) and substeps.
-        n_ms: physics steps per command (the control period in ms).
+        n_ms: physics steps (``PlantParams.dt``) per command, the env's ``n_ms``.
         s0: start state (10,) (quaternion, omega rad/s, tau).
         U: commands (K, 6) rad, one row per control period.
         u_prev: the command held before U (6,) rad (``u_{-1}``).

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from eye_gym import rotations as rot
+from eye_gym.checks import real_arg
 from eye_gym.params import DEFAULT_PARAMS, PlantParams
 from eye_gym.plant import kernels as K
 
@@ -206,13 +207,77 @@ def check_state(state, name: str = "state") -> np.ndarray:
     return out
 
 
-def _check_finite_result(arrays, what: str) -> None:
+class IntegrationDivergedError(ValueError):
+    """The explicit integration of the plant diverges: a non-finite state (a rollout, a step,
+    an env step), or, caught before any step, an integrator that is linearly unstable at the
+    physics step ``dt`` for these plant parameters (:meth:`EyePlant.check_integration_stable`).
+    A ``ValueError``: the parameters (or the state) are too stiff or fast for ``dt``."""
+
+
+def divergence_hint(params: PlantParams) -> str:
+    """The cause and the remedy of a diverged integration, naming the plant parameters that
+    set the stiffest modes (for error messages)."""
+    return (f"the state or the plant parameters (PlantParams(inertia={params.inertia.tolist()} "
+            f"kg m^2, damping={params.damping.tolist()} N m s/rad, cable_k={params.cable_k:g} N, "
+            f"dt={params.dt:g} s)) are too fast or stiff for the physics step dt: use a smaller "
+            f"PlantParams.dt or softer parameters")
+
+
+def state_diverged(*arrays: np.ndarray) -> bool:
+    """The divergence rule of the plant (one rule for rollouts, steps and the envs' compiled
+    step, which applies it to the state it returns): a non-finite state or output."""
+    return not all(bool(np.all(np.isfinite(a))) for a in arrays)
+
+
+def _check_finite_result(arrays, what: str, params: PlantParams) -> None:
     """Safety net: a diverged integration is an error, never NaN handed to the caller."""
-    for a in arrays:
-        if not np.all(np.isfinite(a)):
-            raise ValueError(
-                f"{what}: the integration diverged (non-finite state); the state or the plant "
-                f"parameters are too fast or stiff for the physics step")
+    if state_diverged(*arrays):
+        raise IntegrationDivergedError(
+            f"{what}: the integration diverged (non-finite state); {divergence_hint(params)}")
+
+
+@dataclass(frozen=True)
+class LinearStability:
+    """The explicit integrator's linear stability at rest (:meth:`EyePlant.linear_stability`).
+
+    Attributes:
+        eigenvalues: (6,) eigenvalues (1/s) of the plant linearised at rest (orientation and
+            angular velocity, 3 + 3).
+        growth: spectral radius of the integrator's linearised physics step (one ``dt``):
+            > 1 amplifies some mode.
+        exact_growth: ``exp(dt max Re eigenvalue)``, the exact flow's growth per ``dt``.
+        unstable: ``growth`` exceeds ``max(1, exact_growth)`` by more than
+            :data:`STABILITY_MARGIN`: the integration, not the plant, amplifies a mode.
+    """
+
+    eigenvalues: np.ndarray
+    growth: float
+    exact_growth: float
+    unstable: bool
+
+
+STABILITY_MARGIN = 1e-3
+"""Relative growth per physics step beyond the exact flow (and beyond 1) that counts as an
+unstable integration: at least e (x2.7) per 1000 steps. A resolved mode (|dt lambda| << 1) is
+off by O((dt lambda)^2) for the reference (first-order) integrator and O((dt lambda)^5) for
+RK4, and a decaying one never grows, so only an unresolved stiff mode exceeds it."""
+
+
+def _step_matrix(J: np.ndarray, h: float, n_sub: int, integ_id: int) -> np.ndarray:
+    """The linear map of one physics step (``n_sub`` substeps of ``h``) of ``x' = J x`` with
+    x = (orientation, omega): RK4's polynomial, or the reference semi-implicit Euler with its
+    torque lag (omega += h alpha(x_n), then the orientation with the new omega)."""
+    n = J.shape[0]
+    eye = np.eye(n)
+    if integ_id == K.INTEGRATORS["reference"]:
+        m = n // 2
+        A = -J[m:, :m]  # theta'' = -A theta - B omega
+        B = -J[m:, m:]
+        I3 = np.eye(m)
+        return np.block([[I3 - h * h * A, h * (I3 - h * B)], [-h * A, I3 - h * B]])
+    Z = h * J
+    R = eye + Z @ (eye + Z @ (eye / 2 + Z @ (eye / 6 + Z / 24)))
+    return np.linalg.matrix_power(R, n_sub)
 
 
 class EyePlant:
@@ -256,6 +321,96 @@ class EyePlant:
     @property
     def dt(self) -> float:
         return self.params.dt
+
+    def physics_steps(self, period_ms, name: str = "period_ms", max_steps: int = 1000,
+                      max_ms: float | None = None) -> int:
+        """The whole number of physics steps (``params.dt``) in ``period_ms`` ms.
+
+        Raises:
+            TypeError: ``period_ms`` is not a real number.
+            ValueError: not a positive whole multiple of ``dt`` (relative 1e-9), more than
+                ``max_steps`` steps or more than ``max_ms``; the message names ``name``.
+        """
+        dt_ms = self.dt * 1000.0
+        top = max_steps * dt_ms if max_ms is None else min(max_ms, max_steps * dt_ms)
+        allowed = (f"a whole number of physics steps (PlantParams.dt = {dt_ms:g} ms) in "
+                   f"[{dt_ms:g}, {top:g}] ms")
+
+        def ok(v: float) -> bool:
+            n = round(v / dt_ms)
+            return 1 <= n <= max_steps and v <= top * (1 + 1e-12) \
+                and abs(v - n * dt_ms) <= 1e-9 * v
+
+        v = real_arg(name, period_ms, allowed, ok)
+        return int(round(v / dt_ms))
+
+    def linear_stability(self, command, quat=(1.0, 0.0, 0.0, 0.0),
+                         dt: float | None = None) -> LinearStability:
+        """Linear stability of this plant's integrator at rest at ``quat`` holding ``command``
+        (rad), e.g. the pretension: the plant is linearised there (central differences of the
+        torque, 1e-6 rad and rad/s, dead zone off), and the integrator's step map at ``dt``
+        (default ``params.dt``; RK4 with its substeps, or the reference semi-implicit Euler)
+        is compared with the exact flow.
+
+        Raises:
+            TypeError, ValueError: as :func:`check_quat` and :func:`check_commands`.
+        """
+        q0 = check_quat(quat)
+        u = check_commands(command, 1, "command")
+        P = K.pack_params(self.params.replace(deadzone=False))
+        eps = 1e-6
+        dtau = np.zeros((3, 6))
+        for j in range(3):
+            e = np.zeros(3)
+            e[j] = 1.0
+            for sgn in (1.0, -1.0):
+                # rotation: q0 (x) exp(eps e / 2), the eye-frame angle eps about axis j
+                q = rot.quat_mul(q0, rot.axis_angle_to_quat(e, sgn * eps))
+                dtau[:, j] += sgn * np.array(K.total_torque(P, *q, 0.0, 0.0, 0.0, u))
+                w = sgn * eps * e
+                dtau[:, 3 + j] += sgn * np.array(K.total_torque(P, *q0, *w, u))
+        dtau /= 2.0 * eps
+        J = np.zeros((6, 6))
+        J[:3, 3:] = np.eye(3)  # orientation' = omega at rest
+        J[3:] = dtau / self.params.inertia[:, None]  # Euler's equation (no gyroscopic term)
+        lam = np.linalg.eigvals(J)
+        h = self.dt if dt is None else float(dt)
+        n_sub = 1 if self.integ_id == K.INTEGRATORS["reference"] else self.substeps
+        M = _step_matrix(J, h / n_sub, n_sub, self.integ_id)
+        with np.errstate(over="ignore", invalid="ignore"):
+            growth = float(np.abs(np.linalg.eigvals(M)).max()) if np.all(np.isfinite(M)) \
+                else np.inf
+        exact = float(np.exp(h * lam.real.max()))
+        return LinearStability(lam, growth, exact,
+                               bool(growth > max(1.0, exact) * (1.0 + STABILITY_MARGIN)))
+
+    def check_integration_stable(self, command, quat=(1.0, 0.0, 0.0, 0.0),
+                                 what: str = "plant_params") -> None:
+        """Raise :class:`IntegrationDivergedError` if the integrator is linearly unstable at
+        rest at ``quat`` holding ``command`` (:meth:`linear_stability`): every step would
+        amplify the stiffest mode until the state overflows to NaN. The message names the
+        parameters, the stiffest mode and the largest stable ``dt`` (bisected).
+        """
+        st = self.linear_stability(command, quat)
+        if not st.unstable:
+            return
+        lo, hi = self.dt * 1e-15, self.dt  # stable at lo: a few |dt lambda| << 1
+        for _ in range(60):
+            mid = float(np.sqrt(lo * hi))
+            if self.linear_stability(command, quat, dt=mid).unstable:
+                hi = mid
+            else:
+                lo = mid
+        stiff = st.eigenvalues[np.argmax(np.abs(st.eigenvalues))]
+        p = self.params
+        raise IntegrationDivergedError(
+            f"{what}: PlantParams(inertia={p.inertia.tolist()} kg m^2, damping="
+            f"{p.damping.tolist()} N m s/rad, cable_k={p.cable_k:g} N, dt={p.dt:g} s) are too "
+            f"stiff for the {self.integrator} integration at dt: its stiffest mode at rest "
+            f"(eigenvalue {stiff:.3g} 1/s, |dt lambda| = {abs(stiff) * p.dt:.3g}) grows by a "
+            f"factor {st.growth:.3g} per physics step, so the state would overflow to NaN; use "
+            f"a smaller PlantParams.dt (the linearised step is stable below ~{lo:.2g} s) or "
+            f"softer parameters")
 
     # -- simulation ---------------------------------------------------------------------------
     def _state_vector(self, state) -> np.ndarray:
@@ -301,7 +456,7 @@ class EyePlant:
         w = np.empty((T, 3))
         f = np.empty((T, 6))
         K.rollout_kernel(self.P, self.integ_id, self.substeps, s, U, q, w, f)
-        _check_finite_result((s, q, w, f), "rollout")
+        _check_finite_result((s, q, w, f), "rollout", self.params)
         return Trajectory(q, w, f, U, self.dt, PlantState.from_vector(s))
 
     def step(self, state: np.ndarray, command, n_steps: int = 1) -> np.ndarray:
@@ -341,7 +496,7 @@ class EyePlant:
         # integrate a private contiguous copy: the kernel never sees the caller's memory layout
         S = s.reshape(1, K.STATE_SIZE)
         K.batch_hold_kernel(self.P, self.integ_id, self.substeps, S, u.reshape(1, 6), n)
-        _check_finite_result((S,), "step")
+        _check_finite_result((S,), "step", self.params)
         state[...] = S[0]
         return state
 
