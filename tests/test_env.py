@@ -438,8 +438,8 @@ def test_carried_starts_fall_back_and_never_raise(start_mode):
 def test_start_fallback_is_primary_where_nothing_nearer_is_feasible():
     env = BioEyeEnv(start_mode="continuous")
     env.reset(seed=0)
-    env.rows.carry_state[0] = np.r_[rot.listing_quat(60.0, 0.0), np.zeros(6)]  # out of range
-    env.rows.has_carry[0] = True
+    # the eye is now (and a continuous start carries) out of the range
+    env.rows.WS[0, :10] = np.r_[rot.listing_quat(60.0, 0.0), np.zeros(6)]
     env.rows._solve = lambda q: None  # no equilibrium anywhere but the cached primary one
     obs, info = env.reset()
     assert info["start_fallback"] == "primary"
@@ -597,9 +597,11 @@ def test_start_mixture_draws_the_documented_modes():
     for _ in range(episodes):
         obs, _ = env.reset()
         primary += bool(np.all(obs[19:21] == 0.0))
-    # resets with no finished episode: a "continuous" start has nothing carried and starts at
-    # primary, so P(primary) = 0.25 + 0.5 = 0.75 (binomial SD 0.022); measured 301/400
-    assert 0.68 <= primary / episodes <= 0.82
+    # resets with no step between them: a "continuous" start begins where the eye is, i.e. at
+    # the last start, so primary is a two-state Markov chain (zero -> primary, random ->
+    # eccentric, continuous -> as before) with stationary P(primary) = 0.25 / (0.25 + 0.25)
+    # = 0.5 and second eigenvalue 0.5 (variance x3: SD 0.043); measured 202/400
+    assert 0.37 <= primary / episodes <= 0.63
     only_random = BioEyeEnv(start_mode="mixture", start_mixture={"random": 1.0, "zero": 0.0})
     only_random.reset(seed=0)
     assert all(np.any(only_random.reset()[0][19:21] != 0.0) for _ in range(20))

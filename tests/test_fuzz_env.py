@@ -46,7 +46,10 @@ kwargs_st = st.fixed_dictionaries({}, optional={
     "lambda_energy": st.one_of(st.none(), st.floats(0.0, 10.0), real, weird),
     "beta": st.one_of(st.none(), st.floats(0.0, 1.0), real, weird),
     "cost": st.one_of(st.sampled_from(["default", "paper-linear", "nope", 3,
-                                       {"lambda_accuracy": nan}, {"window": 0}]), st.none()),
+                                       {"lambda_accuracy": nan}, {"window": 0},
+                                       {"window": 2.5}, {"lambda_energy": True},
+                                       {"lambda_energy": "0.04"}, {"t_max_ms": 1e7}]),
+                      st.none()),
     "integrator": st.sampled_from(["rk4", "reference", "euler", 7]),
 })
 
@@ -176,3 +179,59 @@ def test_fuzz_batched_env(mode, same_step, seed, options, actions, steps):
         assert venv.observation_space.contains(obs)
         if "final_obs" in info:
             assert np.isfinite(info["final_obs"]).all()
+
+
+COST_FIELDS = ("lambda_accuracy", "lambda_duration", "lambda_energy", "beta", "omega_scale",
+               "window", "t_max_ms", "end_fraction", "min_peak_speed", "torsion_weight",
+               "lambda_fixation", "fixation_tension", "fixation_torque_weight")
+
+
+@settings(CI, max_examples=800)
+@given(fields=st.fixed_dictionaries({}, optional={
+    f: st.one_of(st.floats(0.0, 2000.0), st.integers(-5, 2000), real, weird,
+                 st.sampled_from([np.True_, np.float32(0.5), np.int64(7), 1e308, 10**400]))
+    for f in COST_FIELDS}))
+def test_fuzz_cost_params(fields):
+    """CostParams(**fields) is a valid cost (every field a finite float within its bound, the
+    window a whole int) equal to one built from those values, or a TypeError/ValueError naming
+    a given field; never a silent coercion (issue 18 item 4)."""
+    from eye_gym.cost import MAX_COST_CONSTANT, MAX_T_MAX_MS, MAX_WINDOW, CostParams
+
+    try:
+        c = CostParams(**fields)
+    except (TypeError, ValueError) as e:
+        assert names_one(e, [f"CostParams.{f}" for f in fields]), (fields, e)
+        return
+    for f, v in fields.items():
+        assert not isinstance(v, (bool, np.bool_, str)), (f, v)
+        assert float(getattr(c, f)) == float(v), (f, v)  # the value given, not a rounding
+    assert isinstance(c.window, int) and 1 <= c.window <= MAX_WINDOW
+    assert 0 < c.t_max_ms <= MAX_T_MAX_MS and 0 < c.end_fraction < 1
+    for f in COST_FIELDS:
+        assert math.isfinite(getattr(c, f)) and getattr(c, f) <= max(MAX_COST_CONSTANT, 1e3)
+
+
+@settings(CI, max_examples=150)
+@given(mode=st.sampled_from(["continuous", "chain"]), limit=st.integers(1, 40),
+       seed=st.integers(0, 2**32 - 1), episodes=st.integers(1, 3))
+def test_fuzz_carried_start_begins_where_the_eye_was(mode, limit, seed, episodes):
+    """After episodes that terminate or are truncated by TimeLimit anywhere, a carried start
+    begins where the eye is (or falls back, saying so)."""
+    from gymnasium.wrappers import TimeLimit
+
+    env = TimeLimit(BioEyeEnv(start_mode=mode), max_episode_steps=limit)
+    env.reset(seed=seed)
+    u = env.unwrapped
+    for _ in range(episodes):
+        while True:
+            _, _, term, trunc, _ = env.step(env.np_random.uniform(-1, 1, 6).astype(np.float32))
+            if term or trunc:
+                break
+        where = u.state_vector
+        problem = u.carried_start_problem()
+        _, info = env.reset()
+        assert (info["start_fallback"] == "") == (problem is None), (problem, info)
+        if problem is None:  # renormalised quaternion: a few ulps (measured <= 2.2e-16)
+            np.testing.assert_allclose(u.start_state.quat, where[:4], rtol=0, atol=5e-16)
+            if mode == "chain":
+                np.testing.assert_array_equal(u.state_vector[4:7], where[4:7])

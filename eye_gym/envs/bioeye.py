@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
@@ -11,6 +10,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from eye_gym import rotations as rot
+from eye_gym.checks import holds_bool, real_arg
 from eye_gym.cost import CostParams, get_cost
 from eye_gym.envs import layout as L
 from eye_gym.envs import step_kernel as EK
@@ -25,40 +25,26 @@ _I_ROT, _I_QUAT, _I_OMEGA, _I_U, _I_TEN, _I_TAU = (
     L.INFO[k] for k in ("rotvec", "quat", "omega", "motor_angles", "tension", "elastic_torque"))
 
 MAX_CONTROL_DT_MS = 1000
-"""Largest control period (ms): one step then integrates 1000 physics steps (about 1 ms of
-compute); longer periods would make a single step hang for no use (T_max is 210 ms)."""
+"""Largest control period (ms): with the default 1-ms physics step one env step then
+integrates 1000 physics steps (about 1 ms of compute); longer periods would make a single step
+hang for no use (T_max is 210 ms)."""
+MAX_PHYSICS_STEPS_PER_CONTROL = 1000
+"""Largest number of physics steps (``PlantParams.dt``) in one control period, for the same
+reason with a finer physics step."""
 MAX_U_MAX = 100.0
 """Largest ``u_max`` (rad, 16 turns of the spindle; the paper's motors use [0, 3] rad)."""
 MAX_OCULOMOTOR_RANGE_DEG = 90.0
 """Largest oculomotor range (deg): keeps the goal entries tan(rho/2) inside +/-1."""
 
 
-def real_arg(name: str, value: Any, allowed: str, ok) -> float:
-    """``value`` as a float after checking that it is a real number for which ``ok(v)`` holds.
-
-    Raises:
-        TypeError: not a real number (bool, str, complex, None, ...).
-        ValueError: ``ok`` fails (NaN and inf fail every range); the message names ``name``,
-            the value and ``allowed``.
-    """
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
-                                                                     np.floating)):
-        raise TypeError(f"{name} must be a real number {allowed}, got {value!r}")
-    v = float(value)
-    if not (math.isfinite(v) and ok(v)):
-        raise ValueError(f"{name} must be {allowed}, got {value!r}")
-    return v
-
-
 def build_cost(cost, overrides: dict[str, float | None]) -> CostParams:
     """The env's :class:`CostParams`: ``cost`` (instance, preset name or dict of fields) with the
-    non-None ``overrides`` (finite, >= 0) applied."""
+    non-None ``overrides`` applied (validated by :class:`CostParams`, which names the field)."""
     try:
         c = get_cost(cost)
     except (TypeError, ValueError) as e:
         raise type(e)(f"cost: {e}") from None
-    changes = {k: real_arg(k, v, "finite and >= 0 (or None)", lambda x: x >= 0)
-               for k, v in overrides.items() if v is not None}
+    changes = {k: v for k, v in overrides.items() if v is not None}
     return c.replace(**changes) if changes else c
 
 
@@ -84,8 +70,9 @@ class BioEyeEnv(gym.Env, EzPickle):
     arXiv 2203.00488): a globe rotating about its centre, pulled by six elastic cables (IR, MR,
     SR, LR, IO, SO) wound by six motors. Each episode is one saccade from a start orientation to a
     goal direction; the reward is the negative of the paper's cost (duration, accuracy, energy;
-    :mod:`eye_gym.cost`), so the return of an episode equals ``-J`` exactly. Physics at 1 ms
-    (:class:`eye_gym.plant.EyePlant`), control every ``control_dt_ms``.
+    :mod:`eye_gym.cost`), so the return of an episode equals ``-J`` exactly. Physics every
+    ``PlantParams.dt`` (1 ms by default; :class:`eye_gym.plant.EyePlant`), control every
+    ``control_dt_ms`` ms, a whole number of physics steps.
 
     ## Action Space
     ``Box(-1, 1, (6,), float32)``, one entry per motor (IR, MR, SR, LR, IO, SO), mapped piecewise
@@ -145,10 +132,14 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     ## Starting State
     At rest at the start orientation with the pretension of Eq. (22) solved there:
     ``"zero"`` primary position; ``"random"`` a resting orientation in Listing's plane up to
-    ``random_start_max_deg`` from primary; ``"continuous"`` where the last episode ended (at rest,
-    pretension re-solved there); ``"chain"`` the paper's NARX sequence: the whole plant state
-    (velocity included) and the last command carry over, no pretension is re-solved (action 0
-    then holds the last command); ``"mixture"`` draws one of these per episode from
+    ``random_start_max_deg`` from primary; ``"continuous"`` where the eye is when ``reset`` is
+    called (at rest, pretension re-solved there): where the last episode ended, whether it
+    terminated, was truncated (``TimeLimit``, ``max_episode_steps``: the env does not see the
+    truncation, so it reads the eye's state at the reset) or was cut short by ``reset()``;
+    primary position before the first episode; ``"chain"`` the paper's NARX sequence from the
+    same place: the whole plant state (velocity included) and the last command carry over, no
+    pretension is re-solved (action 0 then holds the last command); ``"mixture"`` draws one of
+    these per episode from
     ``self.np_random`` with the weights of ``start_mixture`` (the training distribution that
     covers the evaluation's starts). ``options={"start": ...}`` overrides ``start_mode`` and also
     takes ``(azimuth_deg, elevation_deg)`` or a quaternion. The goal is drawn from
@@ -163,17 +154,28 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
 
     ## Episode End
     Terminates W samples after the saccade end T (the 10%-of-peak rule, or T_max = 210 ms when it
-    never fires), i.e. after at most T_max + W samples; there is no truncation.
+    never fires), i.e. after at most T_max + W samples; the env does not truncate (a
+    ``TimeLimit`` wrapper, ``gymnasium.make(..., max_episode_steps=n)``, may; the next
+    "continuous"/"chain" start then begins where the eye was truncated). A step whose
+    integration diverges (a non-finite plant state) raises
+    :class:`eye_gym.plant.plant.IntegrationDivergedError` (a ``ValueError`` naming the plant
+    parameters) instead of returning NaN; ``reset()`` starts over. ``render()`` before the
+    first ``reset()`` raises ``gymnasium.error.ResetNeeded``, as Gymnasium's ``OrderEnforcing``
+    wrapper does.
 
     ## Arguments
-    Each is validated here; a bad value is a ``ValueError`` (``TypeError`` for a wrong type)
-    naming the argument, the value and what is allowed.
+    Each is validated here; a bad value is a ``ValueError`` (``TypeError`` for a wrong type,
+    e.g. a bool or a string for a number) naming the argument, the value and what is allowed.
+    Goals, starts and actions are real numbers too: bools there are a ``TypeError``.
 
     | argument | default | description |
     |---|---|---|
-    | ``control_dt_ms`` | 3 | control period (ms), a whole number of 1-ms physics steps, <= 1000 |
+    | ``control_dt_ms`` | 3 | control period (ms), a whole number of physics steps (``dt`` of |
+    |  |  | ``plant_params``, 1 ms by default), <= 1000 ms and <= 1000 steps |
     | ``integrator`` | "rk4" | plant integrator, "rk4" or "reference" |
-    | ``plant_params`` | None | a ``PlantParams`` (None: the authors' simulator) |
+    | ``plant_params`` | None | a ``PlantParams`` (None: the authors' simulator); parameters for |
+    |  |  | which the integrator is unstable at their ``dt`` (linearised at rest at primary |
+    |  |  | with the pretension, :meth:`EyePlant.check_integration_stable`) are a ``ValueError`` |
     | ``cost`` | "default" | ``CostParams``, preset name or dict |
     | ``lambda_accuracy`` | None | override of the cost weight (None: from ``cost``) |
     | ``lambda_duration`` | None | override of the cost weight |
@@ -227,10 +229,6 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
                           lambda_duration, lambda_energy, beta, omega_scale, start_mode,
                           random_start_max_deg, goal_amplitude_deg, oculomotor_range_deg,
                           pretension_theta, u_max, render_mode, motor_noise, start_mixture)
-        dt = real_arg("control_dt_ms", control_dt_ms,
-                      f"a whole number of ms in [1, {MAX_CONTROL_DT_MS}]",
-                      lambda v: 1 <= v <= MAX_CONTROL_DT_MS and abs(v - round(v)) <= 1e-9)
-        n_ms = int(round(dt))
         if not isinstance(start_mode, str) or start_mode not in START_MODES:
             raise ValueError(f"start_mode must be one of {START_MODES}, got {start_mode!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -260,8 +258,10 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         # coefficient s of the signal-dependent motor noise (eye_gym.noise); 0: none
         self.motor_noise = motor_noise_coefficient(motor_noise)
         self.plant = EyePlant(plant_params, integrator=integrator)
-        self.n_ms = n_ms
-        self.control_dt_ms = float(n_ms * self.plant.dt * 1000.0)
+        # physics steps per control period: control_dt_ms is in ms whatever PlantParams.dt is
+        self.n_ms = self.plant.physics_steps(control_dt_ms, "control_dt_ms",
+                                             MAX_PHYSICS_STEPS_PER_CONTROL, MAX_CONTROL_DT_MS)
+        self.control_dt_ms = float(control_dt_ms)
         self.cost = build_cost(cost, dict(lambda_accuracy=lambda_accuracy,
                                           lambda_duration=lambda_duration,
                                           lambda_energy=lambda_energy, beta=beta,
@@ -282,6 +282,9 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
                 "every cable taut with each antagonist pair summing to >= 2 pretension_theta); "
                 "allowed: a pretension_theta below u_max by a margin, e.g. the defaults 2 and 4"
             ) from None
+        # stiff plant parameters: an error now, not NaN after a few steps (the runtime check
+        # of the step kernel remains the safety net for what this linear estimate misses)
+        self.plant.check_integration_stable(pretension.primary)
         # the cost constants as the step kernel reads them (public: the batched env shares it)
         self.cost_vector = EK.cost_vector(self.cost, self.control_dt_ms)
 
@@ -365,17 +368,19 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         a = np.asarray(action)
         if a.shape != (6,):
             raise ValueError(f"action must have shape (6,), got {a.shape}")
-        if a.dtype.kind not in "biuf":
-            raise TypeError(f"action must be real numbers (float32 in [-1, 1]), got dtype "
-                            f"{a.dtype}: {a.tolist()}")
+        if a.dtype.kind not in "iuf" or (a is not action and holds_bool(action)):
+            raise TypeError(f"action must be real numbers (float32 in [-1, 1], not bools), got "
+                            f"dtype {a.dtype}: {a.tolist()}")
         self._A[0, :6] = a
         if self.motor_noise > 0:
             self._A[0, 6:] = self.motor_noise * self.np_random.standard_normal(6)
         bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
                                  self.n_ms, self.u_max, self.cost_vector, self._A, self._WS,
                                  self._OBS, self._DONE, self._SKIP)
-        if bad >= 0:
-            raise ValueError(f"action contains NaN or inf: {a.tolist()}")
+        if bad != -1:
+            if bad < -1:  # diverged: the state is NaN, no episode to go on with
+                self._needs_reset = True
+            raise EK.step_error(bad, self.plant, a, batched=False)
         r_d, r_a, r_e, r_f = self._WS[0, EK.W_REW:EK.W_REW + 4].tolist()
         reward = r_d + r_a + r_e + r_f
         terminated = bool(self._DONE[0])
@@ -393,8 +398,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         state = EzPickle.__getstate__(self)
         state["_episode"] = {
             "WS": self._WS.copy(), "OBS": self._OBS.copy(), "needs_reset": self._needs_reset,
-            "carry": (self.rows.carry_state.copy(), self.rows.carry_command.copy(),
-                      self.rows.has_carry.copy()),
+            "has_eye": self.rows.has_eye.copy(),  # the carried state is the WS row itself
             "rows": (self.rows.goal_azel.copy(), self.rows.start_quat.copy(),
                      self.rows.fallback_code.copy()),
             "goal_azel": self.goal_azel.copy(), "goal_rotvec": self.goal_rotvec.copy(),
@@ -413,7 +417,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self._OBS[:] = ep["OBS"]
         self._needs_reset = ep["needs_reset"]
         r = self.rows
-        r.carry_state[:], r.carry_command[:], r.has_carry[:] = ep["carry"]
+        r.has_eye[:] = ep["has_eye"]
         r.goal_azel[:], r.start_quat[:], r.fallback_code[:] = ep["rows"]
         self.goal_azel, self.goal_rotvec = ep["goal_azel"], ep["goal_rotvec"]
         self.start_state = ep["start_state"]
@@ -439,6 +443,9 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
+        if not self.rows.has_eye[0]:  # Gymnasium's OrderEnforcing raises the same
+            raise gym.error.ResetNeeded("Cannot call render() before reset(): there is no eye "
+                                        "state to draw yet")
         from eye_gym.envs.render import EyeRenderer
 
         if self._renderer is None:

@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit
 
 from eye_gym import rotations as rot
+from eye_gym.checks import real_vector
 from eye_gym.envs import step_kernel as EK
 from eye_gym.plant import EyePlant, NoEquilibriumError
 
@@ -68,22 +69,6 @@ def eccentricity_deg(gaze: np.ndarray) -> float:
     return float(rot.angle_between_deg(np.asarray(gaze, float), _PRIMARY_GAZE))
 
 
-def real_vector(value: Any, what: str, allowed: str) -> np.ndarray:
-    """``value`` as a flat float array of real numbers.
-
-    Raises:
-        TypeError: not an array of real numbers (complex, strings, ragged, None, ...); the
-            message names ``what`` and ``allowed``.
-    """
-    try:
-        a = np.asarray(value)
-    except Exception:  # ragged sequences and the like
-        raise TypeError(f"{what} must be {allowed}; got {value!r}") from None
-    if a.dtype.kind not in "biuf":
-        raise TypeError(f"{what} must be {allowed} (real numbers); got {value!r}")
-    return a.astype(float).ravel()
-
-
 def draw_start_mode(rng: np.random.Generator, modes: tuple[str, ...], cdf: np.ndarray) -> str:
     """One of ``modes`` drawn with cumulative probabilities ``cdf`` from one uniform draw of
     ``rng`` (the start draw of ``start_mode="mixture"`` and of BioEyePlan-v0's ``"mix"``)."""
@@ -106,9 +91,21 @@ def check_start_mixture(mixture: Any) -> tuple[tuple[str, ...], np.ndarray]:
     if unknown:
         raise ValueError(f"start_mixture has unknown start modes {unknown}; allowed: {allowed}")
     w = real_vector(list(mixture.values()), "start_mixture weights", allowed)
-    if not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
-        raise ValueError(f"start_mixture must be {allowed}; got {mixture!r}")
-    return tuple(mixture), np.cumsum(w / w.sum())
+    return tuple(mixture), np.cumsum(probabilities(w, "start_mixture", allowed, mixture))
+
+
+def probabilities(w: np.ndarray, name: str, allowed: str, given: Any) -> np.ndarray:
+    """Weights ``w`` (finite, >= 0, not all 0) normalised to sum to 1: divided by their largest
+    first, so that weights near float64's limit (1e308, whose sum overflows) keep their ratios.
+
+    Raises:
+        ValueError: a weight that is negative or not finite, or all 0; the message names
+            ``name`` and shows ``given``.
+    """
+    if w.size == 0 or not np.all(np.isfinite(w)) or np.any(w < 0) or not w.max() > 0:
+        raise ValueError(f"{name} must be {allowed}; got {given!r}")
+    w = w / w.max()  # in [0, 1]: the sum below is at most len(w)
+    return w / w.sum()
 
 
 def check_in_range(az_el, range_deg: float, what: str) -> np.ndarray:
@@ -290,9 +287,14 @@ class EyeRows:
     """Workspace rows of N eyes and the one reset path of the single and the batched env.
 
     Row ``i`` holds eye ``i``'s plant state, pretension, goal and episode status (columns of
-    :mod:`eye_gym.envs.step_kernel`); ``OBS[i]`` its observation. :meth:`end_episodes` stores
-    what a finished episode leaves for the next start ("continuous", "chain"); :meth:`reset`
-    starts the next episode.
+    :mod:`eye_gym.envs.step_kernel`); ``OBS[i]`` its observation. :meth:`reset` starts the
+    next episode; :meth:`end_episodes` gives the metrics of terminated ones.
+
+    Carry-over: a "continuous" or "chain" start begins where the eye is when :meth:`reset` is
+    called, i.e. the row's current state and held command, whether the last episode
+    terminated, was truncated (a ``TimeLimit`` wrapper, ``max_episode_steps``; the env cannot
+    see it, so nothing is stored at the episode end: the state is read at the reset), or was
+    cut short by calling ``reset()``; before the first reset nothing is carried ("zero").
 
     Fallback: a drawn or carried start ("random", "continuous", "chain") that is not a valid
     start (gaze beyond the oculomotor range, a rotation beyond :data:`MAX_START_ROTATION_DEG`,
@@ -334,9 +336,7 @@ class EyeRows:
         self.oculomotor_range_deg = float(oculomotor_range_deg)
         self.WS = np.zeros((n, EK.W_SIZE))
         self.OBS = np.zeros((n, EK.OBS_SIZE), np.float32)
-        self.carry_state = np.zeros((n, 10))
-        self.carry_command = np.zeros((n, 6))
-        self.has_carry = np.zeros(n, np.bool_)
+        self.has_eye = np.zeros(n, np.bool_)  # row i holds an eye (it has been reset)
         self.goal_azel = np.zeros((n, 2))
         self.start_quat = np.tile(PRIMARY_QUAT, (n, 1))
         self.fallback_code = np.zeros(n, np.int8)  # index into START_FALLBACKS
@@ -372,26 +372,23 @@ class EyeRows:
         return out
 
     def end_episodes(self, rows: np.ndarray | int) -> tuple[np.ndarray, np.ndarray]:
-        """Remember the final state and command of ``rows`` (indices or a mask) for a
-        "continuous"/"chain" start; returns their ``(gaze_error_deg, is_success)``
-        (:func:`end_metrics`)."""
-        w = self.WS[rows]
-        self.carry_state[rows] = w[..., EK.W_S:EK.W_S + 10]
-        self.carry_command[rows] = w[..., EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6]
-        self.has_carry[rows] = True
-        w = w.reshape(-1, EK.W_SIZE)
+        """``(gaze_error_deg, is_success)`` (:func:`end_metrics`) of the episodes of ``rows``
+        (indices or a mask) that have just terminated."""
+        w = self.WS[rows].reshape(-1, EK.W_SIZE)
         return end_metrics(w[:, EK.W_INFO + EK.I_QUAT:EK.W_INFO + EK.I_QUAT + 4],
                            self.start_quat[rows].reshape(-1, 4),
                            self.goal_azel[rows].reshape(-1, 2))
 
     def carried_start_problem(self, i: int, mode: str) -> str | None:
         """Why row ``i``'s next ``mode`` ("continuous"/"chain") start would fall back (the
-        carried end is no valid start), or None: it would be used as it is."""
-        if mode not in ("continuous", "chain") or not self.has_carry[i]:
+        carried state, where the eye is now, is no valid start), or None: it would be used as
+        it is."""
+        if mode not in ("continuous", "chain") or not self.has_eye[i]:
             return None
-        q = self.carry_state[i, :4]
-        if not np.any(q != 0.0) or not np.all(np.isfinite(self.carry_state[i])):
-            return f"the last episode ended in an invalid state {self.carry_state[i].tolist()}"
+        state = self.WS[i, EK.W_S:EK.W_S + 10]
+        q = state[:4]
+        if not np.any(q != 0.0) or not np.all(np.isfinite(state)):
+            return f"the last episode ended in an invalid state {state.tolist()}"
         q = rot.quat_canonical(q)
         why = start_problem(q, self.oculomotor_range_deg)
         if why is None and mode == "continuous" and self._solve(q) is None:
@@ -445,11 +442,13 @@ class EyeRows:
         chain = False
         fallback = 0
         if isinstance(start, str):
-            carried = start in ("continuous", "chain") and self.has_carry[i]
+            carried = start in ("continuous", "chain") and self.has_eye[i]
             if start == "random":
                 q0 = sample_start(rng, self.random_start_max_deg)
-            elif carried:
-                q0 = self.carry_state[i, :4]
+            elif carried:  # where the eye is now (copies: the row is overwritten below)
+                carry_state = self.WS[i, EK.W_S:EK.W_S + 10].copy()
+                carry_command = self.WS[i, EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6].copy()
+                q0 = carry_state[:4]
                 q0 = rot.quat_canonical(q0) if np.any(q0 != 0.0) else np.full(4, np.nan)
                 chain = start == "chain"
             else:  # "zero", or nothing carried yet
@@ -463,8 +462,8 @@ class EyeRows:
         else:
             ok = bool(np.all(np.isfinite(q0))) and \
                 start_problem(q0, self.oculomotor_range_deg) is None  # see carried_start_problem
-            if chain and ok and np.all(np.isfinite(self.carry_state[i])):
-                u_hold = self.carry_command[i].copy()
+            if chain and ok and np.all(np.isfinite(carry_state)):
+                u_hold = carry_command
             else:
                 chain = False
                 u_hold = self._solve(q0) if ok else None
@@ -482,7 +481,8 @@ class EyeRows:
         w = self.WS[i]
         EK.reset_row(self.plant.P, w, q0, u_hold, g[1:],
                      _ZERO3 if q0 is PRIMARY_QUAT else q0[1:] / q0[0], self.C, self.OBS[i])
+        self.has_eye[i] = True
         if chain:  # the full plant state and the last command carry over
-            w[EK.W_S + 4:EK.W_S + 10] = self.carry_state[i, 4:10]
+            w[EK.W_S + 4:EK.W_S + 10] = carry_state[4:10]
             EK.write_outputs(w, w[EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6], self.C,
                              self.OBS[i])

@@ -12,10 +12,11 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from eye_gym import rotations as rot
+from eye_gym.checks import holds_bool, real_arg, real_vector
 from eye_gym.cost import REWARD_TERMS
 from eye_gym.envs import step_kernel as EK
-from eye_gym.envs.bioeye import BioEyeEnv, command_to_action, real_arg
-from eye_gym.envs.episode import draw_start_mode
+from eye_gym.envs.bioeye import BioEyeEnv, command_to_action
+from eye_gym.envs.episode import draw_start_mode, probabilities
 from eye_gym.envs.layout import Entry, chain_entries
 
 PLAN_START_MODES = ("zero", "random", "continuous", "mix")
@@ -195,19 +196,18 @@ class PlanBasis:
 
 
 def check_start_mix(start_mix) -> tuple[float, float, float]:
-    """``start_mix`` as three probabilities (zero, random, continuous) summing to 1.
+    """``start_mix`` as three probabilities (zero, random, continuous) summing to 1 (weights
+    normalised as BioEye's ``start_mixture``: :func:`eye_gym.envs.episode.probabilities`).
 
     Raises:
+        TypeError: not real numbers (strings, bools, ...).
         ValueError: not three finite numbers >= 0 with a positive sum.
     """
-    allowed = "three probabilities (zero, random, continuous), each >= 0, with a positive sum"
-    try:
-        p = np.asarray(start_mix, float).ravel()
-    except (TypeError, ValueError):
-        raise ValueError(f"start_mix must be {allowed}, got {start_mix!r}") from None
-    if p.shape != (3,) or not np.all(np.isfinite(p)) or np.any(p < 0) or p.sum() <= 0:
+    allowed = "three weights (zero, random, continuous), each finite and >= 0, not all 0"
+    p = real_vector(start_mix, "start_mix", allowed)
+    if p.shape != (3,):
         raise ValueError(f"start_mix must be {allowed}, got {start_mix!r}")
-    p = p / p.sum()
+    p = probabilities(p, "start_mix", allowed, start_mix)
     return float(p[0]), float(p[1]), float(p[2])
 
 
@@ -284,7 +284,8 @@ class BioEyePlanEnv(gym.Env, EzPickle):
     ## Starting State
     BioEye-v0's, at rest with Eq. (22)'s pretension: ``"zero"`` primary position, ``"random"``
     a resting orientation in Listing's plane up to ``random_start_max_deg``, ``"continuous"``
-    where the last saccade of this env ended (pretension re-solved there; the same fallback of
+    where the eye is, i.e. where the last saccade of this env ended (pretension re-solved
+    there; the carry-over rule of :class:`eye_gym.envs.episode.EyeRows`; the same fallback of
     invalid carried starts, ``info["start_fallback"]``), or ``"mix"``: each episode draws one of
     those three with the probabilities ``start_mix`` from ``self.np_random`` (``info["start_mode"]``
     says which). The goal is drawn as in BioEye (amplitude in ``goal_amplitude_deg`` from the
@@ -410,7 +411,10 @@ class BioEyePlanEnv(gym.Env, EzPickle):
         a = np.asarray(action)
         if a.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        if a.dtype.kind not in "biuf" or not np.all(np.isfinite(a)):
+        if a.dtype.kind not in "iuf" or (a is not action and holds_bool(action)):
+            raise TypeError(f"action must be real numbers in [-1, 1] (not bools), got dtype "
+                            f"{a.dtype}: {a.tolist()}")
+        if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite real numbers in [-1, 1], got {a.tolist()}")
         actions = self.plan_actions(a)
         T_p = float(self.basis.planned_duration_ms(a, self._obs))
@@ -418,6 +422,7 @@ class BioEyePlanEnv(gym.Env, EzPickle):
         total = 0.0
         info: dict = {}
         n = 0
+        self._needs_reset = True  # also if the plant's integration diverges on the way
         for n in range(1, actions.shape[0] + 1):
             _, r, terminated, _, info = self.eye.step(actions[n - 1])
             total += r

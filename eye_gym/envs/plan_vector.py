@@ -10,6 +10,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from eye_gym.checks import holds_bool
 from eye_gym.cost import REWARD_TERMS
 from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.bioeye import command_to_action
@@ -43,6 +44,11 @@ class BioEyePlanVectorEnv(VectorEnv):
     ``reset(seed=...)`` takes an int, a list of N ints or Nones, or None; ``reset(options=...)``
     the single env's options applied to every eye, or ``{"goals": [(az, el), ...]}``, one goal
     per eye, for that reset only.
+
+    ``max_episode_steps`` (None, or a whole number >= 1) is Gymnasium's ``TimeLimit`` of each
+    sub-env, as ``make_vec(..., max_episode_steps=n)`` passes it: every plan episode is one
+    step, so with ``n = 1`` every step is also ``truncated`` (as ``TimeLimit`` reports it on an
+    episode that terminates at its limit), with ``n > 1`` none.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -50,8 +56,9 @@ class BioEyePlanVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 **kwargs: Any) -> None:
-        num_envs, mode = check_vector_args(num_envs, autoreset_mode)
+                 max_episode_steps: int | None = None, **kwargs: Any) -> None:
+        num_envs, mode, self.max_episode_steps = check_vector_args(num_envs, autoreset_mode,
+                                                                   max_episode_steps)
         self.autoreset_mode = mode
         self.metadata = dict(type(self).metadata, autoreset_mode=mode)
         self.num_envs = N = int(num_envs)
@@ -119,9 +126,9 @@ class BioEyePlanVectorEnv(VectorEnv):
         a = np.asarray(actions)
         if a.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
-        if a.dtype.kind not in "biuf":
-            raise TypeError(f"actions must be real numbers (float32 in [-1, 1]), got dtype "
-                            f"{a.dtype}")
+        if a.dtype.kind not in "iuf" or (a is not actions and holds_bool(actions)):
+            raise TypeError(f"actions must be real numbers (float32 in [-1, 1], not bools), "
+                            f"got dtype {a.dtype}")
         if self.autoreset_mode == AutoresetMode.NEXT_STEP and self._needs_reset:
             self._reset_rows()
             return (self._obs.copy(), np.zeros(N), np.zeros(N, np.bool_), np.zeros(N, np.bool_),
@@ -135,7 +142,8 @@ class BioEyePlanVectorEnv(VectorEnv):
                                      self.rows.WS[:, EK.W_GOAL:EK.W_GOAL + 2])
         rewards = -info["J"]
         terminated = np.ones(N, np.bool_)
-        truncated = np.zeros(N, np.bool_)
+        # TimeLimit after the one step of every episode: truncated only at a limit of 1
+        truncated = np.full(N, self.max_episode_steps == 1)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             self._needs_reset = True
             self._obs = final_obs
@@ -164,9 +172,12 @@ class BioEyePlanVectorEnv(VectorEnv):
             if self.motor_noise > 0:  # stepped eyes only, as each single env draws
                 for i in np.flatnonzero(~done):
                     self._A[i, 6:] = self.motor_noise * self._rngs[i].standard_normal(6)
-            EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
-                               self.n_ms, self.u_max, self.cost_vector, self._A, WS, rows.OBS,
-                               self._DONE, done)
+            bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
+                                     self.n_ms, self.u_max, self.cost_vector, self._A, WS,
+                                     rows.OBS, self._DONE, done)
+            if bad != -1:  # the actions are finite (checked): the integration diverged
+                self._DONE[:] = False  # the rows stay non-finite: every step raises until reset()
+                raise EK.step_error(bad, self.plant, acts[:, k], batched=True)
             live = ~done
             r = WS[:, EK.W_REW:EK.W_REW + len(REWARD_TERMS)]
             # added in term order, as BioEye's step adds them (bit-identical to the single env)

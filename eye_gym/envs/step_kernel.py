@@ -26,7 +26,7 @@ from eye_gym.noise import played_command
 from eye_gym.plant.kernels import FASTMATH, elastic_torque, step, tensions
 
 __all__ = ["OBS_SIZE", "OMEGA_OBS_SCALE", "ROTVEC_BOUND", "OMEGA_BOUND", "env_step_kernel",
-           "reset_row", "write_outputs", "action_to_command", "cost_vector"]
+           "reset_row", "write_outputs", "action_to_command", "cost_vector", "step_error"]
 
 # observation offsets (numba freezes module globals at compile time), from the one layout
 O_ROTVEC, O_OMEGA, O_GOAL = L.OBS["rotvec"].start, L.OBS["omega"].start, L.OBS["goal"].start
@@ -115,8 +115,11 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
     scaled draws ``s * eps`` of :mod:`eye_gym.noise`, overwritten by the played commands (in A,
     not an extra argument: numba's per-argument dispatch cost shows in a 1-eye step).
 
-    Returns the index of the first eye whose action is not finite (then nothing is stepped),
-    or -1."""
+    Returns the index ``i >= 0`` of the first eye whose action is not finite (then nothing is
+    stepped), ``-2 - i`` if eye ``i`` is the first whose integration diverged (its state is not
+    finite after the step: the plant's divergence rule, :func:`eye_gym.plant.plant.state_diverged`;
+    every eye is stepped), or -1."""
+    diverged = -1
     for i in range(A.shape[0]):
         if SKIP[i]:
             continue
@@ -136,6 +139,11 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
             played_command(u, w[W_UH:W_UH + 6], up, u_max)
         for _ in range(n_ms):
             step(P, integ, nsub, s, up)
+        if diverged < 0:
+            for j in range(7):
+                if not math.isfinite(s[j]):
+                    diverged = i
+                    break
         tensions(P, s, up, w[W_INFO + I_TEN:W_INFO + I_TEN + 6])
         it = W_INFO + I_TAU
         w[it], w[it + 1], w[it + 2] = elastic_torque(P, s[0], s[1], s[2], s[3], up)
@@ -178,7 +186,24 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
             w[W_UPREV + m] = u[m]
             w[W_APREV + m] = _clip(A[i, m], -1.0, 1.0)
         write_outputs(w, u, C, OBS[i])
-    return -1
+    return -1 if diverged < 0 else -2 - diverged
+
+
+def step_error(code: int, plant, actions: np.ndarray, batched: bool) -> Exception:
+    """The error of a failed :func:`env_step_kernel` call (``code`` != -1) of an env whose
+    actions were ``actions``: a ``ValueError`` naming the non-finite action, or the plant's
+    :class:`~eye_gym.plant.plant.IntegrationDivergedError` naming the eye and the parameters."""
+    from eye_gym.plant.plant import IntegrationDivergedError, divergence_hint
+
+    if code >= 0:
+        if batched:
+            return ValueError(f"actions of eye {code} contain NaN or inf: "
+                              f"{actions[code].tolist()}")
+        return ValueError(f"action contains NaN or inf: {actions.tolist()}")
+    eye = f" of eye {-2 - code}" if batched else ""
+    return IntegrationDivergedError(
+        f"step: the integration{eye} diverged (non-finite state); "
+        f"{divergence_hint(plant.params)}; the episode cannot go on: call reset()")
 
 
 @njit(cache=True, fastmath=FASTMATH)

@@ -10,6 +10,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from eye_gym.checks import holds_bool, integer_arg, real_array
 from eye_gym.envs import layout as L
 from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.bioeye import BioEyeEnv
@@ -19,12 +20,14 @@ AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
 """The autoreset modes of the native batched envs (this one and BioEyePlan-v0's)."""
 
 
-def check_vector_args(num_envs: Any, autoreset_mode: Any) -> tuple[int, AutoresetMode]:
-    """Validated ``(num_envs, autoreset_mode)`` of a native batched env.
+def check_vector_args(num_envs: Any, autoreset_mode: Any, max_episode_steps: Any = None
+                      ) -> tuple[int, AutoresetMode, int | None]:
+    """Validated ``(num_envs, autoreset_mode, max_episode_steps)`` of a native batched env.
 
     Raises:
-        ValueError: ``num_envs`` not an int >= 1, or an autoreset mode other than
-            :data:`AUTORESET_MODES`.
+        ValueError: ``num_envs`` not an int >= 1, an autoreset mode other than
+            :data:`AUTORESET_MODES`, or ``max_episode_steps`` not None or a whole number >= 1.
+        TypeError: ``max_episode_steps`` not a number.
     """
     if isinstance(num_envs, (bool, np.bool_)) or not isinstance(num_envs, (int, np.integer)) \
             or num_envs < 1:
@@ -37,7 +40,10 @@ def check_vector_args(num_envs: Any, autoreset_mode: Any) -> tuple[int, Autorese
         raise ValueError(
             f"autoreset_mode must be one of {[m.value for m in AUTORESET_MODES]} "
             f"(AutoresetMode.NEXT_STEP or SAME_STEP), got {autoreset_mode!r}")
-    return int(num_envs), mode
+    if max_episode_steps is not None:
+        max_episode_steps = integer_arg("max_episode_steps", max_episode_steps,
+                                        ">= 1 (steps; or None: no truncation)", lambda n: n >= 1)
+    return int(num_envs), mode, max_episode_steps
 
 
 def vector_seeds(seed: Any, n: int) -> list[int | None]:
@@ -68,16 +74,21 @@ def per_eye_goals(rows, opts: dict, n: int) -> list | None:
     every eye, else None (each eye draws its own).
 
     Raises:
-        ValueError: not one goal per eye, or a goal outside the oculomotor range.
+        TypeError: ``goals`` not real numbers.
+        ValueError: ``goals`` not of shape (n, 2) (one (azimuth_deg, elevation_deg) per eye),
+            a goal outside the oculomotor range, or both ``goal`` and ``goals``.
     """
     goals = opts.pop("goals", None)
-    if goals is not None:
-        if len(goals) != n:
-            raise ValueError(f"options['goals'] needs one goal per eye ({n}), got {len(goals)}")
-        return [check_in_range(g, rows.oculomotor_range_deg, f"options['goals'][{i}]")
-                for i, g in enumerate(goals)]
-    return None if opts.get("goal") is None else [opts["goal"]] * n
-
+    if goals is None:
+        return None if opts.get("goal") is None else [opts["goal"]] * n
+    if opts.get("goal") is not None:
+        raise ValueError("options take 'goal' (every eye) or 'goals' (one per eye), not both")
+    allowed = f"one (azimuth_deg, elevation_deg) per eye, shape ({n}, 2)"
+    g = real_array(goals, "options['goals']", allowed)
+    if g.shape != (n, 2):
+        raise ValueError(f"options['goals'] must be {allowed}; got shape {g.shape}: {goals!r}")
+    return [check_in_range(gi, rows.oculomotor_range_deg, f"options['goals'][{i}]")
+            for i, gi in enumerate(g)]
 
 
 class BioEyeVectorEnv(VectorEnv):
@@ -88,21 +99,34 @@ class BioEyeVectorEnv(VectorEnv):
 
     ``autoreset_mode`` (``metadata["autoreset_mode"]``) follows ``SyncVectorEnv``:
 
-    - ``AutoresetMode.NEXT_STEP`` (default): the step after a termination resets that eye and
-      returns its first observation with reward 0 (the action is ignored).
-    - ``AutoresetMode.SAME_STEP``: an eye that terminates is reset in the same call; ``step``
-      returns ``terminated=True``, the finished episode's last reward and the new episode's
-      first observation, with ``infos["final_obs"]`` ((N, 21) float32, valid where
-      ``infos["_final_obs"]``) and ``infos["final_info"]`` (the finished episodes' per-eye info
-      arrays, masked by ``infos["_final_info"]``); the eye's other infos are the reset's.
+    - ``AutoresetMode.NEXT_STEP`` (default): the step after a termination (or truncation)
+      resets that eye and returns its first observation with reward 0 (the action is ignored).
+    - ``AutoresetMode.SAME_STEP``: an eye that terminates (or is truncated) is reset in the same
+      call; ``step`` returns ``terminated=True`` (``truncated=True``), the finished episode's
+      last reward and the new episode's first observation, with ``infos["final_obs"]``
+      ((N, 21) float32, valid where ``infos["_final_obs"]``) and ``infos["final_info"]`` (the
+      finished episodes' per-eye info arrays, masked by ``infos["_final_info"]``); the eye's
+      other infos are the reset's.
 
     ``reset(seed=...)`` takes an int (eye ``i`` gets ``seed + i``), a list of N ints or Nones,
     or None (the generators go on). ``reset(options=...)`` takes the single env's options
     (validated alike), applied to every eye, or ``{"goals": [(az, el), ...]}`` with one goal per
-    eye; they apply to that reset only: autoresets draw new goals and use ``start_mode``, as
-    ``SyncVectorEnv`` of single envs does. Every start mode, "chain" included, and the
-    fallback of invalid drawn or carried starts are the single env's
-    (:class:`eye_gym.envs.episode.EyeRows`, the one reset path).
+    eye (shape (N, 2); not together with ``"goal"``); they apply to that reset only: autoresets
+    draw new goals and use ``start_mode``, as ``SyncVectorEnv`` of single envs does. Every start
+    mode, "chain" included, and the fallback of invalid drawn or carried starts are the single
+    env's (:class:`eye_gym.envs.episode.EyeRows`, the one reset path).
+
+    ``max_episode_steps`` (None: no truncation) truncates an eye's episode after that many
+    steps as Gymnasium's ``TimeLimit`` does on each sub-env of ``SyncVectorEnv`` (what
+    ``gymnasium.make_vec(..., vectorization_mode="sync", max_episode_steps=n)`` builds; with
+    ``"vector_entry_point"`` make_vec passes it here): ``truncated`` is True at the n-th step
+    of an episode (``terminated`` too if it also ends there), and the eye is autoreset as after
+    a termination (a "continuous"/"chain" start then begins where the eye was truncated).
+
+    A step whose integration diverges (a non-finite state, which the constructor's stability
+    check of the plant parameters did not foresee) raises the plant's
+    :class:`~eye_gym.plant.plant.IntegrationDivergedError` naming the eye; ``reset()`` then
+    starts over.
 
     ``infos`` holds the single env's keys as per-eye arrays, each with its ``_key`` mask:
     ``saccade_end_ms`` (NaN where the saccade has not ended, masked by ``saccade_ended``),
@@ -115,8 +139,9 @@ class BioEyeVectorEnv(VectorEnv):
 
     def __init__(self, num_envs: int = 1,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 **kwargs: Any) -> None:
-        num_envs, mode = check_vector_args(num_envs, autoreset_mode)
+                 max_episode_steps: int | None = None, **kwargs: Any) -> None:
+        num_envs, mode, self.max_episode_steps = check_vector_args(num_envs, autoreset_mode,
+                                                                   max_episode_steps)
         self.autoreset_mode = mode
         self.metadata = dict(type(self).metadata, autoreset_mode=mode)
         render_mode = kwargs.pop("render_mode", None)
@@ -165,9 +190,9 @@ class BioEyeVectorEnv(VectorEnv):
         a = np.asarray(actions)
         if a.shape != (self.num_envs, 6):
             raise ValueError(f"actions must have shape ({self.num_envs}, 6), got {a.shape}")
-        if a.dtype.kind not in "biuf":
-            raise TypeError(f"actions must be real numbers (float32 in [-1, 1]), got dtype "
-                            f"{a.dtype}")
+        if a.dtype.kind not in "iuf" or (a is not actions and holds_bool(actions)):
+            raise TypeError(f"actions must be real numbers (float32 in [-1, 1], not bools), "
+                            f"got dtype {a.dtype}")
         self._A[:, :6] = a
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         # next-step: eyes that terminated last step are reset now instead of stepped
@@ -178,12 +203,20 @@ class BioEyeVectorEnv(VectorEnv):
         bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
                                  self.n_ms, self.u_max, self.cost_vector, self._A, self._WS,
                                  self._OBS, self._DONE, resetting)
-        if bad >= 0:
-            raise ValueError(f"actions of eye {bad} contain NaN or inf: {a[bad].tolist()}")
+        if bad != -1:
+            raise EK.step_error(bad, self.plant, a, batched=True)
         rew = self._WS[:, EK.W_REW:EK.W_REW + 4].copy()
         terminated = self._DONE.copy()
         if not same_step:
             terminated[resetting] = False
+        if self.max_episode_steps is None:
+            truncated = np.zeros(self.num_envs, np.bool_)
+            over = terminated
+        else:  # TimeLimit: the elapsed steps of the episode are the kernel's sample count
+            truncated = self._WS[:, EK.W_N] >= self.max_episode_steps
+            if not same_step:
+                truncated[resetting] = False
+            over = terminated | truncated
         rewards = rew[:, 0] + rew[:, 1] + rew[:, 2] + rew[:, 3]
         ended = None
         if terminated.any():
@@ -192,25 +225,24 @@ class BioEyeVectorEnv(VectorEnv):
             ended = (terminated.copy(), err, ok)
         final = None
         if same_step:
-            if terminated.any():
+            if over.any():
                 final_obs = np.zeros_like(self._OBS)
-                final_obs[terminated] = self._OBS[terminated]
-                final = (final_obs, self._infos(rew.copy(), mask=terminated, ended=ended))
+                final_obs[over] = self._OBS[over]
+                final = (final_obs, self._infos(rew.copy(), mask=over, ended=ended))
                 ended = None
-            resetting = terminated
+            resetting = over
         for i in np.flatnonzero(resetting):  # autoreset: no options, as SyncVectorEnv
             self.rows.reset(i, self._rngs[i])
             rew[i] = 0.0
             self._DONE[i] = False
         if not same_step:
             rewards[resetting] = 0.0
-            self._needs_reset = terminated.copy()
+            self._needs_reset = over.copy()
         infos = self._infos(rew, ended=ended, reset=resetting)
         if final is not None:
-            infos["final_obs"], infos["_final_obs"] = final[0], terminated.copy()
-            infos["final_info"], infos["_final_info"] = final[1], terminated.copy()
-        return (self._OBS.copy(), rewards, terminated, np.zeros(self.num_envs, np.bool_),
-                infos)
+            infos["final_obs"], infos["_final_obs"] = final[0], over.copy()
+            infos["final_info"], infos["_final_info"] = final[1], over.copy()
+        return self._OBS.copy(), rewards, terminated, truncated, infos
 
     def _infos(self, rew: np.ndarray, mask: np.ndarray | None = None, ended: tuple | None = None,
                reset: np.ndarray | None = None) -> dict:
