@@ -89,3 +89,14 @@ def real_array(value: Any, what: str, allowed: str) -> np.ndarray:
 def real_vector(value: Any, what: str, allowed: str) -> np.ndarray:
     """:func:`real_array`, flattened."""
     return real_array(value, what, allowed).ravel()
+
+
+def check_seed(seed: Any) -> None:
+    """Raise unless ``seed`` is None or an int >= 0 (Python or numpy; not a bool: Gymnasium's
+    seeding would take ``True`` as seed 1)."""
+    if seed is None:
+        return
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be an int >= 0 or None, got {seed!r}")
+    if seed < 0:
+        raise ValueError(f"seed must be an int >= 0 or None, got {seed!r}")

@@ -513,3 +513,14 @@ def test_bad_per_eye_goals_say_what_shape_is_expected(options, exc, match):
             venv.reset(seed=0, options=options)
         obs, _ = venv.reset(options={"goals": np.array([[0.0, 5.0], [5.0, 0.0]])})
         np.testing.assert_array_equal(venv.goal_azel, [[0.0, 5.0], [5.0, 0.0]])
+
+
+@pytest.mark.parametrize("seed, exc", [(True, TypeError), (np.True_, TypeError), (1.5, TypeError),
+                                       ("3", TypeError), (-1, ValueError)])
+def test_bad_seeds_are_named(seed, exc):
+    """A bool seed was taken as seed 1 (Gymnasium's seeding checks ``isinstance(seed, int)``)."""
+    for env in (BioEyeEnv(), BioEyePlanEnv()):
+        with pytest.raises(exc, match="seed must be an int >= 0 or None"):
+            env.reset(seed=seed)
+    with pytest.raises((TypeError, ValueError), match="seed"):
+        BioEyeVectorEnv(2).reset(seed=seed)

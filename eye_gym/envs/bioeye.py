@@ -10,7 +10,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from eye_gym import rotations as rot
-from eye_gym.checks import holds_bool, real_arg
+from eye_gym.checks import check_seed, holds_bool, real_arg
 from eye_gym.cost import CostParams, get_cost
 from eye_gym.envs import layout as L
 from eye_gym.envs import step_kernel as EK
@@ -166,7 +166,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     ## Arguments
     Each is validated here; a bad value is a ``ValueError`` (``TypeError`` for a wrong type,
     e.g. a bool or a string for a number) naming the argument, the value and what is allowed.
-    Goals, starts and actions are real numbers too: bools there are a ``TypeError``.
+    Goals, starts, actions and seeds are numbers too: bools there are a ``TypeError``.
 
     | argument | default | description |
     |---|---|---|
@@ -348,6 +348,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
 
     # -- Gymnasium API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        check_seed(seed)
         super().reset(seed=seed)
         opts = self.rows.check_options(options)
         self.rows.reset(0, self.np_random, opts.get("start"), opts.get("goal"))

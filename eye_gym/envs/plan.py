@@ -12,7 +12,7 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from eye_gym import rotations as rot
-from eye_gym.checks import holds_bool, real_arg, real_vector
+from eye_gym.checks import check_seed, holds_bool, real_arg, real_vector
 from eye_gym.cost import REWARD_TERMS
 from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.bioeye import BioEyeEnv, command_to_action
@@ -387,6 +387,7 @@ class BioEyePlanEnv(gym.Env, EzPickle):
 
     # -- Gymnasium API -----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        check_seed(seed)
         super().reset(seed=seed)
         opts = {} if options is None else dict(options) if isinstance(options, dict) else options
         if isinstance(opts, dict):  # anything else: BioEye's reset raises the TypeError
