@@ -294,7 +294,8 @@ class BioEyePlanEnv(gym.Env, EzPickle):
     env), so the batched env with the same seeds reproduces it.
 
     ## Episode End
-    Every episode terminates after its one step (there is no truncation).
+    Every episode terminates after its one step; the env does not truncate (a ``TimeLimit`` of 1
+    step, or ``make_vec(..., max_episode_steps=1)``, also reports it truncated).
 
     ## Arguments
     The plan arguments below; every other keyword is a :class:`~eye_gym.envs.BioEyeEnv`
