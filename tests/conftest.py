@@ -27,3 +27,52 @@ def load_case(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     T = CASE_ROWS[n]
     assert U.shape == (T, 6) and ref.shape == conv.shape == (T, 7), (U.shape, ref.shape)
     return U, ref, conv
+
+
+EPS = float(np.finfo(np.float64).eps)
+"""2.2e-16: the spacing of float64 numbers at 1. Rounding tolerances in the tests are written as
+(number of roundings) x EPS x (magnitude of the values involved), derived from the arithmetic of
+both sides, never from one machine's measured deviation: that differs between CPUs (AVX2 vs
+AVX-512 kernels of numpy and OpenBLAS, numba's target CPU and its FMA contraction, BLAS threads).
+Exact equality is kept only where the same code computes both sides on one machine."""
+
+Q_NORMALISE = 4 * EPS
+"""Change of a unit quaternion's components by one more normalisation (the envs' and
+quat_canonical's q / |q|): its norm (4 squares, 3 sums, a root: 3 half-ulps) is off 1 by that
+and by the input's own normalisation error, and the division adds half an ulp."""
+
+
+def return_rtol(n_steps: int) -> float:
+    """Relative difference of an episode's return (the env's rewards summed) and -J of
+    episode_cost or of a planner's cost on the same trajectory: the return is a running sum of
+    n rewards of one sign (n roundings), J sums the same per-sample terms in another order, and
+    the env's duration rewards are differences of J_D (each within 3 roundings of J_D <= 1)
+    that telescope to J_D(T): 4 n EPS in all (1.8e-14 at 20 steps)."""
+    return 4 * n_steps * EPS
+
+
+def tension_rounding(params, u_max: float = 4.0) -> float:
+    """Rounding bound (N) of one cable tension, or of the difference of two computations of it
+    (numpy, or the compiled kernel in another context with other FMA contractions).
+
+    A tension is k (length + extra length + r u - l0) / l0: a difference of lengths, the cable's
+    own from a rotation matrix, a difference of points and a square root (about 16 roundings of
+    half an ulp, i.e. 8 EPS, of the sum of those lengths, < 0.5 m for the defaults), scaled by
+    k / l0 (<= 146 N/m): 1.3e-13 N, where the tension itself is about 6 N.
+    """
+    p = params
+    lengths = (np.linalg.norm(p.head_points, axis=1).max()
+               + np.linalg.norm(p.eye_points, axis=1).max() + p.extra_length.max()
+               + p.spindle_radius * u_max + p.rest_length.max())
+    return float(8 * EPS * lengths * p.cable_k / p.rest_length.min())
+
+
+def torque_rounding(params, tension: np.ndarray) -> float:
+    """Rounding bound (N m) of a net elastic torque that vanishes (an equilibrium's residual),
+    or of the difference of two computations of the same torque: each of the six terms
+    e x (f d / |d|) carries its tension's rounding (:func:`tension_rounding`) times the lever
+    |e| (4 cm), and 16 EPS of |e| f for the directions, the cross products, the sum and a
+    backward-stable solve of the equilibrium (3.6e-14 N m at 6.5 N tensions)."""
+    e = float(np.linalg.norm(params.eye_points, axis=1).max())
+    f = np.abs(np.asarray(tension, float))
+    return float(e * (len(f) * tension_rounding(params) + 16 * EPS * f.sum()))

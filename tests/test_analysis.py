@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import EPS
 
 from eye_gym import rotations as rot
 from eye_gym.analysis.listing import fit_listing_plane, torsion_table
@@ -38,34 +39,61 @@ def fixed_axis_saccade(goal_azel, duration_ms=60.0, n_after=20, dt=DT):
     return quat, omega
 
 
+def straightness_tol(n: int) -> float:
+    """Deviation from +1 of the correlation (np.corrcoef) of two proportional profiles of n
+    samples: its covariance and two variances are sums of n same-sign products (each within
+    n EPS relative), the square root and the division add 2 roundings; the data's own rounding
+    (v_z = k v_y only to a few ulps) enters 1 - rho to second order only."""
+    return 2 * (n + 2) * EPS
+
+
+def lstsq_error_bound(X: np.ndarray, x: np.ndarray, dy: np.ndarray) -> float:
+    """First-order bound on |x_computed - x| (2-norm) of the least-squares solve of X x = y
+    for data y on the model up to the rounding dy: a backward-stable solver (LAPACK's SVD,
+    behind np.linalg.lstsq and np.polyfit) solves a problem whose matrix is off by at most
+    m n EPS |X|; both perturbations reach x through the pseudo-inverse, 1 / sigma_min(X)."""
+    m, n = X.shape
+    sv = np.linalg.svd(X, compute_uv=False)
+    return float((np.linalg.norm(dy) + m * n * EPS * sv[0] * np.linalg.norm(x)) / sv[-1])
+
+
 def test_straight_oblique_saccade_known_answers():
     goal = (15.0, 10.0)
     quat, omega = fixed_axis_saccade(goal)
     m = saccade_metrics((1, 0, 0, 0), quat, omega, goal, DT, CostParams())
     assert m["oblique"]
-    # measured values in the comments; "exact" = measured 0
-    assert m["straightness"] == 1.0  # exact
+    # measured values in the comments
+    # measured 1 - 2.2e-16 (AVX2 and generic numba) or 1.0 (AVX-512): BLAS sums in corrcoef
+    assert m["straightness"] == pytest.approx(1.0, abs=straightness_tol(m["T"]))
     amp = float(rot.angle_between_deg(np.array([1.0, 0, 0]), rot.azel_to_gaze(*goal)))
-    assert m["target_amplitude_deg"] == amp  # exact
-    assert m["final_error_deg"] == pytest.approx(0.0, abs=1.1e-14)  # measured 3.6e-15 deg
+    # exact: the same function on the same two vectors (the start gaze is exactly (1, 0, 0))
+    assert m["target_amplitude_deg"] == amp
+    # the last gaze (listing_rotvec -> axis-angle -> quaternion -> gaze) against azel_to_gaze:
+    # about 32 roundings of unit-size values in all, an angle of up to 32 EPS rad;
+    # measured 3.6e-15 deg
+    assert m["final_error_deg"] == pytest.approx(0.0, abs=np.degrees(32 * EPS))
     # the end sample is the cost module's rule
     T = saccade_end(np.linalg.norm(omega, axis=1), DT, CostParams())
     assert m["T"] == T and m["duration_ms"] == T * DT
     assert m["ended"]
-    # symmetric profile: peak at mid-saccade
-    assert m["accel_time_ms"] == 30.0  # exact
+    # symmetric profile: peak at mid-saccade (sample 10 of 3 ms; its neighbours are slower by
+    # far more than rounding)
+    assert m["accel_time_ms"] == 30.0
+    # exact: the same norm of the same rows, times the same constant 180 / pi
     assert m["peak_velocity_deg_s"] == np.degrees(np.max(np.linalg.norm(omega[:T], axis=1)))
-    assert m["torsion_max_deg"] == 0.0  # exact
+    # exact: the Listing goal's r_x is 0, so every quaternion's x component is 0 * sin(.)
+    assert m["torsion_max_deg"] == 0.0
     # the 10% rule ends before the goal is reached: error small (measured 0.0208 deg)
     assert 0 < m["abs_error_deg"] < 0.062
-    assert m["rel_error"] == m["abs_error_deg"] / amp  # exact
+    assert m["rel_error"] == m["abs_error_deg"] / amp  # exact: the metric's own division
 
 
 def test_straightness_sign_and_cardinal():
     # down-left: both components negative, still a straight saccade
     quat, omega = fixed_axis_saccade((-12.0, -12.0))
     m = saccade_metrics((1, 0, 0, 0), quat, omega, (-12.0, -12.0), DT)
-    assert m["straightness"] == 1.0  # exact
+    # measured 1 - 1.1e-16 (AVX2) or 1.0 (AVX-512)
+    assert m["straightness"] == pytest.approx(1.0, abs=straightness_tol(m["T"]))
     quat, omega = fixed_axis_saccade((20.0, 0.0))
     m = saccade_metrics((1, 0, 0, 0), quat, omega, (20.0, 0.0), DT)
     assert not m["oblique"] and np.isnan(m["straightness"])
@@ -93,21 +121,31 @@ def test_listing_plane_fit_recovers_tilt_and_rotation():
     ry, rz = rng.uniform(-0.25, 0.25, (2, 500))
     r = np.column_stack([a * ry + b * rz + c, ry, rz])
     fit = fit_listing_plane(r)
-    # tolerances 3x the measured rounding errors in the comments (exact = measured 0)
-    assert fit.a == a  # exact
-    assert fit.b == pytest.approx(b, abs=4.2e-17)  # 1.4e-17
-    assert fit.c == pytest.approx(c, abs=1.9e-17)  # 6.3e-18
-    assert fit.rotation_z_deg == 2.0  # exact
-    assert fit.rms_deg == pytest.approx(0.0, abs=2.3e-15)  # 7.5e-16 deg
-    # the rotation maps the plane normal onto x and the data onto r_x = 0
-    np.testing.assert_allclose(fit.rotation_matrix() @ fit.normal, [1, 0, 0], atol=6.7e-16,
-                               rtol=0)  # 2.2e-16
-    np.testing.assert_allclose(fit.to_listing(r)[:, 0], 0.0, atol=4.2e-17)  # 1.4e-17
-    np.testing.assert_allclose(fit.torsion_deg(r), 0.0, atol=3.7e-15)  # 1.2e-15 deg
-    # pure z rotation: the y angle is zero
+    # r_x is a * ry + b * rz + c to 4 roundings of the terms' magnitudes
+    X = np.column_stack([ry, rz, np.ones_like(ry)])
+    dy = 4 * EPS * (np.abs(a * ry) + np.abs(b * rz) + abs(c))
+    err = lstsq_error_bound(X, np.array([a, b, c]), dy)  # 1.4e-13
+    # measured 0 (a; 1.4e-17 with SSE-only numpy), 1.4e-17 (b), 6.3e-18 (c)
+    assert abs(fit.a - a) <= err and abs(fit.b - b) <= err and abs(fit.c - c) <= err
+    # atan (slope 1 / (1 + a^2)) and degrees: measured 0 deg
+    assert fit.rotation_z_deg == pytest.approx(2.0, abs=np.degrees(err + 4 * EPS))
+    # a residual is r_x's rounding, X's row (|.|_1 <= 1.5) times the coefficients' error and
+    # the rounding of that product; measured RMS 7.5e-16 deg
+    resid_max = 8 * EPS * np.abs(r[:, 0]).max() + 1.5 * err
+    assert fit.rms_deg == pytest.approx(0.0, abs=np.degrees(2 * resid_max))
+    # the rotation maps the plane normal onto x (3x3 products of cosines and sines of the
+    # fitted angles: about 8 roundings of unit-size values; measured 2.2e-16) and the data
+    # onto r_x = 0 (measured 1.4e-17), so their torsion is 0 (measured 1.2e-15 deg)
+    np.testing.assert_allclose(fit.rotation_matrix() @ fit.normal, [1, 0, 0], atol=8 * EPS,
+                               rtol=0)
+    np.testing.assert_allclose(fit.to_listing(r)[:, 0], 0.0,
+                               atol=resid_max + 8 * EPS * 0.55)  # |r|_1 <= 0.55
+    np.testing.assert_allclose(fit.torsion_deg(r), 0.0, atol=np.degrees(2 * resid_max))
+    # pure z rotation: the y angle is zero (measured 6.6e-16 deg; z angle 8.9e-16 deg off)
     fz = fit_listing_plane(np.column_stack([a * ry, ry, rz]))
-    assert fz.rotation_y_deg == pytest.approx(0.0, abs=2e-15)  # 6.6e-16 deg
-    assert fz.rotation_z_deg == pytest.approx(2.0, abs=2.7e-15)  # 8.9e-16 deg
+    err_z = lstsq_error_bound(X, np.array([a, 0.0, 0.0]), 2 * EPS * np.abs(a * ry))
+    assert fz.rotation_y_deg == pytest.approx(0.0, abs=np.degrees(err_z + 4 * EPS))
+    assert fz.rotation_z_deg == pytest.approx(2.0, abs=np.degrees(err_z + 4 * EPS))
 
 
 def test_planar_set_has_zero_torsion_std_and_noise_is_measured():
@@ -118,28 +156,46 @@ def test_planar_set_has_zero_torsion_std_and_noise_is_measured():
     assert fit.a == 0.0 and fit.b == 0.0  # exact
     rows = torsion_table([fit.torsion_deg(r) for r in r_all], amps)
     assert [r["n_saccades"] for r in rows] == [1, 1, 2, 0]
+    # exact: every r_x is 0 (see above), so the fit, the torsions and their std are sums and
+    # products of exact zeros
     for row in rows[:3]:
-        assert row["std_deg"] == 0.0 and row["max_deg"] == 0.0  # exact
+        assert row["std_deg"] == 0.0 and row["max_deg"] == 0.0
     # add a known torsion of +/- 1 deg to one saccade: its bin shows it, the others do not
     r_noisy = [r.copy() for r in r_all]
     tor = np.tan(np.radians(1.0) / 2) * np.where(np.arange(len(r_noisy[0])) % 2, 1, -1)
     r_noisy[0][:, 0] = tor
     rows = torsion_table([rot.rotvec_to_deg(r[:, 0]) for r in r_noisy], amps)
-    assert rows[0]["std_deg"] == 1.0 and rows[0]["max_deg"] == 1.0  # exact
-    assert rows[1]["std_deg"] == 0.0  # exact
+    # radians, tan, arctan and degrees (libm or numpy's SIMD kernels): a few ulps of 1 deg,
+    # and the std of +/- that value adds the mean's and the root's roundings; measured exact
+    assert rows[0]["max_deg"] == pytest.approx(1.0, abs=8 * EPS)
+    assert rows[0]["std_deg"] == pytest.approx(1.0, abs=(len(tor) + 8) * EPS)
+    assert rows[1]["std_deg"] == 0.0  # exact: zeros
 
 
 def test_main_sequence_fits_recover_known_parameters():
     A = np.linspace(3, 32, 15)
-    d = fit_duration(A, 2.5 * A + 20.0)
-    # measured: a exact, b 7.1e-15 ms off, R^2 exact
-    assert d["a_ms_per_deg"] == 2.5 and d["b_ms"] == pytest.approx(20.0, abs=2.2e-14)
-    assert d["r2"] == 1.0
+    D = 2.5 * A + 20.0
+    d = fit_duration(A, D)
+    # polyfit is a least-squares solve: its error bound (5.9e-12 here), data exact to 2
+    # roundings; measured a 0 or 4.4e-16 (AVX2) off, b 7.1e-15 ms off
+    err = lstsq_error_bound(np.vander(A, 2), np.array([2.5, 20.0]), 2 * EPS * D)
+    assert d["a_ms_per_deg"] == pytest.approx(2.5, abs=err)
+    assert d["b_ms"] == pytest.approx(20.0, abs=err)
+    # 1 - R^2 = SS_res / SS_tot <= m (err (1 + max A))^2 / SS_tot ~ 1e-25, far below an ulp
+    # of 1: R^2 is 1 to the rounding of the subtraction (measured exact)
+    assert d["r2"] == pytest.approx(1.0, abs=EPS)
     V = 550.0 * (1 - np.exp(-A / 8.0))
     v = fit_peak_velocity(A, V)
-    assert v["eta_deg_s"] == pytest.approx(550.0, rel=6.2e-16)  # measured 2.1e-16
-    assert v["c_deg"] == pytest.approx(8.0, rel=6.7e-16)  # measured 2.2e-16
-    assert v["r2"] == 1.0  # exact
+    # curve_fit converges quadratically on this zero-residual problem, to its rounding floor:
+    # the pseudo-inverse of the Jacobian (d V / d (eta, c)) times the rounding of the data and
+    # of the model at the solution (exp and 3 more operations each: 2 x 4 EPS |V|): 1.7e-12;
+    # measured rel 2.1e-16 (eta), 2.2e-16 (c)
+    e = np.exp(-A / 8.0)
+    Jac = np.column_stack([1.0 - e, -550.0 * A / 64.0 * e])
+    err_v = 2 * np.linalg.norm(4 * EPS * V) / np.linalg.svd(Jac, compute_uv=False)[-1]
+    assert v["eta_deg_s"] == pytest.approx(550.0, abs=err_v)
+    assert v["c_deg"] == pytest.approx(8.0, abs=err_v)
+    assert v["r2"] == pytest.approx(1.0, abs=EPS)  # as above; measured exact
     few = fit_peak_velocity([5.0, 10.0], [100.0, 200.0])
     assert np.isnan(few["eta_deg_s"]) and "error" in few
 
@@ -149,9 +205,11 @@ def test_vpk_d_slope():
     D = 2.2 * A + 21
     V = 2 * A / (D * 1e-3)  # triangular profile: Vpk D = 2 A
     vd = fit_vpk_d(A, V, D)
-    # measured: slope 1.1e-15 off, offset 1.05e-14 deg
-    assert vd["slope"] == pytest.approx(2.0, abs=3.3e-15)
-    assert vd["offset_deg"] == pytest.approx(0.0, abs=3.2e-14)
+    # Vpk D = 2 A to the 6 roundings of V, D and their product; polyfit's lstsq error bound
+    # (4.5e-13); measured: slope 1.1e-15 off, offset 1.05e-14 deg
+    err = lstsq_error_bound(np.vander(A, 2), np.array([2.0, 0.0]), 6 * EPS * 2 * A)
+    assert vd["slope"] == pytest.approx(2.0, abs=err)
+    assert vd["offset_deg"] == pytest.approx(0.0, abs=err)
 
 
 def test_pulse_step_pairing_on_synthetic_command():
@@ -168,12 +226,15 @@ def test_pulse_step_pairing_on_synthetic_command():
     assert roles == {"IR": "held", "MR": "antagonist", "SR": "held", "LR": "agonist",
                      "IO": "held", "SO": "held"}
     lr = p[3]
-    # measured: pulse and step within 2.2e-16 rad, ratio 4.4e-15, the rest exact
-    assert lr["pulse_rad"] == pytest.approx(0.8, abs=6.7e-16)
-    assert lr["step_rad"] == pytest.approx(0.2, abs=6.7e-16)
-    assert lr["pulse_duration_ms"] == Tp * DT
-    assert lr["pulse_over_saccade_duration"] == Tp / 15
-    assert lr["pulse_over_step"] == pytest.approx(4.0, abs=1.4e-14)
+    # pulse and step: one rounding of u_hold + 0.8 (|.| < 3 rad, half an ulp: 1.5 EPS) and an
+    # exact subtraction (Sterbenz); their ratio adds their relative errors and one rounding;
+    # measured: pulse and step within 2.2e-16 rad, ratio 4.4e-15
+    assert lr["pulse_rad"] == pytest.approx(0.8, abs=1.5 * EPS)
+    assert lr["step_rad"] == pytest.approx(0.2, abs=1.5 * EPS)
+    assert lr["pulse_duration_ms"] == Tp * DT  # exact: whole samples
+    assert lr["pulse_over_saccade_duration"] == Tp / 15  # exact: the same division
+    assert lr["pulse_over_step"] == pytest.approx(
+        4.0, abs=4.0 * (1.5 * EPS / 0.8 + 1.5 * EPS / 0.2 + EPS))
     rows = pairing_by_direction([0.0, 2.0], [p, p])
     assert len(rows) == 1 and rows[0]["direction"] == "R"
     assert rows[0]["agonists"] == "LR" and rows[0]["antagonists"] == "MR"
@@ -184,8 +245,9 @@ def test_pulse_step_pairing_on_synthetic_command():
 def test_pulling_directions_horizontal_recti():
     pd = pulling_directions()
     d = pd["directions"]
-    # measured: exact alone, 1.1e-16 (1 ulp) when run after the other test files
-    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, rtol=0, atol=3.3e-16)
+    # a normalised vector's norm: the normalisation's norm (4 squares, 3 sums, a root: 3 EPS),
+    # its division (1 EPS / 2) and this norm again; measured exact, 1.1e-16 after other files
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1.0, rtol=0, atol=8 * EPS)
     # LR turns the eye rightward (negative z), MR leftward (positive z): mostly horizontal
     # (measured z components -0.99979 and 0.99989)
     assert d[3, 2] < -0.9993 and d[1, 2] > 0.9996
@@ -235,8 +297,9 @@ def test_stratified_ci_covers_the_estimate_and_shrinks_with_agreeing_seeds():
     est, lo, hi = stratified_ci(noisy, base, "ratio")
     assert lo < est < hi and est == noisy.mean() / base.mean()
     est2, lo2, hi2 = stratified_ci(same, base, "ratio")
-    # paired: a constant ratio has no spread (measured width 4e-16)
-    assert est2 == pytest.approx(1.1) and hi2 - lo2 < 1e-12
+    # paired: a constant ratio has no spread; each resample's ratio of means is 1.1 to the
+    # rounding of two 72-term sums of positive values (2 x 72 EPS relative); measured 4e-16
+    assert est2 == pytest.approx(1.1, rel=150 * EPS) and hi2 - lo2 <= 2 * 1.1 * 150 * EPS
     e3, l3, h3 = stratified_ci(noisy, statistic="iqm")
     assert l3 < e3 < h3
     with pytest.raises(ValueError, match="J_ref"):

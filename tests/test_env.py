@@ -10,6 +10,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import EPS, Q_NORMALISE, return_rtol, tension_rounding, torque_rounding
 
 import eye_gym  # noqa: F401  (registers BioEye-v0)
 from eye_gym import rotations as rot
@@ -20,6 +21,7 @@ from eye_gym.envs.layout import OBSERVATION_STRUCTURE
 # The observation is float32: a float64 value rounded to it is off by at most half an ulp
 # (2**-24 relative); one ulp leaves room for one extra float64 rounding before the cast.
 F32_RTOL = 2.0**-23
+
 
 
 def run_episode(env, actions_fn, options=None, seed=None):
@@ -69,7 +71,8 @@ def test_reward_sum_equals_minus_cost(policy, start):
     total, rows, info = run_episode(env, fn, options={"goal": (15.0, 0.0)}, seed=3)
     terms = episode_cost(rows["rotvec"], rows["omega"], rows["motor_angles"], env.u_hold,
                          env.goal_rotvec, env.control_dt_ms, env.cost)
-    assert total == pytest.approx(-terms.J, rel=1.5e-15, abs=0)  # measured rel 5.2e-16
+    # measured rel 5.2e-16
+    assert total == pytest.approx(-terms.J, rel=return_rtol(len(rows["rotvec"])), abs=0)
     assert len(rows["rotvec"]) == terms.T + env.cost.window  # terminates at T + W
     assert info["saccade_end_ms"] == terms.T_ms
 
@@ -88,22 +91,29 @@ def test_zero_action_holds_the_eye_still():
         env = BioEyeEnv()
         _, rows, _ = run_episode(env, lambda k, o: np.zeros(6, np.float32),
                                  options={"start": start, "goal": (0.0, 10.0)}, seed=0)
-        np.testing.assert_allclose(rows["rotvec"], np.tile(rot.quat_to_rotvec(env.start_state.quat),
-                                                           (len(rows["rotvec"]), 1)),
-                                   rtol=0, atol=4e-17)  # measured 1.4e-17
+        # the dead zone holds the state (residual torque ~1e-16 N m): the env's q_vec / q_w
+        # and quat_to_rotvec (one more normalisation) of the start differ by rounding only,
+        # a few ulps of |r| <= 0.16; measured 1.4e-17
+        r0 = rot.quat_to_rotvec(env.start_state.quat)
+        np.testing.assert_allclose(rows["rotvec"], np.tile(r0, (len(rows["rotvec"]), 1)),
+                                   rtol=0, atol=(Q_NORMALISE + 2 * EPS) * np.abs(r0).max())
 
 
 def test_action_mapping_reaches_the_physical_range():
     env = BioEyeEnv()
     env.reset(seed=0)
-    # exact (measured deviation 0): the end points of the affine map are hit exactly
+    # exact by the arithmetic, with or without FMA: u_hold - u_hold = 0, u_hold + 0 = u_hold,
+    # and u_hold + fl(u_max - u_hold) lies within half an ulp of u_max (the subtraction's
+    # rounding), which rounds back to u_max
     np.testing.assert_array_equal(env.action_to_command(-np.ones(6)), 0.0)
     np.testing.assert_array_equal(env.action_to_command(np.ones(6)), env.u_max)
     np.testing.assert_array_equal(env.action_to_command(np.zeros(6)), env.u_hold)
     assert env.u_max >= 3.0  # the paper's data range [0, 3] rad is reachable
     u = np.array([0.0, 1.0, 2.5, 3.0, 0.3, 2.0])
-    np.testing.assert_allclose(env.action_to_command(env.command_to_action(u)), u,
-                               rtol=0, atol=1.6e-7)  # measured 5.3e-8 (the action is float32)
+    # the float32 action is within 2^-24 of itself relative, i.e. the command within
+    # 2^-24 |u - u_hold| (plus float64 rounding); measured 5.3e-8
+    np.testing.assert_allclose(env.action_to_command(env.command_to_action(u)), u, rtol=0,
+                               atol=2.0**-24 * np.abs(u - env.u_hold).max() + 8 * EPS * 4)
     np.testing.assert_array_equal(env.action_to_command(5 * np.ones(6)), env.u_max)  # clipped
 
 
@@ -144,10 +154,15 @@ def test_continuous_start_follows_the_last_end():
     run_episode(env, pulse_step, options={"goal": (15.0, 0.0)}, seed=0)
     end_q = env.state_vector[:4]
     env.reset(options={"goal": (0.0, 0.0)})
-    np.testing.assert_array_equal(env.start_state.quat, rot.quat_canonical(end_q))  # measured 0
-    # pretension re-solved there: zero action holds that orientation
-    torque = np.abs(env.plant.elastic_torque(env.start_state.quat, env.u_hold)).max()
-    assert torque < 7.5e-16  # measured 1.3e-16, 2.6e-16 on a cold numba cache
+    # the carried end, normalised (twice on this path: one more normalisation is not the
+    # identity in floating point); measured 0, 1.1e-16 with SSE-only numpy
+    np.testing.assert_allclose(env.start_state.quat, rot.quat_canonical(end_q), rtol=0,
+                               atol=Q_NORMALISE)
+    # pretension re-solved there: zero action holds that orientation (an equilibrium's
+    # rounding, 3.6e-14 N m); measured 1.3e-16, 2.6e-16 on a cold numba cache
+    q, u = env.start_state.quat, env.u_hold
+    torque = np.abs(env.plant.elastic_torque(q, u)).max()
+    assert torque < torque_rounding(env.plant.params, env.plant.tension(q, u))
 
 
 def test_fuzz_extreme_and_slack_commands_stay_finite():
@@ -274,14 +289,18 @@ def test_chain_start_carries_state_and_command():
     last_state = env.state_vector
     last_u = info["motor_angles"].copy()
     obs, _ = env.reset(options={"goal": (0.0, 10.0)})
-    np.testing.assert_array_equal(env.state_vector, last_state)  # velocity and torque included
+    # velocity and torque carried as they are, the quaternion normalised once more (measured
+    # exact, 2.2e-16 with SSE-only numpy)
+    np.testing.assert_array_equal(env.state_vector[4:], last_state[4:])
+    np.testing.assert_allclose(env.state_vector[:4], last_state[:4], rtol=0, atol=Q_NORMALISE)
     np.testing.assert_array_equal(env.u_hold, last_u)  # no pretension re-solved
     np.testing.assert_allclose(obs[3:6], np.clip(0.05 * last_state[4:7], -3, 3),
                                rtol=F32_RTOL)  # measured rel 4.7e-8
     total, rows, _ = run_episode(env, pulse_step, options={"goal": (0.0, 10.0)})
     terms = episode_cost(rows["rotvec"], rows["omega"], rows["motor_angles"], last_u,
                          env.goal_rotvec, env.control_dt_ms, env.cost)
-    assert total == -terms.J  # measured deviation 0
+    # measured rel 0 (AVX-512), 1.7e-16 (AVX2), 3.6e-16 (generic numba)
+    assert total == pytest.approx(-terms.J, rel=return_rtol(len(rows["rotvec"])), abs=0)
 
 
 @pytest.mark.parametrize("start_mode", ["zero", "random", "continuous", "chain", "mixture"])
@@ -380,8 +399,10 @@ def test_layout_is_the_docstring_table_the_bounds_and_what_the_kernel_writes():
     np.testing.assert_array_equal(info["quat"], s[:4])
     np.testing.assert_array_equal(info["omega"], s[4:7])
     np.testing.assert_array_equal(info["motor_angles"], env.action_to_command(a))
+    # the env's kernel and plant.tension (another compilation, other FMA contractions): a
+    # tension's rounding (1.3e-13 N); measured rel 3.3e-16 (2.3e-15 N)
     np.testing.assert_allclose(info["tension"], env.plant.tension(s[:4], info["motor_angles"]),
-                               rtol=9e-16)  # measured rel 3.3e-16
+                               rtol=0, atol=tension_rounding(env.plant.params))
     assert set(L.INFO) <= set(info)
 
 
@@ -396,8 +417,9 @@ def test_command_to_action_at_a_saturated_chain_pretension_is_finite():
     np.testing.assert_array_equal(a, np.zeros(6, np.float32))
     np.testing.assert_array_equal(env.action_to_command(a), env.u_hold)
     u = np.array([0.0, 1.0, 2.5, 3.0, 0.3, 2.0])
-    np.testing.assert_allclose(env.action_to_command(env.command_to_action(u)), u,
-                               rtol=0, atol=1.6e-7)  # measured 5.3e-8 (the action is float32)
+    # as in test_action_mapping_reaches_the_physical_range; measured 5.3e-8
+    np.testing.assert_allclose(env.action_to_command(env.command_to_action(u)), u, rtol=0,
+                               atol=2.0**-24 * np.abs(u - env.u_hold).max() + 8 * EPS * 4)
     env.step(a)  # does not raise
 
 
@@ -423,11 +445,15 @@ def test_carried_starts_fall_back_and_never_raise(start_mode):
             assert start_problem(end, env.oculomotor_range_deg) is not None or \
                 env.rows._solve(end) is None  # the carried end was not a valid start
             g_end, g0 = rot.gaze_direction(end), rot.gaze_direction(q)
+            # the fallback gaze passes offset_gaze, listing_quat, quat_canonical and
+            # gaze_direction: about 32 roundings of unit-size values, an angle of 32 EPS rad
+            # (measured 2.1e-14 deg), and a direction error of that over the tangent part's
+            # length sin(eccentricity) (measured 8.9e-16 rad)
             assert eccentricity_deg(g0) <= min(eccentricity_deg(g_end),
-                                               env.oculomotor_range_deg) + 6e-14  # measured 2.1e-14
+                                               env.oculomotor_range_deg) + np.degrees(32 * EPS)
             d_end = np.arctan2(g_end[2], -g_end[1])
             d0 = np.arctan2(g0[2], -g0[1])
-            assert abs(np.angle(np.exp(1j * (d_end - d0)))) < 2.5e-15  # measured 8.9e-16 rad
+            assert abs(np.angle(np.exp(1j * (d_end - d0)))) < 32 * EPS / np.hypot(g0[1], g0[2])
             np.testing.assert_array_equal(env.state_vector[4:], 0.0)  # at rest
         elif info["start_fallback"] == "" and start_mode == "chain":
             np.testing.assert_array_equal(env.start_state.quat, end)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import EPS, return_rtol, tension_rounding, torque_rounding
 
 from eye_gym import rotations as rot
 from eye_gym.agents.linear_qp import CondensedQP, LinearQPPolicy, solve_fixed_horizon
@@ -67,9 +68,9 @@ def test_default_reward_has_no_fixation_term():
     args = (rows["rotvec"], rows["omega"], rows["motor_angles"], env.u_hold, env.goal_rotvec,
             env.control_dt_ms, "default")
     a, b = episode_cost(*args), episode_cost(*args, tension=rows["tension"])
-    assert a == b and a.J_fixation == 0.0
+    assert a == b and a.J_fixation == 0.0  # exact: the same function, J_F skipped
     # measured rel <= 1.2e-16 (the order of the float sum)
-    assert -sum(r for r, _ in steps) == pytest.approx(a.J, rel=3.7e-16)
+    assert -sum(r for r, _ in steps) == pytest.approx(a.J, rel=return_rtol(len(steps)))
 
 
 def test_reward_is_minus_J_with_fixation():
@@ -85,16 +86,24 @@ def test_reward_is_minus_J_with_fixation():
     r_f = rec.rewards[:, 3]
     assert np.all(r_f[:T] == 0.0) and np.all(r_f[T:] < 0.0)
     tau = env.plant.elastic_torques(rec.quat, rec.commands)
-    # the env's own last torque (the same kernel, compiled in another context: FMA contraction)
-    assert np.abs(tau[-1] - rec.info["elastic_torque"]).max() < 2e-16  # measured 6.6e-17 N m
+    # the env's own last torque (the same kernel, compiled in another context: FMA
+    # contraction): two computations of one torque (3.6e-14 N m); measured 6.6e-17 N m
+    dtau = torque_rounding(env.plant.params, rec.tension[-1])
+    assert np.abs(tau[-1] - rec.info["elastic_torque"]).max() < dtau
     force = float(np.sum((rec.tension[T:T + W] - c.fixation_tension) ** 2))
     hold = c.fixation_torque_weight * float(np.sum(tau[T:T + W] ** 2))
     assert hold > 3.0 * force  # measured hold / force 9.0 (linear-qp's model error in torque)
     J_F = force + hold
-    # measured rel 3.9e-15 and 4.2e-15 (the env's torques, not bit-equal to the plant's here)
-    assert rec.cost["J_fixation"] == pytest.approx(J_F, rel=1.2e-14, abs=0)
-    assert -r_f.sum() == pytest.approx(c.lambda_fixation * J_F, rel=1.3e-14, abs=0)
-    assert rec.reward_sum == pytest.approx(-rec.J, rel=3.7e-16)  # measured rel <= 1.2e-16
+    # the env's torques are not bit-equal to the plant's here: w_tau 2 |tau| dtau per
+    # component and sample, and the sums' roundings (6 W + 4 terms of one sign);
+    # measured rel 3.9e-15 and 4.2e-15
+    J_F_tol = (2 * c.fixation_torque_weight * np.abs(tau[T:T + W]).sum() * dtau
+               + (6 * W + 4) * EPS * J_F)
+    assert rec.cost["J_fixation"] == pytest.approx(J_F, rel=0, abs=J_F_tol)
+    assert -r_f.sum() == pytest.approx(c.lambda_fixation * J_F, rel=0,
+                                       abs=c.lambda_fixation * (J_F_tol + W * EPS * J_F))
+    # measured rel <= 1.2e-16
+    assert rec.reward_sum == pytest.approx(-rec.J, rel=return_rtol(rec.n_steps))
     assert rec.weighted["fixation"] > 0.05  # measured 0.17: the term matters
     with pytest.raises(ValueError, match="tension"):
         episode_cost(rec.rotvec, rec.omega, rec.commands, rec.u_hold, rec.goal_rotvec, rec.dt_ms,
@@ -105,8 +114,9 @@ def test_reward_is_minus_J_with_fixation():
     force_only = episode_cost(rec.rotvec, rec.omega, rec.commands, rec.u_hold, rec.goal_rotvec,
                               rec.dt_ms, c.replace(fixation_torque_weight=0.0),
                               tension=rec.tension)
-    assert force_only.J_fixation == pytest.approx(force, rel=6.6e-16, abs=0)  # measured 2.1e-16
-    # the batched env shares the kernel: the same actions give the same rewards
+    # the same tensions summed in another order: 6 W + 2 roundings of one sign; measured 2.1e-16
+    assert force_only.J_fixation == pytest.approx(force, rel=(6 * W + 2) * EPS, abs=0)
+    # the batched env shares the kernel: the same actions give the same rewards (exact)
     venv = BioEyeVectorEnv(num_envs=2, cost="gaze-2d-fixation")
     venv.reset(seed=0, options={"goal": GOAL})
     acts = rec.actions
@@ -118,7 +128,8 @@ def test_reward_is_minus_J_with_fixation():
     # not a function of the recorded command): the return is still -J
     env_n = BioEyeEnv(cost="gaze-2d-fixation", motor_noise=0.39)
     rec_n = run_saccade(env_n, LinearQPPolicy(), GOAL, seed=0)
-    assert rec_n.reward_sum == pytest.approx(-rec_n.J, rel=3.7e-16, abs=0)  # measured rel 0
+    assert rec_n.reward_sum == pytest.approx(-rec_n.J, rel=return_rtol(rec_n.n_steps),
+                                             abs=0)  # measured rel 0
 
 
 def _terms(env, U, T, lam_f, tw, want, w_tau=None):
@@ -164,11 +175,24 @@ def test_adjoint_fixation_gradient():
         ja, _, jf, _, _ = _terms(env, U, T, c.lambda_fixation, c.torsion_weight, False)
         traj = env.plant.rollout(np.repeat(U, env.n_ms, axis=0), env.start_state.to_vector())
         i = np.arange(env.n_ms - 1, len(U) * env.n_ms, env.n_ms)
+        tau = env.plant.elastic_torques(traj.quat[i], U)
         terms = episode_cost(traj.rotvec[i], traj.omega[i], U, env.u_hold, env.goal_rotvec,
-                             env.control_dt_ms, c, T=T, tension=traj.tension[i],
-                             torque=env.plant.elastic_torques(traj.quat[i], U))
-        assert jf == pytest.approx(terms.J_fixation, rel=3.3e-16)  # measured rel 1.1e-16
-        assert ja == pytest.approx(terms.J_accuracy, rel=5.7e-16)  # measured rel <= 1.9e-16
+                             env.control_dt_ms, c, T=T, tension=traj.tension[i], torque=tau)
+        # the adjoint's states are the plant's (kernels.step), its tensions, torques and rotation
+        # vectors its own: per window sample 2 |f - f_0| and 2 w_tau |tau| times their
+        # rounding, 8 EPS of the squared magnitudes of J_A's terms, and the sums' roundings;
+        # measured rel 1.1e-16 (J_F) and <= 1.9e-16 (J_A)
+        win = slice(T, T + c.window)
+        dten = tension_rounding(env.plant.params)
+        jf_tol = (2 * np.abs(traj.tension[win] - c.fixation_tension).sum() * dten
+                  + 2 * c.fixation_torque_weight * np.abs(tau[win]).sum()
+                  * torque_rounding(env.plant.params, traj.tension[win].max(axis=0))
+                  + (6 * c.window + 4) * EPS * terms.J_fixation)
+        g = np.array([0.0, *env.goal_rotvec[1:]])
+        ja_tol = 8 * EPS * float(np.sum((np.abs(traj.rotvec[i][win]) + np.abs(g)) ** 2)
+                                 + np.sum((c.omega_scale * traj.omega[i][win]) ** 2))
+        assert jf == pytest.approx(terms.J_fixation, rel=0, abs=jf_tol)
+        assert ja == pytest.approx(terms.J_accuracy, rel=0, abs=ja_tol)
         old = cost_grad(env.plant.P, 1, env.plant.substeps, env.n_ms,
                         env.start_state.to_vector(), U, env.u_hold, env.goal_rotvec[1],
                         env.goal_rotvec[2], T, c.window, c.lambda_accuracy, c.lambda_energy,
@@ -178,15 +202,22 @@ def test_adjoint_fixation_gradient():
     assert worst < 6.3e-9  # measured 2.1e-9
 
 
-@pytest.mark.parametrize("policy, tau_max, drift_max", [
-    ("linear-qp", 1.4e-2, 0.9),  # measured 4.6e-3 N m, 0.30 deg
-    ("plant-sqp", 9e-4, 0.6),  # measured 3.0e-4 N m, 0.20 deg
+@pytest.mark.parametrize("policy, tau_max", [
+    # a QP on the linear model, its solver's plan on every machine; measured 4.6e-3 N m (its
+    # model's torque error), drift 0.30 deg (1/30 of the force part's alone)
+    ("linear-qp", 1.4e-2),
+    # plant-sqp's search over this flat cost ends at another local optimum when the last bits
+    # of the plant change: measured T = 21, 3.0e-4 N m, 0.20 deg (1/41 of the force part's
+    # drift) natively, T = 31, 1.8e-3 N m, 0.50 deg (1/17) with numba's generic target; what
+    # the hold part guarantees at any of them is the docstring's claim: within the dead zone
+    ("plant-sqp", None),
 ])
-def test_hold_part_makes_the_hold_sustainable(policy, tau_max, drift_max):
+def test_hold_part_makes_the_hold_sustainable(policy, tau_max):
     """The fix of the hold part: with the force part alone both controllers end the window
     holding a command far off equilibrium (elastic torque 27-30 mN m, above the 5 mN m dead
-    zone) and the gaze drifts 8-9 deg in the next 300 ms; with the hold part the held command
-    is an equilibrium to within the dead zone and the drift is a few tenths of a degree."""
+    zone) and the gaze drifts 8-9 deg in the next 300 ms; with the hold part plant-sqp's held
+    command is an equilibrium to within the dead zone (linear-qp's within its linear model's
+    torque error) and the drift is a few tenths of a degree, a fraction of the force part's."""
     from eye_gym.agents.registry import make_policy
     from eye_gym.analysis.fixation import hold_comparison
 
@@ -199,8 +230,10 @@ def test_hold_part_makes_the_hold_sustainable(policy, tau_max, drift_max):
         out[w_tau] = hold_comparison([rec], env.plant, c)["rows"][0]
     assert out[0.0]["tau_end_max"] > 9e-3  # measured 2.7e-2 (plant-sqp), 3.0e-2 N m
     assert out[0.0]["drift_deg"] > 2.7  # measured 8.2 (plant-sqp), 9.0 deg
+    # the dead zone: the plant's static friction holds the eye still below this torque
+    tau_max = EyePlant().params.deadzone_torque if tau_max is None else tau_max
     assert out[None]["tau_end_max"] < tau_max
-    assert out[None]["drift_deg"] < drift_max
+    assert out[None]["drift_deg"] < 0.2 * out[0.0]["drift_deg"]
 
 
 def test_tension_jacobian_central_differences():
@@ -209,19 +242,24 @@ def test_tension_jacobian_central_differences():
     q = q / np.linalg.norm(q)
     u = np.array([1.9, 2.3, 2.1, 1.7, 2.0, 2.2])
     f, F_eta, f_u = tension_jacobian(plant, q, u)
-    assert np.abs(f - plant.tension(q, u)).max() < 1.1e-14  # measured 3.6e-15
+    dten = tension_rounding(plant.params)  # 1.3e-13 N
+    assert np.abs(f - plant.tension(q, u)).max() < dten  # measured 3.6e-15
+    # central differences: each tension's rounding over 2 eps twice (1.3e-7 N/rad), plus the
+    # truncation eps^2 / 6 times the third derivative (< 1e-11 at the geometry's O(10 N));
+    # measured <= 1.5e-9 (eta) and <= 1.0e-9 (u)
     eps = 1e-6
+    fd_tol = dten / eps + 1e-11
     for j in range(3):
         e = np.zeros(3)
         e[j] = eps
         d = (plant.tension(_right(q, e), u) - plant.tension(_right(q, -e), u)) / (2 * eps)
-        assert np.abs(d - F_eta[:, j]).max() < 4.5e-9  # measured <= 1.5e-9
+        assert np.abs(d - F_eta[:, j]).max() < fd_tol
     for m in range(6):
         du = np.zeros(6)
         du[m] = eps
         d = (plant.tension(q, u + du) - plant.tension(q, u - du)) / (2 * eps)
-        assert abs(d[m] - f_u[m]) < 3e-9  # measured <= 1.0e-9
-        assert np.all(np.delete(d, m) == 0.0)  # one motor, one cable
+        assert abs(d[m] - f_u[m]) < fd_tol
+        assert np.all(np.delete(d, m) == 0.0)  # one motor, one cable: exactly the same values
 
 
 def _right(q, eta):
@@ -290,8 +328,10 @@ def test_fixation_hold_kkt(az, el, f0, margin, u_max):
     plant = EyePlant()
     q = rot.listing_quat(az, el)
     u, f, J = fixation_hold(plant, q, f0, margin, u_max)
-    assert np.abs(plant.elastic_torque(q, u)).max() < 4.8e-16  # measured <= 1.6e-16 N m
-    assert np.abs(plant.tension(q, u) - f).max() < 1.6e-14  # measured <= 5.3e-15 N
+    # an equilibrium's rounding (3-4e-14 N m; measured <= 1.6e-16 N m) and a tension's
+    # (1.3e-13 N; measured <= 5.3e-15 N)
+    assert np.abs(plant.elastic_torque(q, u)).max() < torque_rounding(plant.params, f)
+    assert np.abs(plant.tension(q, u) - f).max() < tension_rounding(plant.params)
     assert np.all(f >= margin - 1e-12) and np.all((u >= 0) & (u <= u_max))
     # KKT of min |w|^2, w = f - f0: 2 w = A^T nu + sum_active mu_i n_i with mu_i > 0
     c, g, A = _geometry(plant, q)
@@ -302,17 +342,32 @@ def test_fixation_hold_kkt(az, el, f0, margin, u_max):
     assert len(act) == (0, 1, 2, 1)[HOLD_CASES.index((az, el, f0, margin, u_max))]
     N = np.vstack([A] + act)
     mult, *_ = np.linalg.lstsq(N.T, 2 * w, rcond=None)
-    assert np.abs(N.T @ mult - 2 * w).max() < 9e-14  # measured <= 3.1e-14
+    # stationarity to the rounding of a backward-stable solve of this KKT system (its own in
+    # fixation_hold, lstsq's here): a few EPS per row of |N^T| |mult| + |2 w| (1-3e-13 N);
+    # measured <= 3.1e-14
+    kkt_scale = (np.abs(N.T) @ np.abs(mult) + 2 * np.abs(w)).max()
+    assert np.abs(N.T @ mult - 2 * w).max() < 4 * len(N) * EPS * kkt_scale
     assert np.all(mult[3:] > 0.0)
     res = minimize(lambda x: np.sum((plant.tension(q, x) - f0) ** 2), np.full(6, 0.5 * u_max),
                    method="SLSQP", bounds=[(0.0, u_max)] * 6,
                    constraints=[{"type": "eq", "fun": lambda x: 1e3 * plant.elastic_torque(q, x)},
                                 {"type": "ineq", "fun": lambda x: plant.tension(q, x) - margin}],
                    options={"ftol": 1e-14, "maxiter": 500})
-    # judged on feasibility (SLSQP may stop on its line search at the optimum)
-    assert np.abs(plant.elastic_torque(q, res.x)).max() < 2.7e-14  # measured <= 8.7e-15 N m
-    assert plant.tension(q, res.x).min() >= margin - 2.2e-14  # measured >= margin - 7.1e-15
-    assert res.fun >= J - 3.9e-12  # measured res.fun - J >= -1.3e-12 N^2
+    # SLSQP's point is feasible only to its own accuracy (it may stop on its line search at
+    # the optimum): measured |tau| <= 8.7e-15 N m (3.5e-14 with AVX2 kernels), tensions >=
+    # margin - 7.1e-15 N. By the KKT conditions above (2 w = A^T nu + sum mu_i n_i, |w|^2
+    # convex) every w has |w|^2 >= J + nu . (A w - A w*) + sum mu_i n_i . (w - w*), and
+    # A w - A w* is the torque at w (A w* = 0): a point off the constraints by that much can
+    # be lower than J by at most |nu| |tau| + sum mu_i (bound violation_i); below that (and
+    # the rounding of both J, 12 EPS J plus the tensions' rounding) SLSQP finds nothing.
+    # measured res.fun - J >= -1.3e-12 N^2
+    f_x = plant.tension(q, res.x)
+    viol = np.array([max(0.0, n @ (w - (f_x - f0))) for n in act])  # into the active bounds
+    allowance = (np.linalg.norm(mult[:3]) * np.linalg.norm(plant.elastic_torque(q, res.x))
+                 + float(mult[3:] @ viol))
+    rounding = 12 * EPS * J + 2 * np.abs(w).sum() * tension_rounding(plant.params)
+    assert allowance < 1e-9 * J  # SLSQP did converge: its infeasibility is immaterial
+    assert res.fun >= J - allowance - rounding
 
 
 @pytest.mark.parametrize("az, el", [(0.0, 0.0), (25.0, -10.0), (-15.0, 30.0)])
