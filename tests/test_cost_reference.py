@@ -14,6 +14,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import EPS
 
 import eye_gym  # noqa: F401  registers BioEye-v0
 from eye_gym.cost import PRESETS, CostParams, episode_cost
@@ -97,7 +98,8 @@ CASES = [  # (start_mode, cost, actions, goal, how the saccade ends: rule / t_ma
 
 def episode_errors(start_mode: str, cost: str, actions: str, goal, seed: int) -> dict:
     """Play one episode and compare it with the reference; returns every measured deviation
-    (printed by ``python tests/test_cost_reference.py``) and the facts the test asserts."""
+    (printed by ``python tests/test_cost_reference.py``), its rounding bound (``bound``, the
+    same keys) and the facts the test asserts."""
     env = gym.make("BioEye-v0", start_mode=start_mode, cost=cost)
     base = env.unwrapped
     c, dt, n_ms = PRESETS[cost], base.control_dt_ms, base.n_ms
@@ -118,17 +120,44 @@ def episode_errors(start_mode: str, cost: str, actions: str, goal, seed: int) ->
     want = np.array([c.lambda_duration * ref["J_D"], c.lambda_accuracy * ref["J_A"],
                      c.lambda_energy * ref["J_E"]])
     terms = episode_cost(rotvec, omega, U, u_hold, goal_yz, dt, c)
+    # rounding bounds (absolute), from the magnitudes each value is computed from
+    n, win = len(acts), slice(ref["T"], ref["T"] + c.window)
+    g = np.array([0.0, goal_yz[0], goal_yz[1]])
+    term_bound = np.array([
+        # J_D <= 1: the env's rewards are n differences of J_D (3 roundings each) telescoped
+        4 * n * EPS * c.lambda_duration,
+        # J_A: the env's r (its own division) is within 3 EPS |r| of the plant's, which moves
+        # (r - g)^2 by 6 EPS (|r| + |g|)^2 (the operands' size, whatever r - g cancels), and
+        # the squares and the W-sample sums add their roundings
+        8 * (c.window + 6) * EPS * c.lambda_accuracy * float(
+            np.sum((np.abs(rotvec[win]) + np.abs(g)) ** 2)
+            + np.sum((c.omega_scale * omega[win]) ** 2)),
+        # J_E: the same squared jumps of the same commands, summed in another order
+        (6 * n + 2) * EPS * want[2],
+    ])
+    bound = dict(
+        # both mappings: a product and a sum of magnitudes <= u_max (FMA or not)
+        command=2 * EPS * base.u_max,
+        # one more normalisation of the same state (quat_canonical) and the kernel's division
+        # by q_w as a product with its reciprocal leave r = q_vec / q_w within 3 EPS |r|
+        rotvec=3 * EPS * float(np.abs(rotvec).max()),
+        omega=0.0,  # exact: the same compiled integrator (kernels.step) in both
+        terms=term_bound,
+        # the return's and J's sums of the three terms (n + 3 roundings of J)
+        total=float(term_bound.sum()) + (n + 3) * EPS * ref["J"],
+        episode_cost=float(term_bound.sum()) + (n + 3) * EPS * ref["J"],
+    )
     return dict(
-        n=len(acts), T=ref["T"], T_max=c.t_max_steps(dt), W=c.window, dt=dt,
-        end_ms=infos[-1]["saccade_end_ms"], cost_T=terms.T, J=ref["J"],
+        n=n, T=ref["T"], T_max=c.t_max_steps(dt), W=c.window, dt=dt,
+        end_ms=infos[-1]["saccade_end_ms"], cost_T=terms.T, J=ref["J"], bound=bound,
         # the documented action mapping vs the env's motor angles (FMA rounding only)
         command=float(np.abs(np.array([reference_command(a, u_hold, base.u_max) for a in acts])
                              - U).max()),
         rotvec=float(np.abs(rotvec - np.array([i["rotvec"] for i in infos])).max()),
         omega=float(np.abs(omega - np.array([i["omega"] for i in infos])).max()),
-        terms=float(np.max(np.abs(tot - want) / np.maximum(want, 1e-300))),
-        total=abs(-rews.sum() - ref["J"]) / ref["J"],
-        episode_cost=abs(terms.J - ref["J"]) / ref["J"],
+        terms=np.abs(tot - want), term_values=want,
+        total=abs(-rews.sum() - ref["J"]),
+        episode_cost=abs(terms.J - ref["J"]),
     )
 
 
@@ -144,21 +173,18 @@ def test_reward_sum_is_minus_reference_J(start_mode, cost, actions, goal, end, s
     elif end == "t_max":
         assert e["T"] == e["T_max"]
     assert e["cost_T"] == e["T"]
-    # each tolerance is 3x the largest deviation measured over the 18 episodes (python
-    # tests/test_cost_reference.py): rounding only, e.g. 1 ulp of FMA contraction in the env's
-    # action mapping; omega is bit-identical (measured 0)
-    assert e["command"] <= MEASURED["command"] * 3
-    assert e["rotvec"] <= MEASURED["rotvec"] * 3
-    assert e["omega"] <= MEASURED["omega"] * 3
-    assert e["terms"] <= MEASURED["terms"] * 3
-    assert e["total"] <= MEASURED["total"] * 3
-    assert e["episode_cost"] <= MEASURED["episode_cost"] * 3
+    # rounding only, each within the bound derived in episode_errors from the magnitudes
+    # involved (MEASURED: the largest deviations over the 18 episodes, python
+    # tests/test_cost_reference.py, e.g. 1 ulp of FMA contraction in the env's action mapping)
+    for key in MEASURED:
+        assert np.all(e[key] <= e["bound"][key]), (key, e[key], e["bound"][key])
 
 
 MEASURED = dict(command=4.5e-16, rotvec=2.8e-17, omega=0.0, terms=5.2e-16, total=2.7e-16,
                 episode_cost=3.7e-16)
 """Largest deviation measured over the 18 episodes of CASES x seeds (absolute for command,
-rotvec and omega; relative for the cost terms, the total J and episode_cost)."""
+rotvec and omega; relative for the cost terms, the total J and episode_cost); they are
+documentation, the test's bounds come from the arithmetic."""
 
 
 def test_reference_rule_on_hand_made_speeds():
@@ -188,7 +214,10 @@ if __name__ == "__main__":  # print the measured deviations behind MEASURED
     for case in CASES:
         for seed in (0, 1):
             e = episode_errors(*case[:4], seed)
-            print(case, seed, {k: e[k] for k in ("T", "J", *MEASURED)})
+            rel = {k: float(e[k]) for k in ("command", "rotvec", "omega")}
+            rel["terms"] = float(np.max(e["terms"] / np.maximum(e["term_values"], 1e-300)))
+            rel.update(total=e["total"] / e["J"], episode_cost=e["episode_cost"] / e["J"])
+            print(case, seed, {"T": e["T"], "J": e["J"], **rel})
             for k in MEASURED:
-                worst[k] = max(worst.get(k, 0.0), e[k])
+                worst[k] = max(worst.get(k, 0.0), rel[k])
     print("max:", worst)

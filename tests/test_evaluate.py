@@ -10,6 +10,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import EPS, Q_NORMALISE, return_rtol
 
 import eye_gym  # noqa: F401
 from eye_gym.agents import registry
@@ -59,24 +60,28 @@ def test_run_set_records_are_consistent(env, policy):
         assert r.rewards.shape == (n, 4)  # duration, accuracy, energy, fixation
         # the episode ends W samples after the saccade end
         assert n == r.cost["T"] + W
-        np.testing.assert_allclose(r.rotvec, r.quat[:, 1:] / r.quat[:, :1],
-                                   rtol=0, atol=8e-17)  # measured 2.8e-17
+        # the env's kernel divides by q_w as a product with its reciprocal (fastmath arcp):
+        # one more rounding of |r|; measured 2.8e-17
+        np.testing.assert_allclose(r.rotvec, r.quat[:, 1:] / r.quat[:, :1], rtol=0,
+                                   atol=2 * EPS * np.abs(r.rotvec).max())
         # reward sum == -J, both stored; the record's J is episode_cost of its own arrays (the
-        # independent plain-numpy J is tests/test_cost_reference.py)
-        assert r.reward_sum == pytest.approx(-r.J, rel=1.1e-15, abs=0)  # measured rel 3.7e-16
-        assert np.sum(r.rewards) == pytest.approx(r.reward_sum, rel=6.5e-16,
-                                                  abs=0)  # measured rel 3.5e-16
+        # independent plain-numpy J is tests/test_cost_reference.py); measured rel 3.7e-16 and
+        # 3.5e-16 (np.sum's pairwise order against the running sum)
+        assert r.reward_sum == pytest.approx(-r.J, rel=return_rtol(n), abs=0)
+        assert np.sum(r.rewards) == pytest.approx(r.reward_sum, rel=return_rtol(n), abs=0)
         terms = episode_cost(r.rotvec, r.omega, r.commands, r.u_hold, r.goal_rotvec, r.dt_ms,
                              r.cost_params)
-        assert terms.J == r.J  # measured deviation 0
+        assert terms.J == r.J  # exact: the same function of the same arrays
         assert r.info["terminated"] and "gaze_error_deg" in r.info
         assert r.sequence == "continuous" and r.index == i and r.label == SACCADES[i].label
         # JSON round trip
         back = SaccadeRecord.from_dict(json.loads(json.dumps(r.to_dict())))
         np.testing.assert_array_equal(back.commands, r.commands)
         assert back.J == r.J
-    # continuous: the second saccade starts where the first ended
-    np.testing.assert_array_equal(recs[1].start_quat, recs[0].quat[-1])  # measured 0
+    # continuous: the second saccade starts where the first ended, normalised twice by the
+    # env (measured 0, 1.1e-16 with SSE-only numpy)
+    np.testing.assert_allclose(recs[1].start_quat, recs[0].quat[-1], rtol=0,
+                               atol=2 * Q_NORMALISE)
     if isinstance(policy, ZeroPolicy):
         np.testing.assert_array_equal(recs[0].commands, np.tile(recs[0].u_hold, (n, 1))[:len(
             recs[0].commands)])  # measured 0
@@ -88,8 +93,10 @@ def test_pulse_step_is_analysed_as_agonist_antagonist(env):
                    policy_name="pulse-step")
     r = recs[0]
     # the commands the env applied are the plan (action mapping inverted exactly)
+    # the float32 action is within 2^-24 of itself relative: the command within 2^-24 of
+    # |u - u_hold| = 0.9 rad, plus float64 rounding; measured 2.6e-8
     np.testing.assert_allclose(r.commands[0, 3], r.u_hold[3] + 0.9,
-                               rtol=0, atol=7.8e-8)  # measured 2.6e-8 (the action is float32)
+                               rtol=0, atol=2.0**-24 * 0.9 + 8 * EPS * 4)
     an = analyse_records(recs)
     g = an["groups"]["t/zero"]
     m = g["metrics"][0]
@@ -107,8 +114,10 @@ def test_pulse_step_is_analysed_as_agonist_antagonist(env):
 def test_run_saccade_given_start(env):
     r = run_saccade(env, ZeroPolicy(), (0.0, 5.0), (10.0, 0.0))
     az, el = r.start_azel
-    # measured 1.8e-15 deg (both)
-    assert az == pytest.approx(10.0, abs=5e-15) and el == pytest.approx(0.0, abs=5e-15)
+    # listing_quat, the env's normalisation, gaze_direction and gaze_to_azel: about 32
+    # roundings of unit-size values, 32 EPS rad; measured 1.8e-15 deg (both)
+    tol = np.degrees(32 * EPS)
+    assert az == pytest.approx(10.0, abs=tol) and el == pytest.approx(0.0, abs=tol)
     with pytest.raises(ValueError):
         run_set(env, ZeroPolicy(), SACCADES, "sideways", progress=False)
 
@@ -210,7 +219,10 @@ def test_optimality_gap_and_rl_flags(env, tmp_path):
     jr = ref["groups"]["t/zero"]["summary"]["J"]["mean"]
     jz = other["groups"]["t/zero"]["summary"]["J"]["mean"]
     z = rows["zero"]
-    assert z["gap_of_means"] == pytest.approx((jz - jr) / jr, rel=6e-16, abs=0)  # measured 2.0e-16
+    # mean / mean - 1 against (a - b) / b: a few roundings of the ratio's size each;
+    # measured rel 2.0e-16
+    assert z["gap_of_means"] == pytest.approx((jz - jr) / jr, rel=0,
+                                              abs=2 * EPS * (jz / jr + 1))
     assert z["gap_ci_low"] <= z["gap_of_means"] <= z["gap_ci_high"] and z["starts"] == "same"
     assert z["n"] == 2 and z["J_iqm"] == jz  # IQM of 2 = their mean; measured deviation 0
     r = rows["plant-sqp"]  # the reference against itself: no gap, no spread
@@ -520,10 +532,11 @@ def test_bootstrap_intervals():
     _, ulo, uhi = bootstrap_ci((j, j_ref), relative_gap, paired=False)
     assert (hi - lo) < 0.08 * (uhi - ulo)  # measured 0.019 vs 0.73 (ratio 0.026)
     assert gap_ci(j, j_ref) == (gap, lo, hi)  # seeded: reproducible
-    # measured 6.7e-16
-    assert gap_ci(j_ref * 1.25, j_ref)[1:] == pytest.approx((0.25, 0.25), abs=2e-15)
+    # each resample's mean / mean - 1: two sums of 24 positive terms, the product by 1.25, the
+    # division and the subtraction (51 roundings of 1.25); measured 6.7e-16
+    assert gap_ci(j_ref * 1.25, j_ref)[1:] == pytest.approx((0.25, 0.25), abs=51 * 1.25 * EPS)
     x = np.array([100.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, -50.0])
-    assert iqm(x) == np.mean([2.0, 3.0, 4.0, 5.0])  # the middle half; measured deviation 0
+    assert iqm(x) == np.mean([2.0, 3.0, 4.0, 5.0])  # the middle half; exact: small integers
     q, qlo, qhi = iqm_ci(j)
     assert qlo < q < qhi and q == iqm(j)  # measured deviation 0
     with pytest.raises(ValueError, match="equal lengths"):
