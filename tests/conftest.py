@@ -76,3 +76,12 @@ def torque_rounding(params, tension: np.ndarray) -> float:
     e = float(np.linalg.norm(params.eye_points, axis=1).max())
     f = np.abs(np.asarray(tension, float))
     return float(e * (len(f) * tension_rounding(params) + 16 * EPS * f.sum()))
+
+
+def rollout_rounding(n_steps: int, scale: float = 1.0) -> float:
+    """Bound on the rounding of a state (or a quantity of size ``scale`` computed from it)
+    after ``n_steps`` integration steps, or on the difference of two computations of the same
+    trajectory (another simulator, compilation or stage combination): each step adds about 16
+    roundings (8 EPS) of the state's size, and the damped plant carries them forward without
+    amplifying them, so they add up linearly (a stable integrator's round-off)."""
+    return 8 * EPS * n_steps * scale

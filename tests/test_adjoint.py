@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import rollout_rounding
 
 from eye_gym.envs.bioeye import BioEyeEnv
 from eye_gym.plant import EyePlant
@@ -11,6 +12,12 @@ from eye_gym.plant.adjoint import cost_grad, plan_cost_grad
 from eye_gym.plant.kernels import tensions
 
 GOALS = [(10.0, 0.0), (-16.0, 11.3), (0.0, -22.6)]
+GRAD_RTOL = 1e-6
+"""The gradient's required accuracy against central differences (the issue's target), relative
+to the largest entry. It is not a rounding bound: a central difference at eps = 1e-6 divides
+J's rounding by 2 eps, and J's worst-case rounding over a plan's rollout (rollout_rounding,
+times lambda_A 2 W |r - g|) would allow 1e-4; the truncation is ~1e-12. Measured 7e-9 to 1.2e-8
+on AVX-512, AVX2 and generic targets: the requirement holds with a factor 80."""
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +77,7 @@ def test_gradient_matches_central_differences():
                 tensions(env.plant.P, S[k + 1], U[k], f)
                 slack_seen |= bool(np.any(f <= 0.0))
     assert slack_seen  # the slack branch is exercised
-    assert worst <= 3e-8  # measured 1.1e-8 (the issue's target: 1e-6)
+    assert worst <= GRAD_RTOL  # measured 1.1e-8
 
 
 def test_gradient_from_a_moving_state_with_a_held_command(env):
@@ -85,7 +92,7 @@ def test_gradient_from_a_moving_state_with_a_held_command(env):
     U = _random_plan(env, rng, 17)
     _, _, _, G = cost_grad(*_args(env, U, 9, True, s0=s0, u_prev=u_prev))
     fd = _fd(env, U, 9, s0=s0, u_prev=u_prev)
-    assert np.abs(G - fd).max() / np.abs(fd).max() <= 3.5e-8  # measured 1.2e-8
+    assert np.abs(G - fd).max() / np.abs(fd).max() <= GRAD_RTOL  # measured 1.2e-8
 
 
 def test_forward_pass_is_the_env_trajectory(env):
@@ -106,10 +113,12 @@ def test_forward_pass_is_the_env_trajectory(env):
     np.testing.assert_array_equal(np.array(quat), S[1:, 0:4])  # kernels.step itself
     np.testing.assert_array_equal(np.array(omega), S[1:, 4:7])
     # the gradient's forward pass keeps the RK4 stages (same _deriv, its own combination):
-    # equal up to rounding
+    # equal up to the round-off of n n_ms steps; measured 1.1e-16 (q), 4.4e-16 rad/s (omega)
     _, _, S, _ = cost_grad(*_args(env, np.array(played), n - 5, True, s0=s0))
-    np.testing.assert_allclose(np.array(quat), S[1:, 0:4], rtol=0, atol=3.3e-16)  # meas. 1.1e-16
-    np.testing.assert_allclose(np.array(omega), S[1:, 4:7], rtol=0, atol=1.3e-15)  # meas. 4.4e-16
+    steps = n * env.n_ms
+    np.testing.assert_allclose(np.array(quat), S[1:, 0:4], rtol=0, atol=rollout_rounding(steps))
+    np.testing.assert_allclose(np.array(omega), S[1:, 4:7], rtol=0,
+                               atol=rollout_rounding(steps, np.abs(omega).max()))
 
 
 def test_dead_zone_has_zero_gradient(env):
@@ -165,4 +174,4 @@ def test_dead_zone_barrier_gradient_matches_central_differences(env):
             Up[k, m] += eps
             Um[k, m] -= eps
             fd[k, m] = (B(Up)[0] - B(Um)[0]) / (2 * eps)
-    assert np.abs(G - fd).max() / np.abs(fd).max() <= 3e-8  # measured 6.8e-9
+    assert np.abs(G - fd).max() / np.abs(fd).max() <= GRAD_RTOL  # measured 6.8e-9

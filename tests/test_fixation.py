@@ -199,7 +199,9 @@ def test_adjoint_fixation_gradient():
                         c.omega_scale, True)
         new = _terms(env, U, T, 0.0, 1.0, True, 0.0)
         assert old[0] == new[0] and old[1] == new[1] and np.array_equal(old[3], new[4])
-    assert worst < 6.3e-9  # measured 2.1e-9
+    # the gradient's required accuracy (tests/test_adjoint.py's GRAD_RTOL: the target,
+    # not a rounding bound); measured 2.1e-9
+    assert worst < 1e-6
 
 
 @pytest.mark.parametrize("policy, tau_max", [

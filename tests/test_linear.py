@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import EPS, torque_rounding
 
 from eye_gym import rotations as rot
 from eye_gym.models import linear as L
@@ -21,16 +22,22 @@ def test_analytic_matches_finite_differences_of_compiled_plant(quat):
     u = PLANT.pretension(quat)
     A1, B1, c1 = L.continuous_matrices(PLANT, quat, u, "analytic")
     A2, B2, c2 = L.continuous_matrices(PLANT, quat, u, "fd")
-    # measured maxima over the 3 sites: A 1.9e-10, B 3.4e-10 (relative), c 5.6e-12
-    assert _rel(A1, A2) < 5.6e-10
-    assert _rel(B1, B2) < 1.0e-9
-    # structure: eta' = delta omega (exact), damping -D/I (measured 1.7e-16 relative),
-    # equilibrium -> no drift
+    # central differences (eps = 1e-6) of I^-1 tau: each acceleration's rounding is a torque's
+    # (torque_rounding) over the smallest inertia, twice over 2 eps; the truncation (eps^2 / 6
+    # times a third derivative of the geometry's size) is ~1e-12 relative. Measured maxima over
+    # the 3 sites: A 1.9e-10, B 3.4e-10 (relative), c 5.6e-12 (1/s^2)
+    f = PLANT.tension(quat, u)
+    acc = torque_rounding(PLANT.params, f) / PLANT.params.inertia.min()  # 9e-11 rad/s^2
+    assert _rel(A1, A2) < acc / 1e-6 / np.abs(A2).max() + 1e-11
+    assert _rel(B1, B2) < acc / 1e-6 / np.abs(B2).max() + 1e-11
+    # structure: eta' = delta omega (exact: the local state's own entries), damping -D/I
+    # (the difference of +/- eps of a linear term: 4 roundings; measured 1.7e-16 relative),
+    # equilibrium -> no drift but the torque's rounding
     np.testing.assert_array_equal(A2[:3, 3:], np.eye(3))
     np.testing.assert_array_equal(A2[:3, :3], 0.0)
     np.testing.assert_allclose(np.diag(A2[3:, 3:]), -PLANT.params.damping / PLANT.params.inertia,
-                               rtol=5e-16, atol=0)
-    assert np.abs(c1).max() < 1.7e-11
+                               rtol=4 * EPS, atol=0)
+    assert np.abs(c1).max() < acc
 
 
 def test_stiffness_at_primary_matches_reference():
@@ -77,12 +84,16 @@ def test_local_global_round_trip_and_rotvec_jacobian():
     rng = np.random.default_rng(1)
     eta = rng.normal(scale=0.2, size=(5, 3))
     back = m.local_state(m.to_quat(eta))[:, :3]
-    np.testing.assert_allclose(back, eta, atol=3.3e-16, rtol=0)  # measured 1.1e-16
+    # exp and log maps and two quaternion products: about 32 roundings of unit-size values;
+    # measured 1.1e-16
+    np.testing.assert_allclose(back, eta, atol=32 * EPS, rtol=0)
     eps = 1e-6
     J = np.stack([(m.to_rotvec(eps * e) - m.to_rotvec(-eps * e)) / (2 * eps) for e in np.eye(3)],
                  axis=1)
-    np.testing.assert_allclose(J, m.dr_deta, atol=3.3e-11, rtol=0)  # measured 1.1e-11
+    # the same 32 roundings of r (|r| < 1) over 2 eps, twice; measured 1.1e-11
+    np.testing.assert_allclose(J, m.dr_deta, atol=32 * EPS / eps, rtol=0)
     m0 = L.linearize(PLANT, dt_ms=3.0)
+    # exact: at primary the formula's entries are zeros and halves
     np.testing.assert_array_equal(m0.dr_deta, 0.5 * np.eye(3))  # at primary r = eta / 2
 
 

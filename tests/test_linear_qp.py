@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import EPS, return_rtol
 
 from eye_gym import rotations as rot
 from eye_gym.agents.linear_qp import CondensedQP, LinearQPPolicy, solve_fixed_horizon
@@ -10,6 +11,7 @@ from eye_gym.envs import BioEyeEnv
 from eye_gym.models.linear import linearize
 from eye_gym.params import U_MAX
 from eye_gym.plant import EyePlant
+from eye_gym.plant.adjoint import plan_cost_grad
 
 COST = CostParams()
 DT = 3.0
@@ -37,11 +39,21 @@ def test_qp_bounds_and_optimality(T, goal_azel):
     # inside the bounds exactly (measured: by 8.2e-12 rad at T = 7, 0.29 rad at T = 31)
     assert U.min() >= 0.0 and U.max() <= U_MAX
     f_star, terms = qp_objective(U, goal, MODEL.u_bar)
-    # the QP's own partials are exactly the cost module's terms on the predicted trajectory
-    # (relative error measured: J_A 5.5e-14, J_E 1.6e-16, J_D 0)
-    assert terms.J_accuracy == pytest.approx(sol.J_A, rel=1.6e-13)
-    assert terms.J_energy == pytest.approx(sol.J_E, rel=4.5e-16)
-    assert terms.J_duration == sol.J_D
+    # the QP's own partials are the cost module's terms on the predicted trajectory, to the
+    # rounding of two computations of the outputs y = G du + g (the QP's dot products of 6 N
+    # terms; the model's simulation, as many): 2 x 6 N EPS of |G| |du| + |g| each, moving
+    # |y|^2 by 2 |y|_1 that; the energy's jumps are of the commands (<= U_MAX, 2 roundings
+    # each) or of du; the same duration_cost. Measured rel: J_A 5.5e-14, J_E 1.6e-16, J_D 0
+    du = (U - MODEL.u_bar).ravel()
+    g = qp.offsets(MODEL, goal, np.zeros(6))
+    y = qp.G @ du + g
+    dy = 2 * 6 * qp.N * EPS * float((np.abs(qp.G) @ np.abs(du) + np.abs(g)).max())
+    assert terms.J_accuracy == pytest.approx(
+        sol.J_A, rel=0, abs=2 * np.abs(y).sum() * dy + len(y) * EPS * sol.J_A)
+    jumps = np.abs(np.diff(np.vstack([MODEL.u_bar, U]), axis=0)).sum()
+    assert terms.J_energy == pytest.approx(
+        sol.J_E, rel=0, abs=2 * jumps * 2 * EPS * U_MAX + (6 * qp.N + 2) * EPS * sol.J_E)
+    assert terms.J_duration == sol.J_D  # exact: the same duration_cost
     rng = np.random.default_rng(0)
     for scale in (1e-3, 1e-2, 1e-1):
         for _ in range(5):
@@ -55,9 +67,11 @@ def test_short_horizon_needs_the_bounded_solver():
     sol = solve_fixed_horizon(MODEL, CondensedQP(MODEL, 7, COST), goal, MODEL.u_bar, COST, DT,
                               U_MAX)
     assert sol.solver == "clarabel"
-    # a bound is active (measured: 8.2e-12 rad from 0)
-    assert np.isclose(sol.commands.min(), 0.0, atol=2.5e-11) or np.isclose(
-        sol.commands.max(), U_MAX, atol=2.5e-11)
+    # a bound is active, to clarabel's feasibility tolerance (qp_settings: 1e-10 of the
+    # bounds' size, <= U_MAX); measured: 8.2e-12 rad from 0
+    tol = 1e-10 * U_MAX
+    assert np.isclose(sol.commands.min(), 0.0, atol=tol) or np.isclose(
+        sol.commands.max(), U_MAX, atol=tol)
 
 
 def _play(env, policy, goal, start="zero"):
@@ -89,8 +103,15 @@ def test_rightward_saccade_lands_with_pulse_step_pairing():
     assert sum(r["grid"] for r in per_T) == 10
     best = min(per_T, key=lambda r: r["J"])
     assert best["T"] == pol.plan_info["T"]
-    # the env's return is the plant cost of the played plan by the 10% rule
-    assert -ret == pytest.approx(best["rule_J"], rel=2.6e-9)  # measured 8.8e-10
+    # the env's return is the plant cost of the played plan by the 10% rule; the env plays it
+    # through float32 actions, each command within 2^-24 |u - u_hold| of the plan's, which
+    # moves J by at most the plant's exact gradient (at the episode's T) times that, to first
+    # order, plus the return's rounding; measured rel 8.8e-10
+    T = round(info["saccade_end_ms"] / env.control_dt_ms)
+    _, G = plan_cost_grad(env.plant, env.start_state.to_vector(), cmds, env.u_hold,
+                          env.goal_rotvec[1:], T, env.n_ms, env.cost)
+    f32 = float(np.sum(np.abs(G) * 2.0**-24 * np.abs(cmds - env.u_hold)))
+    assert -ret == pytest.approx(best["rule_J"], rel=return_rtol(len(cmds)), abs=f32)
 
 
 def test_eccentric_and_continuous_starts():

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import load_case
+from conftest import EPS, load_case, rollout_rounding, tension_rounding, torque_rounding
 from scipy.optimize import curve_fit
 
 from eye_gym import rotations as rot
@@ -13,12 +13,17 @@ AUTHORS_PRETENSION = np.array([2.01893712481317, 1.96299387485996, 1.98106292418
                                2.03700617391867, 1.97146423659847, 2.02853581254045])
 
 
-# max |ours - authors'| (quaternion, omega rad/s): measured 0 (case 1, the eye at rest) and
-# 8.9e-16, 8.9e-15 (case 2); tolerances 3x
-@pytest.mark.parametrize("case, tol_q, tol_w", [(1, 0.0, 0.0), (2, 2.7e-15, 2.7e-14)])
-def test_reference_integrator_reproduces_authors_simulator(case, tol_q, tol_w):
+# max |ours - authors'| (quaternion, omega rad/s): measured 0 (case 1) and 8.9e-16, 8.9e-15
+# (case 2). Case 1 holds the eye at rest in the dead zone: no state ever changes, in both
+# simulators (exact). Case 2 moves: both simulators' round-off over its 400 steps, of |q| = 1
+# and of the largest |omega| (rollout_rounding, twice: 7e-13 and 1.3e-11 rad/s)
+@pytest.mark.parametrize("case", [1, 2])
+def test_reference_integrator_reproduces_authors_simulator(case):
     U, ref, _ = load_case(case)
     traj = EyePlant(integrator="reference").rollout(U)
+    n, moving = len(U), case != 1
+    tol_q = 2 * rollout_rounding(n) if moving else 0.0
+    tol_w = 2 * rollout_rounding(n, np.abs(ref[:, 4:]).max()) if moving else 0.0
     assert np.abs(traj.quat - ref[:, :4]).max() <= tol_q
     assert np.abs(traj.omega - ref[:, 4:]).max() <= tol_w
 
@@ -87,13 +92,19 @@ def test_pretension_holds_eye_still(azel, deadzone):
     q = rot.listing_quat(*azel)
     u = plant.pretension(q)
     # measured maxima over the 8 cases: torque 2.6e-15 N m, pair sum 4.4e-15 rad below 2 theta,
-    # drift 2.9e-13 deg in 1 s; the margin constraint is inactive (min tension 4.9 N)
-    assert np.abs(plant.elastic_torque(q, u)).max() < 7.7e-15
-    assert plant.tension(q, u).min() >= 0.1
+    # drift 2.9e-13 deg in 1 s; the margin constraint is inactive (min tension 4.9 N). Bounds:
+    # an equilibrium's rounding (3-4e-14 N m), a backward-stable solve's 16 EPS of the pair's
+    # |u_a| + |u_b| = 4 rad, and the drift of that torque over the softest stiffness
+    # (0.084 N m/rad) plus the rollout's own round-off over 1000 steps
+    f = plant.tension(q, u)
+    tau_tol = torque_rounding(plant.params, f)
+    assert np.abs(plant.elastic_torque(q, u)).max() < tau_tol
+    assert f.min() >= 0.1
     for a, b in ((1, 3), (0, 2), (4, 5)):
-        assert u[a] + u[b] >= 4.0 - 1.3e-14
+        assert u[a] + u[b] >= 4.0 - 16 * EPS * 4.0
     traj = plant.rollout(np.tile(u, (1000, 1)), PlantState.at_rest(q))
-    assert rot.quat_angle_deg(traj.quat, q).max() < 8.6e-13
+    drift_rad = 2 * (tau_tol / 0.084 + rollout_rounding(1000))
+    assert rot.quat_angle_deg(traj.quat, q).max() < np.degrees(drift_rad)
 
 
 def _pretension_module():
@@ -162,9 +173,11 @@ def test_pretension_geometry_matches_the_plant():
     q = rot.quat_normalize(np.array([0.9, 0.1, -0.2, 0.3]))
     u = plant.pretension(rot.listing_quat(10.0, 5.0))
     c, g, A = mod._geometry(plant, q)
-    # measured: 0 N m/N and 2.2e-15 N (tensions 2.7-9.7 N: one rounding)
-    assert np.abs(A - plant.moment_arms(q)).max() < 1e-15
-    assert np.abs(c + g * u - plant.tension(q, u)).max() < 6.7e-15
+    # the same formulas written twice: the directions' rotation, difference and normalisation
+    # (about 16 EPS relative) times the lever |e| = 4 cm, and a tension's rounding;
+    # measured: 0 N m/N and 2.2e-15 N (tensions 2.7-9.7 N)
+    assert np.abs(A - plant.moment_arms(q)).max() < 32 * EPS * 0.04
+    assert np.abs(c + g * u - plant.tension(q, u)).max() < tension_rounding(plant.params)
     with pytest.raises(ValueError, match="method must be one of .*'slsqp'.*got 'qp'"):
         plant.pretension(method="qp")
 
@@ -189,7 +202,8 @@ def test_slack_cable_exerts_no_force():
     u2[1] = -1.0  # slacker still: nothing changes
     np.testing.assert_array_equal(plant.elastic_torque(q, u2), tau)
     expected = plant.moment_arms(q) @ f
-    np.testing.assert_allclose(tau, expected, atol=2.9e-16, rtol=0)  # measured 9.7e-17 N m
+    # two computations of one torque; measured 9.7e-17 N m
+    np.testing.assert_allclose(tau, expected, atol=torque_rounding(plant.params, f), rtol=0)
 
 
 def test_slow_horizontal_time_constant_matches_linearisation():
