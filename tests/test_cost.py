@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import EPS
 
 from eye_gym.cost import PRESETS, CostParams, episode_cost, get_cost, saccade_end
 
@@ -45,11 +46,13 @@ def test_cost_terms_by_hand():
     J_A = 0.01**2 + 0.01**2 + (0.1 * 1.0) ** 2
     # commands 0..4 (T + W = 5): jumps 0.5, -0.3, -0.2, then none
     J_E = 0.25 + 0.09 + 0.04
-    # measured: J_D, J_A and J exact, J_E 5.6e-17 off (the summation order)
-    assert terms.J_duration == J_D
-    assert terms.J_accuracy == J_A
-    assert terms.J_energy == pytest.approx(J_E, abs=1.7e-16)
-    assert terms.J == 2 * J_A + 3 * J_D + 0.5 * J_E
+    # the hand values are other expressions of the same numbers (here 0.01 is -0.19 + 0.2
+    # and 0.1**2, 0.25 is 2.5 - 2 squared): a few roundings each, of the terms' size
+    # (J_D, J_A < 0.03; J_E < 0.4); measured: J_D, J_A and J exact, J_E 5.6e-17 off
+    assert terms.J_duration == pytest.approx(J_D, rel=4 * EPS, abs=0)
+    assert terms.J_accuracy == pytest.approx(J_A, rel=16 * EPS, abs=0)
+    assert terms.J_energy == pytest.approx(J_E, rel=16 * EPS, abs=0)
+    assert terms.J == pytest.approx(2 * J_A + 3 * J_D + 0.5 * J_E, rel=16 * EPS, abs=0)
     assert terms.T == 3 and terms.T_ms == 9.0
     with pytest.raises(ValueError, match="T \\+ W"):
         episode_cost(rotvec[:4], omega[:4], commands[:4], u_prev, (0, -0.2), 3.0, cost, T=T)

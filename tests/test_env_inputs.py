@@ -3,6 +3,7 @@ parts of 2, 3 and 7): the message names the argument, the bad value and what is 
 
 import numpy as np
 import pytest
+from conftest import Q_NORMALISE, torque_rounding
 
 from eye_gym import rotations as rot
 from eye_gym.envs import BioEyeEnv
@@ -89,9 +90,11 @@ def test_a_start_without_equilibrium_is_an_error_when_asked_and_a_fallback_when_
         obs, info = env.reset(seed=s)
         kinds.add(info["start_fallback"])
         assert env.observation_space.contains(obs)
-        # zero action holds the start still: the pretension there is an equilibrium
-        assert np.abs(env.plant.elastic_torque(env.start_state.quat,
-                                               env.u_hold)).max() < 3e-15  # measured 1.1e-15
+        # zero action holds the start still: the pretension there is an equilibrium, to its
+        # rounding (3-4e-14 N m); measured 1.1e-15
+        q, u = env.start_state.quat, env.u_hold
+        assert np.abs(env.plant.elastic_torque(q, u)).max() < torque_rounding(
+            env.plant.params, env.plant.tension(q, u))
     assert {"", "nearest"} <= kinds
 
 
@@ -100,7 +103,10 @@ def test_a_small_torsion_start_is_accepted_and_finite():
                      rot.listing_quat(10.0, 5.0))
     env = BioEyeEnv()
     obs, _ = env.reset(seed=0, options={"start": q})
-    np.testing.assert_array_equal(env.start_state.quat, rot.quat_canonical(q))  # measured 0
+    # the option, normalised (once more by the reset: not the identity in floating point);
+    # measured 0
+    np.testing.assert_allclose(env.start_state.quat, rot.quat_canonical(q), rtol=0,
+                               atol=Q_NORMALISE)
     for _ in range(10):
         obs, r, *_ = env.step(np.zeros(6, np.float32))
         assert np.isfinite(obs).all() and np.isfinite(r) and abs(r) < 0.45  # measured max 0.15

@@ -41,7 +41,9 @@ def test_gradient_matches_central_differences():
         fd = (expected_cost_grad(prob, U + E, T, Z, False)[0]
               - expected_cost_grad(prob, U - E, T, Z, False)[0]) / (2 * h)
         worst = max(worst, abs(fd - G[k, m]) / max(abs(fd), 1e-3))
-    assert worst < 3e-7  # measured 1.2e-7 (8 entries; FD truncation at h = 1e-6)
+    # the gradient's required accuracy (tests/test_adjoint.py's GRAD_RTOL, the target;
+    # not a rounding bound); measured 1.2e-7 (8 entries; FD truncation at h = 1e-6)
+    assert worst < 1e-6
 
 
 def test_zero_draws_give_the_deterministic_cost():

@@ -12,6 +12,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import return_rtol
 from gymnasium.vector import AutoresetMode
 
 import eye_gym
@@ -91,8 +92,9 @@ def test_registration_and_checkers():
     ((12.0, -8.0), "gaze-2d-fixation", "range"), ((12.0, -8.0), "default", "main-sequence")])
 def test_reward_is_minus_J_of_the_same_commands(start, cost, prior):
     """The plan env's reward equals -J of its commands played by the episode runner on a
-    BioEye env (the same start, goal, pretension and cost, the fixation term included):
-    measured |difference| <= 1.4e-14 (summation order), at J of 1-30."""
+    BioEye env (the same start, goal, pretension and cost, the fixation term included), to
+    the rounding of summing the same per-step terms in another order (return_rtol):
+    measured |difference| <= 1.4e-14, at J of 1-30."""
     env = BioEyePlanEnv(cost=cost, plan_duration_prior=prior)
     rng = np.random.default_rng(1)
     for goal in ((22.6, 0.0), (-8.0, 15.0)):
@@ -101,12 +103,13 @@ def test_reward_is_minus_J_of_the_same_commands(start, cost, prior):
         _, reward, terminated, truncated, info = env.step(action)
         assert terminated and not truncated
         rec = run_saccade(BioEyeEnv(cost=cost), _PlayAction(env.basis, action), goal, start)
-        assert abs(reward + rec.J) <= 4e-14  # measured 0 to 1.4e-14
+        rtol = return_rtol(rec.n_steps)
+        assert abs(reward + rec.J) <= rtol * rec.J  # measured 0 to 1.4e-14
         assert info["J"] == -reward
         w = rec.weighted
         for term in ("duration", "accuracy", "energy", "fixation"):  # weighted, as the record's
             # measured <= 1.7e-16 relative (1.4e-14 at J_fixation = 82 under the fixation cost)
-            assert abs(info[f"J_{term}"] - w[term]) <= 1e-15 * max(1.0, abs(w[term]))
+            assert abs(info[f"J_{term}"] - w[term]) <= rtol * abs(w[term])
         assert info["gaze_error_deg"] == rec.info["gaze_error_deg"]
         assert info["n_steps"] == rec.n_steps
 
@@ -219,7 +222,8 @@ def test_shipped_ppo_plan_keeps_its_recorded_score():
         obs, _ = env.reset(options={"goal": s.goal_azel, "start": "zero"})
         assert np.array_equal(obs, pol.observation(env.eye))
         reward = env.step(np.asarray(r.plan_info["action"], np.float32))[1]
-        assert abs(reward + r.J) <= 4e-14  # as in test_reward_is_minus_J_of_the_same_commands
+        # as in test_reward_is_minus_J_of_the_same_commands
+        assert abs(reward + r.J) <= return_rtol(r.n_steps) * r.J
 
 
 def test_zoo_batched_vec_env_runs_the_plan_env():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import return_rtol
 
 from eye_gym.agents.plant_sqp import (
     PlantMPCPolicy,
@@ -15,6 +16,7 @@ from eye_gym.agents.plant_sqp import (
 )
 from eye_gym.envs.bioeye import BioEyeEnv
 from eye_gym.evaluation import run_saccade, run_set
+from eye_gym.plant.adjoint import plan_cost_grad
 from eye_gym.saccade_sets import Saccade
 
 FAST = dict(d=3, maxiter=30, scan_maxiter=10, refine=1, polish=1, max_walk=1)
@@ -100,9 +102,16 @@ def test_chain_policy_sequence_pays_its_planned_cost(env):
     recs = run_set(env, pol, [Saccade((8.0, 0.0)), Saccade((-4.0, 6.0))], "continuous",
                    progress=False)
     assert np.linalg.norm(recs[1].u_hold - recs[0].commands[-1]) < 1e-9  # command carried over
-    for r in recs:
-        # float32 actions: measured 4e-10
-        assert r.J == pytest.approx(r.plan_info["J"], rel=1.5e-9)
+    for i, r in enumerate(recs):
+        # the env plays the plan through float32 actions, each command within
+        # 2^-24 |u - u_hold| of the plan's: J moves by at most the plant's exact gradient (at
+        # the episode's T, from its start: at rest, then the carried state) times that, to
+        # first order, plus the return's rounding; measured rel 4e-10
+        s0 = np.r_[r.start_quat, np.zeros(3) if i == 0 else recs[i - 1].omega[-1], np.zeros(3)]
+        _, G = plan_cost_grad(env.unwrapped.plant, s0, r.commands, r.u_hold, r.goal_rotvec[1:],
+                              r.cost["T"], env.unwrapped.n_ms, env.unwrapped.cost)
+        f32 = float(np.sum(np.abs(G) * 2.0**-24 * np.abs(r.commands - r.u_hold)))
+        assert r.J == pytest.approx(r.plan_info["J"], rel=return_rtol(r.n_steps), abs=f32)
         ms = r.plan_info["multistart"]
         assert ms["best"] <= ms["median"] <= ms["worst"]
         assert r.plan_info["J"] <= ms["best"] + 1e-12
