@@ -84,7 +84,7 @@ def test_run_set_records_are_consistent(env, policy):
                                atol=2 * Q_NORMALISE)
     if isinstance(policy, ZeroPolicy):
         np.testing.assert_array_equal(recs[0].commands, np.tile(recs[0].u_hold, (n, 1))[:len(
-            recs[0].commands)])  # measured 0
+            recs[0].commands)])  # exact: action 0 maps to u_hold + 0 * (.)
         assert recs[0].cost["T"] == base.cost.t_max_steps(base.control_dt_ms)
 
 
@@ -224,7 +224,8 @@ def test_optimality_gap_and_rl_flags(env, tmp_path):
     assert z["gap_of_means"] == pytest.approx((jz - jr) / jr, rel=0,
                                               abs=2 * EPS * (jz / jr + 1))
     assert z["gap_ci_low"] <= z["gap_of_means"] <= z["gap_ci_high"] and z["starts"] == "same"
-    assert z["n"] == 2 and z["J_iqm"] == jz  # IQM of 2 = their mean; measured deviation 0
+    # IQM of 2 = their mean (exact: a sum of two numbers does not depend on their order)
+    assert z["n"] == 2 and z["J_iqm"] == jz
     r = rows["plant-sqp"]  # the reference against itself: no gap, no spread
     assert r["gap_of_means"] == 0.0 and r["median_gap"] == 0.0
     assert r["gap_ci_low"] == 0.0 and r["gap_ci_high"] == 0.0
