@@ -1,9 +1,12 @@
-"""Shared test helpers: the authors' reference trajectories shipped in ``tests/data``."""
+"""Shared test helpers: the authors' reference trajectories shipped in ``tests/data``, and the
+rounding tolerances of the suite, derived from the arithmetic (:data:`EPS` and the bounds below)."""
 
 import os
 from pathlib import Path
 
 import numpy as np
+
+from eye_gym.params import PlantParams
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -51,7 +54,7 @@ def return_rtol(n_steps: int) -> float:
     return 4 * n_steps * EPS
 
 
-def tension_rounding(params, u_max: float = 4.0) -> float:
+def tension_rounding(params: PlantParams, u_max: float = 4.0) -> float:
     """Rounding bound (N) of one cable tension, or of the difference of two computations of it
     (numpy, or the compiled kernel in another context with other FMA contractions).
 
@@ -67,7 +70,7 @@ def tension_rounding(params, u_max: float = 4.0) -> float:
     return float(8 * EPS * lengths * p.cable_k / p.rest_length.min())
 
 
-def torque_rounding(params, tension: np.ndarray) -> float:
+def torque_rounding(params: PlantParams, tension: np.ndarray) -> float:
     """Rounding bound (N m) of a net elastic torque that vanishes (an equilibrium's residual),
     or of the difference of two computations of the same torque: each of the six terms
     e x (f d / |d|) carries its tension's rounding (:func:`tension_rounding`) times the lever
