@@ -23,6 +23,9 @@ from eye_gym.checks import is_real_number, real_array
 CABLES: tuple[str, ...] = ("IR", "MR", "SR", "LR", "IO", "SO")
 """Motor / cable order used by every array in the package."""
 
+CABLE_PATHS: tuple[str, ...] = ("straight", "wrapped")
+"""The values of :attr:`PlantParams.cable_path`."""
+
 ANTAGONIST_PAIRS: tuple[tuple[int, int], ...] = ((1, 3), (0, 2), (4, 5))
 """Index pairs (MR-LR, IR-SR, IO-SO) of agonist-antagonist cables."""
 
@@ -67,11 +70,31 @@ class PlantParams:
     | ``extra_length`` | 0.04 recti, 0.065 obliques | m | cable length d, spindle to routing point |
     | ``eye_points`` | see eye-plant.md | m | insertion points E (6, 3), eye frame |
     | ``head_points`` | see eye-plant.md | m | routing points H (6, 3), head frame |
-    | ``eye_radius`` | 0.0395 | m | globe radius (drawing only: straight cables, no wrapping) |
+    | ``eye_radius`` | 0.0395 | m | globe radius a: drawing, and the sphere a wrapped cable avoids |
     | ``deadzone_omega`` | 0.01 | rad/s | static friction: every abs(omega_i) below this ... |
     | ``deadzone_torque`` | 0.005 | N m | ... and every abs(tau_i) below this -> total torque 0 |
     | ``deadzone`` | True | | switch the static-friction dead zone on/off |
     | ``dt`` | 1e-3 | s | physics step, one motor-command row per step |
+    | ``cable_path`` | ``"straight"`` | | cable route from insertion E to routing point H |
+
+    ``cable_path`` (issue 21; :data:`CABLE_PATHS`):
+
+    * ``"straight"`` (default): the segment E -> H, the authors' simulator and the paper's model;
+      it may cut through the globe (the lateral rectus does at every orientation).
+    * ``"wrapped"``: the shortest path from E to H that does not enter the ball of radius
+      ``eye_radius`` about the eye's centre: straight where the segment clears the ball, else,
+      in the plane through the centre, E and H, a tangent segment from E to the sphere, the
+      great-circle arc, and the tangent segment to H. The cable is frictionless on the globe (the
+      contact forces are radial and exert no torque), so the torque is the tension times the
+      moment arm ``eye_radius * n`` (n the unit normal of that plane), the same as the tension
+      acting at E along the first tangent segment. Every insertion point must lie on or outside
+      the sphere (``|E| >= eye_radius``; the defaults lie 0.40-0.57 mm outside, so each wrapped
+      cable leaves its insertion on a tangent of 6-7 mm that meets the globe 8-10 deg away) and
+      every routing point outside it; anything else is a ValueError. Where E, the centre and H
+      are collinear (the plane is undefined: the cable could wrap either side) a wrapping cable
+      exerts no torque (the average of both sides); a measure-zero set, 63 deg or more from
+      primary position for the defaults. :meth:`eye_gym.plant.EyePlant.cable_lengths` and
+      :meth:`~eye_gym.plant.EyePlant.moment_arms` give either path's geometry.
 
     Source for every default: the authors' simulator (``physics.m``, ``eye_torque.m``) via
     ``shared/reference/eye-plant.md``. The object is immutable; use :meth:`replace` for variants.
@@ -89,6 +112,7 @@ class PlantParams:
     deadzone_torque: float = 0.005
     deadzone: bool = True
     dt: float = 1e-3
+    cable_path: str = "straight"
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -126,12 +150,38 @@ class PlantParams:
         if not isinstance(self.deadzone, (bool, np.bool_)):
             raise TypeError(f"PlantParams.deadzone must be a bool, got {self.deadzone!r}")
         set_(self, "deadzone", bool(self.deadzone))
+        if not isinstance(self.cable_path, str) or self.cable_path not in CABLE_PATHS:
+            raise ValueError(
+                f"PlantParams.cable_path must be one of {CABLE_PATHS}, got {self.cable_path!r}")
+        if self.cable_path == "wrapped":
+            a = self.eye_radius
+            for name, pts in (("eye_points", self.eye_points), ("head_points", self.head_points)):
+                r = np.linalg.norm(pts, axis=1)
+                # insertions may lie on the sphere (tangent length 0); head points must clear it
+                bad = r < a if name == "eye_points" else r <= a
+                if bad.any():
+                    m = int(np.flatnonzero(bad)[0])
+                    where = "on or outside" if name == "eye_points" else "outside"
+                    raise ValueError(
+                        f"PlantParams.{name}: with cable_path='wrapped' every point must lie "
+                        f"{where} the globe (distance from the centre vs eye_radius {a:g} m), "
+                        f"got {r[m]:.6g} m for {CABLES[m]}")
 
     # -- derived quantities ------------------------------------------------------------------
     @property
     def rest_length(self) -> np.ndarray:
-        """Unstretched cable lengths l0 (m): |H - E| + d at R = I, motor angle 0."""
-        return np.linalg.norm(self.head_points - self.eye_points, axis=1) + self.extra_length
+        """Unstretched cable lengths l0 (m): the path length E -> H at R = I (``|H - E|`` for
+        the straight path, the wrapped path's length for ``"wrapped"``) + d, motor angle 0."""
+        if self.cable_path == "straight":
+            return np.linalg.norm(self.head_points - self.eye_points, axis=1) + self.extra_length
+        cached = self.__dict__.get("_wrapped_rest")
+        if cached is None:  # once per object (the parameters are immutable)
+            from eye_gym.plant.kernels import primary_path_length
+
+            cached = primary_path_length(self) + self.extra_length
+            cached.setflags(write=False)
+            object.__setattr__(self, "_wrapped_rest", cached)
+        return cached.copy()
 
     def replace(self, **changes) -> PlantParams:
         """A copy with some fields changed (validated again)."""
@@ -149,8 +199,15 @@ class PlantParams:
         return cls(**d)
 
     def digest(self) -> str:
-        """Short stable hash of every parameter (stored with trained artefacts)."""
-        blob = json.dumps(self.to_dict(), sort_keys=True).encode()
+        """Short stable hash of every parameter (stored with trained artefacts).
+
+        ``cable_path`` enters only when it is not the default ``"straight"``: the straight plant
+        hashes as it did before the field existed (issue 21), so the artefacts shipped before
+        it still load, and a wrapped plant never shares a straight plant's digest."""
+        d = self.to_dict()
+        if d["cable_path"] == "straight":
+            del d["cable_path"]
+        blob = json.dumps(d, sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 
     def __eq__(self, other: object) -> bool:

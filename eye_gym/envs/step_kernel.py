@@ -4,6 +4,8 @@ It maps actions to motor angles, advances the plant (:func:`eye_gym.plant.kernel
 the saccade-end rule and the reward terms of :mod:`eye_gym.cost`, and writes the observation and
 the info values, all in one call. Every per-eye quantity lives in one row of a workspace array
 ``WS`` (columns below) because numba's per-argument dispatch cost dominates a 1-eye step.
+The plant's cable path (straight or wrapped, :attr:`eye_gym.params.PlantParams.cable_path`)
+travels in the packed parameters; these kernels need no switch of their own.
 """
 
 from __future__ import annotations
@@ -23,7 +25,18 @@ from eye_gym.cost import (
 from eye_gym.envs import layout as L
 from eye_gym.envs.layout import OBS_SIZE, OMEGA_BOUND, OMEGA_OBS_SCALE, ROTVEC_BOUND
 from eye_gym.noise import played_command
-from eye_gym.plant.kernels import FASTMATH, elastic_torque, step, tensions
+from eye_gym.plant.kernels import (
+    _WRAP,
+    FASTMATH,
+    elastic_torque,
+    elastic_torque_straight,
+    elastic_torque_wrapped,
+    step_straight,
+    step_wrapped,
+    tensions,
+    tensions_straight,
+    tensions_wrapped,
+)
 
 __all__ = ["OBS_SIZE", "OMEGA_OBS_SCALE", "ROTVEC_BOUND", "OMEGA_BOUND", "env_step_kernel",
            "reset_row", "write_outputs", "action_to_command", "cost_vector", "step_error"]
@@ -119,6 +132,18 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
     stepped), ``-2 - i`` if eye ``i`` is the first whose integration diverged (its state is not
     finite after the step: the plant's divergence rule, :func:`eye_gym.plant.plant.state_diverged`;
     every eye is stepped), or -1."""
+    if P[_WRAP] != 0.0:  # the cable path, chosen once per call (its own compiled kernels)
+        return _env_step_of(step_wrapped, tensions_wrapped, elastic_torque_wrapped, P, integ,
+                            nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP)
+    return _env_step_of(step_straight, tensions_straight, elastic_torque_straight, P, integ,
+                        nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _env_step_of(step, tensions, elastic_torque, P, integ, nsub, n_ms, u_max, C, A, WS, OBS,
+                 DONE, SKIP):
+    """:func:`env_step_kernel` with the plant's step, tensions and elastic torque of one cable
+    path (:mod:`eye_gym.plant.kernels`)."""
     diverged = -1
     for i in range(A.shape[0]):
         if SKIP[i]:

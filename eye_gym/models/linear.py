@@ -106,8 +106,11 @@ def right_jacobian_inv(eta: np.ndarray) -> np.ndarray:
 def torque_jacobians(plant: EyePlant, quat, u) -> tuple[np.ndarray, np.ndarray]:
     """Analytic d tau_k / d eta (3, 3) (N m/rad) and d tau_k / d u (3, 6) (N m/rad) at
     orientation ``quat`` with motor angles ``u``; eta perturbs the orientation on the right,
-    R = R(quat) exp(eta^). Slack cables contribute nothing; the dead zone is ignored."""
+    R = R(quat) exp(eta^). Slack cables contribute nothing; the dead zone is ignored. A wrapped
+    plant (:attr:`eye_gym.params.PlantParams.cable_path`): :func:`_wrapped_jacobians`."""
     p = plant.params
+    if p.cable_path != "straight":
+        return _wrapped_jacobians(plant, quat, u)[3:]
     q = rot.quat_normalize(np.asarray(quat, float))
     u = np.asarray(u, float)
     R = rot.quat_to_matrix(q)
@@ -141,10 +144,14 @@ def tension_jacobian(plant: EyePlant, quat, u) -> tuple[np.ndarray, np.ndarray, 
     unit cable direction). A slack cable (stretch <= 0) has zero derivatives (the left
     derivative, as in :mod:`eye_gym.plant.adjoint`).
 
+    A wrapped plant: L_m its path length (:func:`_wrapped_jacobians`).
+
     Returns:
         ``f`` (6,) N, ``F_eta`` (6, 3) N/rad, ``f_u`` (6,) N/rad (the diagonal of df/du).
     """
     p = plant.params
+    if p.cable_path != "straight":
+        return _wrapped_jacobians(plant, quat, u)[:3]
     q = rot.quat_normalize(np.asarray(quat, float))
     u = np.asarray(u, float)
     h = p.head_points @ rot.quat_to_matrix(q)  # rows R^T H_m
@@ -160,6 +167,49 @@ def tension_jacobian(plant: EyePlant, quat, u) -> tuple[np.ndarray, np.ndarray, 
         F_eta[m] = (p.cable_k / l0[m]) * (n[m] @ hat(h[m]))
     f_u = np.where(taut, p.cable_k * p.spindle_radius / l0, 0.0)
     return f, F_eta, f_u
+
+
+def _wrapped_jacobians(plant: EyePlant, quat, u):
+    """(f, F_eta, f_u, K_eta, K_u) of :func:`tension_jacobian` and :func:`torque_jacobians` for
+    wrapped cables, from the compiled path geometry (:meth:`EyePlant.cable_paths`).
+
+    With h = R^T H_m and M_m the moment arm, tau_k = sum_m f_m M_m and dh/deta = h^:
+    dL/dh is the unit vector along the free segment at h (on the globe
+    (sqrt(|h|^2 - a^2) h + M x h) / |h|^2; straight (h - e) / |h - e|), and dM/dh is
+    (a / |e x h|) (1 - n n^T) e^ on the globe (M = a n, n = e x h / |e x h|), (e^ - M dL/dh^T)
+    / |h - e| straight. A wrapping cable with e x h = 0 (no plane) has dM/dh taken as 0.
+    """
+    p = plant.params
+    q = rot.quat_normalize(np.asarray(quat, float))
+    u = np.asarray(u, float)
+    Lc, M, _, arc = plant.cable_paths(q)
+    h = p.head_points @ rot.quat_to_matrix(q)  # rows R^T H_m
+    l0 = p.rest_length
+    a = p.eye_radius
+    stretch = Lc + p.extra_length + p.spindle_radius * u - l0
+    taut = stretch > 0.0
+    f = np.where(taut, p.cable_k * stretch / l0, 0.0)
+    f_u = np.where(taut, p.cable_k * p.spindle_radius / l0, 0.0)
+    F_eta = np.zeros((6, 3))
+    K_eta = np.zeros((3, 3))
+    K_u = np.zeros((3, 6))
+    for m in np.flatnonzero(taut):
+        e, hm, Mm = p.eye_points[m], h[m], M[:, m]
+        Em = hat(e)
+        if arc[m] > 0.0:
+            nh2 = hm @ hm
+            gL = (np.sqrt(max(nh2 - a * a, 0.0)) * hm + np.cross(Mm, hm)) / nh2
+            sn = np.linalg.norm(np.cross(e, hm))
+            n = Mm / a
+            dM = (a / sn) * (np.eye(3) - np.outer(n, n)) @ Em if sn > 0.0 else np.zeros((3, 3))
+        else:
+            gL = (hm - e) / Lc[m]
+            dM = (Em - np.outer(Mm, gL)) / Lc[m]
+        kl = p.cable_k / l0[m]
+        F_eta[m] = kl * (gL @ hat(hm))
+        K_eta += (kl * np.outer(Mm, gL) + f[m] * dM) @ hat(hm)
+        K_u[:, m] = Mm * (p.cable_k * p.spindle_radius / l0[m])
+    return f, F_eta, f_u, K_eta, K_u
 
 
 def _smooth_plant(plant: EyePlant) -> EyePlant:

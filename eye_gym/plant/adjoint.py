@@ -51,6 +51,7 @@ from numba import njit
 
 from eye_gym.cost import fixation_sample, weighted_accuracy_sample
 from eye_gym.plant.kernels import (
+    _A,
     _D,
     _DL,
     _DT,
@@ -64,6 +65,7 @@ from eye_gym.plant.kernels import (
     _K,
     _L0,
     _RS,
+    _WRAP,
     FASTMATH,
     _deriv,
     cable_geometry,
@@ -72,6 +74,7 @@ from eye_gym.plant.kernels import (
     rotation_matrix,
     step,
     tensions,
+    wrapped_geometry,
 )
 
 
@@ -91,6 +94,9 @@ def _elastic_torque_vjp(P, qw, qx, qy, qz, u, cx, cy, cz, gq, gu):
     """Adds c^T d tau / d q to gq[0:4] and c^T d tau / d u to gu (6,) for the elastic torque
     tau(q, u) of :func:`~eye_gym.plant.kernels.elastic_torque` (N m) and a cotangent
     c = (cx, cy, cz) (1/(N m) of whatever is differentiated)."""
+    if P[_WRAP] != 0.0:
+        _elastic_torque_wrapped_vjp(P, qw, qx, qy, qz, u, cx, cy, cz, gq, gu)
+        return
     # elastic torque: sum over taut cables of e_m x F_m, F_m = (f_m / l_m) d_m
     R = rotation_matrix(qw, qx, qy, qz)
     g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
@@ -127,6 +133,107 @@ def _elastic_torque_vjp(P, qw, qx, qy, qz, u, cx, cy, cz, gq, gu):
         g02 += gdz * hx
         g12 += gdz * hy
         g22 += gdz * hz
+    _rotation_vjp(qw, qx, qy, qz, g00, g01, g02, g10, g11, g12, g20, g21, g22, gq)
+
+
+# --- wrapped cables (PlantParams.cable_path = "wrapped"; kernels.wrapped_geometry) ---------------
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _wrapped_length_grad(P, m, ln, mx, my, mz, hx, hy, hz, arc):
+    """Gradient (3,) of cable m's wrapped path length with respect to h = R^T H_m (eye frame),
+    from the outputs of :func:`~eye_gym.plant.kernels.wrapped_geometry`: on the globe
+    L = t_e + sqrt(|h|^2 - a^2) + a (theta - alpha_e - alpha_h) gives
+    (sqrt(|h|^2 - a^2) h + M x h) / |h|^2 (M = a n the moment arm), the unit vector along the
+    free segment towards h; straight, (h - e) / |h - e|."""
+    if arc > 0.0:
+        a = P[_A]
+        nh2 = hx * hx + hy * hy + hz * hz
+        th = math.sqrt(max(nh2 - a * a, 0.0))
+        return ((th * hx + my * hz - mz * hy) / nh2, (th * hy + mz * hx - mx * hz) / nh2,
+                (th * hz + mx * hy - my * hx) / nh2)
+    return ((hx - P[_E + 3 * m]) / ln, (hy - P[_E + 3 * m + 1]) / ln,
+            (hz - P[_E + 3 * m + 2]) / ln)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _elastic_torque_wrapped_vjp(P, qw, qx, qy, qz, u, cx, cy, cz, gq, gu):
+    """:func:`_elastic_torque_vjp` of wrapped cables: tau = sum_m f_m M_m(h_m).
+
+    On the globe M = a n, n = (e x h) / |e x h|: d(c . M)/dh = (a / |e x h|) (c - n (n . c))
+    x e, and d f / dh = (k / l0) dL/dh (:func:`_wrapped_length_grad`). A straight cable,
+    M = (e x h) / |h - e|: d(c . M)/dh = ((c x e) - (c . M) dL/dh) / |h - e|. Where e x h = 0
+    on the globe (M = 0) the first term is taken as 0."""
+    R = rotation_matrix(qw, qx, qy, qz)
+    a = P[_A]
+    g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
+    for m in range(6):
+        ln, mx, my, mz, hx, hy, hz, arc = wrapped_geometry(P, R, m)
+        l0 = P[_L0 + m]
+        stretch = ln + P[_DL + m] + P[_RS] * u[m] - l0
+        if stretch <= 0.0:
+            continue  # slack (and stretch == 0): no tension, derivative 0 (left derivative)
+        f = P[_K] * stretch / l0
+        ex, ey, ez = P[_E + 3 * m], P[_E + 3 * m + 1], P[_E + 3 * m + 2]
+        cm = cx * mx + cy * my + cz * mz  # c . M = d(c . tau)/df
+        gstretch = cm * P[_K] / l0
+        gu[m] += gstretch * P[_RS]
+        lx, ly, lz = _wrapped_length_grad(P, m, ln, mx, my, mz, hx, hy, hz, arc)
+        ghx, ghy, ghz = gstretch * lx, gstretch * ly, gstretch * lz
+        if arc > 0.0:
+            vx = ey * hz - ez * hy
+            vy = ez * hx - ex * hz
+            vz = ex * hy - ey * hx
+            sn = math.sqrt(vx * vx + vy * vy + vz * vz)
+            if sn > 0.0:
+                w = f * a / sn
+                p = cm / (a * a)
+                px, py, pz = w * (cx - p * mx), w * (cy - p * my), w * (cz - p * mz)
+                ghx += py * ez - pz * ey
+                ghy += pz * ex - px * ez
+                ghz += px * ey - py * ex
+        else:
+            ghx += f * ((cy * ez - cz * ey) - cm * lx) / ln
+            ghy += f * ((cz * ex - cx * ez) - cm * ly) / ln
+            ghz += f * ((cx * ey - cy * ex) - cm * lz) / ln
+        Hx, Hy, Hz = P[_H + 3 * m], P[_H + 3 * m + 1], P[_H + 3 * m + 2]
+        g00 += ghx * Hx
+        g10 += ghx * Hy
+        g20 += ghx * Hz
+        g01 += ghy * Hx
+        g11 += ghy * Hy
+        g21 += ghy * Hz
+        g02 += ghz * Hx
+        g12 += ghz * Hy
+        g22 += ghz * Hz
+    _rotation_vjp(qw, qx, qy, qz, g00, g01, g02, g10, g11, g12, g20, g21, g22, gq)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _fixation_wrapped_vjp(P, x, u, f0, c, gq, gu):
+    """:func:`_fixation_vjp` of wrapped cables (the path-length gradient of
+    :func:`_wrapped_length_grad`)."""
+    qw, qx, qy, qz = x[0], x[1], x[2], x[3]
+    R = rotation_matrix(qw, qx, qy, qz)
+    g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
+    for m in range(6):
+        ln, mx, my, mz, hx, hy, hz, arc = wrapped_geometry(P, R, m)
+        f = cable_tension(P, ln, u[m], m)
+        if f <= 0.0:
+            continue
+        gstretch = c * 2.0 * (f - f0) * P[_K] / P[_L0 + m]
+        gu[m] += gstretch * P[_RS]
+        lx, ly, lz = _wrapped_length_grad(P, m, ln, mx, my, mz, hx, hy, hz, arc)
+        ghx, ghy, ghz = gstretch * lx, gstretch * ly, gstretch * lz
+        Hx, Hy, Hz = P[_H + 3 * m], P[_H + 3 * m + 1], P[_H + 3 * m + 2]
+        g00 += ghx * Hx
+        g10 += ghx * Hy
+        g20 += ghx * Hz
+        g01 += ghy * Hx
+        g11 += ghy * Hy
+        g21 += ghy * Hz
+        g02 += ghz * Hx
+        g12 += ghz * Hy
+        g22 += ghz * Hz
     _rotation_vjp(qw, qx, qy, qz, g00, g01, g02, g10, g11, g12, g20, g21, g22, gq)
 
 
@@ -186,7 +293,11 @@ def _fixation_vjp(P, x, u, f0, c, gq, gu):
     f_m = k max(0, L_m + d_m + r u_m - l0_m) / l0_m (:func:`~eye_gym.plant.kernels.cable_tension`)
     with L_m = |R(q)^T H_m - E_m|: d f_m / d u_m = k r / l0_m, d f_m / d L_m = k / l0_m,
     dL_m / d(R^T H_m) = (R^T H_m - E_m) / L_m, then through R(q). A slack cable (stretch <= 0,
-    f = 0) has derivative 0, the left derivative as for the torque."""
+    f = 0) has derivative 0, the left derivative as for the torque. A wrapped plant: L_m its path
+    length, with the gradient of :func:`_wrapped_length_grad`."""
+    if P[_WRAP] != 0.0:
+        _fixation_wrapped_vjp(P, x, u, f0, c, gq, gu)
+        return
     qw, qx, qy, qz = x[0], x[1], x[2], x[3]
     R = rotation_matrix(qw, qx, qy, qz)
     g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0

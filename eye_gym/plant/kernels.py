@@ -7,6 +7,11 @@ carries from one step to the next (the other integrators ignore it on input and 
 
 Parameters travel as one flat float64 array (see :func:`pack_params`) so that every kernel has the
 same small signature and numba compiles each once.
+
+Cable path (:attr:`eye_gym.params.PlantParams.cable_path`): the packed flag ``P[_WRAP]`` selects
+the wrapped geometry (:func:`wrapped_geometry`) with one branch per torque or tension evaluation,
+outside the loop over the cables; the straight path runs the same code as before the flag
+existed (tests/test_wrap.py checks its bits).
 """
 
 from __future__ import annotations
@@ -21,7 +26,10 @@ from eye_gym.params import PlantParams
 # offsets into the packed parameter vector
 _I, _IINV, _D, _K, _RS, _DZW, _DZT, _DZON = 0, 3, 6, 9, 10, 11, 12, 13
 _E, _H, _DL, _L0, _DT = 14, 32, 50, 56, 62
-N_PARAMS = 63
+# wrapped cables: flag (1.0 = wrapped), eye radius a (m), the tangent length sqrt(|E|^2 - a^2)
+# (m) from each insertion to the sphere and its angle at the centre atan2(that, a) (rad)
+_WRAP, _A, _TE, _AE = 63, 64, 65, 71
+N_PARAMS = 77
 
 INTEGRATORS = {"reference": 0, "rk4": 1}
 """Integrator ids: 0 = the simulator's semi-implicit Euler, 1 = classical RK4 (substeps)."""
@@ -49,7 +57,31 @@ def pack_params(p: PlantParams) -> np.ndarray:
     P[_DL:_DL + 6] = p.extra_length
     P[_L0:_L0 + 6] = p.rest_length
     P[_DT] = p.dt
+    _pack_path(P, p)
     return P
+
+
+def _pack_path(P: np.ndarray, p: PlantParams) -> None:
+    """The wrapped-cable entries of the parameter vector (zero flag for the straight path)."""
+    a = p.eye_radius
+    te = np.sqrt(np.maximum(np.einsum("ij,ij->i", p.eye_points, p.eye_points) - a * a, 0.0))
+    P[_WRAP] = 1.0 if p.cable_path == "wrapped" else 0.0
+    P[_A] = a
+    P[_TE:_TE + 6] = te
+    P[_AE:_AE + 6] = np.arctan2(te, a)
+
+
+def primary_path_length(p: PlantParams) -> np.ndarray:
+    """(6,) path lengths E -> H (m) at primary position (R = I) for ``p.cable_path``
+    (:func:`path_geometry`; the rest length less d)."""
+    P = np.zeros(N_PARAMS)
+    P[_E:_E + 18] = p.eye_points.ravel()
+    P[_H:_H + 18] = p.head_points.ravel()
+    _pack_path(P, p)
+    L = np.empty(6)
+    path_geometry(P, np.array([1.0, 0.0, 0.0, 0.0]), L, np.empty((3, 6)), np.empty((6, 3)),
+                  np.empty(6))
+    return L
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -73,6 +105,46 @@ def cable_geometry(P, R, m):
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
+def wrapped_geometry(P, R, m):
+    """The wrapped path of cable m (:attr:`eye_gym.params.PlantParams.cable_path`), eye frame.
+
+    With e = E_m, h = R^T H_m, a the eye radius and theta the angle between e and h, the
+    straight segment e -> h enters the ball exactly when the arc angle
+    ``theta - alpha_e - alpha_h`` is positive (alpha_x = atan2(sqrt(|x|^2 - a^2), a), the angle
+    at the centre between x and its tangent point). Then the path is the tangent from e, the arc
+    a * (that angle) and the tangent sqrt(|h|^2 - a^2) to h, and its moment arm (torque per unit
+    tension) is a * n, n = (e x h) / |e x h|: minus the gradient of the length with respect to
+    the eye's rotation. Otherwise it is the straight segment with moment arm (e x h) / |h - e|.
+    Both agree where the arc angle is 0 (the segment touches the sphere), so the length is C1
+    and the moment arm continuous in the orientation. Where e x h = 0 with the arc angle
+    positive (e, centre and h collinear) the moment arm is 0.
+
+    Returns:
+        (length, mx, my, mz, hx, hy, hz, arc): path length (m), moment arm (m), h (m) and the
+        arc angle (rad, <= 0 for a straight cable).
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    Hx, Hy, Hz = P[_H + 3 * m], P[_H + 3 * m + 1], P[_H + 3 * m + 2]
+    hx = r00 * Hx + r10 * Hy + r20 * Hz
+    hy = r01 * Hx + r11 * Hy + r21 * Hz
+    hz = r02 * Hx + r12 * Hy + r22 * Hz
+    ex, ey, ez = P[_E + 3 * m], P[_E + 3 * m + 1], P[_E + 3 * m + 2]
+    vx = ey * hz - ez * hy
+    vy = ez * hx - ex * hz
+    vz = ex * hy - ey * hx
+    sn = math.sqrt(vx * vx + vy * vy + vz * vz)
+    a = P[_A]
+    th = math.sqrt(max(hx * hx + hy * hy + hz * hz - a * a, 0.0))
+    arc = math.atan2(sn, ex * hx + ey * hy + ez * hz) - P[_AE + m] - math.atan2(th, a)
+    if arc > 0.0:
+        s = a / sn if sn > 0.0 else 0.0
+        return (P[_TE + m] + th + a * arc, s * vx, s * vy, s * vz, hx, hy, hz, arc)
+    dx, dy, dz = hx - ex, hy - ey, hz - ez
+    ln = math.sqrt(dx * dx + dy * dy + dz * dz)
+    return ln, vx / ln, vy / ln, vz / ln, hx, hy, hz, arc
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
 def cable_tension(P, length, u, m):
     """Tension (N) of cable m for free length ``length`` (m) and motor angle ``u`` (rad)."""
     l0 = P[_L0 + m]
@@ -83,8 +155,8 @@ def cable_tension(P, length, u, m):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def elastic_torque(P, qw, qx, qy, qz, u):
-    """Elastic torque of the six cables, eye frame (N m)."""
+def elastic_torque_straight(P, qw, qx, qy, qz, u):
+    """:func:`elastic_torque` of straight cables (N m, eye frame)."""
     tx = 0.0
     ty = 0.0
     tz = 0.0
@@ -103,9 +175,35 @@ def elastic_torque(P, qw, qx, qy, qz, u):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def total_torque(P, qw, qx, qy, qz, wx, wy, wz, u):
-    """Elastic minus viscous torque, then the static-friction dead zone (N m, eye frame)."""
-    tx, ty, tz = elastic_torque(P, qw, qx, qy, qz, u)
+def elastic_torque_wrapped(P, qw, qx, qy, qz, u):
+    """:func:`elastic_torque` of wrapped cables: the sum of tension x moment arm."""
+    tx = 0.0
+    ty = 0.0
+    tz = 0.0
+    R = rotation_matrix(qw, qx, qy, qz)
+    for m in range(6):
+        ln, mx, my, mz, _, _, _, _ = wrapped_geometry(P, R, m)
+        f = cable_tension(P, ln, u[m], m)
+        if f > 0.0:
+            tx += f * mx
+            ty += f * my
+            tz += f * mz
+    return tx, ty, tz
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def elastic_torque(P, qw, qx, qy, qz, u):
+    """Elastic torque of the six cables, eye frame (N m), for the packed cable path."""
+    if P[_WRAP] != 0.0:
+        return elastic_torque_wrapped(P, qw, qx, qy, qz, u)
+    return elastic_torque_straight(P, qw, qx, qy, qz, u)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def total_torque_of(et, P, qw, qx, qy, qz, wx, wy, wz, u):
+    """Elastic (``et``: :func:`elastic_torque_straight` or :func:`elastic_torque_wrapped`)
+    minus viscous torque, then the static-friction dead zone (N m, eye frame)."""
+    tx, ty, tz = et(P, qw, qx, qy, qz, u)
     tx -= P[_D] * wx
     ty -= P[_D + 1] * wy
     tz -= P[_D + 2] * wz
@@ -121,6 +219,27 @@ def total_torque(P, qw, qx, qy, qz, wx, wy, wz, u):
     return tx, ty, tz
 
 
+@njit(cache=True, fastmath=FASTMATH)
+def total_torque_straight(P, qw, qx, qy, qz, wx, wy, wz, u):
+    """:func:`total_torque_of` of straight cables."""
+    return total_torque_of(elastic_torque_straight, P, qw, qx, qy, qz, wx, wy, wz, u)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def total_torque_wrapped(P, qw, qx, qy, qz, wx, wy, wz, u):
+    """:func:`total_torque_of` of wrapped cables."""
+    return total_torque_of(elastic_torque_wrapped, P, qw, qx, qy, qz, wx, wy, wz, u)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def total_torque(P, qw, qx, qy, qz, wx, wy, wz, u):
+    """Elastic minus viscous torque, then the static-friction dead zone (N m, eye frame), for
+    the packed cable path."""
+    if P[_WRAP] != 0.0:
+        return total_torque_wrapped(P, qw, qx, qy, qz, wx, wy, wz, u)
+    return total_torque_straight(P, qw, qx, qy, qz, wx, wy, wz, u)
+
+
 @njit(cache=True, inline="always", fastmath=FASTMATH)
 def _euler_acc(P, wx, wy, wz, tx, ty, tz):
     """Euler's rigid-body equation: I^-1 (tau - omega x I omega), principal axes."""
@@ -132,9 +251,10 @@ def _euler_acc(P, wx, wy, wz, tx, ty, tz):
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def _deriv(P, qw, qx, qy, qz, wx, wy, wz, u):
-    """Time derivative of (q, omega): dq = q * (0, omega) / 2 (eye-frame omega)."""
-    tx, ty, tz = total_torque(P, qw, qx, qy, qz, wx, wy, wz, u)
+def _deriv_of(tt, P, qw, qx, qy, qz, wx, wy, wz, u):
+    """Time derivative of (q, omega) with total torque ``tt`` (:func:`total_torque_straight` or
+    :func:`total_torque_wrapped`): dq = q * (0, omega) / 2 (eye-frame omega)."""
+    tx, ty, tz = tt(P, qw, qx, qy, qz, wx, wy, wz, u)
     ax, ay, az = _euler_acc(P, wx, wy, wz, tx, ty, tz)
     dqw = 0.5 * (-qx * wx - qy * wy - qz * wz)
     dqx = 0.5 * (qw * wx + qy * wz - qz * wy)
@@ -143,9 +263,18 @@ def _deriv(P, qw, qx, qy, qz, wx, wy, wz, u):
     return dqw, dqx, dqy, dqz, ax, ay, az
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def step_reference(P, s, u):
-    """One 1-ms step of the authors' semi-implicit Euler, in their order of operations.
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _deriv(P, qw, qx, qy, qz, wx, wy, wz, u):
+    """:func:`_deriv_of` for the packed cable path."""
+    if P[_WRAP] != 0.0:
+        return _deriv_of(total_torque_wrapped, P, qw, qx, qy, qz, wx, wy, wz, u)
+    return _deriv_of(total_torque_straight, P, qw, qx, qy, qz, wx, wy, wz, u)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def step_reference_of(tt, P, s, u):
+    """One 1-ms step of the authors' semi-implicit Euler, in their order of operations, with
+    total torque ``tt``.
 
     1. alpha from the torque of the end of the previous step; 2. omega += dt alpha, then
     R = R expm(dt [omega]x); 3. torque at the new state with this step's command (so the command
@@ -172,28 +301,29 @@ def step_reference(P, s, u):
     nx *= inv
     ny *= inv
     nz *= inv
-    tx, ty, tz = total_torque(P, nw, nx, ny, nz, wx, wy, wz, u)
+    tx, ty, tz = tt(P, nw, nx, ny, nz, wx, wy, wz, u)
     s[0], s[1], s[2], s[3] = nw, nx, ny, nz
     s[4], s[5], s[6] = wx, wy, wz
     s[7], s[8], s[9] = tx, ty, tz
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def step_rk4(P, s, u, nsub):
-    """One physics step (P[dt]) of classical RK4 in ``nsub`` substeps, command held."""
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def step_rk4_of(tt, P, s, u, nsub):
+    """One physics step (P[dt]) of classical RK4 in ``nsub`` substeps, command held, with
+    total torque ``tt``."""
     h = P[_DT] / nsub
     qw, qx, qy, qz, wx, wy, wz = s[0], s[1], s[2], s[3], s[4], s[5], s[6]
     for _ in range(nsub):
-        a0, a1, a2, a3, a4, a5, a6 = _deriv(P, qw, qx, qy, qz, wx, wy, wz, u)
+        a0, a1, a2, a3, a4, a5, a6 = _deriv_of(tt, P, qw, qx, qy, qz, wx, wy, wz, u)
         hh = 0.5 * h
-        b0, b1, b2, b3, b4, b5, b6 = _deriv(
-            P, qw + hh * a0, qx + hh * a1, qy + hh * a2, qz + hh * a3,
+        b0, b1, b2, b3, b4, b5, b6 = _deriv_of(
+            tt, P, qw + hh * a0, qx + hh * a1, qy + hh * a2, qz + hh * a3,
             wx + hh * a4, wy + hh * a5, wz + hh * a6, u)
-        c0, c1, c2, c3, c4, c5, c6 = _deriv(
-            P, qw + hh * b0, qx + hh * b1, qy + hh * b2, qz + hh * b3,
+        c0, c1, c2, c3, c4, c5, c6 = _deriv_of(
+            tt, P, qw + hh * b0, qx + hh * b1, qy + hh * b2, qz + hh * b3,
             wx + hh * b4, wy + hh * b5, wz + hh * b6, u)
-        d0, d1, d2, d3, d4, d5, d6 = _deriv(
-            P, qw + h * c0, qx + h * c1, qy + h * c2, qz + h * c3,
+        d0, d1, d2, d3, d4, d5, d6 = _deriv_of(
+            tt, P, qw + h * c0, qx + h * c1, qy + h * c2, qz + h * c3,
             wx + h * c4, wy + h * c5, wz + h * c6, u)
         k = h / 6.0
         qw += k * (a0 + 2.0 * (b0 + c0) + d0)
@@ -213,17 +343,78 @@ def step_rk4(P, s, u, nsub):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def step(P, integ, nsub, s, u):
-    """One physics step with the chosen integrator (see :data:`INTEGRATORS`)."""
-    if integ == 0:
-        step_reference(P, s, u)
-    else:
-        step_rk4(P, s, u, nsub)
+def step_reference_straight(P, s, u):
+    """:func:`step_reference_of` of straight cables."""
+    step_reference_of(total_torque_straight, P, s, u)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def tensions(P, s, u, out):
-    """Cable tensions (N) at state ``s`` with commands ``u``, written into ``out`` (6,)."""
+def step_reference_wrapped(P, s, u):
+    """:func:`step_reference_of` of wrapped cables."""
+    step_reference_of(total_torque_wrapped, P, s, u)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def step_rk4_straight(P, s, u, nsub):
+    """:func:`step_rk4_of` of straight cables."""
+    step_rk4_of(total_torque_straight, P, s, u, nsub)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def step_rk4_wrapped(P, s, u, nsub):
+    """:func:`step_rk4_of` of wrapped cables."""
+    step_rk4_of(total_torque_wrapped, P, s, u, nsub)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def step_straight(P, integ, nsub, s, u):
+    """One physics step of straight cables with the chosen integrator (:data:`INTEGRATORS`)."""
+    if integ == 0:
+        step_reference_straight(P, s, u)
+    else:
+        step_rk4_straight(P, s, u, nsub)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def step_wrapped(P, integ, nsub, s, u):
+    """One physics step of wrapped cables with the chosen integrator (:data:`INTEGRATORS`)."""
+    if integ == 0:
+        step_reference_wrapped(P, s, u)
+    else:
+        step_rk4_wrapped(P, s, u, nsub)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def step_reference(P, s, u):
+    """:func:`step_reference_of` for the packed cable path."""
+    if P[_WRAP] != 0.0:
+        step_reference_wrapped(P, s, u)
+    else:
+        step_reference_straight(P, s, u)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def step_rk4(P, s, u, nsub):
+    """:func:`step_rk4_of` for the packed cable path."""
+    if P[_WRAP] != 0.0:
+        step_rk4_wrapped(P, s, u, nsub)
+    else:
+        step_rk4_straight(P, s, u, nsub)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def step(P, integ, nsub, s, u):
+    """One physics step with the chosen integrator (see :data:`INTEGRATORS`) for the packed
+    cable path. Loops over many steps branch once, outside (:func:`rollout_kernel`)."""
+    if P[_WRAP] != 0.0:
+        step_wrapped(P, integ, nsub, s, u)
+    else:
+        step_straight(P, integ, nsub, s, u)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def tensions_straight(P, s, u, out):
+    """:func:`tensions` of straight cables."""
     R = rotation_matrix(s[0], s[1], s[2], s[3])
     for m in range(6):
         _, _, _, ln = cable_geometry(P, R, m)
@@ -231,36 +422,118 @@ def tensions(P, s, u, out):
 
 
 @njit(cache=True, fastmath=FASTMATH)
+def tensions_wrapped(P, s, u, out):
+    """:func:`tensions` of wrapped cables."""
+    R = rotation_matrix(s[0], s[1], s[2], s[3])
+    for m in range(6):
+        out[m] = cable_tension(P, wrapped_geometry(P, R, m)[0], u[m], m)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def tensions(P, s, u, out):
+    """Cable tensions (N) at state ``s`` with commands ``u``, written into ``out`` (6,)."""
+    if P[_WRAP] != 0.0:
+        tensions_wrapped(P, s, u, out)
+    else:
+        tensions_straight(P, s, u, out)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def path_geometry(P, q, L, A, D, W):
+    """Cable paths at orientation ``q`` (w, x, y, z) for the packed cable path: lengths E -> H
+    ``L`` (6,) m, moment arms ``A`` (3, 6) m (torque per unit tension, eye frame), ``D``
+    (6, 3) the unit direction in which each cable leaves its insertion (towards H, or towards its
+    first tangent point on the globe), so that A[:, m] = E_m x D[m], and ``W`` (6,) the arc
+    angle on the globe (rad; > 0 where a wrapped cable touches it, else the straight cable's
+    clearance angle, <= 0; 0 for the straight path)."""
+    R = rotation_matrix(q[0], q[1], q[2], q[3])
+    for m in range(6):
+        ex, ey, ez = P[_E + 3 * m], P[_E + 3 * m + 1], P[_E + 3 * m + 2]
+        if P[_WRAP] == 0.0:
+            dx, dy, dz, ln = cable_geometry(P, R, m)
+            L[m] = ln
+            W[m] = 0.0
+            D[m, 0], D[m, 1], D[m, 2] = dx / ln, dy / ln, dz / ln
+            A[0, m] = ey * D[m, 2] - ez * D[m, 1]
+            A[1, m] = ez * D[m, 0] - ex * D[m, 2]
+            A[2, m] = ex * D[m, 1] - ey * D[m, 0]
+            continue
+        ln, mx, my, mz, hx, hy, hz, arc = wrapped_geometry(P, R, m)
+        L[m] = ln
+        W[m] = arc
+        A[0, m], A[1, m], A[2, m] = mx, my, mz
+        if arc > 0.0:
+            # leaves e along -sin(alpha_e) e/|e| + cos(alpha_e) b, b = n x e/|e| in the plane
+            ne = math.sqrt(ex * ex + ey * ey + ez * ez)
+            nrm = math.sqrt(mx * mx + my * my + mz * mz)
+            if nrm > 0.0:
+                a, te, c = P[_A], P[_TE + m], 1.0 / (nrm * ne)
+                D[m, 0] = (a * c * (my * ez - mz * ey) - te * ex / ne) / ne
+                D[m, 1] = (a * c * (mz * ex - mx * ez) - te * ey / ne) / ne
+                D[m, 2] = (a * c * (mx * ey - my * ex) - te * ez / ne) / ne
+            else:  # collinear, no plane: the axis -e/|e| of the cone of possible directions
+                D[m, 0], D[m, 1], D[m, 2] = -ex / ne, -ey / ne, -ez / ne
+        else:
+            dx, dy, dz = hx - ex, hy - ey, hz - ez
+            D[m, 0], D[m, 1], D[m, 2] = dx / ln, dy / ln, dz / ln
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _elastic_torques_of(et, P, Q, U, out):
+    for t in range(Q.shape[0]):
+        out[t, 0], out[t, 1], out[t, 2] = et(P, Q[t, 0], Q[t, 1], Q[t, 2], Q[t, 3], U[t])
+
+
+@njit(cache=True, fastmath=FASTMATH)
 def elastic_torques(P, Q, U, out):
     """Elastic torques (N m, eye frame) of n samples: row t at quaternion ``Q[t]`` (n, 4) with
     commands ``U[t]`` (n, 6), written into ``out`` (n, 3) (the hold part of J_F)."""
-    for t in range(Q.shape[0]):
-        out[t, 0], out[t, 1], out[t, 2] = elastic_torque(P, Q[t, 0], Q[t, 1], Q[t, 2], Q[t, 3],
-                                                         U[t])
+    if P[_WRAP] != 0.0:
+        _elastic_torques_of(elastic_torque_wrapped, P, Q, U, out)
+    else:
+        _elastic_torques_of(elastic_torque_straight, P, Q, U, out)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _rollout_of(st, tn, P, integ, nsub, s, U, out_q, out_w, out_f):
+    for t in range(U.shape[0]):
+        u = U[t]
+        st(P, integ, nsub, s, u)
+        sign = -1.0 if s[0] < 0.0 else 1.0
+        for j in range(4):
+            out_q[t, j] = sign * s[j]
+        out_w[t, 0], out_w[t, 1], out_w[t, 2] = s[4], s[5], s[6]
+        tn(P, s, u, out_f[t])
 
 
 @njit(cache=True, fastmath=FASTMATH)
 def rollout_kernel(P, integ, nsub, s, U, out_q, out_w, out_f):
     """Integrate ``U`` (T, 6), one row per physics step; row t of the outputs is the state after
     command row t (quaternion canonicalised to w >= 0). ``s`` is updated in place."""
-    for t in range(U.shape[0]):
-        u = U[t]
-        step(P, integ, nsub, s, u)
-        sign = -1.0 if s[0] < 0.0 else 1.0
-        for j in range(4):
-            out_q[t, j] = sign * s[j]
-        out_w[t, 0], out_w[t, 1], out_w[t, 2] = s[4], s[5], s[6]
-        tensions(P, s, u, out_f[t])
+    if P[_WRAP] != 0.0:
+        _rollout_of(step_wrapped, tensions_wrapped, P, integ, nsub, s, U, out_q,
+                    out_w, out_f)
+    else:
+        _rollout_of(step_straight, tensions_straight, P, integ, nsub, s, U, out_q,
+                    out_w, out_f)
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _batch_hold_of(st, P, integ, nsub, S, U, n_steps):
+    for i in range(S.shape[0]):
+        s = S[i]
+        u = U[i]
+        for _ in range(n_steps):
+            st(P, integ, nsub, s, u)
 
 
 @njit(cache=True, fastmath=FASTMATH)
 def batch_hold_kernel(P, integ, nsub, S, U, n_steps):
     """Advance N eyes (S: (N, 10)) by ``n_steps`` physics steps each, command U[i] held."""
-    for i in range(S.shape[0]):
-        s = S[i]
-        u = U[i]
-        for _ in range(n_steps):
-            step(P, integ, nsub, s, u)
+    if P[_WRAP] != 0.0:
+        _batch_hold_of(step_wrapped, P, integ, nsub, S, U, n_steps)
+    else:
+        _batch_hold_of(step_straight, P, integ, nsub, S, U, n_steps)
 
 
 def initial_state(quat=(1.0, 0.0, 0.0, 0.0), omega=(0.0, 0.0, 0.0),

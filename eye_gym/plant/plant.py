@@ -556,16 +556,48 @@ class EyePlant:
         return np.array(K.total_torque(self.P, q[0], q[1], q[2], q[3], w[0], w[1], w[2],
                                        check_commands(command, 1, "command")))
 
-    def cable_directions(self, quat) -> np.ndarray:
-        """(6, 3) unit vectors from each insertion point towards its head point, eye frame."""
+    def cable_paths(self, quat) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The cable paths at orientation ``quat`` (w, x, y, z) in one call
+        (:func:`eye_gym.plant.kernels.path_geometry`): lengths (6,) m (:meth:`cable_lengths`),
+        moment arms (3, 6) m (:meth:`moment_arms`), directions (6, 3) (:meth:`cable_directions`)
+        and arc angles (6,) rad (> 0: a wrapped cable lies on the globe over that angle).
+
+        Raises:
+            TypeError, ValueError: as :func:`check_quat`.
+        """
         q = check_quat(quat)
-        R = rot.quat_to_matrix(q)
-        d = self.params.head_points @ R - self.params.eye_points
-        return d / np.linalg.norm(d, axis=1, keepdims=True)
+        L, A, D, W = np.empty(6), np.empty((3, 6)), np.empty((6, 3)), np.empty(6)
+        K.path_geometry(self.P, q, L, A, D, W)
+        return L, A, D, W
+
+    def cable_lengths(self, quat) -> np.ndarray:
+        """(6,) path lengths (m) from each insertion point E to its routing point H at
+        orientation ``quat`` (w, x, y, z), for the plant's ``cable_path``: ``|R^T H - E|``
+        straight; tangent + great-circle arc + tangent where a wrapped cable meets the globe
+        (:attr:`eye_gym.params.PlantParams.cable_path`). The spindle side (d and the motor's
+        winding r u) is not included: the cable's length is this + d + r u, its rest length
+        :attr:`~eye_gym.params.PlantParams.rest_length`.
+
+        Raises:
+            TypeError, ValueError: as :func:`check_quat`.
+        """
+        return self.cable_paths(quat)[0]
+
+    def cable_directions(self, quat) -> np.ndarray:
+        """(6, 3) unit vectors, eye frame, in which each cable leaves its insertion point:
+        towards its head point (straight), or towards its tangent point on the globe (a wrapped
+        cable that meets it), so that ``moment_arms(quat)[:, m] = E_m x cable_directions[m]``."""
+        return self.cable_paths(quat)[2]
 
     def moment_arms(self, quat) -> np.ndarray:
-        """(3, 6) torque per newton of each cable's tension (m), eye frame."""
-        return np.cross(self.params.eye_points, self.cable_directions(quat)).T
+        """(3, 6) torque per newton of each cable's tension (m), eye frame, for the plant's
+        ``cable_path`` (a wrapped cable on the globe: ``eye_radius`` times the unit normal of
+        the plane through the centre, E and H); the elastic torque is ``moment_arms @ tension``.
+
+        Raises:
+            TypeError, ValueError: as :func:`check_quat`.
+        """
+        return self.cable_paths(quat)[1]
 
     def energy(self, quat, omega, command) -> float:
         """Kinetic + elastic energy (J): 1/2 w^T I w + sum_m 1/2 (k / l0_m) stretch_m^2."""

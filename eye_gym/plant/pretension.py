@@ -6,6 +6,8 @@
 At a fixed orientation every tension is affine in u while the cable is taut
 (f_m = k (len_m + d_m + r u_m - l0_m) / l0_m) and the elastic torque is linear in the tensions
 (tau_k = A(q) f, A the moment arms), so with f >= margin > 0 this is a small strictly convex QP.
+That holds for either cable path (:attr:`eye_gym.params.PlantParams.cable_path`): the path
+length and the moment arms depend on the orientation only.
 
 It is solved exactly by a few equality-constrained solves on a working set of active constraints
 (start: the three pair constraints, active at primary position; then drop the most negative
@@ -50,8 +52,14 @@ def _geometry(plant, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
     """Tension f = c + g * u (N) valid while taut, and the (3, 6) moment arms A (m), at the unit
     quaternion ``quat``: one rotation matrix for both (the plant's own helpers build it twice;
     the formula is that of :func:`eye_gym.rotations.quat_to_matrix`, written out for one
-    quaternion because its broadcasting costs more than the whole solve)."""
+    quaternion because its broadcasting costs more than the whole solve). A wrapped plant's
+    lengths and moment arms come from the compiled path geometry
+    (:func:`eye_gym.plant.kernels.path_geometry`)."""
     p = plant.params
+    if p.cable_path != "straight":
+        free, A, _, _ = plant.cable_paths(quat)
+        l0 = p.rest_length
+        return p.cable_k * (free + p.extra_length - l0) / l0, p.cable_k * p.spindle_radius / l0, A
     w, x, y, z = (float(v) for v in quat)
     R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                   [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
