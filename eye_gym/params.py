@@ -89,7 +89,7 @@ class PlantParams:
       moment arm ``eye_radius * n`` (n the unit normal of that plane), the same as the tension
       acting at E along the first tangent segment. Every insertion point must lie on or outside
       the sphere (``|E| >= eye_radius``; the defaults lie 0.40-0.57 mm outside, so each wrapped
-      cable leaves its insertion on a tangent of 6-7 mm that meets the globe 8-10 deg away) and
+      cable leaves its insertion on a tangent of 5.7-6.8 mm that meets the globe 8-10 deg away) and
       every routing point outside it; anything else is a ValueError. Where E, the centre and H
       are collinear (the plane is undefined: the cable could wrap either side) a wrapping cable
       exerts no torque (the average of both sides); a measure-zero set, 63 deg or more from

@@ -9,9 +9,11 @@ Parameters travel as one flat float64 array (see :func:`pack_params`) so that ev
 same small signature and numba compiles each once.
 
 Cable path (:attr:`eye_gym.params.PlantParams.cable_path`): the packed flag ``P[_WRAP]`` selects
-the wrapped geometry (:func:`wrapped_geometry`) with one branch per torque or tension evaluation,
-outside the loop over the cables; the straight path runs the same code as before the flag
-existed (tests/test_wrap.py checks its bits).
+it. Each path has its own compiled functions (``*_straight``, ``*_wrapped``: the integrator
+templates ``*_of``, inlined with that path's torque), and every entry point (:func:`step`,
+:func:`rollout_kernel`, :func:`batch_hold_kernel`, the env's step kernel, ...) branches once,
+outside its loops. The straight functions compile to the code of before the flag existed
+(tests/test_wrap.py checks their bits), so the default is as fast as it was.
 """
 
 from __future__ import annotations
