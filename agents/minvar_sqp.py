@@ -28,7 +28,8 @@ Search (a smaller version of plant-sqp's Alg. 1, since every evaluation costs S 
 
 ``plan_info`` gives the chosen T, the validation expected cost of the plan (``J_pred``) and of
 the noiseless optimum (``J_pred_noiseless_plan``) on the same draws: the predicted gain of
-planning for the noise. With ``motor_noise`` 0 the policy is plant-sqp.
+planning for the noise. With ``motor_noise`` 0 the policy is plant-sqp. Either cable path of
+the plant (:attr:`eye_gym.params.PlantParams.cable_path`) runs through the same adjoint.
 """
 
 from __future__ import annotations
