@@ -88,7 +88,7 @@ def test_wrapped_geometry_matches_an_independent_construction():
         # measured 4.4e-16 and 2.1e-17 m
         np.testing.assert_allclose(np.linalg.norm(D, axis=1), 1.0, rtol=0, atol=1.1e-15)
         np.testing.assert_allclose(np.cross(p.eye_points, D).T, A, rtol=0, atol=1.1e-16)
-    # lengths ~0.1 m (ulp 1.4e-17), arms ~0.04 m; measured 5.6e-17 m, 2.1e-17 m, 2.1e-17 m
+    # lengths ~0.1 m (ulp 1.4e-17), arms ~0.04 m; measured 4.2e-17 m, 2.1e-17 m, 2.1e-17 m
     assert dl < 4.5e-16 and dm < 2.2e-16 and dm1 < 2.2e-16
     # measured wrapping cables per 2,000: IR 1409, MR 712, SR 1101, LR 1991, IO 388, SO 415
     assert n_wrap[3] >= 0.99 * len(Q) and (n_wrap > 300).all()
@@ -102,9 +102,9 @@ def test_straight_params_give_straight_paths():
         Ls, As, Ds, _ = ps.cable_paths(q)
         Lw, Aw, Dw, arc = pw.cable_paths(q)
         assert (arc < 0).all()
-        np.testing.assert_allclose(Lw, Ls, rtol=0, atol=1.1e-16)  # measured 0 m
+        np.testing.assert_allclose(Lw, Ls, rtol=0, atol=1.1e-16)  # measured 2.8e-17 m
         np.testing.assert_allclose(Aw, As, rtol=0, atol=5.6e-17)  # measured 1.4e-17 m
-        np.testing.assert_allclose(Dw, Ds, rtol=0, atol=4.4e-16)  # measured 0
+        np.testing.assert_allclose(Dw, Ds, rtol=0, atol=6.7e-16)  # measured 2.2e-16
     # measured 0 m (the kernels' path length against numpy's norm)
     np.testing.assert_allclose(pw.params.rest_length, ps.params.rest_length, rtol=0,
                                atol=1.1e-16)
@@ -112,7 +112,7 @@ def test_straight_params_give_straight_paths():
     U[:30, 3] += 0.9
     U[:30, 1] -= 0.9
     ts, tw = ps.rollout(U), pw.rollout(U)
-    assert np.abs(ts.quat - tw.quat).max() < 1e-15  # measured 6.9e-18
+    assert np.abs(ts.quat - tw.quat).max() < 1e-15  # measured 2.2e-16
 
 
 def _rotated(q: np.ndarray, axis: int, angle: float) -> np.ndarray:
@@ -133,7 +133,7 @@ def test_moment_arm_is_minus_the_length_gradient():
             g = (PLANT_W.cable_lengths(_rotated(q, j, eps))
                  - PLANT_W.cable_lengths(_rotated(q, j, -eps))) / (2 * eps)
             worst = max(worst, np.abs(g + A[j]).max())
-    assert worst < 1e-10  # m; measured 2.8e-11 (difference rounding 1e-17 / 1e-6 and eps^2)
+    assert worst < 1e-10  # m; measured 2.3e-11 (difference rounding 1e-17 / 1e-6 and eps^2)
 
 
 def test_transition_is_continuous_in_length_slope_and_torque():
@@ -203,9 +203,9 @@ def test_pretension_holds_the_wrapped_eye_still(azel):
     np.testing.assert_allclose(PLANT_W.elastic_torque(q, u), 0.0, atol=2e-15)  # meas. 6.6e-16
     assert PLANT_W.tension(q, u).min() >= 0.1
     u2 = PLANT_W.pretension(q, method="slsqp")
-    assert np.abs(u - u2).max() < 5e-14  # rad, measured 1.2e-14
+    assert np.abs(u - u2).max() < 5e-14  # rad, measured 1.3e-14
     traj = EyePlant(WRAPPED.replace(deadzone=False)).rollout(np.tile(u, (300, 1)), q)
-    # measured 1.2e-13 deg in 300 ms (the torque's 6.6e-16 N m residual)
+    # measured 1.0e-13 deg in 300 ms (the torque's 6.6e-16 N m residual)
     assert rot.quat_angle_deg(traj.quat, np.tile(q, (300, 1))).max() < 5e-13
 
 
@@ -286,7 +286,7 @@ def test_adjoint_gradient_of_the_wrapped_plant_matches_central_differences():
                       - J(U - eps * v, s0, gy, gz, T, False)[0]) / (2 * eps)
                 worst = max(worst, abs(np.sum(G * v) - fd) / (np.linalg.norm(G)
                                                              * np.linalg.norm(v)))
-    assert worst <= 5e-10  # measured 1.2e-10 (relative to |G| |v|)
+    assert worst <= 5e-10  # measured 9.4e-11 (relative to |G| |v|)
 
 
 def test_dead_zone_barrier_gradient_of_the_wrapped_plant():
@@ -316,7 +316,7 @@ def test_dead_zone_barrier_gradient_of_the_wrapped_plant():
             Up[k, m] += eps
             Um[k, m] -= eps
             fd[k, m] = (B(Up)[0] - B(Um)[0]) / (2 * eps)
-    assert np.abs(G - fd).max() / np.abs(fd).max() <= 4e-9  # measured 1.2e-9
+    assert np.abs(G - fd).max() / np.abs(fd).max() <= 4e-9  # measured 8.7e-10
 
 
 @pytest.mark.parametrize("quat", [(1.0, 0.0, 0.0, 0.0), rot.listing_quat(30.0, 0.0),
@@ -327,7 +327,7 @@ def test_linearisation_of_the_wrapped_plant(quat):
     u = PLANT_W.pretension(quat)
     A1, B1, _ = LIN.continuous_matrices(PLANT_W, quat, u, "analytic")
     A2, B2, _ = LIN.continuous_matrices(PLANT_W, quat, u, "fd")
-    assert np.abs(A1 - A2).max() / np.abs(A2).max() < 5e-10  # measured 1.3e-10
+    assert np.abs(A1 - A2).max() / np.abs(A2).max() < 5e-10  # measured 1.5e-10
     assert np.abs(B1 - B2).max() / np.abs(B2).max() < 1e-9  # measured 3.2e-10
     q = np.asarray(quat, float)
     f, F_eta, _ = LIN.tension_jacobian(PLANT_W, q, u)

@@ -28,10 +28,11 @@ from eye_gym.params import PlantParams
 # offsets into the packed parameter vector
 _I, _IINV, _D, _K, _RS, _DZW, _DZT, _DZON = 0, 3, 6, 9, 10, 11, 12, 13
 _E, _H, _DL, _L0, _DT = 14, 32, 50, 56, 62
-# wrapped cables: flag (1.0 = wrapped), eye radius a (m), the tangent length sqrt(|E|^2 - a^2)
-# (m) from each insertion to the sphere and its angle at the centre atan2(that, a) (rad)
-_WRAP, _A, _TE, _AE = 63, 64, 65, 71
-N_PARAMS = 77
+# wrapped cables: flag (1.0 = wrapped), eye radius a (m), the tangent length t_e =
+# sqrt(|E|^2 - a^2) (m) from each insertion to the sphere, and the cosine a / |E| and sine
+# t_e / |E| of its angle alpha_e at the centre
+_WRAP, _A, _TE, _CE, _SE = 63, 64, 65, 71, 77
+N_PARAMS = 83
 
 INTEGRATORS = {"reference": 0, "rk4": 1}
 """Integrator ids: 0 = the simulator's semi-implicit Euler, 1 = classical RK4 (substeps)."""
@@ -69,8 +70,10 @@ def _pack_path(P: np.ndarray, p: PlantParams) -> None:
     te = np.sqrt(np.maximum(np.einsum("ij,ij->i", p.eye_points, p.eye_points) - a * a, 0.0))
     P[_WRAP] = 1.0 if p.cable_path == "wrapped" else 0.0
     P[_A] = a
+    ne = np.linalg.norm(p.eye_points, axis=1)
     P[_TE:_TE + 6] = te
-    P[_AE:_AE + 6] = np.arctan2(te, a)
+    P[_CE:_CE + 6] = a / ne
+    P[_SE:_SE + 6] = te / ne
 
 
 def primary_path_length(p: PlantParams) -> np.ndarray:
@@ -107,24 +110,9 @@ def cable_geometry(P, R, m):
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
-def wrapped_geometry(P, R, m):
-    """The wrapped path of cable m (:attr:`eye_gym.params.PlantParams.cable_path`), eye frame.
-
-    With e = E_m, h = R^T H_m, a the eye radius and theta the angle between e and h, the
-    straight segment e -> h enters the ball exactly when the arc angle
-    ``theta - alpha_e - alpha_h`` is positive (alpha_x = atan2(sqrt(|x|^2 - a^2), a), the angle
-    at the centre between x and its tangent point). Then the path is the tangent from e, the arc
-    a * (that angle) and the tangent sqrt(|h|^2 - a^2) to h, and its moment arm (torque per unit
-    tension) is a * n, n = (e x h) / |e x h|: minus the gradient of the length with respect to
-    the eye's rotation. Otherwise it is the straight segment with moment arm (e x h) / |h - e|.
-    Both agree where the arc angle is 0 (the segment touches the sphere), so the length is C1
-    and the moment arm continuous in the orientation. Where e x h = 0 with the arc angle
-    positive (e, centre and h collinear) the moment arm is 0.
-
-    Returns:
-        (length, mx, my, mz, hx, hy, hz, arc): path length (m), moment arm (m), h (m) and the
-        arc angle (rad, <= 0 for a straight cable).
-    """
+def _wrap_terms(P, R, m):
+    """h = R^T H_m, v = e x h and the arc angle's (sine, cosine) up to one positive factor
+    (see :func:`wrapped_geometry`): (hx, hy, hz, vx, vy, vz, |v|, t_h, y, x)."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
     Hx, Hy, Hz = P[_H + 3 * m], P[_H + 3 * m + 1], P[_H + 3 * m + 2]
     hx = r00 * Hx + r10 * Hy + r20 * Hz
@@ -137,13 +125,46 @@ def wrapped_geometry(P, R, m):
     sn = math.sqrt(vx * vx + vy * vy + vz * vz)
     a = P[_A]
     th = math.sqrt(max(hx * hx + hy * hy + hz * hz - a * a, 0.0))
-    arc = math.atan2(sn, ex * hx + ey * hy + ez * hz) - P[_AE + m] - math.atan2(th, a)
-    if arc > 0.0:
+    # theta - alpha_h from (sn, c) = |e||h| (sin, cos) theta and (th, a) = |h| (sin, cos)
+    # alpha_h, then - alpha_e with its (sine, cosine) from P
+    c = ex * hx + ey * hy + ez * hz
+    y1 = sn * a - c * th
+    x1 = c * a + sn * th
+    ce, se = P[_CE + m], P[_SE + m]
+    return hx, hy, hz, vx, vy, vz, sn, th, y1 * ce - x1 * se, x1 * ce + y1 * se
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def wrapped_geometry(P, R, m):
+    """The wrapped path of cable m (:attr:`eye_gym.params.PlantParams.cable_path`), eye frame.
+
+    With e = E_m, h = R^T H_m, a the eye radius and theta the angle between e and h, the
+    straight segment e -> h enters the ball exactly when the arc angle
+    ``theta - alpha_e - alpha_h`` is positive (alpha_x = atan2(sqrt(|x|^2 - a^2), a), the angle
+    at the centre between x and its tangent point; the sign is that of the angle difference's
+    sine, so a cable that clears the globe costs no arctangent). Then the path is the tangent
+    from e, the arc a * (that angle) and the tangent sqrt(|h|^2 - a^2) to h, and its moment arm
+    (torque per unit tension) is a * n, n = (e x h) / |e x h|: minus the gradient of the length
+    with respect to the eye's rotation. Otherwise it is the straight segment with moment arm
+    (e x h) / |h - e|. Both agree where the arc angle is 0 (the segment touches the sphere), so
+    the length is C1 and the moment arm continuous in the orientation. Where e x h = 0 with the
+    arc angle positive (e, centre and h collinear) the moment arm is 0.
+
+    Returns:
+        (length, mx, my, mz, hx, hy, hz, arc): path length (m), moment arm (m), h (m) and the
+        arc angle on the globe (rad; 0 for a cable that runs straight).
+    """
+    hx, hy, hz, vx, vy, vz, sn, th, y, x = _wrap_terms(P, R, m)
+    if y > 0.0:
+        a = P[_A]
+        arc = math.atan2(y, x)
         s = a / sn if sn > 0.0 else 0.0
         return (P[_TE + m] + th + a * arc, s * vx, s * vy, s * vz, hx, hy, hz, arc)
-    dx, dy, dz = hx - ex, hy - ey, hz - ez
+    dx = hx - P[_E + 3 * m]
+    dy = hy - P[_E + 3 * m + 1]
+    dz = hz - P[_E + 3 * m + 2]
     ln = math.sqrt(dx * dx + dy * dy + dz * dz)
-    return ln, vx / ln, vy / ln, vz / ln, hx, hy, hz, arc
+    return ln, vx / ln, vy / ln, vz / ln, hx, hy, hz, 0.0
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -446,8 +467,8 @@ def path_geometry(P, q, L, A, D, W):
     ``L`` (6,) m, moment arms ``A`` (3, 6) m (torque per unit tension, eye frame), ``D``
     (6, 3) the unit direction in which each cable leaves its insertion (towards H, or towards its
     first tangent point on the globe), so that A[:, m] = E_m x D[m], and ``W`` (6,) the arc
-    angle on the globe (rad; > 0 where a wrapped cable touches it, else the straight cable's
-    clearance angle, <= 0; 0 for the straight path)."""
+    angle on the globe (rad; > 0 where a wrapped cable lies on it, else the angle by which the
+    straight cable clears it, <= 0; 0 for the straight path)."""
     R = rotation_matrix(q[0], q[1], q[2], q[3])
     for m in range(6):
         ex, ey, ez = P[_E + 3 * m], P[_E + 3 * m + 1], P[_E + 3 * m + 2]
@@ -462,7 +483,11 @@ def path_geometry(P, q, L, A, D, W):
             continue
         ln, mx, my, mz, hx, hy, hz, arc = wrapped_geometry(P, R, m)
         L[m] = ln
-        W[m] = arc
+        if arc > 0.0:
+            W[m] = arc
+        else:
+            y, x = _wrap_terms(P, R, m)[8:]
+            W[m] = min(math.atan2(y, x), 0.0)
         A[0, m], A[1, m], A[2, m] = mx, my, mz
         if arc > 0.0:
             # leaves e along -sin(alpha_e) e/|e| + cos(alpha_e) b, b = n x e/|e| in the plane
