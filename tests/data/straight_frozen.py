@@ -2,7 +2,8 @@
 
     .venv/bin/python tests/data/straight_frozen.py
 
-Run once at commit 62d4cb0, before ``PlantParams.cable_path`` existed (issue 21), so that
+Run once at commit 62d4cb0, before ``PlantParams.cable_path`` existed (issue 21; main at
+d64eaf0, the branch's base after a rebase, gives the same file bit for bit), so that
 ``tests/test_wrap.py::test_straight_path_is_the_previous_kernel`` can check that the default
 (straight) path still gives the previous kernels' bits. The file records the host (LLVM CPU
 name, numba version) it was computed on: exact equality is asserted only there; elsewhere the
