@@ -349,9 +349,7 @@ class LinearQPPolicy(OpenLoopPolicy):
 
     def qp_for(self, model: LinearModel, T: int, cost: CostParams) -> CondensedQP:
         key = (model.A.tobytes(), model.B.tobytes(), model.cd.tobytes(), model.dr_deta.tobytes(),
-               model.dt_s, T, cost.lambda_accuracy, cost.lambda_energy, cost.omega_scale,
-               cost.window, cost.torsion_weight, cost.lambda_fixation, cost.fixation_tension,
-               cost.fixation_torque_weight,
+               model.dt_s, T, cost,  # CostParams is frozen and hashable: every field counts
                None if model.tension_eta is None else model.tension_eta.tobytes(),
                None if model.torque_eta is None else model.torque_eta.tobytes())
         if key not in self._qps:

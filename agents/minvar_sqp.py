@@ -51,6 +51,7 @@ from eye_gym.agents.sqp_common import (
     resample_commands,
     solve_inner,
 )
+from eye_gym.cost import C_LA, C_LE, C_LF
 from eye_gym.noise import motor_noise_coefficient, played_command_derivative
 from eye_gym.plant.adjoint import cost_terms_grad
 
@@ -58,10 +59,14 @@ __all__ = ["MinVarSQPPolicy", "expected_cost_grad", "saa_problem"]
 
 
 @njit(cache=True)
-def _saa_noisy_terms(P, integ, nsub, n_ms, s0, U, u_hold, Z, u_max, gy, gz, T, W, lam_a,
-                     omega_scale, torsion_weight, lam_f, f0, w_tau, want_grad):
+def _saa_noisy_terms(P, integ, nsub, n_ms, s0, U, u_hold, Z, u_max, gy, gz, T, C, want_grad):
     """Mean over the draws Z (S, >= K, 6) of lam_a J_A + lam_f J_F of the played commands, and
-    its gradient with respect to the issued commands U (K, 6)."""
+    its gradient with respect to the issued commands U (K, 6); C is the packed cost
+    (:meth:`eye_gym.cost.CostParams.kernel_array`)."""
+    # lam_e = 0: the energy prices the issued commands, added by the caller
+    C0 = C.copy()
+    C0[C_LE] = 0.0
+    lam_a, lam_f = C[C_LA], C[C_LF]
     S = Z.shape[0]
     K = U.shape[0]
     Ut = np.empty((K, 6))
@@ -74,10 +79,8 @@ def _saa_noisy_terms(P, integ, nsub, n_ms, s0, U, u_hold, Z, u_max, gy, gz, T, W
                 v, d = played_command_derivative(U[k, m], u_hold[m], Z[s, k, m], u_max)
                 Ut[k, m] = v
                 D[k, m] = d
-        # lam_e = 0: the energy prices the issued commands, added by the caller
-        ja, _, jf, _, Gs = cost_terms_grad(P, integ, nsub, n_ms, s0, Ut, u_hold, gy, gz, T, W,
-                                           lam_a, 0.0, omega_scale, torsion_weight, lam_f, f0,
-                                           w_tau, want_grad)
+        ja, _, jf, _, Gs = cost_terms_grad(P, integ, nsub, n_ms, s0, Ut, u_hold, gy, gz, T, C0,
+                                           want_grad)
         total += lam_a * ja + (lam_f * jf if lam_f > 0.0 else 0.0)
         if want_grad:
             for k in range(K):
@@ -119,9 +122,7 @@ def expected_cost_grad(prob: PlantProblem, U: np.ndarray, T: int, Z: np.ndarray,
     j_noisy, G = _saa_noisy_terms(
         prob.P, prob.integ, prob.nsub, prob.n_ms, prob.s0, U, prob.u_hold,
         np.ascontiguousarray(Z, float), prob.env_u_max, float(prob.goal[1]),
-        float(prob.goal[2]), int(T), c.window, c.lambda_accuracy, c.omega_scale,
-        c.torsion_weight, c.lambda_fixation, c.fixation_tension, c.fixation_torque_weight,
-        bool(want_grad))
+        float(prob.goal[2]), int(T), prob.C, bool(want_grad))
     je, ge = _energy(U, prob.u_hold)
     J = j_noisy + c.lambda_energy * je + duration_cost_const(c, T, prob.dt_ms)
     return J, (G + c.lambda_energy * ge if want_grad else G)

@@ -39,7 +39,7 @@ from eye_gym.agents.sqp_common import (
     solve_inner,
     true_cost,
 )
-from eye_gym.cost import CostParams
+from eye_gym.cost import C_LA, C_LE, C_OS, C_W, CostParams
 from eye_gym.envs.layout import OMEGA_OBS_SCALE  # obs = 0.05 * rad/s
 
 
@@ -64,14 +64,17 @@ class NarxArrays:
 
 @njit(cache=True)
 def narx_cost_grad(W1, b1, W2, b2, xm, xs, um, us, dm, ds, n_x, n_u, xhist0, uprev, U, gy, gz,
-                   T, W, lam_a, lam_e, omega_scale, want_grad):
+                   T, C, want_grad):
     """Fixed-T cost of a NARX rollout and its exact gradient w.r.t. the commands.
 
-    xhist0 (n_x+1, 6): x_{-n_x..0}; uprev (n_u, 6): u_{-n_u..-1}; U (K, 6): u_0..u_{K-1}.
+    xhist0 (n_x+1, 6): x_{-n_x..0}; uprev (n_u, 6): u_{-n_u..-1}; U (K, 6): u_0..u_{K-1};
+    C: the packed cost (:meth:`eye_gym.cost.CostParams.kernel_array`).
     Returns (J_A, J_E, states X (K+n_x+1, 6), dJ/dU (K, 6)) with
     J_A = sum_{n=T+1..T+W} |x_G - x_n|^2 (x = (r, omega_scale omega)),
     J_E = sum_{k=0..K-1} |u_k - u_{k-1}|^2; the gradient is of lam_a J_A + lam_e J_E.
     """
+    W = int(C[C_W])
+    lam_a, lam_e, omega_scale = C[C_LA], C[C_LE], C[C_OS]
     K = U.shape[0]
     nh = W1.shape[0]
     nin = W1.shape[1]
@@ -194,6 +197,7 @@ class NarxPlanner:
         self.arr = NarxArrays(model)
         self.cost = cost
         self.dt_ms = float(dt_ms)
+        self.C = cost.kernel_array(self.dt_ms)  # the cost as the compiled kernel takes it
         self.u_max = float(u_max)
         self.backend = backend
         self._torch64 = None
@@ -217,8 +221,7 @@ class NarxPlanner:
 
             def fg(U):
                 JA, JE, _, G = narx_cost_grad(*args, xhist0, uprev, np.ascontiguousarray(U), gy,
-                                              gz, T, c.window, c.lambda_accuracy,
-                                              c.lambda_energy, c.omega_scale, True)
+                                              gz, T, self.C, True)
                 return c.lambda_accuracy * JA + c.lambda_energy * JE + const, G
             return fg
         import torch
@@ -237,7 +240,7 @@ class NarxPlanner:
     def predict(self, xhist0, uprev, U) -> np.ndarray:
         """NARX free-running prediction x_1..x_K (K, 6)."""
         _, _, X, _ = narx_cost_grad(*self.arr.args(), xhist0, uprev, np.ascontiguousarray(U),
-                                    0.0, 0.0, 0, 1, 0.0, 0.0, 0.0, False)
+                                    0.0, 0.0, 0, self.C, False)
         return X[self.model.n_x + 1:]
 
     def plan(self, xhist0: np.ndarray, uprev: np.ndarray, goal_yz, d: int = 10,
@@ -279,8 +282,7 @@ class NarxPlanner:
                               maxiter=maxiter, ftol=ftol, T=T, method=method)
             prev_U = res.commands
             JA, JE, _, _ = narx_cost_grad(*self.arr.args(), xhist0, uprev, res.commands,
-                                          float(goal_yz[0]), float(goal_yz[1]), T, W, 0.0, 0.0,
-                                          self.cost.omega_scale, False)
+                                          float(goal_yz[0]), float(goal_yz[1]), T, self.C, False)
             wJ_D = duration_cost_const(self.cost, T, self.dt_ms)
             table.append({"T": T, "T_ms": T * self.dt_ms, "N": N, "J_plan": res.J_plan,
                           "J": res.J_plan, "J_A": JA, "J_E": JE,

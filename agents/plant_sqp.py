@@ -136,6 +136,7 @@ class PlantProblem:
         self.t_max_left = t_max - self.elapsed
         self._J_D_paid = self.cost.lambda_duration * float(
             duration_cost(self.elapsed * self.dt_ms, self.cost.beta))
+        self.C = self.cost.kernel_array(self.dt_ms)  # the cost as the kernels take it
 
     @classmethod
     def from_env(cls, env, u_max: float | None = None) -> PlantProblem:
@@ -151,16 +152,13 @@ class PlantProblem:
 
     def fun_grad(self, T: int):
         """A closure U (T + W, 6) -> (fixed-T J, exact dJ/dU) for planning duration T."""
-        c = self.cost
         const = self._const(T)
         gy, gz = float(self.goal[1]), float(self.goal[2])
 
         def fg(U):
             ja, je, jf, _, G = cost_terms_grad(
                 self.P, self.integ, self.nsub, self.n_ms, self.s0, np.ascontiguousarray(U),
-                self.u_hold, gy, gz, T, c.window, c.lambda_accuracy, c.lambda_energy,
-                c.omega_scale, c.torsion_weight, c.lambda_fixation, c.fixation_tension,
-                c.fixation_torque_weight, True)
+                self.u_hold, gy, gz, T, self.C, True)
             return self._weighted(ja, je, jf) + const, G
         return fg
 
@@ -171,13 +169,10 @@ class PlantProblem:
         return J + c.lambda_fixation * jf if c.lambda_fixation > 0 else J
 
     def fixed_T_cost(self, U: np.ndarray, T: int) -> float:
-        c = self.cost
         ja, je, jf, _, _ = cost_terms_grad(
             self.P, self.integ, self.nsub, self.n_ms, self.s0,
             np.ascontiguousarray(U, dtype=float), self.u_hold, float(self.goal[1]),
-            float(self.goal[2]), T, c.window, c.lambda_accuracy, c.lambda_energy,
-            c.omega_scale, c.torsion_weight, c.lambda_fixation, c.fixation_tension,
-            c.fixation_torque_weight, False)
+            float(self.goal[2]), T, self.C, False)
         return self._weighted(ja, je, jf) + self._const(T)
 
     def true_terms(self, U: np.ndarray) -> CostTerms:

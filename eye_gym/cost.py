@@ -140,6 +140,27 @@ class CostParams:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    def kernel_array(self, dt_ms: float) -> np.ndarray:
+        """The cost in the one packed form that every compiled kernel takes: a float64 array
+        in the order of :data:`KERNEL_LAYOUT`, read with the named indices ``C_*`` of this
+        module (numba freezes them at compile time). ``dt_ms`` is the control period (ms); it
+        sets the ``t_max_steps`` and ``dt_ms`` entries, which only the env's kernel reads."""
+        vals = {"t_max_steps": self.t_max_steps(dt_ms), "dt_ms": float(dt_ms)}
+        return np.array([vals[k] if k in vals else getattr(self, k) for k in KERNEL_LAYOUT],
+                        dtype=np.float64)
+
+
+KERNEL_LAYOUT: tuple[str, ...] = (
+    "lambda_accuracy", "lambda_duration", "lambda_energy", "beta", "omega_scale", "window",
+    "t_max_steps", "end_fraction", "min_peak_speed", "dt_ms", "torsion_weight",
+    "lambda_fixation", "fixation_tension", "fixation_torque_weight")
+"""The entries of :meth:`CostParams.kernel_array`: the fields of that name, ``t_max_steps``
+(T_max in samples of the period) and ``dt_ms`` (the control period, ms)."""
+
+N_KERNEL = len(KERNEL_LAYOUT)
+(C_LA, C_LD, C_LE, C_BETA, C_OS, C_W, C_TMAX, C_FRAC, C_MINPK, C_DT, C_TW, C_LF, C_F0,
+ C_WT) = range(N_KERNEL)
+
 
 REWARD_TERMS: tuple[str, ...] = ("duration", "accuracy", "energy", "fixation")
 """The cost terms in their order: the env's ``info["reward_<term>"]``, :meth:`CostTerms.weighted`

@@ -67,3 +67,30 @@ def test_presets_are_the_papers_table_ii():
         CostParams(beta=-1.0)
     with pytest.raises(ValueError):
         CostParams(lambda_energy=float("nan"))
+
+
+def test_kernel_array_is_the_one_packed_form():
+    """Every compiled consumer (env kernel, adjoint, minvar-sqp, narx-sqp) reads the cost from
+    CostParams.kernel_array through the named indices of eye_gym.cost; each entry is the field
+    of its name (T_max in samples, the period in ms)."""
+    import eye_gym.cost as C
+    from eye_gym.envs.bioeye import BioEyeEnv
+
+    cost = CostParams(lambda_accuracy=2.0, lambda_duration=3.0, lambda_energy=0.5, beta=0.01,
+                      omega_scale=0.1, window=4, t_max_ms=150.0, end_fraction=0.2,
+                      min_peak_speed=0.7, torsion_weight=0.3, lambda_fixation=0.02,
+                      fixation_tension=6.0, fixation_torque_weight=2e4)
+    a = cost.kernel_array(3.0)
+    assert a.dtype == np.float64 and a.shape == (C.N_KERNEL,) == (len(C.KERNEL_LAYOUT),)
+    for i, name in enumerate(C.KERNEL_LAYOUT):
+        want = {"t_max_steps": 50, "dt_ms": 3.0}.get(name)
+        assert a[i] == (getattr(cost, name) if want is None else want), name
+        assert getattr(C, "C_" + {"lambda_accuracy": "LA", "lambda_duration": "LD",
+                                  "lambda_energy": "LE", "beta": "BETA", "omega_scale": "OS",
+                                  "window": "W", "t_max_steps": "TMAX", "end_fraction": "FRAC",
+                                  "min_peak_speed": "MINPK", "dt_ms": "DT",
+                                  "torsion_weight": "TW", "lambda_fixation": "LF",
+                                  "fixation_tension": "F0",
+                                  "fixation_torque_weight": "WT"}[name]) == i
+    env = BioEyeEnv(cost=cost)
+    assert np.array_equal(env.cost_vector, cost.kernel_array(env.control_dt_ms))

@@ -124,10 +124,11 @@ def test_reward_is_minus_J_with_fixation():
 def _terms(env, U, T, lam_f, tw, want, w_tau=None):
     p, c = env.plant, env.cost
     w_tau = c.fixation_torque_weight if w_tau is None else w_tau
+    C = c.replace(torsion_weight=tw, lambda_fixation=lam_f,
+                  fixation_torque_weight=w_tau).kernel_array(env.control_dt_ms)
     return cost_terms_grad(p.P, p.integ_id, p.substeps, env.n_ms, env.start_state.to_vector(),
                            np.ascontiguousarray(U), env.u_hold, env.goal_rotvec[1],
-                           env.goal_rotvec[2], T, c.window, c.lambda_accuracy, c.lambda_energy,
-                           c.omega_scale, tw, lam_f, c.fixation_tension, w_tau, want)
+                           env.goal_rotvec[2], T, C, want)
 
 
 def _J(env, U, T, lam_f, tw, w_tau=None):

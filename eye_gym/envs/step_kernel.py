@@ -14,6 +14,20 @@ import numpy as np
 from numba import njit
 
 from eye_gym.cost import (
+    C_BETA,
+    C_DT,
+    C_F0,
+    C_FRAC,
+    C_LA,
+    C_LD,
+    C_LE,
+    C_LF,
+    C_MINPK,
+    C_OS,
+    C_TMAX,
+    C_TW,
+    C_W,
+    C_WT,
     duration_cost,
     end_update,
     energy_sample,
@@ -48,16 +62,10 @@ I_ROTVEC, I_QUAT, I_OMEGA = L.INFO["rotvec"].start, L.INFO["quat"].start, L.INFO
 I_U, I_TEN = L.INFO["motor_angles"].start, L.INFO["tension"].start
 I_TAU = L.INFO["elastic_torque"].start
 
-# cost vector entries
-(C_LA, C_LD, C_LE, C_BETA, C_OS, C_W, C_TMAX, C_FRAC, C_MINPK, C_DT, C_TW, C_LF, C_F0,
- C_WT) = range(14)
-
 
 def cost_vector(cost, dt_ms: float) -> np.ndarray:
-    return np.array([cost.lambda_accuracy, cost.lambda_duration, cost.lambda_energy, cost.beta,
-                     cost.omega_scale, cost.window, cost.t_max_steps(dt_ms), cost.end_fraction,
-                     cost.min_peak_speed, dt_ms, cost.torsion_weight, cost.lambda_fixation,
-                     cost.fixation_tension, cost.fixation_torque_weight])
+    """The kernel's cost argument ``C``: :meth:`eye_gym.cost.CostParams.kernel_array`."""
+    return cost.kernel_array(dt_ms)
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)

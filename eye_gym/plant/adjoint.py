@@ -48,7 +48,19 @@ import math
 import numpy as np
 from numba import njit
 
-from eye_gym.cost import fixation_sample, weighted_accuracy_sample
+from eye_gym.cost import (
+    C_F0,
+    C_LA,
+    C_LE,
+    C_LF,
+    C_OS,
+    C_TW,
+    C_W,
+    C_WT,
+    N_KERNEL,
+    fixation_sample,
+    weighted_accuracy_sample,
+)
 from eye_gym.plant.kernels import (
     _D,
     _DL,
@@ -321,14 +333,15 @@ def cost_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e, o
               want_grad):
     """:func:`cost_terms_grad` of the 3-D accuracy without the fixation cost (torsion weight 1,
     lambda_F 0; the same numbers as before those terms existed): returns (J_A, J_E, S, G)."""
-    ja, je, _, S, G = cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a,
-                                      lam_e, omega_scale, 1.0, 0.0, 0.0, 0.0, want_grad)
+    C = np.zeros(N_KERNEL)
+    C[C_LA], C[C_LE], C[C_OS], C[C_W], C[C_TW] = lam_a, lam_e, omega_scale, W, 1.0
+    ja, je, _, S, G = cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, C,
+                                      want_grad)
     return ja, je, S, G
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e,
-                    omega_scale, torsion_weight, lam_f, f0, w_tau, want_grad):
+def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, C, want_grad):
     """Fixed-T cost of a command sequence on the plant and its exact gradient.
 
     Args:
@@ -338,14 +351,13 @@ def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, la
         U: commands (K, 6) rad, one row per control period.
         u_prev: the command held before U (6,) rad (``u_{-1}``).
         gy, gz: goal rotation vector components (rad/2).
-        T, W: planning end (samples) and accuracy window.
-        lam_a, lam_e: weights of J_A and J_E.
-        omega_scale: velocity weight inside J_A (s).
-        torsion_weight: weight of r_x^2 in J_A (1: the paper's 3-D goal, 0: gaze-2d).
-        lam_f, f0, w_tau: weight (1/N^2), tension level (N) and hold-torque weight (1/m^2) of
-            J_F, the fixation cost on the window samples' cable tensions f(x_n, u_{n-1}) and
-            elastic torque tau(x_n, u_{n-1}) (:func:`eye_gym.cost.fixation_sample`); lam_f = 0
-            skips it (J_F returned as 0).
+        T: planning end (samples).
+        C: the packed cost, :meth:`eye_gym.cost.CostParams.kernel_array`: the window W, the
+            weights of J_A and J_E, omega_scale (s), the torsion weight of r_x^2 in J_A (1: the
+            paper's 3-D goal), and lambda_F (1/N^2), f_0 (N) and w_tau (1/m^2) of J_F, the
+            fixation cost on the window samples' cable tensions f(x_n, u_{n-1}) and elastic
+            torque tau(x_n, u_{n-1}) (:func:`eye_gym.cost.fixation_sample`); lambda_F = 0
+            skips it (J_F returned as 0). Its duration entries are not read (T is fixed).
         want_grad: False skips the backward pass.
 
     Returns:
@@ -353,6 +365,9 @@ def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, la
         period (row 0 = s0) and G = d(lam_a J_A + lam_e J_E + lam_f J_F)/dU (K, 6) (zeros
         without want_grad).
     """
+    W = int(C[C_W])
+    lam_a, lam_e, omega_scale, torsion_weight = C[C_LA], C[C_LE], C[C_OS], C[C_TW]
+    lam_f, f0, w_tau = C[C_LF], C[C_F0], C[C_WT]
     K = U.shape[0]
     n_hi = min(T + W, K)
     nphys = n_hi * n_ms
@@ -563,9 +578,7 @@ def plan_cost_grad(plant, s0: np.ndarray, U: np.ndarray, u_prev: np.ndarray, goa
     ja, je, jf, _, G = cost_terms_grad(
         plant.P, plant.integ_id, plant.substeps, int(n_ms), np.ascontiguousarray(s0, float),
         np.ascontiguousarray(U, float), np.ascontiguousarray(u_prev, float), float(goal_yz[0]),
-        float(goal_yz[1]), int(T), cost.window, cost.lambda_accuracy, cost.lambda_energy,
-        cost.omega_scale, cost.torsion_weight, cost.lambda_fixation, cost.fixation_tension,
-        cost.fixation_torque_weight, bool(want_grad))
+        float(goal_yz[1]), int(T), cost.kernel_array(n_ms * plant.dt * 1e3), bool(want_grad))
     J = cost.lambda_accuracy * ja + cost.lambda_energy * je
     if cost.lambda_fixation > 0:
         J = J + cost.lambda_fixation * jf
