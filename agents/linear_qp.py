@@ -39,7 +39,7 @@ from scipy.linalg import cho_factor, cho_solve
 
 from eye_gym import rotations as rot
 from eye_gym.agents.base import OpenLoopPolicy
-from eye_gym.cost import CostParams, duration_cost, episode_cost
+from eye_gym.cost import CostParams, duration_cost, episode_cost, gaze_jacobian
 from eye_gym.models.linear import LinearModel, linearize
 
 _BOUND_TOL = 1e-10
@@ -89,7 +89,8 @@ class CondensedQP:
     rows is lambda_F J_F of the model. The QP keeps its form (a larger G); ``n_acc`` = 6W marks
     where the accuracy rows end."""
 
-    def __init__(self, model: LinearModel, T: int, cost: CostParams) -> None:
+    def __init__(self, model: LinearModel, T: int, cost: CostParams,
+                 goal_rotvec=None) -> None:
         if T < 1:
             raise ValueError(f"horizon T must be >= 1 sample, got {T}")
         if cost.lambda_fixation > 0 and not cost.lambda_accuracy > 0:
@@ -120,7 +121,19 @@ class CondensedQP:
         M[:3, :3] = model.dr_deta
         M[3:, 3:] = cost.omega_scale * np.eye(3)
         self.torsion_weight = cost.torsion_weight
-        if cost.torsion_weight != 1.0:  # the r_x error weighted (the "gaze-2d" preset: 0)
+        self.accuracy = cost.accuracy
+        self.goal_yz: tuple[float, float] | None = None
+        if cost.accuracy == "gaze":
+            # line of sight: |g - t|^2 / 4 ~ |J_g (r - r_G)|^2 / 4 about the goal (g(r_G) = t),
+            # J_g = d g / d r at r_G: rank 2, blind to torsion about the goal's line of sight
+            if goal_rotvec is None:
+                raise ValueError("CondensedQP: the 'gaze' accuracy is linearised about the "
+                                 "goal: goal_rotvec is needed")
+            g = np.asarray(goal_rotvec, float).ravel()
+            self.goal_yz = (float(g[-2]), float(g[-1]))
+            self.gaze_rows = 0.5 * gaze_jacobian((0.0, *self.goal_yz))
+            M[:3, :3] = self.gaze_rows @ model.dr_deta
+        elif cost.torsion_weight != 1.0:  # the r_x error weighted (the "rotvec-2d" preset: 0)
             M[0] *= np.sqrt(cost.torsion_weight)
         Phi = np.zeros((W, 6, 6 * N))  # xi_n = Phi[n - T - 1] du + Apow[n] xi0 + csum[n]
         for i, n in enumerate(range(T + 1, N + 1)):
@@ -203,7 +216,12 @@ class CondensedQP:
             m0[:3] = -model.dr_deta @ eta_goal
         else:
             raise ValueError(f"goal_mapping must be 'linear' or 'local', got {goal_mapping!r}")
-        if self.torsion_weight != 1.0:
+        if self.accuracy == "gaze":
+            if (float(goal_rotvec[-2]), float(goal_rotvec[-1])) != self.goal_yz:
+                raise ValueError(f"CondensedQP: this QP's gaze term is linearised about the goal "
+                                 f"{self.goal_yz}, got goal {tuple(goal_rotvec[-2:])}")
+            m0[:3] = self.gaze_rows @ m0[:3]
+        elif self.torsion_weight != 1.0:
             m0[0] *= np.sqrt(self.torsion_weight)
         free = np.einsum("wij,j->wi", self.Apow_out, xi0) + self.csum_out
         g = (free @ self.M.T + m0).ravel()
@@ -347,15 +365,22 @@ class LinearQPPolicy(OpenLoopPolicy):
                                           method=self.method)
         return self._models[key]
 
-    def qp_for(self, model: LinearModel, T: int, cost: CostParams) -> CondensedQP:
+    def qp_for(self, model: LinearModel, T: int, cost: CostParams,
+               goal_rotvec=None) -> CondensedQP:
+        """The cached :class:`CondensedQP`; the ``"gaze"`` accuracy's is per goal (it is
+        linearised there), the others' are goal-independent."""
+        goal = None
+        if cost.accuracy == "gaze":
+            goal = tuple(float(v) for v in np.asarray(goal_rotvec, float).ravel()[-2:])
         key = (model.A.tobytes(), model.B.tobytes(), model.cd.tobytes(), model.dr_deta.tobytes(),
                model.dt_s, T, cost,  # CostParams is frozen and hashable: every field counts
+               goal,
                None if model.tension_eta is None else model.tension_eta.tobytes(),
                None if model.torque_eta is None else model.torque_eta.tobytes())
         if key not in self._qps:
             if len(self._qps) >= _MAX_QPS:  # about 0.4 MB each at T = T_max
                 self._qps.pop(next(iter(self._qps)))
-            self._qps[key] = CondensedQP(model, T, cost)
+            self._qps[key] = CondensedQP(model, T, cost, goal_rotvec)
         return self._qps[key]
 
     # -- planning -----------------------------------------------------------------------------
@@ -390,9 +415,9 @@ class LinearQPPolicy(OpenLoopPolicy):
         """The fixed-horizon problem of horizon ``T`` for the env's current goal; its ``J`` is
         what the outer loop minimises over T (a hook: :mod:`eye_gym.agents.minvar_qp` overrides
         it)."""
-        return solve_fixed_horizon(model, self.qp_for(model, T, cost), env.goal_rotvec,
-                                   env.u_hold, cost, float(env.control_dt_ms), env.u_max, xi0,
-                                   self._settings, self.goal_mapping)
+        return solve_fixed_horizon(model, self.qp_for(model, T, cost, env.goal_rotvec),
+                                   env.goal_rotvec, env.u_hold, cost, float(env.control_dt_ms),
+                                   env.u_max, xi0, self._settings, self.goal_mapping)
 
     def plan(self, env) -> np.ndarray:
         cost = env.cost if self.cost is None else self.cost

@@ -153,9 +153,10 @@ class MinVarQPPolicy(LinearQPPolicy):
             raise ValueError(f"minvar-qp does not support the fixation-force cost "
                              f"(lambda_fixation = {cost.lambda_fixation}); use linear-qp or "
                              f"plant-sqp, or a cost with lambda_fixation = 0")
-        return solve_minvar_horizon(model, self.qp_for(model, T, cost), env.goal_rotvec,
-                                    env.u_hold, cost, float(env.control_dt_ms), env.u_max, s,
-                                    xi0, self._settings, self.goal_mapping)
+        qp = self.qp_for(model, T, cost, env.goal_rotvec)
+        return solve_minvar_horizon(model, qp, env.goal_rotvec, env.u_hold, cost,
+                                    float(env.control_dt_ms), env.u_max, s, xi0, self._settings,
+                                    self.goal_mapping)
 
     def plan(self, env) -> np.ndarray:
         U = super().plan(env)

@@ -39,7 +39,18 @@ from eye_gym.agents.sqp_common import (
     solve_inner,
     true_cost,
 )
-from eye_gym.cost import C_LA, C_LE, C_OS, C_W, CostParams
+from eye_gym.cost import (
+    ACC_GAZE,
+    C_ACC,
+    C_LA,
+    C_LE,
+    C_OS,
+    C_TW,
+    C_W,
+    CostParams,
+    gaze_error_grad,
+    window_accuracy,
+)
 from eye_gym.envs.layout import OMEGA_OBS_SCALE  # obs = 0.05 * rad/s
 
 
@@ -70,11 +81,13 @@ def narx_cost_grad(W1, b1, W2, b2, xm, xs, um, us, dm, ds, n_x, n_u, xhist0, upr
     xhist0 (n_x+1, 6): x_{-n_x..0}; uprev (n_u, 6): u_{-n_u..-1}; U (K, 6): u_0..u_{K-1};
     C: the packed cost (:meth:`eye_gym.cost.CostParams.kernel_array`).
     Returns (J_A, J_E, states X (K+n_x+1, 6), dJ/dU (K, 6)) with
-    J_A = sum_{n=T+1..T+W} |x_G - x_n|^2 (x = (r, omega_scale omega)),
+    J_A = sum_{n=T+1..T+W} of :func:`eye_gym.cost.window_accuracy` (the cost's accuracy mode and
+    torsion weight; the NARX state is x = (r, omega)),
     J_E = sum_{k=0..K-1} |u_k - u_{k-1}|^2; the gradient is of lam_a J_A + lam_e J_E.
     """
     W = int(C[C_W])
-    lam_a, lam_e, omega_scale = C[C_LA], C[C_LE], C[C_OS]
+    lam_a, lam_e, omega_scale, tw = C[C_LA], C[C_LE], C[C_OS], C[C_TW]
+    gaze = C[C_ACC] == ACC_GAZE
     K = U.shape[0]
     nh = W1.shape[0]
     nin = W1.shape[1]
@@ -111,12 +124,17 @@ def narx_cost_grad(W1, b1, W2, b2, xm, xs, um, us, dm, ds, n_x, n_u, xhist0, upr
     LX = np.zeros((K + n_x + 1, 6))
     for n in range(T + 1, min(T + W, K) + 1):
         r = X[n + n_x]
-        e0, e1, e2 = r[0], r[1] - gy, r[2] - gz
-        JA += e0 * e0 + e1 * e1 + e2 * e2 + s2 * (r[3] * r[3] + r[4] * r[4] + r[5] * r[5])
+        JA += window_accuracy(r[0], r[1], r[2], r[3], r[4], r[5], gy, gz, C)
         if want_grad:
-            LX[n + n_x, 0] = 2.0 * lam_a * e0
-            LX[n + n_x, 1] = 2.0 * lam_a * e1
-            LX[n + n_x, 2] = 2.0 * lam_a * e2
+            if gaze:
+                d0, d1, d2 = gaze_error_grad(r[0], r[1], r[2], gy, gz)
+                LX[n + n_x, 0] = lam_a * d0
+                LX[n + n_x, 1] = lam_a * d1
+                LX[n + n_x, 2] = lam_a * d2
+            else:
+                LX[n + n_x, 0] = 2.0 * lam_a * tw * r[0]
+                LX[n + n_x, 1] = 2.0 * lam_a * (r[1] - gy)
+                LX[n + n_x, 2] = 2.0 * lam_a * (r[2] - gz)
             for c in range(3):
                 LX[n + n_x, 3 + c] = 2.0 * lam_a * s2 * r[3 + c]
     JE = 0.0
@@ -178,8 +196,18 @@ def narx_cost_torch(model, xhist0, uprev, U, goal_yz, T: int, cost: CostParams, 
     W = cost.window
     gy, gz = float(goal_yz[0]), float(goal_yz[1])
     Xw = X[T:T + W]
-    goal = torch.tensor([0.0, gy, gz], dtype=X.dtype)
-    JA = torch.sum((Xw[:, :3] - goal) ** 2) + cost.omega_scale ** 2 * torch.sum(Xw[:, 3:] ** 2)
+    if cost.accuracy == "gaze":  # sin^2(delta / 2) = |g - t|^2 / 4 (eye_gym.cost.gaze_error)
+        def gaze(r):
+            rx, ry, rz = r[..., 0], r[..., 1], r[..., 2]
+            n2 = 1.0 + rx * rx + ry * ry + rz * rz
+            return torch.stack([1.0 + rx * rx - ry * ry - rz * rz, 2.0 * (rx * ry + rz),
+                                2.0 * (rx * rz - ry)], -1) / n2[..., None]
+        t = gaze(torch.tensor([0.0, gy, gz], dtype=X.dtype))
+        pos = 0.25 * torch.sum((gaze(Xw[:, :3]) - t) ** 2)
+    else:
+        w = torch.tensor([cost.torsion_weight, 1.0, 1.0], dtype=X.dtype)
+        pos = torch.sum(w * (Xw[:, :3] - torch.tensor([0.0, gy, gz], dtype=X.dtype)) ** 2)
+    JA = pos + cost.omega_scale ** 2 * torch.sum(Xw[:, 3:] ** 2)
     Uall = torch.cat([uprev[-1:], U], dim=0)
     JE = torch.sum((Uall[1:] - Uall[:-1]) ** 2)
     J = cost.lambda_accuracy * JA + cost.lambda_energy * JE + duration_cost_const(cost, T, dt_ms)

@@ -13,13 +13,26 @@ state ``x_k`` and yields state ``x_{k+1}``; sample n = k + 1 is the state after 
   ``min_peak_speed`` (a guard against fixational jitter and slow drifts); ``T = T_max`` (210 ms)
   if that never happens first. This is the paper's 10%-of-peak rule (Section VI), made causal.
 * ``J_D(T) = 1 - 1 / (1 + beta T)``, T in ms, beta in 1/ms.
-* ``J_A = sum_{n=T+1..T+W} |x_G - x_n|^2`` with ``x = (r, omega_scale * omega)``, r the rotation
-  vector (rad/2) and ``x_G = (0, G_y, G_z, 0, 0, 0)``. The paper adds rad/2 and rad/s
-  unweighted; ``omega_scale`` (s) makes that relative weight explicit. ``torsion_weight``
-  weighs the torsion component r_x of the error: 1 (default) is the paper's 3-D zero-torsion
-  goal, 0 a 2-D gaze-direction accuracy with torsion free (preset ``"gaze-2d"``, the accuracy
-  of the authors' earlier work, Akhil 2021; to first order about the start the gaze direction
-  depends on (r_y, r_z) only).
+* ``J_A = sum_{n=T+1..T+W} [e_pos(r_n) + omega_scale^2 |omega_n|^2]``, r the rotation vector
+  (rad/2), omega (rad/s). The paper adds rad/2 and rad/s unweighted; ``omega_scale`` (s) makes
+  that relative weight explicit. The velocity part is always 3-D (a fixation is still). The
+  position part ``e_pos`` is set by ``accuracy``:
+
+  - ``"rotvec"`` (default): ``torsion_weight r_x^2 + (r_y - G_y)^2 + (r_z - G_z)^2``, i.e.
+    ``|x_G - x|^2`` with ``x = (r, omega_scale omega)`` and ``x_G = (0, G_y, G_z, 0, 0, 0)``
+    at ``torsion_weight = 1``: the paper's 3-D zero-torsion goal. ``torsion_weight = 0``
+    (preset ``"rotvec-2d"``) drops r_x but is **not** torsion free: two orientations with the
+    same line of sight and different torsion differ in (r_y, r_z) too (at 31.5 deg, 5 deg of
+    torsion about the goal's line of sight costs 7 % of the 3-D penalty), and r_x at fixed
+    (r_y, r_z) moves the gaze (0.26 deg per deg of torsion there). Kept for comparison.
+  - ``"gaze"`` (presets ``"gaze-2d"``, ``"gaze-2d-fixation"``): a line-of-sight accuracy,
+    ``e_pos = |g - t|^2 / 4 = (1 - g . t) / 2 = sin^2(delta / 2)``, with ``g = R(r) e_x`` the
+    gaze of the sample, ``t`` the gaze of the goal's rotation vector (0, G_y, G_z) and delta
+    the angle between them. Rotations about the line of sight leave it unchanged; for a small
+    gaze error it is (delta/2)^2, what the 3-D term charges for the same error at primary
+    position (|dr| = delta / 2), so the calibrated weights carry over. ``torsion_weight`` must
+    be 0 with it (the term prices no torsion). This is the 2-D accuracy of the authors'
+    earlier work (Akhil 2021) and of the paper's further-study item.
 * ``J_E = sum_{k=0..T+W-1} |u_k - u_{k-1}|^2`` (rad^2). The paper writes the sum to T; the W
   window commands are counted too, so that nothing the controller does goes unpriced and the
   env's per-step energy reward sums to exactly this.
@@ -53,7 +66,8 @@ state ``x_k`` and yields state ``x_{k+1}``; sample n = k + 1 is the state after 
     (:func:`eye_gym.plant.pretension.fixation_hold`) is unchanged;
     ``fixation_torque_weight = 0`` is the force part alone (the J_F before the hold part).
 
-  Weight ``lambda_fixation`` (1/N^2 per sample), 0 in every preset but ``"gaze-2d-fixation"``.
+  Weight ``lambda_fixation`` (1/N^2 per sample), 0 in every preset but ``"gaze-2d-fixation"``
+  and ``"rotvec-2d-fixation"``.
 * ``J = lambda_A J_A + lambda_D J_D + lambda_E J_E + lambda_F J_F``.
 """
 
@@ -81,7 +95,8 @@ class CostParams:
     | ``t_max_ms`` | 210 | ms | T_max (paper: 210 ms) |
     | ``end_fraction`` | 0.1 | | saccade ends below this fraction of the peak speed |
     | ``min_peak_speed`` | 0.5 | rad/s | peak speed below which no saccade end is declared |
-    | ``torsion_weight`` | 1.0 | | weight of the torsion r_x in J_A (0: 2-D, torsion free) |
+    | ``torsion_weight`` | 1.0 | | weight of r_x^2 in the ``"rotvec"`` J_A (0 with ``"gaze"``) |
+    | ``accuracy`` | ``"rotvec"`` | | J_A's position part: ``"rotvec"`` or ``"gaze"`` |
     | ``lambda_fixation`` | 0.0 | 1/N^2 | weight of J_F, per N^2 of each window sample |
     | ``fixation_tension`` | 6.5 | N | f_0, the resting tension level of J_F |
     | ``fixation_torque_weight`` | 1e5 | 1/m^2 | w_tau, weight of the hold torque in J_F |
@@ -113,6 +128,7 @@ class CostParams:
     lambda_fixation: float = 0.0
     fixation_tension: float = 6.5
     fixation_torque_weight: float = 1e5
+    accuracy: str = "rotvec"
 
     def __post_init__(self) -> None:
         for f in ("lambda_accuracy", "lambda_duration", "lambda_energy", "beta", "omega_scale",
@@ -129,6 +145,13 @@ class CostParams:
             raise ValueError("CostParams.end_fraction must be in (0, 1)")
         if self.t_max_ms <= 0:
             raise ValueError("CostParams.t_max_ms must be positive")
+        if not isinstance(self.accuracy, str) or self.accuracy not in ACCURACY_MODES:
+            raise ValueError(f"CostParams.accuracy must be one of {ACCURACY_MODES}, got "
+                             f"{self.accuracy!r}")
+        if self.accuracy == "gaze" and self.torsion_weight != 0.0:
+            raise ValueError(f"CostParams.torsion_weight must be 0 with accuracy='gaze' (the "
+                             f"line-of-sight accuracy prices no torsion), got "
+                             f"{self.torsion_weight}")
 
     def replace(self, **changes) -> CostParams:
         return dataclasses.replace(self, **changes)
@@ -145,7 +168,8 @@ class CostParams:
         in the order of :data:`KERNEL_LAYOUT`, read with the named indices ``C_*`` of this
         module (numba freezes them at compile time). ``dt_ms`` is the control period (ms); it
         sets the ``t_max_steps`` and ``dt_ms`` entries, which only the env's kernel reads."""
-        vals = {"t_max_steps": self.t_max_steps(dt_ms), "dt_ms": float(dt_ms)}
+        vals = {"t_max_steps": self.t_max_steps(dt_ms), "dt_ms": float(dt_ms),
+                "accuracy_mode": ACCURACY_MODES.index(self.accuracy)}
         return np.array([vals[k] if k in vals else getattr(self, k) for k in KERNEL_LAYOUT],
                         dtype=np.float64)
 
@@ -153,13 +177,19 @@ class CostParams:
 KERNEL_LAYOUT: tuple[str, ...] = (
     "lambda_accuracy", "lambda_duration", "lambda_energy", "beta", "omega_scale", "window",
     "t_max_steps", "end_fraction", "min_peak_speed", "dt_ms", "torsion_weight",
-    "lambda_fixation", "fixation_tension", "fixation_torque_weight")
+    "lambda_fixation", "fixation_tension", "fixation_torque_weight", "accuracy_mode")
 """The entries of :meth:`CostParams.kernel_array`: the fields of that name, ``t_max_steps``
-(T_max in samples of the period) and ``dt_ms`` (the control period, ms)."""
+(T_max in samples of the period), ``dt_ms`` (the control period, ms) and ``accuracy_mode``
+(the index of ``accuracy`` in :data:`ACCURACY_MODES`: :data:`ACC_ROTVEC` or
+:data:`ACC_GAZE`)."""
 
 N_KERNEL = len(KERNEL_LAYOUT)
 (C_LA, C_LD, C_LE, C_BETA, C_OS, C_W, C_TMAX, C_FRAC, C_MINPK, C_DT, C_TW, C_LF, C_F0,
- C_WT) = range(N_KERNEL)
+ C_WT, C_ACC) = range(N_KERNEL)
+
+ACCURACY_MODES: tuple[str, ...] = ("rotvec", "gaze")
+"""The values of ``CostParams.accuracy`` (module docstring); their index is the kernel code."""
+ACC_ROTVEC, ACC_GAZE = 0, 1
 
 
 REWARD_TERMS: tuple[str, ...] = ("duration", "accuracy", "energy", "fixation")
@@ -178,10 +208,15 @@ PRESETS: dict[str, CostParams] = {
     "paper-nonlinear": CostParams(lambda_accuracy=1.00, lambda_duration=0.04, lambda_energy=0.002),
     # reproduces the 147 ms cost minimum of the 22 deg saccade (Fig. 7 bottom), docs/calibration.md
     "paper-fig7": CostParams(lambda_energy=0.55, beta=0.004),
-    # 2-D gaze-direction accuracy, torsion free (issue 12; docs/noise.md)
-    "gaze-2d": CostParams(torsion_weight=0.0),
+    # 2-D line-of-sight accuracy, torsion free (issue 23; docs/listing.md)
+    "gaze-2d": CostParams(accuracy="gaze", torsion_weight=0.0),
     # gaze-2d plus the fixation-force cost J_F (issue 12 item 3; docs/fixation.md)
-    "gaze-2d-fixation": CostParams(torsion_weight=0.0, lambda_fixation=FIXATION_WEIGHT),
+    "gaze-2d-fixation": CostParams(accuracy="gaze", torsion_weight=0.0,
+                                   lambda_fixation=FIXATION_WEIGHT),
+    # the rotation-vector accuracy without r_x (issue 12's "gaze-2d"): NOT torsion free, kept
+    # for comparison (docs/listing.md)
+    "rotvec-2d": CostParams(torsion_weight=0.0),
+    "rotvec-2d-fixation": CostParams(torsion_weight=0.0, lambda_fixation=FIXATION_WEIGHT),
 }
 
 
@@ -219,6 +254,9 @@ def parse_cost_spec(spec: str) -> CostParams:
         if not eq or key not in fields:
             raise ValueError(f"bad cost modifier {item!r} in {spec!r}: use field=value with a "
                              f"field of CostParams ({sorted(fields)})")
+        if isinstance(fields[key], str):  # a named mode (accuracy)
+            changes[key] = val
+            continue
         try:
             changes[key] = float(val)
         except ValueError:
@@ -249,6 +287,64 @@ def weighted_accuracy_sample(rx, ry, rz, wx, wy, wz, gy, gz, omega_scale, torsio
     s2 = omega_scale * omega_scale
     return (torsion_weight * (rx * rx) + (ry - gy) * (ry - gy) + (rz - gz) * (rz - gz)
             + s2 * (wx * wx + wy * wy + wz * wz))
+
+
+@njit(cache=True, inline="always")
+def gaze_of_rotvec(rx, ry, rz):
+    """The gaze ``R(r) e_x`` (unit vector, head frame) of a rotation vector r (rad/2): the first
+    column of R for the quaternion (1, r) / sqrt(1 + |r|^2), exactly scale-free."""
+    n2 = 1.0 + rx * rx + ry * ry + rz * rz
+    return (1.0 + rx * rx - ry * ry - rz * rz) / n2, 2.0 * (rx * ry + rz) / n2, \
+        2.0 * (rx * rz - ry) / n2
+
+
+@njit(cache=True, inline="always")
+def gaze_error(rx, ry, rz, gy, gz):
+    """``|g - t|^2 / 4 = sin^2(delta / 2)``: the gaze g of r against the gaze t of the goal's
+    rotation vector (0, G_y, G_z) (delta the angle between them)."""
+    ax, ay, az = gaze_of_rotvec(rx, ry, rz)
+    tx, ty, tz = gaze_of_rotvec(0.0, gy, gz)
+    dx, dy, dz = ax - tx, ay - ty, az - tz
+    return 0.25 * (dx * dx + dy * dy + dz * dz)
+
+
+@njit(cache=True, inline="always")
+def gaze_error_grad(rx, ry, rz, gy, gz):
+    """d :func:`gaze_error` / d r (3 values): with g = N(r) / n2, n2 = 1 + |r|^2 and e = g - t,
+    d/dr_j = e . (dN/dr_j - 2 r_j g) / (2 n2)."""
+    n2 = 1.0 + rx * rx + ry * ry + rz * rz
+    ax, ay, az = gaze_of_rotvec(rx, ry, rz)
+    tx, ty, tz = gaze_of_rotvec(0.0, gy, gz)
+    ex, ey, ez = ax - tx, ay - ty, az - tz
+    eg = ex * ax + ey * ay + ez * az
+    h = 1.0 / n2  # dN/dr_x = 2 (rx, ry, rz), dN/dr_y = 2 (-ry, rx, -1), dN/dr_z = 2 (-rz, 1, rx)
+    dx = h * ((ex * rx + ey * ry + ez * rz) - rx * eg)
+    dy = h * ((-ex * ry + ey * rx - ez) - ry * eg)
+    dz = h * ((-ex * rz + ey + ez * rx) - rz * eg)
+    return dx, dy, dz
+
+
+def gaze_jacobian(rotvec) -> np.ndarray:
+    """d(R(r) e_x) / dr (3, 3) at a rotation vector r (rad/2), the derivative of
+    :func:`gaze_of_rotvec`: column j is (dN/dr_j - 2 r_j g) / n2. It has rank 2; its null
+    direction is the rotation-vector direction of a torsion about the gaze g (the linearisation
+    of the ``"gaze"`` accuracy in :mod:`eye_gym.agents.linear_qp`)."""
+    rx, ry, rz = (float(v) for v in np.asarray(rotvec, float).ravel()[-3:])
+    n2 = 1.0 + rx * rx + ry * ry + rz * rz
+    g = np.array(gaze_of_rotvec(rx, ry, rz))
+    dN = 2.0 * np.array([[rx, -ry, -rz], [ry, rx, 1.0], [rz, -1.0, rx]])  # column j: dN/dr_j
+    return (dN - 2.0 * np.outer(g, [rx, ry, rz])) / n2
+
+
+@njit(cache=True, inline="always")
+def window_accuracy(rx, ry, rz, wx, wy, wz, gy, gz, C):
+    """J_A of one window sample under the packed cost ``C`` (:meth:`CostParams.kernel_array`):
+    the position part of its accuracy mode plus the 3-D velocity part; the ``"rotvec"`` mode is
+    :func:`weighted_accuracy_sample` itself (bit for bit)."""
+    if C[C_ACC] == ACC_GAZE:
+        s2 = C[C_OS] * C[C_OS]
+        return gaze_error(rx, ry, rz, gy, gz) + s2 * (wx * wx + wy * wy + wz * wz)
+    return weighted_accuracy_sample(rx, ry, rz, wx, wy, wz, gy, gz, C[C_OS], C[C_TW])
 
 
 @njit(cache=True, inline="always")
@@ -373,10 +469,10 @@ def episode_cost(rotvec: np.ndarray, omega: np.ndarray, commands: np.ndarray,
         raise ValueError(f"trajectory has {len(rotvec)} samples; the cost needs T + W = {T + W}")
     J_D = float(duration_cost(T * dt_ms, cost.beta))
     J_A = 0.0
+    C = cost.kernel_array(dt_ms)
     for n in range(T + 1, T + W + 1):
         r, w = rotvec[n - 1], omega[n - 1]
-        J_A += weighted_accuracy_sample(r[0], r[1], r[2], w[0], w[1], w[2], gy, gz,
-                                        cost.omega_scale, cost.torsion_weight)
+        J_A += window_accuracy(r[0], r[1], r[2], w[0], w[1], w[2], gy, gz, C)
     J_E = 0.0
     prev = np.asarray(u_prev, float)
     for k in range(T + W):

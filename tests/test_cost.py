@@ -83,14 +83,15 @@ def test_kernel_array_is_the_one_packed_form():
     a = cost.kernel_array(3.0)
     assert a.dtype == np.float64 and a.shape == (C.N_KERNEL,) == (len(C.KERNEL_LAYOUT),)
     for i, name in enumerate(C.KERNEL_LAYOUT):
-        want = {"t_max_steps": 50, "dt_ms": 3.0}.get(name)
+        want = {"t_max_steps": 50, "dt_ms": 3.0, "accuracy_mode": C.ACC_ROTVEC}.get(name)
         assert a[i] == (getattr(cost, name) if want is None else want), name
         assert getattr(C, "C_" + {"lambda_accuracy": "LA", "lambda_duration": "LD",
                                   "lambda_energy": "LE", "beta": "BETA", "omega_scale": "OS",
                                   "window": "W", "t_max_steps": "TMAX", "end_fraction": "FRAC",
                                   "min_peak_speed": "MINPK", "dt_ms": "DT",
                                   "torsion_weight": "TW", "lambda_fixation": "LF",
-                                  "fixation_tension": "F0",
-                                  "fixation_torque_weight": "WT"}[name]) == i
+                                  "fixation_tension": "F0", "fixation_torque_weight": "WT",
+                                  "accuracy_mode": "ACC"}[name]) == i
     env = BioEyeEnv(cost=cost)
     assert np.array_equal(env.cost_vector, cost.kernel_array(env.control_dt_ms))
+    assert get_cost("gaze-2d").kernel_array(3.0)[C.C_ACC] == C.ACC_GAZE

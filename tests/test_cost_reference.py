@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import eye_gym  # noqa: F401  registers BioEye-v0
+from eye_gym import rotations as rot
 from eye_gym.cost import PRESETS, CostParams, episode_cost
 from eye_gym.plant import EyePlant
 
@@ -39,8 +40,15 @@ def reference_cost(rotvec, omega, commands, u_hold, goal_yz, dt_ms, c: CostParam
     W = c.window
     J_D = 1.0 - 1.0 / (1.0 + c.beta * T * dt_ms)
     x_goal = np.array([0.0, goal_yz[0], goal_yz[1]])
-    err_r = rotvec[T:T + W] - x_goal  # samples T+1..T+W
-    J_A = float((err_r**2).sum() + c.omega_scale**2 * (omega[T:T + W] ** 2).sum())
+    if c.accuracy == "gaze":  # sin^2(delta/2), delta the angle between the lines of sight
+        gaze = rot.quat_to_matrix(rot.rotvec_to_quat(rotvec[T:T + W]))[:, :, 0]
+        target = rot.quat_to_matrix(rot.rotvec_to_quat(x_goal))[:, 0]
+        cross = np.linalg.norm(np.cross(gaze, target), axis=1)
+        pos = float((np.sin(0.5 * np.arctan2(cross, gaze @ target)) ** 2).sum())
+    else:
+        err_r = rotvec[T:T + W] - x_goal  # samples T+1..T+W
+        pos = float((np.array([c.torsion_weight, 1.0, 1.0]) * err_r**2).sum())
+    J_A = pos + float(c.omega_scale**2 * (omega[T:T + W] ** 2).sum())
     du = np.diff(np.vstack([u_hold, commands[:T + W]]), axis=0)  # u_k - u_{k-1}, k = 0..T+W-1
     J_E = float((du**2).sum())
     J = c.lambda_accuracy * J_A + c.lambda_duration * J_D + c.lambda_energy * J_E
@@ -92,6 +100,9 @@ CASES = [  # (start_mode, cost, actions, goal, how the saccade ends: rule / t_ma
     ("zero", "default", "hold", (10.0, 5.0), "t_max"),  # never moves
     ("zero", "paper-linear", "pulse-step", (20.0, 0.0), "rule"),
     ("random", "paper-nonlinear", "random", None, "any"),
+    ("zero", "gaze-2d", "pulse-step", (15.0, 0.0), "rule"),
+    ("random", "gaze-2d", "random", None, "any"),
+    ("random", "rotvec-2d", "random", None, "any"),
 ]
 
 
@@ -144,7 +155,7 @@ def test_reward_sum_is_minus_reference_J(start_mode, cost, actions, goal, end, s
     elif end == "t_max":
         assert e["T"] == e["T_max"]
     assert e["cost_T"] == e["T"]
-    # each tolerance is 3x the largest deviation measured over the 18 episodes (python
+    # each tolerance is 3x the largest deviation measured over the 24 episodes (python
     # tests/test_cost_reference.py): rounding only, e.g. 1 ulp of FMA contraction in the env's
     # action mapping; omega is bit-identical (measured 0)
     assert e["command"] <= MEASURED["command"] * 3
@@ -155,9 +166,9 @@ def test_reward_sum_is_minus_reference_J(start_mode, cost, actions, goal, end, s
     assert e["episode_cost"] <= MEASURED["episode_cost"] * 3
 
 
-MEASURED = dict(command=4.5e-16, rotvec=2.8e-17, omega=0.0, terms=5.2e-16, total=2.7e-16,
+MEASURED = dict(command=4.5e-16, rotvec=2.8e-17, omega=0.0, terms=7.9e-16, total=2.7e-16,
                 episode_cost=3.7e-16)
-"""Largest deviation measured over the 18 episodes of CASES x seeds (absolute for command,
+"""Largest deviation measured over the 24 episodes of CASES x seeds (absolute for command,
 rotvec and omega; relative for the cost terms, the total J and episode_cost)."""
 
 

@@ -40,9 +40,10 @@ def _play(env, n_max: int = 200):
 
 
 def test_presets_and_level():
-    """J_F is off in every preset but gaze-2d-fixation; f_0 is Eq. (22)'s mean primary tension."""
+    """J_F is off in every preset but gaze-2d-fixation and rotvec-2d-fixation; f_0 is Eq. (22)'s
+    mean primary tension."""
     for name, c in PRESETS.items():
-        assert c.lambda_fixation == (FIXATION_WEIGHT if name == "gaze-2d-fixation" else 0.0)
+        assert c.lambda_fixation == (FIXATION_WEIGHT if name.endswith("-2d-fixation") else 0.0)
     assert get_cost("gaze-2d-fixation") == get_cost("gaze-2d").replace(
         lambda_fixation=FIXATION_WEIGHT)
     plant = EyePlant()
@@ -140,8 +141,9 @@ def _J(env, U, T, lam_f, tw, w_tau=None):
 def test_adjoint_fixation_gradient():
     """The exact gradient with J_F (its force part alone, and with the hold torque) and the
     torsion weight against central differences; the adjoint's J_F against episode_cost of the
-    same plan played on the plant; without J_F the old interface is the same function."""
-    env = BioEyeEnv(cost="gaze-2d-fixation")
+    same plan played on the plant; without J_F the old interface is the same function. (The
+    line-of-sight accuracy's gradient: tests/test_cost2d.py.)"""
+    env = BioEyeEnv(cost="rotvec-2d-fixation")
     rng = np.random.default_rng(5)
     worst = 0.0
     for goal in ((10.0, 0.0), (-16.0, 11.3)):
@@ -238,10 +240,12 @@ def test_linear_qp_fixation_rows():
     env.reset(seed=0, options={"goal": GOAL})
     model = LinearQPPolicy().model_for(env)
     c, T = env.cost, 20
-    qp = CondensedQP(model, T, c)
+    g = env.goal_rotvec  # the gaze accuracy is linearised about the goal
+    qp = CondensedQP(model, T, c, g)
     assert qp.G.shape[0] == 15 * c.window  # accuracy, tension and torque rows
-    assert CondensedQP(model, T, get_cost("gaze-2d")).G.shape[0] == 6 * c.window
-    assert CondensedQP(model, T, c.replace(fixation_torque_weight=0.0)).G.shape[0] == 12 * c.window
+    assert CondensedQP(model, T, get_cost("gaze-2d"), g).G.shape[0] == 6 * c.window
+    assert CondensedQP(model, T, c.replace(fixation_torque_weight=0.0), g).G.shape[0] \
+        == 12 * c.window
     sol = solve_fixed_horizon(model, qp, env.goal_rotvec, env.u_hold, c, 3.0, env.u_max)
     du = sol.commands - model.u_bar
     f = (model.tension_bar + sol.xi[T:, :3] @ model.tension_eta.T

@@ -23,16 +23,14 @@ from eye_gym.cost import (
     C_LE,
     C_LF,
     C_MINPK,
-    C_OS,
     C_TMAX,
-    C_TW,
     C_W,
     C_WT,
     duration_cost,
     end_update,
     energy_sample,
     fixation_sample,
-    weighted_accuracy_sample,
+    window_accuracy,
 )
 from eye_gym.envs import layout as L
 from eye_gym.envs.layout import OBS_SIZE, OMEGA_BOUND, OMEGA_OBS_SCALE, ROTVEC_BOUND
@@ -167,9 +165,8 @@ def env_step_kernel(P, integ, nsub, n_ms, u_max, C, A, WS, OBS, DONE, SKIP):
                 w[W_WLEFT] = C[C_W]
         else:
             qw = s[0]
-            r_a = -C[C_LA] * weighted_accuracy_sample(s[1] / qw, s[2] / qw, s[3] / qw, s[4],
-                                                      s[5], s[6], w[W_GOAL], w[W_GOAL + 1],
-                                                      C[C_OS], C[C_TW])
+            r_a = -C[C_LA] * window_accuracy(s[1] / qw, s[2] / qw, s[3] / qw, s[4], s[5], s[6],
+                                             w[W_GOAL], w[W_GOAL + 1], C)
             if C[C_LF] > 0.0:  # J_F on this sample's tensions and torque (computed above)
                 it = W_INFO + I_TAU
                 r_f = -C[C_LF] * fixation_sample(w[W_INFO + I_TEN:W_INFO + I_TEN + 6], C[C_F0],

@@ -19,11 +19,12 @@ the quaternion kinematics and the renormalisation after each substep).
 Timing convention (:mod:`eye_gym.cost`, :mod:`eye_gym.envs.step_kernel`): command ``u_k`` is
 held for ``n_ms`` physics steps from state ``x_k``; sample ``n = k + 1`` is the state at the end
 of that control period. ``J_A = sum_{n=T+1..min(T+W, K)} |x_G - x_n|^2`` with ``x = (q_vec /
-q_w, omega_scale * omega)`` (r_x^2 weighted by ``torsion_weight``), ``J_E = sum_{k=0..K-1}
-|u_k - u_{k-1}|^2`` (``u_{-1}`` the command held before the sequence) and ``J_F = sum_n [sum_m
-(f_m(x_n, u_{n-1}) - f_0)^2 + w_tau |tau(x_n, u_{n-1})|^2]`` over the same samples as J_A
-(tau the elastic torque). :func:`cost_grad` is the 3-D cost
-without J_F (its earlier interface).
+q_w, omega_scale * omega)`` (r_x^2 weighted by ``torsion_weight``; with the ``"gaze"``
+accuracy the position part is the line-of-sight error :func:`eye_gym.cost.gaze_error`, pulled
+back by :func:`eye_gym.cost.gaze_error_grad`), ``J_E = sum_{k=0..K-1} |u_k - u_{k-1}|^2``
+(``u_{-1}`` the command held before the sequence) and ``J_F = sum_n [sum_m (f_m(x_n, u_{n-1})
+- f_0)^2 + w_tau |tau(x_n, u_{n-1})|^2]`` over the same samples as J_A (tau the elastic
+torque). :func:`cost_grad` is the 3-D cost without J_F (its earlier interface).
 
 Kinks and their one-sided derivatives (the gradient is that of the branch the forward pass took):
 
@@ -49,6 +50,8 @@ import numpy as np
 from numba import njit
 
 from eye_gym.cost import (
+    ACC_GAZE,
+    C_ACC,
     C_F0,
     C_LA,
     C_LE,
@@ -59,7 +62,8 @@ from eye_gym.cost import (
     C_WT,
     N_KERNEL,
     fixation_sample,
-    weighted_accuracy_sample,
+    gaze_error_grad,
+    window_accuracy,
 )
 from eye_gym.plant.kernels import (
     _D,
@@ -353,11 +357,12 @@ def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, C, want_grad
         gy, gz: goal rotation vector components (rad/2).
         T: planning end (samples).
         C: the packed cost, :meth:`eye_gym.cost.CostParams.kernel_array`: the window W, the
-            weights of J_A and J_E, omega_scale (s), the torsion weight of r_x^2 in J_A (1: the
-            paper's 3-D goal), and lambda_F (1/N^2), f_0 (N) and w_tau (1/m^2) of J_F, the
-            fixation cost on the window samples' cable tensions f(x_n, u_{n-1}) and elastic
-            torque tau(x_n, u_{n-1}) (:func:`eye_gym.cost.fixation_sample`); lambda_F = 0
-            skips it (J_F returned as 0). Its duration entries are not read (T is fixed).
+            weights of J_A and J_E, omega_scale (s), the accuracy mode and the torsion weight of
+            r_x^2 in the ``"rotvec"`` J_A (1: the paper's 3-D goal), and lambda_F (1/N^2), f_0
+            (N) and w_tau (1/m^2) of J_F, the fixation cost on the window samples' cable
+            tensions f(x_n, u_{n-1}) and elastic torque tau(x_n, u_{n-1})
+            (:func:`eye_gym.cost.fixation_sample`); lambda_F = 0 skips it (J_F returned as 0).
+            Its duration entries are not read (T is fixed).
         want_grad: False skips the backward pass.
 
     Returns:
@@ -368,6 +373,7 @@ def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, C, want_grad
     W = int(C[C_W])
     lam_a, lam_e, omega_scale, torsion_weight = C[C_LA], C[C_LE], C[C_OS], C[C_TW]
     lam_f, f0, w_tau = C[C_LF], C[C_F0], C[C_WT]
+    gaze = C[C_ACC] == ACC_GAZE
     K = U.shape[0]
     n_hi = min(T + W, K)
     nphys = n_hi * n_ms
@@ -394,8 +400,8 @@ def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, C, want_grad
     ten = np.empty(6)
     for n in range(T + 1, n_hi + 1):
         x = S[n]
-        ja += weighted_accuracy_sample(x[1] / x[0], x[2] / x[0], x[3] / x[0], x[4], x[5], x[6],
-                                       gy, gz, omega_scale, torsion_weight)
+        ja += window_accuracy(x[1] / x[0], x[2] / x[0], x[3] / x[0], x[4], x[5], x[6], gy, gz,
+                              C)
         if lam_f > 0.0:  # the env's tensions and torque of sample n: state x_n, command u_{n-1}
             tensions(P, x, U[n - 1], ten)
             tx = ty = tz = 0.0
@@ -427,11 +433,15 @@ def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, C, want_grad
         if n >= T + 1:  # d J_A / d x_n, through r = q_vec / q_w
             x = S[n]
             qw = x[0]
-            er0 = x[1] / qw
-            er1 = x[2] / qw - gy
-            er2 = x[3] / qw - gz
-            g0 = 2.0 * lam_a * torsion_weight * er0 / qw
-            g1, g2 = 2.0 * lam_a * er1 / qw, 2.0 * lam_a * er2 / qw
+            if gaze:  # the line-of-sight term (eye_gym.cost.gaze_error_grad), d/dr then / qw
+                d0, d1, d2 = gaze_error_grad(x[1] / qw, x[2] / qw, x[3] / qw, gy, gz)
+                g0, g1, g2 = lam_a * d0 / qw, lam_a * d1 / qw, lam_a * d2 / qw
+            else:
+                er0 = x[1] / qw
+                er1 = x[2] / qw - gy
+                er2 = x[3] / qw - gz
+                g0 = 2.0 * lam_a * torsion_weight * er0 / qw
+                g1, g2 = 2.0 * lam_a * er1 / qw, 2.0 * lam_a * er2 / qw
             lam[0] -= g0 * x[1] / qw + g1 * x[2] / qw + g2 * x[3] / qw
             lam[1] += g0
             lam[2] += g1
