@@ -241,3 +241,71 @@ def test_stratified_ci_covers_the_estimate_and_shrinks_with_agreeing_seeds():
     assert l3 < e3 < h3
     with pytest.raises(ValueError, match="J_ref"):
         stratified_ci(noisy, None, "ratio")
+
+
+def _listing_set(primary_azel, n, rng, max_deg=40.0):
+    """n orientations that obey Listing's law about the primary position of gaze
+    ``primary_azel`` (deg): R = Q P, Q about an axis normal to P's gaze (head frame)."""
+    P = rot.listing_quat(*primary_azel)
+    gP = rot.gaze_direction(P)
+    out = []
+    for _ in range(n):
+        a = np.cross(gP, rng.normal(size=3))
+        out.append(rot.quat_mul(rot.axis_angle_to_quat(a / np.linalg.norm(a),
+                                                       np.radians(rng.uniform(-max_deg, max_deg))),
+                                P))
+    return rot.quat_to_rotvec(np.array(out))
+
+
+def test_primary_position_by_the_half_angle_rule():
+    """A set obeying Listing's law about a primary position 12 deg right and 7 deg down, in
+    rotation vectors from straight ahead: a plane through the origin whose normal bisects x and
+    the primary gaze, so the fitted primary gaze is that position (to rounding) and the plane's
+    rotation about z is about half its azimuth; the fit is the same in every parametrisation."""
+    from eye_gym.analysis.listing import PARAMETRISATIONS, parametrisation_check
+
+    rng = np.random.default_rng(3)
+    r = _listing_set((12.0, -7.0), 200, rng)
+    fit = fit_listing_plane(r)
+    assert fit.rms_deg < 1e-12  # measured 1.9e-15
+    az, el = fit.primary_azel_deg
+    assert az == pytest.approx(12.0, abs=1e-11) and el == pytest.approx(-7.0, abs=1e-11)  # 7e-14
+    assert fit.rotation_z_deg == pytest.approx(5.98, abs=0.01)  # measured 5.977
+    rz = parametrisation_check(r)
+    assert list(rz) == list(PARAMETRISATIONS)
+    assert max(rz.values()) - min(rz.values()) < 1e-11  # measured 8e-15
+    assert fit_listing_plane(np.column_stack([0.0 * r[:, 1], r[:, 1:]])).primary_azel_deg == (0, 0)
+    # a twisted (Donders, not Listing) set: torsion quadratic in the gaze; the planes fitted
+    # in the three parametrisations then disagree, so the check can tell coordinates apart
+    rt = r.copy()
+    rt[:, 0] += 2.0 * rt[:, 1] * rt[:, 2] + 0.05 * rt[:, 2]
+    rz = parametrisation_check(rt)
+    assert max(rz.values()) - min(rz.values()) > 0.1  # measured 0.48 deg
+
+
+def test_population_tables_end_orientations_and_trajectory_samples():
+    """The end population takes one orientation per saccade, the last; the trajectory
+    population every sample. Saccades whose paths wobble in torsion but which end on a plane
+    have zero end-orientation torsion and a non-zero trajectory torsion, each labelled."""
+    from eye_gym.analysis.listing import POPULATIONS, population_tables
+
+    rng = np.random.default_rng(4)
+    ends = _listing_set((0.0, 0.0), 12, rng, max_deg=30.0)  # Listing's plane r_x = 0
+    paths, amps = [], []
+    for e in ends:
+        s = np.linspace(0.0, 1.0, 20)[:, None] * e
+        s[1:-1, 0] += 0.01 * np.sin(np.linspace(0, np.pi, 20))[1:-1]  # torsion mid-flight
+        paths.append(s)
+        amps.append(float(rot.rotvec_to_deg(np.linalg.norm(e))))
+    pops = population_tables(paths, amps)
+    assert list(pops) == list(POPULATIONS) == ["end", "trajectory"]
+    assert pops["end"]["label"] == "end orientations"
+    assert pops["trajectory"]["label"] == "trajectory samples"
+    assert pops["end"]["listing"]["n"] == 12 and pops["trajectory"]["listing"]["n"] == 240
+    for row in pops["end"]["torsion_listing"][:3]:
+        if row["n_saccades"]:
+            assert row["max_deg"] < 1e-12  # measured 0
+    assert max(r["max_deg"] for r in pops["trajectory"]["torsion_listing"][:3]
+               if r["n_saccades"]) > 0.5  # measured 0.69 deg
+    one = population_tables(paths[:2], amps[:2])  # two end orientations: no plane to fit
+    assert np.isnan(one["end"]["listing"]["a"]) and one["trajectory"]["listing"]["n"] == 40

@@ -19,10 +19,17 @@ Sample convention (as :mod:`eye_gym.cost`): trajectories are given as the state 
 control command (row k = sample k + 1, at time (k + 1) dt), with the start state separately.
 """
 
-from eye_gym.analysis.listing import ListingFit, fit_listing_plane, torsion_table
+from eye_gym.analysis.listing import (
+    POPULATIONS,
+    ListingFit,
+    fit_listing_plane,
+    population_tables,
+    torsion_table,
+)
 from eye_gym.analysis.main_sequence import fit_duration, fit_peak_velocity
 from eye_gym.analysis.metrics import saccade_metrics
 from eye_gym.analysis.pairing import pulse_step
 
-__all__ = ["ListingFit", "fit_listing_plane", "torsion_table", "fit_duration",
+__all__ = ["ListingFit", "fit_listing_plane", "torsion_table", "population_tables",
+           "POPULATIONS", "fit_duration",
            "fit_peak_velocity", "saccade_metrics", "pulse_step"]

@@ -54,34 +54,55 @@ def _rotvecs(rec) -> np.ndarray:
 
 
 def listing_planes(groups: Sequence[tuple[str, Sequence, dict]], path, title: str = "") -> Path:
-    """Fig. 10 / 18: per sequence, xy (torsion r_x against r_y) and yz projections. Black: lab
-    frame; red: Listing's coordinates (fitted plane rotated onto r_x = 0); green: goals.
+    """Fig. 10 / 18: per row, xy (torsion r_x against r_y) and yz projections of both
+    populations (:data:`eye_gym.analysis.listing.POPULATIONS`). Trajectory samples: lines, black
+    in the lab frame, red in the Listing coordinates of their own fitted plane. End orientations
+    (one per saccade, the primary population): squares, open black in the lab frame, filled blue
+    in the Listing coordinates of the plane fitted to them. Green: goals.
 
     Args:
-        groups: (sequence name, records, listing fit dict) per row.
+        groups: (row label, records, populations) per row, the populations of
+            :func:`eye_gym.analysis.listing.population_tables` (``{"end": {"listing": fit dict,
+            ...}, "trajectory": {...}}``).
     """
     fig, axes = _new(9, 3.6 * len(groups), len(groups), 2)
-    for row, (seq, recs, fit_d) in enumerate(groups):
-        fit = ListingFit(**fit_d)
+    for row, (seq, recs, pops) in enumerate(groups):
+        fit = ListingFit(**pops["trajectory"]["listing"])
+        fit_end = ListingFit(**pops["end"]["listing"])
         ax_xy, ax_yz = axes[row]
-        for rec in recs:
+        for i, rec in enumerate(recs):
             r = _rotvecs(rec)
             lab = rot.rotvec_to_deg(r)
             lis = rot.rotvec_to_deg(fit.to_listing(r))
-            ax_xy.plot(lab[:, 0], lab[:, 1], "k-", lw=0.6, alpha=0.6)
-            ax_xy.plot(lis[:, 0], lis[:, 1], "r-", lw=0.8)
+            first = i == 0
+            ax_xy.plot(lab[:, 0], lab[:, 1], "k-", lw=0.6, alpha=0.6,
+                       label="trajectory samples, lab frame" if first else None)
+            ax_xy.plot(lis[:, 0], lis[:, 1], "r-", lw=0.8,
+                       label="trajectory samples, Listing coords" if first else None)
             ax_yz.plot(lis[:, 1], lis[:, 2], "r-", lw=0.8)
+            e_lab = lab[-1]
+            ax_xy.plot(e_lab[0], e_lab[1], "s", mfc="none", mec="k", ms=4,
+                       label="end orientations, lab frame" if first else None)
+            if np.isfinite(fit_end.a):
+                e_lis = rot.rotvec_to_deg(fit_end.to_listing(r[-1]))
+                ax_xy.plot(e_lis[0], e_lis[1], "s", color="tab:blue", ms=4,
+                           label="end orientations, Listing coords" if first else None)
+                ax_yz.plot(e_lis[1], e_lis[2], "s", color="tab:blue", ms=3)
             g = rot.rotvec_to_deg(fit.to_listing(rec.goal_rotvec))
             ax_yz.plot(g[1], g[2], "o", color="tab:green", ms=4)
         ax_xy.axvline(0.0, color="tab:blue", lw=1.0)
         ax_xy.set_xlabel("r_x (deg, torsion)")
         ax_xy.set_ylabel("r_y (deg)")
         ax_xy.set_xlim(-5, 5)
-        ax_xy.set_title(f"{seq}: xy, rotation about z {fit.rotation_z_deg:.2f} deg")
+        ax_xy.set_title(f"{seq}: xy; plane rotation about z: end orientations "
+                        f"{fit_end.rotation_z_deg:.2f} deg, trajectory samples "
+                        f"{fit.rotation_z_deg:.2f} deg", fontsize=8)
+        if row == 0:
+            ax_xy.legend(fontsize=6, loc="lower left")
         ax_yz.set_xlabel("r_y (deg)")
         ax_yz.set_ylabel("r_z (deg)")
         ax_yz.set_aspect("equal", adjustable="datalim")
-        ax_yz.set_title(f"{seq}: yz (Listing's coordinates)")
+        ax_yz.set_title(f"{seq}: yz (Listing's coordinates)", fontsize=8)
     if title:
         fig.suptitle(title)
     return save_figure(fig, path)
@@ -288,7 +309,7 @@ def policy_figures(out: str | Path, name: str, records: Sequence, analysis: dict
     set_names = list(dict.fromkeys(r.set_name for r in records))
     for s in set_names:
         groups = [(g["sequence"], [r for r in records if r.set_name == s
-                                   and r.sequence == g["sequence"]], g["listing"])
+                                   and r.sequence == g["sequence"]], g["populations"])
                   for g in analysis["groups"].values() if g["set"] == s]
         paths.append(listing_planes(groups, fdir / f"fig10_listing_{s}.png",
                                     f"{name}: Listing's plane, {s} set"))

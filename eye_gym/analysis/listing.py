@@ -13,6 +13,11 @@
   exactly in any plane has zero torsion everywhere in its own Listing coordinates.
 * **Table III**: per bin of target amplitude (< 10, 10-20, 20-35 deg), the STD (``np.std`` over
   all samples of the bin's saccades) and the maximum absolute value of that torsion (deg).
+* **Populations** (:data:`POPULATIONS`, :func:`population_tables`): the fit and the table are
+  made twice. ``"end"`` (primary): the end orientation of each saccade (the last sample of its
+  record, the fixation held after the accuracy window), one per saccade: Listing's law is a law
+  of fixations. ``"trajectory"``: every sample of every saccade with its start (the paper's
+  Table III, which pools the movements too); its many samples near the start dilute the bins.
 """
 
 from __future__ import annotations
@@ -75,6 +80,30 @@ class ListingFit:
             np.linalg.norm([1.0, self.a, self.b])
         return rot.rotvec_to_deg(d)
 
+    def primary_gaze(self) -> np.ndarray:
+        """The primary direction of the fitted plane (unit gaze vector, head frame).
+
+        Half-angle rule (exact in rotation-vector coordinates): orientations that obey
+        Listing's law about a primary position P, written as rotation vectors from a reference
+        R_0 in the set (here straight ahead, identity), lie in a plane whose normal bisects the
+        reference gaze (x) and P's gaze. So P's gaze is x turned towards the normal by twice the
+        tilt (NaN for a NaN fit); its azimuth is about twice ``rotation_z_deg``."""
+        n = self.normal
+        x = np.array([1.0, 0.0, 0.0])
+        axis = np.cross(x, n)
+        s = float(np.linalg.norm(axis))
+        if not np.isfinite(s):
+            return np.full(3, np.nan)
+        if s < 1e-15:
+            return x
+        return rot.rotate(rot.axis_angle_to_quat(axis / s, 2.0 * np.radians(self.tilt_deg)), x)
+
+    @property
+    def primary_azel_deg(self) -> tuple[float, float]:
+        """(azimuth, elevation) deg of :meth:`primary_gaze` (rightward, upward positive)."""
+        az, el = rot.gaze_to_azel(self.primary_gaze())
+        return float(az), float(el)
+
     def to_dict(self) -> dict:
         return asdict(self)
 
@@ -134,3 +163,67 @@ def torsion_table(torsion_per_saccade: Sequence[np.ndarray], amplitudes_deg: Seq
 
 def bin_label(lo: float, hi: float) -> str:
     return f"<{hi:g}" if lo <= 0 else f"{lo:g}-{hi:g}"
+
+
+POPULATIONS: dict[str, str] = {"end": "end orientations", "trajectory": "trajectory samples"}
+"""The two populations of every Listing's-plane fit and torsion table, primary first, with the
+label that every table and figure prints (module docstring)."""
+
+
+def nan_fit(n: int) -> ListingFit:
+    """The fit of a population too small to fit (fewer than 3 orientations): all NaN."""
+    nan = float("nan")
+    return ListingFit(nan, nan, nan, nan, nan, nan, nan, nan, int(n))
+
+
+def population_tables(rotvec_per_saccade: Sequence[np.ndarray],
+                      amplitudes_deg: Sequence[float]) -> dict[str, dict]:
+    """Listing's plane and Table III of both populations.
+
+    Args:
+        rotvec_per_saccade: per saccade, its rotation vectors (n_i, 3) rad/2, the start first
+            and the end orientation last.
+        amplitudes_deg: per saccade, the amplitude used for binning (deg).
+
+    Returns:
+        ``{"end": ..., "trajectory": ...}`` (:data:`POPULATIONS`), each a dict with ``label``,
+        ``listing`` (:class:`ListingFit` as a dict, NaN where fewer than 3 orientations),
+        ``primary_azel_deg`` (:meth:`ListingFit.primary_azel_deg`),
+        ``rotation_z_by_parametrisation`` (:func:`parametrisation_check`),
+        ``torsion_listing`` (:func:`torsion_table` of the torsion relative to that population's
+        own plane) and ``torsion_lab`` (of the lab-frame torsion 2 atan r_x).
+    """
+    per = {"end": [np.asarray(r, float).reshape(-1, 3)[-1:] for r in rotvec_per_saccade],
+           "trajectory": [np.asarray(r, float).reshape(-1, 3) for r in rotvec_per_saccade]}
+    out = {}
+    for name, rs in per.items():
+        allr = np.concatenate(rs) if rs else np.zeros((0, 3))
+        fit = fit_listing_plane(allr) if len(allr) >= 3 else nan_fit(len(allr))
+        out[name] = {"label": POPULATIONS[name], "listing": fit.to_dict(),
+                     "primary_azel_deg": list(fit.primary_azel_deg),
+                     "rotation_z_by_parametrisation": parametrisation_check(allr),
+                     "torsion_listing": torsion_table([fit.torsion_deg(r) for r in rs],
+                                                      amplitudes_deg),
+                     "torsion_lab": torsion_table([rot.rotvec_to_deg(r[:, 0]) for r in rs],
+                                                  amplitudes_deg)}
+    return out
+
+
+PARAMETRISATIONS: tuple[str, ...] = ("rotation vector tan(rho/2) n", "quaternion sin(rho/2) n",
+                                     "rotation angle rho n")
+
+
+def parametrisation_check(rotvec: np.ndarray) -> dict[str, float]:
+    """The plane's rotation about z (deg) fitted in three parametrisations of the same
+    orientations (:data:`PARAMETRISATIONS`): the rotation vector (the fit's own), the quaternion
+    vector part and the rotation-angle vector. A set that obeys Listing's law lies in one plane
+    through the origin in all three (every rotation axis lies in it), so a rotation that differs
+    between them is an artefact of the coordinates, not of the orientations. NaN with fewer
+    than 3 orientations."""
+    r = np.asarray(rotvec, float).reshape(-1, 3)
+    if len(r) < 3:
+        return dict.fromkeys(PARAMETRISATIONS, float("nan"))
+    n, rho = rot.quat_to_axis_angle(rot.rotvec_to_quat(r))
+    vecs = (r, np.sin(rho / 2)[:, None] * n, rho[:, None] * n)
+    return {name: fit_listing_plane(v).rotation_z_deg
+            for name, v in zip(PARAMETRISATIONS, vecs, strict=True)}

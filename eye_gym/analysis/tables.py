@@ -2,7 +2,9 @@
 
 :func:`analyse_records` turns one policy's :class:`eye_gym.evaluation.SaccadeRecord` list into
 per-saccade metrics and per-(set, sequence) tables: cost terms, accuracy, Listing's plane
-(Table III), relative error and straightness (Table IV), main sequence, pairing. Table IV and
+(Table III, over the end orientations and over the trajectory samples:
+:func:`eye_gym.analysis.listing.population_tables`), relative error and straightness
+(Table IV), main sequence, pairing. Table IV and
 the main sequence are also pooled over the sequences of a set, as the paper pools its two
 sequences. :func:`format_policy_report` prints them beside the paper's own numbers.
 """
@@ -14,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from eye_gym import rotations as rot
-from eye_gym.analysis.listing import AMPLITUDE_BINS_DEG, bin_label, fit_listing_plane, torsion_table
+from eye_gym.analysis.listing import AMPLITUDE_BINS_DEG, POPULATIONS, bin_label, population_tables
 from eye_gym.analysis.main_sequence import HUMAN_MAIN_SEQUENCE, main_sequence
 from eye_gym.analysis.metrics import saccade_metrics, with_start
 from eye_gym.analysis.pairing import pairing_by_direction, pulse_step
@@ -128,10 +130,7 @@ def analyse_group(records: Sequence) -> dict:
         raise ValueError("no records to analyse")
     metrics = [record_metrics(r) for r in records]
     r_all = [with_start(rot.quat_to_rotvec(r.start_quat), r.rotvec) for r in records]
-    fit = fit_listing_plane(np.concatenate(r_all))
     amps = [m["target_amplitude_deg"] for m in metrics]
-    tors_listing = [fit.torsion_deg(r) for r in r_all]
-    tors_lab = [rot.rotvec_to_deg(r[:, 0]) for r in r_all]
     pulses = [pulse_step(r.commands, r.u_hold, m["T"], r.dt_ms)
               for r, m in zip(records, metrics, strict=True)]
     for m, p in zip(metrics, pulses, strict=True):
@@ -142,9 +141,8 @@ def analyse_group(records: Sequence) -> dict:
         "sequence": records[0].sequence, "n": len(records),
         "metrics": metrics,
         "summary": summary_of(metrics),
-        "listing": fit.to_dict(),
-        "torsion_listing": torsion_table(tors_listing, amps),
-        "torsion_lab": torsion_table(tors_lab, amps),
+        # Listing's plane and Table III over the end orientations and the trajectory samples
+        "populations": population_tables(r_all, amps),
         "main_sequence": main_sequence_of(metrics),
         "pairing": pairing_by_direction([m["direction_deg"] for m in metrics], pulses),
         "pulses": [[{k: v for k, v in x.items()} for x in p] for p in pulses],
@@ -256,14 +254,16 @@ def flat_tables(analyses: dict[str, dict],
     t3, t4, summ, listing, ms, pair = [], [], [], [], [], []
     for pol, an in analyses.items():
         for key, g in an["groups"].items():
-            for row_l, row_b in zip(g["torsion_listing"], g["torsion_lab"], strict=True):
-                if row_l["bin"] == "outside" and row_l["n_saccades"] == 0:
-                    continue
-                t3.append({"policy": pol, "group": key, "bin": row_l["bin"],
-                           "n_saccades": row_l["n_saccades"], "std_deg": row_l["std_deg"],
-                           "max_deg": row_l["max_deg"], "lab_std_deg": row_b["std_deg"],
-                           "lab_max_deg": row_b["max_deg"],
-                           **_paper_iii(g["sequence"], row_l["bin"])})
+            for pop in POPULATIONS:
+                P = g["populations"][pop]
+                for row_l, row_b in zip(P["torsion_listing"], P["torsion_lab"], strict=True):
+                    if row_l["bin"] == "outside" and row_l["n_saccades"] == 0:
+                        continue
+                    t3.append({"policy": pol, "group": key, "population": P["label"],
+                               "bin": row_l["bin"], "n_saccades": row_l["n_saccades"],
+                               "std_deg": row_l["std_deg"], "max_deg": row_l["max_deg"],
+                               "lab_std_deg": row_b["std_deg"], "lab_max_deg": row_b["max_deg"],
+                               **_paper_iii(g["sequence"], row_l["bin"])})
             s = g["summary"]
             summ.append({"policy": pol, "group": key, "n": s["n_saccades"],
                          **{f"{k}_{stat}": s[k][stat] for k in
@@ -273,12 +273,14 @@ def flat_tables(analyses: dict[str, dict],
                             for stat in ("mean", "std")},
                          "slack_events": s["slack_events"], "slack_samples": s["slack_samples"],
                          "min_tension_N": s["min_tension_N"], "success_rate": s["success_rate"]})
-            lf = g["listing"]
             pr = PAPER["listing_rotation_z_deg"].get(g["sequence"], {})
-            listing.append({"policy": pol, "group": key, **lf,
-                            "paper_linear_rotation_z_deg": pr.get("linear", float("nan")),
-                            "paper_nonlinear_rotation_z_deg": pr.get("nonlinear",
-                                                                     float("nan"))})
+            for pop in POPULATIONS:
+                P = g["populations"][pop]
+                listing.append({"policy": pol, "group": key, "population": P["label"],
+                                **P["listing"],
+                                "paper_linear_rotation_z_deg": pr.get("linear", float("nan")),
+                                "paper_nonlinear_rotation_z_deg": pr.get("nonlinear",
+                                                                         float("nan"))})
             for row in g["pairing"]:
                 pair.append({"policy": pol, "group": key, **row})
         for set_name, p in an["pooled"].items():
@@ -317,7 +319,6 @@ def _pm(d: dict, fmt: str = ".3g") -> str:
 
 def format_group(g: dict) -> str:
     s = g["summary"]
-    lf = g["listing"]
     seq = g["sequence"]
     lines = [f"== {g['policy']} | {g['set']} / {seq} ({g['n']} saccades) =="]
     lines.append(f"  J {_pm(s['J'])} | lambda*J_D {_pm(s['cost_duration'])} | lambda*J_A "
@@ -331,21 +332,7 @@ def format_group(g: dict) -> str:
     lines.append(f"  slack events {s['slack_events']}/{s['n_saccades']} saccades "
                  f"({s['slack_samples']} samples) | min tension {s['min_tension_N']:.3g} N | "
                  f"plan time {_pm(s['plan_time_s'])} s")
-    pr = PAPER["listing_rotation_z_deg"].get(seq)
-    paper_rot = f" | paper linear {pr['linear']}, nonlinear {pr['nonlinear']}" if pr else ""
-    lines.append(f"  Listing's plane r_x = {lf['a']:.4f} r_y + {lf['b']:.4f} r_z + "
-                 f"{lf['c']:.2e}: rotation about z {lf['rotation_z_deg']:.2f} deg{paper_rot}; "
-                 f"about y {lf['rotation_y_deg']:.2f} deg")
-    lines.append("  Table III torsion (deg, Listing coords) | bin, n, ours STD/max "
-                 "[lab STD/max] | paper linear | paper nonlinear")
-    for rl, rb in zip(g["torsion_listing"], g["torsion_lab"], strict=True):
-        if rl["bin"] == "outside" and rl["n_saccades"] == 0:
-            continue
-        p = PAPER["table_III"].get(seq, {}).get(rl["bin"])
-        ptxt = f"{p['linear'][0]}, {p['linear'][1]} | {p['nonlinear'][0]}, " \
-               f"{p['nonlinear'][1]}" if p else "- | -"
-        lines.append(f"    {rl['bin']:>7} {rl['n_saccades']:3d}  {rl['std_deg']:.3f}, "
-                     f"{rl['max_deg']:.3f} [{rb['std_deg']:.3f}, {rb['max_deg']:.3f}] | {ptxt}")
+    lines += format_listing(g["populations"], seq, indent="  ")
     pair = "; ".join(f"{r['direction']}: {r['agonists'] or 'none'} / "
                      f"{r['antagonists'] or 'none'}" for r in g["pairing"])
     lines.append(f"  pairing (agonists / antagonists): {pair}")
@@ -358,6 +345,35 @@ def format_group(g: dict) -> str:
                      f"(mean over directions, active motors); pulse / step "
                      f"{np.median(pos) if pos else float('nan'):.2f} (median)")
     return "\n".join(lines)
+
+
+def format_listing(populations: dict, sequence: str, indent: str = "") -> list[str]:
+    """Listing's plane and Table III of both populations (end orientations first), each labelled,
+    beside the paper's numbers for ``sequence`` (text lines)."""
+    lines = []
+    pr = PAPER["listing_rotation_z_deg"].get(sequence)
+    paper_rot = f" | paper linear {pr['linear']}, nonlinear {pr['nonlinear']}" if pr else ""
+    for pop in POPULATIONS:
+        P = populations[pop]
+        lf = P["listing"]
+        lines.append(f"{indent}Listing's plane, {P['label']} (n={lf['n']}): r_x = {lf['a']:.4f} "
+                     f"r_y + {lf['b']:.4f} r_z + {lf['c']:.2e}: rotation about z "
+                     f"{lf['rotation_z_deg']:.2f} deg{paper_rot}; about y "
+                     f"{lf['rotation_y_deg']:.2f} deg; rms {lf['rms_deg']:.3f} deg; primary "
+                     f"gaze az {P['primary_azel_deg'][0]:.1f}, el {P['primary_azel_deg'][1]:.1f} "
+                     "deg")
+        lines.append(f"{indent}  Table III torsion (deg, Listing coords), {P['label']} | bin, n, "
+                     "ours STD/max [lab STD/max] | paper linear | paper nonlinear")
+        for rl, rb in zip(P["torsion_listing"], P["torsion_lab"], strict=True):
+            if rl["bin"] == "outside" and rl["n_saccades"] == 0:
+                continue
+            p = PAPER["table_III"].get(sequence, {}).get(rl["bin"])
+            ptxt = f"{p['linear'][0]}, {p['linear'][1]} | {p['nonlinear'][0]}, " \
+                   f"{p['nonlinear'][1]}" if p else "- | -"
+            lines.append(f"{indent}    {rl['bin']:>7} {rl['n_saccades']:3d}  {rl['std_deg']:.3f}, "
+                         f"{rl['max_deg']:.3f} [{rb['std_deg']:.3f}, {rb['max_deg']:.3f}] | "
+                         f"{ptxt}")
+    return lines
 
 
 def format_pooled(policy: str, set_name: str, p: dict) -> str:
@@ -419,5 +435,6 @@ def format_overview(analyses: dict[str, dict], gap_rows: Sequence[dict] | None =
 
 __all__ = ["PAPER", "AMPLITUDE_BINS_DEG", "bin_label", "analyse_records", "analyse_group",
            "flat_tables", "format_policy_report", "format_overview", "format_gaps",
+           "format_listing",
            "optimality_gaps", "STARTS",
            "record_metrics"]
