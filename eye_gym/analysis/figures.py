@@ -65,7 +65,7 @@ def listing_planes(groups: Sequence[tuple[str, Sequence, dict]], path, title: st
             :func:`eye_gym.analysis.listing.population_tables` (``{"end": {"listing": fit dict,
             ...}, "trajectory": {...}}``).
     """
-    fig, axes = _new(9, 3.6 * len(groups), len(groups), 2)
+    fig, axes = _new(10, 3.6 * len(groups), len(groups), 2)
     for row, (seq, recs, pops) in enumerate(groups):
         fit = ListingFit(**pops["trajectory"]["listing"])
         fit_end = ListingFit(**pops["end"]["listing"])
@@ -94,9 +94,9 @@ def listing_planes(groups: Sequence[tuple[str, Sequence, dict]], path, title: st
         ax_xy.set_xlabel("r_x (deg, torsion)")
         ax_xy.set_ylabel("r_y (deg)")
         ax_xy.set_xlim(-5, 5)
-        ax_xy.set_title(f"{seq}: xy; plane rotation about z: end orientations "
-                        f"{fit_end.rotation_z_deg:.2f} deg, trajectory samples "
-                        f"{fit.rotation_z_deg:.2f} deg", fontsize=8)
+        ax_xy.set_title(f"{seq}: xy; plane about z: end orientations "
+                        f"{fit_end.rotation_z_deg:.2f}, trajectory {fit.rotation_z_deg:.2f} deg",
+                        fontsize=7)
         if row == 0:
             ax_xy.legend(fontsize=6, loc="lower left")
         ax_yz.set_xlabel("r_y (deg)")
