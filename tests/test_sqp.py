@@ -155,3 +155,28 @@ def test_solve_inner_rejects_bad_method():
     with pytest.raises(ValueError):
         solve_inner(lambda U: (0.0, np.zeros_like(U)), gaussian_basis(2, 4), np.ones((6, 2)), 3.0,
                     method="nope")
+
+
+# plant-sqp on the paper set, zero-initial, from docs/results/saccades.csv (the full run of the
+# README): label -> (J, T samples, final gaze error deg). D11.3 is reproducible to 5e-6; R22.6
+# and RD22.6 sit on flat optima: across numba targets (host vs NUMBA_CPU_NAME=generic, fresh
+# caches) their J moved by 1.3e-4 and 5.6e-5, RD22.6's T by one sample, their final commands
+# by 0.115 and 0.152 rad (docs/listing.md, "Reproducibility").
+STORED_PLANT_SQP = {"D11.3": (0.7828604598192002, 15, 0.13416943345111046),
+                    "R22.6": (0.8708737307014449, 27, 0.04699962071512061),
+                    "RD22.6": (0.8862140860566343, 30, 0.03236647217055855)}
+
+
+def test_plant_sqp_reproduces_the_stored_results_at_their_stable_digits(env):
+    """plant-sqp's stored results hold on another machine at the digits docs/listing.md
+    calls stable, and only those: J per saccade to 5e-4 relative, the saccade end to one sample,
+    the final gaze to 0.01 deg; the commands are not compared (flat optima)."""
+    from eye_gym.evaluation import run_saccade
+    from eye_gym.saccade_sets import paper_set
+
+    by_label = {s.label: s for s in paper_set().saccades}
+    for label, (J_ref, T_ref, err_ref) in STORED_PLANT_SQP.items():
+        rec = run_saccade(env, PlantSQPPolicy(), by_label[label].goal_azel, "zero", seed=0)
+        assert rec.J == pytest.approx(J_ref, rel=5e-4), label  # measured <= 1.3e-4
+        assert abs(rec.cost["T"] - T_ref) <= 1, label  # measured: RD22.6 30 / 31
+        assert abs(rec.info["gaze_error_deg"] - err_ref) <= 0.01, label  # measured <= 0.0018
