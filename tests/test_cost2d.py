@@ -79,6 +79,15 @@ def test_gaze_error_ignores_torsion_about_the_line_of_sight():
     old = 5 * weighted_accuracy_sample(*r, 0.0, 0.0, 0.0, rG[1], rG[2], 0.02, 0.0)
     assert old == pytest.approx(5 * np.tan(np.radians(2.5)) ** 2 * (rG @ rG), rel=1e-14)
     assert old == pytest.approx(6.33e-4, abs=1e-6)  # measured 6.331e-4
+    # and r_x at fixed (r_y, r_z), free under "rotvec-2d", moves the gaze: 1 deg of it at
+    # (22.6, 22.6) deg (31.5 deg eccentric) turns the gaze by 0.26 deg, which "gaze-2d" prices
+    rG = rot.listing_rotvec(22.6, 22.6)
+    r = rG + np.array([np.tan(np.radians(0.5)), 0.0, 0.0])
+    assert weighted_accuracy_sample(*r, 0.0, 0.0, 0.0, rG[1], rG[2], 0.02, 0.0) == 0.0
+    delta = np.radians(rot.angle_between_deg(rot.gaze_direction(rot.rotvec_to_quat(r)),
+                                             rot.gaze_direction(rot.rotvec_to_quat(rG))))
+    assert np.degrees(delta) == pytest.approx(0.26, abs=0.005)  # measured 0.2615
+    assert gaze_error(*r, rG[1], rG[2]) == pytest.approx(np.sin(delta / 2) ** 2, rel=1e-12)
 
 
 def test_gaze_error_is_sin2_of_half_the_gaze_angle():
@@ -320,10 +329,40 @@ def test_cost2d_cli_refuses_an_agent_trained_on_another_cost(tmp_path, capsys):
                                          "conditions than this env's: cost.accuracy: "
                                          "trained 'rotvec', env 'gaze'; cost.torsion_weight: "
                                          "trained 1.0, env 0.0."),
-                         ("nope@gaze-2d", "argument --runs: unknown policy 'nope'")):
+                         ("nope@gaze-2d", "argument --runs: unknown policy 'nope'"),
+                         ("narx-sqp@gaze-2d-fixation", "argument --runs: narx-sqp does not "
+                                                       "support the fixation cost")):
         with pytest.raises(SystemExit) as e:
             cost2d.main(["--runs", run, "--out", str(tmp_path / "o")])
         assert e.value.code == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert message in err[-1] and err[-1].startswith("python -m eye_gym.analysis.cost2d: ")
         assert not (tmp_path / "o").exists()
+
+
+def test_cost2d_driver_reports_both_populations(tmp_path):
+    """The driver's summary and Markdown report give Listing's plane and Table III over the end
+    orientations (24, one per saccade) and over the trajectory samples, each labelled, with the
+    primary position, the parametrisation check, the holds and the static fixation optimum."""
+    import json
+
+    from eye_gym.analysis import cost2d
+
+    assert cost2d.main(["--runs", "linear-qp@gaze-2d", "--out", str(tmp_path)]) == 0
+    summ = json.loads((tmp_path / "summary.json").read_text())
+    r = summ["runs"]["paper/zero/linear-qp@gaze-2d"]
+    pops = r["populations"]
+    assert list(pops) == ["end", "trajectory"]
+    assert pops["end"]["listing"]["n"] == 24 and pops["trajectory"]["listing"]["n"] > 24 * 20
+    assert pops["end"]["label"] == "end orientations"
+    assert len(pops["end"]["rotation_z_by_parametrisation"]) == 3
+    assert r["hold"]["summary"]["n"] == 24
+    assert summ["fixation"]["static"]["paper"]["6.5"]["listing"]["n"] == 25  # with primary
+    text = (tmp_path / "report.md").read_text()
+    for head in ("## paper set, zero: end orientations (primary)",
+                 "## paper set, zero: trajectory samples",
+                 "static fixation optimum (f_0 = 6.5 N)",
+                 "paper's linear controller (Table III, all samples)"):
+        assert head in text, head
+    assert (tmp_path / "listing_paper_zero.png").stat().st_size > 0
+    assert (tmp_path / "fixation_torsion_paper_zero.png").stat().st_size > 0
