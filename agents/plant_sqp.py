@@ -182,6 +182,7 @@ class PlantProblem:
         self.t_max_left = t_max - self.elapsed
         self._J_D_paid = self.cost.lambda_duration * float(
             duration_cost(self.elapsed * self.dt_ms, self.cost.beta))
+        self.C = self.cost.kernel_array(self.dt_ms)  # the cost as the kernels take it
 
     @classmethod
     def from_env(cls, env, u_max: float | None = None) -> PlantProblem:
@@ -239,7 +240,6 @@ class PlantProblem:
         """A closure U (T + W, 6) -> (fixed-T J, exact dJ/dU) for planning duration T; with
         ``end_at_T`` plus :meth:`end_penalty` (its gradient through
         :func:`eye_gym.plant.adjoint.omega_vjp`, a second pass only where it is not 0)."""
-        c = self.cost
         const = self._const(T)
         gy, gz = float(self.goal[1]), float(self.goal[2])
 
@@ -247,9 +247,7 @@ class PlantProblem:
             U = np.ascontiguousarray(U)
             ja, je, jf, S, G = cost_terms_grad(
                 self.P, self.integ, self.nsub, self.n_ms, self.s0, U,
-                self.u_hold, gy, gz, T, c.window, c.lambda_accuracy, c.lambda_energy,
-                c.omega_scale, c.torsion_weight, c.lambda_fixation, c.fixation_tension,
-                c.fixation_torque_weight, True)
+                self.u_hold, gy, gz, T, self.C, True)
             J = self._weighted(ja, je, jf) + const
             if end_at_T:
                 pen, C = self.end_penalty(S, T)
@@ -267,13 +265,10 @@ class PlantProblem:
 
     def fixed_T_cost(self, U: np.ndarray, T: int, end_at_T: bool = False) -> float:
         """The value of :meth:`fun_grad`'s closure (without the gradient)."""
-        c = self.cost
         ja, je, jf, S, _ = cost_terms_grad(
             self.P, self.integ, self.nsub, self.n_ms, self.s0,
             np.ascontiguousarray(U, dtype=float), self.u_hold, float(self.goal[1]),
-            float(self.goal[2]), T, c.window, c.lambda_accuracy, c.lambda_energy,
-            c.omega_scale, c.torsion_weight, c.lambda_fixation, c.fixation_tension,
-            c.fixation_torque_weight, False)
+            float(self.goal[2]), T, self.C, False)
         J = self._weighted(ja, je, jf) + self._const(T)
         return J + self.end_penalty(S, T, False)[0] if end_at_T else J
 

@@ -43,11 +43,9 @@ def env():
 
 
 def _states(prob: PlantProblem, U: np.ndarray, T: int) -> np.ndarray:
-    c = prob.cost
     return cost_terms_grad(prob.P, prob.integ, prob.nsub, prob.n_ms, prob.s0,
-                           np.ascontiguousarray(U, float), prob.u_hold, 0.0, 0.0, T, c.window,
-                           c.lambda_accuracy, c.lambda_energy, c.omega_scale, 1.0, 0.0, 0.0,
-                           0.0, False)[3]
+                           np.ascontiguousarray(U, float), prob.u_hold, 0.0, 0.0, T, prob.C,
+                           False)[3]
 
 
 def _episode(env, policy, start, goal) -> tuple[float, dict]:

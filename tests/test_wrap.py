@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from eye_gym import rotations as rot
+from eye_gym.cost import CostParams
 from eye_gym.envs.bioeye import BioEyeEnv
 from eye_gym.envs.vector import BioEyeVectorEnv
 from eye_gym.models import linear as LIN
@@ -261,12 +262,15 @@ def test_adjoint_gradient_of_the_wrapped_plant_matches_central_differences():
     random directions each (cheaper than every entry; any wrong entry shows in all of them)."""
     env = BioEyeEnv(plant_params=WRAPPED)
     p, c = env.plant, env.cost
+    C = CostParams(window=c.window, lambda_accuracy=1.0, lambda_energy=0.01,
+                   omega_scale=c.omega_scale, torsion_weight=0.5, lambda_fixation=0.02,
+                   fixation_tension=6.5, fixation_torque_weight=100.0).kernel_array(
+                       env.control_dt_ms)
     rng = np.random.default_rng(11)
 
     def J(U, s0, gy, gz, T, grad):
         ja, je, jf, _, G = cost_terms_grad(p.P, p.integ_id, p.substeps, env.n_ms, s0, U,
-                                           env.u_hold, gy, gz, T, c.window, 1.0, 0.01,
-                                           c.omega_scale, 0.5, 0.02, 6.5, 100.0, grad)
+                                           env.u_hold, gy, gz, T, C, grad)
         return ja + 0.01 * je + 0.02 * jf, G
 
     worst = 0.0
@@ -377,6 +381,10 @@ def test_cable_path_in_params_and_digest():
     assert abs(D[5] @ DEFAULT_PARAMS.eye_points[5]) < 1e-17  # m, measured 2.4e-18
 
 
+COST_ROUNDING = ("plan_J",)
+"""Frozen outputs computed by the cost module's arithmetic rather than the plant's."""
+
+
 def test_straight_path_is_the_previous_kernel(tmp_path):
     """The default (straight) plant gives the outputs of the kernels before cable_path existed
     (tests/data/straight_frozen.npz, written by tests/data/straight_frozen.py at 62d4cb0):
@@ -387,7 +395,10 @@ def test_straight_path_is_the_previous_kernel(tmp_path):
     cache in a subprocess: a kernel loaded from the cache is linked without cross-function
     optimisation, and its multiply-adds may round differently, so only a fresh compile is the
     frozen file's condition). Everywhere, in this process, to 1e-12 relative (~5000 ulps: no
-    change of the model is that small)."""
+    change of the model is that small). The adjoint's cost value (``plan_J``) is the cost
+    module's arithmetic, not the plant's: the packed cost of the compiled kernels (issue 23)
+    rounds it differently in the last bits (the kernels are compiled with fastmath), so it is
+    held to the 1e-12 only."""
     sys.path.insert(0, str(DATA))
     try:
         import straight_frozen as sf
@@ -406,7 +417,8 @@ def test_straight_path_is_the_previous_kernel(tmp_path):
             f"d = np.load({str(DATA / 'straight_frozen.npz')!r}); "
             "x = {k: d[k] for k in ('Q', 'W', 'U')}; "
             "out = sf.outputs(EyePlant(), EyePlant(integrator='reference'), x); "
-            "bad = [k for k, v in out.items() if not np.array_equal(v, d[k])]; "
+            f"bad = [k for k, v in out.items() if k not in {COST_ROUNDING!r} "
+            "and not np.array_equal(v, d[k])]; "
             "print('differ:', bad); sys.exit(1 if bad else 0)")
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,

@@ -16,11 +16,23 @@ import numpy as np
 from numba import njit
 
 from eye_gym.cost import (
+    C_BETA,
+    C_DT,
+    C_F0,
+    C_FRAC,
+    C_LA,
+    C_LD,
+    C_LE,
+    C_LF,
+    C_MINPK,
+    C_TMAX,
+    C_W,
+    C_WT,
     duration_cost,
     end_update,
     energy_sample,
     fixation_sample,
-    weighted_accuracy_sample,
+    window_accuracy,
 )
 from eye_gym.envs import layout as L
 from eye_gym.envs.layout import OBS_SIZE, OMEGA_BOUND, OMEGA_OBS_SCALE, ROTVEC_BOUND
@@ -61,16 +73,10 @@ I_ROTVEC, I_QUAT, I_OMEGA = L.INFO["rotvec"].start, L.INFO["quat"].start, L.INFO
 I_U, I_TEN = L.INFO["motor_angles"].start, L.INFO["tension"].start
 I_TAU = L.INFO["elastic_torque"].start
 
-# cost vector entries
-(C_LA, C_LD, C_LE, C_BETA, C_OS, C_W, C_TMAX, C_FRAC, C_MINPK, C_DT, C_TW, C_LF, C_F0,
- C_WT) = range(14)
-
 
 def cost_vector(cost, dt_ms: float) -> np.ndarray:
-    return np.array([cost.lambda_accuracy, cost.lambda_duration, cost.lambda_energy, cost.beta,
-                     cost.omega_scale, cost.window, cost.t_max_steps(dt_ms), cost.end_fraction,
-                     cost.min_peak_speed, dt_ms, cost.torsion_weight, cost.lambda_fixation,
-                     cost.fixation_tension, cost.fixation_torque_weight])
+    """The kernel's cost argument ``C``: :meth:`eye_gym.cost.CostParams.kernel_array`."""
+    return cost.kernel_array(dt_ms)
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
@@ -192,9 +198,8 @@ def _env_step_of(step, tensions, elastic_torque, P, integ, nsub, n_ms, u_max, C,
                 w[W_WLEFT] = C[C_W]
         else:
             qw = s[0]
-            r_a = -C[C_LA] * weighted_accuracy_sample(s[1] / qw, s[2] / qw, s[3] / qw, s[4],
-                                                      s[5], s[6], w[W_GOAL], w[W_GOAL + 1],
-                                                      C[C_OS], C[C_TW])
+            r_a = -C[C_LA] * window_accuracy(s[1] / qw, s[2] / qw, s[3] / qw, s[4], s[5], s[6],
+                                             w[W_GOAL], w[W_GOAL + 1], C)
             if C[C_LF] > 0.0:  # J_F on this sample's tensions and torque (computed above)
                 it = W_INFO + I_TAU
                 r_f = -C[C_LF] * fixation_sample(w[W_INFO + I_TEN:W_INFO + I_TEN + 6], C[C_F0],

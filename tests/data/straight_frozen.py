@@ -19,6 +19,7 @@ import numba
 import numpy as np
 
 from eye_gym import rotations as rot
+from eye_gym.cost import CostParams
 from eye_gym.plant import EyePlant
 from eye_gym.plant import kernels as K
 from eye_gym.plant.adjoint import cost_terms_grad
@@ -68,8 +69,10 @@ def outputs(plant_rk4: EyePlant, plant_ref: EyePlant, x: dict[str, np.ndarray]) 
     u0 = plant_rk4.pretension()
     Up = np.clip(u0 + rng.normal(0.0, 0.8, (24, 6)), 0.05, 4.0)
     s0 = K.initial_state(Q[1], W[1])
-    ja, je, jf, S, G = cost_terms_grad(P, 1, 1, 3, s0, Up, u0, 0.05, -0.08, 12, 8, 1.0, 0.01,
-                                       0.01, 0.5, 0.02, 6.5, 100.0, True)
+    C = CostParams(window=8, lambda_accuracy=1.0, lambda_energy=0.01, omega_scale=0.01,
+                   torsion_weight=0.5, lambda_fixation=0.02, fixation_tension=6.5,
+                   fixation_torque_weight=100.0).kernel_array(3.0)
+    ja, je, jf, S, G = cost_terms_grad(P, 1, 1, 3, s0, Up, u0, 0.05, -0.08, 12, C, True)
     out["plan_U"] = Up
     out["plan_J"] = np.array([ja, je, jf])
     out["plan_S"] = S
