@@ -37,8 +37,8 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from numba import njit
 
+from eye_gym._jit import njit
 from eye_gym.agents.base import OpenLoopPolicy
 from eye_gym.agents.minvar_qp import MinVarQPPolicy
 from eye_gym.agents.plant_sqp import PlantProblem, PlantSQPPolicy, stretch_plan

@@ -25,9 +25,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from numba import njit
 
 from eye_gym import rotations as rot
+from eye_gym._jit import njit
 from eye_gym.agents.base import OpenLoopPolicy
 from eye_gym.agents.sqp_common import (
     C_BASIS,

@@ -42,7 +42,7 @@ def _package_dirs() -> list[Path]:
 @functools.lru_cache(maxsize=1)
 def kernel_sources_digest() -> str:
     """SHA-256 (hex) of numba's version and of every kernel source of the package, in path
-    order (read once per process: about a millisecond)."""
+    order (read once per process: a few milliseconds)."""
     h = hashlib.sha256(numba.__version__.encode())
     for d in _package_dirs():
         for path in sorted(d.rglob("*.py")):

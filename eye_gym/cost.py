@@ -77,8 +77,8 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from eye_gym._jit import njit
 from eye_gym.checks import integer_arg, real_arg
 
 MAX_T_MAX_MS = 1000.0

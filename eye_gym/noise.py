@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 import numbers
 
-from numba import njit
+from eye_gym._jit import njit
 
 HUMAN_MOTOR_NOISE = 0.39
 """``s`` of ``motor_noise="human"`` at the 3 ms control period: the level at which linear-qp's

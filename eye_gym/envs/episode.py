@@ -10,9 +10,9 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from eye_gym import rotations as rot
+from eye_gym._jit import njit
 from eye_gym.checks import real_vector
 from eye_gym.envs import step_kernel as EK
 from eye_gym.plant import EyePlant, NoEquilibriumError

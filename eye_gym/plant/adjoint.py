@@ -49,8 +49,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from eye_gym._jit import njit
 from eye_gym.cost import (
     ACC_GAZE,
     C_ACC,

@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from eye_gym._jit import njit
 from eye_gym.params import PlantParams
 
 # offsets into the packed parameter vector
