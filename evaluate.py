@@ -93,7 +93,7 @@ import gymnasium as gym  # noqa: E402
 
 import eye_gym  # noqa: E402, F401  (registers BioEye-v0)
 from eye_gym.agents import registry  # noqa: E402
-from eye_gym.agents.conditions import (  # noqa: E402
+from eye_gym.agents.rl.conditions import (  # noqa: E402
     CONDITION_NAMES,
     ConditionMismatch,
     describe,

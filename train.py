@@ -21,7 +21,8 @@ exists), reads ``hyperparams/<algo>.yml`` of this repository, adds ``--n-envs`` 
 
 The same yml trains identically through ``python -m rl_zoo3.train --algo ppo --env BioEye-v0
 --gym-packages eye_gym -conf hyperparams/ppo.yml``: the evaluation on the fixed goal set and the
-run's ``metadata.json`` come from ``eye_gym.agents.callbacks.BioEyeRunCallback``, named in the yml.
+run's ``metadata.json`` come from ``eye_gym.agents.rl.callbacks.BioEyeRunCallback``, named in the
+yml.
 
 Ctrl-C, SIGTERM or SIGHUP during training saves the model trained so far into the run folder (the
 zoo does so on Ctrl-C; here the others do the same), then one line says where and the exit status
@@ -60,7 +61,7 @@ ROOT = Path(__file__).resolve().parent
 HYPERPARAMS_DIR = ROOT / "hyperparams"
 ENV_ID = "BioEye-v0"
 ALGOS = ("ppo", "sac")
-BATCHED_WRAPPER = "eye_gym.agents.vec_env.batched"
+BATCHED_WRAPPER = "eye_gym.agents.rl.vec_env.batched"
 
 
 # --- argument checks (before the zoo creates a run folder) -------------------------------------
@@ -563,7 +564,7 @@ def _bc(argv: list[str]) -> Path:
     """``train.py bc``: teacher data, behaviour cloning into the zoo's PPO, checkpoint pair."""
     from rl_zoo3.utils import StoreDict
 
-    from eye_gym.agents import bc
+    from eye_gym.agents.rl import bc
 
     bp = argparse.ArgumentParser(
         prog="train.py bc",
@@ -615,7 +616,7 @@ def _bc(argv: list[str]) -> Path:
     import numpy as np
 
     import eye_gym  # noqa: F401  (registers BioEye-v0)
-    from eye_gym.agents.callbacks import BioEyeRunCallback
+    from eye_gym.agents.rl.callbacks import BioEyeRunCallback
     from eye_gym.evaluation import atomic_write
 
     t_start = time.time()

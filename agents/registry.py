@@ -13,7 +13,7 @@ name                    object                                      kind
 ``plant-sqp-chain``     ``eye_gym.agents.plant_sqp:PlantSQPChainPolicy``    optimal control
 ``plant-mpc``           ``eye_gym.agents.plant_sqp:PlantMPCPolicy``         optimal control
 ``ppo`` / ``sac``       ``eye_gym.agents.rl.load_policy(algo, ...)``        RL (trained agent)
-``ppo-plan``            ``eye_gym.agents.plan_rl.load_plan_policy``         RL over plans
+``ppo-plan``            ``eye_gym.agents.rl.plan.load_plan_policy``         RL over plans
 ``ppo-bc``              ``eye_gym.agents.rl.load_policy("ppo-bc")``         RL from a teacher
 ``ppo-noise``           ``eye_gym.agents.rl.load_policy("ppo-noise")``      RL under motor noise
 ======================  ==========================================  ===================
@@ -21,7 +21,7 @@ name                    object                                      kind
 ``ppo-plan`` (kind ``"rl-plan"``) is trained on BioEyePlan-v0 (one whole open-loop plan per
 episode, :mod:`eye_gym.envs.plan`): an amortised optimiser, reported apart from the pure-RL
 agents (kind ``"rl"``), which act closed loop on BioEye-v0. ``ppo-bc`` (kind ``"rl-teacher"``)
-is PPO initialised by behaviour cloning of linear-qp (:mod:`eye_gym.agents.bc`), then
+is PPO initialised by behaviour cloning of linear-qp (:mod:`eye_gym.agents.rl.bc`), then
 fine-tuned on the exact cost: it uses an optimal controller, so it is reported apart too.
 
 :func:`make_policy` raises :class:`PolicyUnavailable` (with the list of what is available) when a
@@ -85,7 +85,7 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
                "trained PPO agent (Stable-Baselines3)"),
     PolicySpec("sac", "eye_gym.agents.rl", "load_policy", "rl",
                "trained SAC agent (Stable-Baselines3)"),
-    PolicySpec("ppo-plan", "eye_gym.agents.plan_rl", "load_plan_policy", "rl-plan",
+    PolicySpec("ppo-plan", "eye_gym.agents.rl.plan", "load_plan_policy", "rl-plan",
                "trained PPO agent over whole open-loop plans (BioEyePlan-v0): one forward pass "
                "per saccade"),
     PolicySpec("ppo-bc", "eye_gym.agents.rl", "load_policy", "rl-teacher",
@@ -165,13 +165,12 @@ def check_env_conditions(name: str, env, rl: dict | None = None) -> dict[str, di
         The allowed differences (``{key: {"trained": ..., "env": ...}}``), empty when none.
 
     Raises:
-        eye_gym.agents.conditions.ConditionMismatch: a difference that is not allowed.
+        eye_gym.agents.rl.conditions.ConditionMismatch: a difference that is not allowed.
         PolicyUnavailable: no trained agent where asked (missing or corrupt metadata).
     """
     if not is_rl(name):
         return {}
-    from eye_gym.agents import conditions
-    from eye_gym.agents.rl import agent_metadata
+    from eye_gym.agents.rl import agent_metadata, conditions
 
     rl = dict(rl or {})
     algo, env_id = _rl_agent(name)
@@ -194,9 +193,9 @@ def make_policy(name: str, seed: int = 0, rl: dict | None = None, **kwargs) -> S
         seed: seed of the ``random`` policy.
         rl: keyword arguments for :func:`eye_gym.agents.rl.load_policy` (``path``,
             ``deterministic``, ``which``, ``allow_mismatch``, ``allow_missing_metadata``, ...)
-            for the BioEye-v0 agents, and for :func:`eye_gym.agents.plan_rl.load_plan_policy`
+            for the BioEye-v0 agents, and for :func:`eye_gym.agents.rl.plan.load_plan_policy`
             for ``ppo-plan``. ``allow_mismatch`` names the task conditions in which the env
-            may differ from the agent's training env (:mod:`eye_gym.agents.conditions`); a
+            may differ from the agent's training env (:mod:`eye_gym.agents.rl.conditions`); a
             difference it does not name raises at the first ``reset``.
         kwargs: constructor arguments of the optimal-control policies.
 

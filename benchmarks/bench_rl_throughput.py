@@ -1,6 +1,6 @@
 """Training throughput (env steps/s) of PPO and SAC: the batched SB3 VecEnv
-(:class:`eye_gym.agents.vec_env.BioEyeBatchedVecEnv`) against ``DummyVecEnv`` of 8 single envs, all
-in one run, with the bare batched env stepped with random actions as the anchor.
+(:class:`eye_gym.agents.rl.vec_env.BioEyeBatchedVecEnv`) against ``DummyVecEnv`` of 8 single
+envs, all in one run, with the bare batched env stepped with random actions as the anchor.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_rl_throughput.py [--rollouts 2] [--sac-steps N]
 
@@ -45,7 +45,7 @@ def make_venv(kind: str, n: int, gamma: float, norm_reward: bool, shaping: bool 
 
     import eye_gym  # noqa: F401
     from eye_gym.agents.rl import PotentialShaping
-    from eye_gym.agents.vec_env import BioEyeBatchedVecEnv
+    from eye_gym.agents.rl.vec_env import BioEyeBatchedVecEnv
 
     if kind == "batched":
         tmpl = PotentialShaping(gym.make("BioEye-v0"), gamma=gamma) if shaping else None

@@ -32,14 +32,14 @@
 # steps (alpha 0.7 / 0.5 / 0.35 / 0.25 / 0.18 from the same model: 0.93 / 0.91 / 0.890 / 0.888 /
 # 0.95 at 2M). From scratch through the filter it learns faster early (0.96 at 4M) but stays at
 # 0.92-0.93 (16M), so the two phases.
-# Every run: eye_gym.agents.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
+# Every run: eye_gym.agents.rl.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
 # exact cost (never the shaping), saves VecNormalize with checkpoints and the best model, and
 # writes metadata.json; the Monitor CSV keeps the gaze error, saccade end and success.
 BioEye-v0:
   callback:
-    - eye_gym.agents.callbacks.BioEyeRunCallback
+    - eye_gym.agents.rl.callbacks.BioEyeRunCallback
   monitor_kwargs: "dict(info_keywords=('gaze_error_deg', 'saccade_end_ms', 'is_success'))"
-  vec_env_wrapper: eye_gym.agents.vec_env.batched
+  vec_env_wrapper: eye_gym.agents.rl.vec_env.batched
   n_envs: 256
   env_kwargs:
     start_mode: mixture
@@ -74,9 +74,9 @@ BioEye-v0:
 # 24-target J 0.874), with the prior 0.84 at 1.4M plans (docs/rl_plan.md).
 BioEyePlan-v0:
   callback:
-    - eye_gym.agents.callbacks.BioEyeRunCallback
+    - eye_gym.agents.rl.callbacks.BioEyeRunCallback
   monitor_kwargs: "dict(info_keywords=('gaze_error_deg', 'saccade_end_ms', 'is_success'))"
-  vec_env_wrapper: eye_gym.agents.vec_env.batched
+  vec_env_wrapper: eye_gym.agents.rl.vec_env.batched
   env_kwargs:
     start_mode: mix
     random_start_max_deg: 30.0

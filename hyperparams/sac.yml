@@ -13,7 +13,7 @@
 #   optimal policy (Ng et al. 1999); the EvalCallback and every reported number use the exact
 #   cost. Probe (seed 0, the earlier cost lambda_A 30 / lambda_E 0.1 / beta 0.004): without
 #   it SAC reached J = 4.2 at 30k steps, with it J = 1.7.
-# Every run: eye_gym.agents.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
+# Every run: eye_gym.agents.rl.callbacks.BioEyeRunCallback evaluates on the fixed 24-target set with the
 # exact cost (never the shaping), saves VecNormalize with checkpoints and the best model, and
 # writes metadata.json; the Monitor CSV keeps the gaze error, saccade end and success.
 # v1: batched VecEnv (one compiled step for all eyes) of 32 eyes with 4 gradient steps per
@@ -21,9 +21,9 @@
 # and goal range of ppo.yml (the evaluation's starts); budget 400k steps (v0 plateaued by 35k-60k).
 BioEye-v0:
   callback:
-    - eye_gym.agents.callbacks.BioEyeRunCallback
+    - eye_gym.agents.rl.callbacks.BioEyeRunCallback
   monitor_kwargs: "dict(info_keywords=('gaze_error_deg', 'saccade_end_ms', 'is_success'))"
-  vec_env_wrapper: eye_gym.agents.vec_env.batched
+  vec_env_wrapper: eye_gym.agents.rl.vec_env.batched
   n_envs: 32
   env_kwargs:
     start_mode: mixture

@@ -21,8 +21,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: 
 
 import train  # noqa: E402
 from eye_gym import rotations as rot  # noqa: E402
-from eye_gym.agents import bc  # noqa: E402
-from eye_gym.agents.rl import load_policy  # noqa: E402
+from eye_gym.agents.rl import bc, load_policy  # noqa: E402
 from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
 from eye_gym.envs.layout import OBS  # noqa: E402
 

@@ -25,7 +25,9 @@ def test_every_package_folder_is_listed():
     listed = set(tool["packages"])
     found = {".".join(p.parent.relative_to(ROOT).parts)
              for p in (ROOT / "eye_gym").rglob("__init__.py")}
-    found.add("eye_gym.agents")  # the folder agents/, mapped by package-dir
+    # the folder agents/ and its subpackages, mapped by package-dir
+    found |= {".".join(("eye_gym", *p.parent.relative_to(ROOT).parts))
+              for p in (ROOT / "agents").rglob("__init__.py")}
     assert listed == found
     assert tool["package-dir"]["eye_gym.agents"] == "agents"
     assert (ROOT / "agents" / "__init__.py").is_file()

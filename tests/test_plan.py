@@ -211,7 +211,7 @@ def test_shipped_ppo_plan_keeps_its_recorded_score():
     assert J == pytest.approx(reg["mean_J"], rel=1e-6), (J, reg["mean_J"])
     # the same action through BioEyePlan-v0 (built with the agent's parametrisation, e.g. its
     # main-sequence duration prior) gives the same J (the agent's plan is the env's)
-    from eye_gym.agents.plan_rl import PLAN_ARGUMENTS
+    from eye_gym.agents.rl.plan import PLAN_ARGUMENTS
 
     kw = {k: v for k, v in pol.metadata["env_kwargs"].items() if k in PLAN_ARGUMENTS}
     env = BioEyePlanEnv(**kw)
@@ -223,10 +223,10 @@ def test_shipped_ppo_plan_keeps_its_recorded_score():
 
 
 def test_zoo_batched_vec_env_runs_the_plan_env():
-    """The SB3 VecEnv of the zoo path (``vec_env_wrapper: eye_gym.agents.vec_env.batched``)
+    """The SB3 VecEnv of the zoo path (``vec_env_wrapper: eye_gym.agents.rl.vec_env.batched``)
     steps BioEyePlan-v0 and carries every cost term of :data:`eye_gym.cost.REWARD_TERMS`
     (the fixation term included) in its infos."""
-    from eye_gym.agents.vec_env import BioEyeBatchedVecEnv
+    from eye_gym.agents.rl.vec_env import BioEyeBatchedVecEnv
     from eye_gym.cost import REWARD_TERMS
 
     venv = BioEyeBatchedVecEnv(4, dict(MIX), env_id="BioEyePlan-v0")

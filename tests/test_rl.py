@@ -24,7 +24,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: 
 import eye_gym  # noqa: E402,F401
 import train  # noqa: E402
 from eye_gym.agents.rl import (  # noqa: E402
+    LOWPASS,
     SHIPPED_DIR,
+    ActionMap,
     FixedGoalWrapper,
     GoalCycleWrapper,
     LowPassAction,
@@ -257,7 +259,7 @@ def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
     assert "-n 512" in meta["command"]
     # the resolved task conditions: the loaded agent plays an env with its cost, and refuses
     # the default one (another beta)
-    from eye_gym.agents.conditions import ConditionMismatch
+    from eye_gym.agents.rl.conditions import ConditionMismatch
 
     assert meta["task_conditions"] == {"control_dt_ms": 3.0, "integrator": "rk4",
                                        "pretension_theta": 2.0, "u_max": 4.0,
@@ -304,8 +306,8 @@ def test_batched_vec_env_equals_dummy_vec_env():
     actions (the zoo's route: the batched factory reads the wrappers off the DummyVecEnv)."""
     from stable_baselines3.common.monitor import Monitor
 
-    from eye_gym.agents.vec_env import BioEyeBatchedVecEnv
-    from eye_gym.agents.vec_env import batched as to_batched
+    from eye_gym.agents.rl.vec_env import BioEyeBatchedVecEnv
+    from eye_gym.agents.rl.vec_env import batched as to_batched
 
     n = 5
     for kw, shaped, alpha in (({}, False, None), ({"start_mode": "random"}, True, None),
@@ -317,9 +319,10 @@ def test_batched_vec_env_equals_dummy_vec_env():
 
         dummy = DummyVecEnv([make] * n)
         tmpl = PotentialShaping(gym.make("BioEye-v0", **kw), gamma=0.99) if shaped else None
-        batched = BioEyeBatchedVecEnv(n, kw, shaping=tmpl, lowpass_alpha=alpha)
+        amap = None if alpha is None else ActionMap(LOWPASS, alpha)
+        batched = BioEyeBatchedVecEnv(n, kw, shaping=tmpl, action_map=amap)
         if alpha is not None:
-            assert to_batched(DummyVecEnv([make] * n)).lowpass_alpha == alpha
+            assert to_batched(DummyVecEnv([make] * n)).action_map == amap
         dummy.seed(11)
         batched.seed(11)
         assert np.array_equal(dummy.reset(), batched.reset())
@@ -636,7 +639,7 @@ def test_eval_keeps_the_training_action_map(tmp_path: Path):
     ev = np.load(run / "evaluations.npz")
     best = ev["results"].mean(axis=1)[list(ev["timesteps"]).index(meta["best"]["num_timesteps"])]
     pol = load_policy("ppo", run, which="best")
-    assert pol.lowpass_alpha == 0.5
+    assert pol.action_map == ActionMap(LOWPASS, 0.5)
     J = float(np.mean([r.J for r in run_set(BioEyeEnv(), pol, paper_set(), progress=False)]))
     assert -best == pytest.approx(J, abs=1e-5), (best, J)  # Monitor rounds returns to 1e-6
 
@@ -721,7 +724,7 @@ def test_conditions_table_classifies_every_env_argument():
     exactly its condition in the env's reading, and an evaluation argument changes none."""
     import inspect
 
-    from eye_gym.agents import conditions as C
+    from eye_gym.agents.rl import conditions as C
     from eye_gym.envs.plan import BioEyePlanEnv
     from eye_gym.params import DEFAULT_PARAMS
 
@@ -762,8 +765,8 @@ def test_rl_agents_refuse_other_task_conditions(name: str):
     override; the registry's torch-free pre-check says the same. Allowed, it plays and every
     record names what was overridden. (Before: the shipped PPO at u_max 3 played silently
     with 0.96 deg of gaze error; ppo-plan at pretension_theta 1.5 with 1.45 deg.)"""
-    from eye_gym.agents.conditions import ConditionMismatch
     from eye_gym.agents.registry import check_env_conditions, make_policy
+    from eye_gym.agents.rl.conditions import ConditionMismatch
     from eye_gym.noise import HUMAN_MOTOR_NOISE
 
     own = {"motor_noise": "human"} if name == "ppo-noise" else {}
@@ -796,7 +799,7 @@ def test_rl_agents_refuse_other_task_conditions(name: str):
 
 def test_cost_and_plant_are_conditions_too():
     """The cost field by field and the plant digest, at every reset (a user-built env)."""
-    from eye_gym.agents.conditions import ConditionMismatch
+    from eye_gym.agents.rl.conditions import ConditionMismatch
     from eye_gym.params import DEFAULT_PARAMS
 
     pol = load_policy("ppo")
@@ -827,11 +830,11 @@ def test_agent_without_metadata_is_refused(tmp_path: Path):
                                          "map.*allow_missing_metadata=True"):
         load_policy("ppo", bare)
     pol = load_policy("ppo", bare, allow_missing_metadata=True)
-    assert pol.lowpass_alpha is None and load_policy("ppo").lowpass_alpha == 0.25
+    assert pol.action_map is None and load_policy("ppo").action_map == ActionMap(LOWPASS, 0.25)
     rec = run_saccade(BioEyeEnv(u_max=3.0), pol, GOAL)  # nothing can be checked
     assert set(rec.plan_info["training_mismatch"]) == {"metadata"}
     with pytest.raises(ValueError, match="plan agent cannot be loaded without"):
-        from eye_gym.agents.plan_rl import load_plan_policy
+        from eye_gym.agents.rl.plan import load_plan_policy
 
         load_plan_policy(allow_missing_metadata=True)
     run = tmp_path / "run"
@@ -875,3 +878,85 @@ def test_noise_study_runs_agents_at_other_noise_explicitly():
     assert rows[0]["training_mismatch"] == "motor_noise: trained 0.0, env 0.39"
     rows, _, _ = N.run_controller("linear-qp", 0.39, 2, saccades=paper_set().saccades[:1])
     assert rows[0]["training_mismatch"] == ""
+
+
+# --- the action-map table (issue 19): every reader of an action map reads ACTION_MAPS --------
+
+def test_action_map_table_is_what_every_reader_uses(tmp_path: Path):
+    """For each map of ACTION_MAPS: its dotted path (the ymls' env_wrapper) is its wrapper;
+    the batched VecEnv finds it on the zoo's sub-envs; the metadata record reads back as the
+    same map; and SB3Policy acts through it exactly as the wrapper does."""
+    import importlib
+
+    from stable_baselines3.common.monitor import Monitor
+
+    from eye_gym.agents.rl import ACTION_MAPS, action_maps
+    from eye_gym.agents.rl.vec_env import batched as to_batched
+
+    assert {k.name for k in ACTION_MAPS} == {"delta", "lowpass"}
+    assert len({k.metadata_key for k in ACTION_MAPS}) == len(ACTION_MAPS)
+    model = PPO("MlpPolicy", BioEyeEnv(), n_steps=64, device="cpu", seed=0,
+                policy_kwargs=dict(net_arch=[8]))
+    obs = np.stack([BioEyeEnv().reset(seed=s)[0] for s in range(4)])
+    for kind, value in zip(ACTION_MAPS, (0.7, 0.25), strict=True):
+        amap = ActionMap(kind, value)
+        module, _, name = kind.path.rpartition(".")
+        assert getattr(importlib.import_module(module), name) is kind.wrapper
+        record = action_maps.metadata_of(amap)
+        assert record[kind.metadata_key] == value and \
+            sum(v is not None for v in record.values()) == 1
+        assert action_maps.from_metadata(json.loads(json.dumps(record))) == amap
+        venv = DummyVecEnv([lambda m=amap: m.wrap(Monitor(gym.make("BioEye-v0")))] * 2)
+        assert to_batched(venv).action_map == amap
+        pol = SB3Policy(model, "t", metadata={"algo": "ppo", **record})
+        assert pol.action_map == amap
+        for o in obs:
+            raw = model.predict(o, deterministic=True)[0]
+            want = kind.apply(o[action_maps.PREV_ACTION_SLICE], raw, value)
+            assert np.array_equal(pol.act(o), want)
+    with pytest.raises(ValueError, match="metadata records both delta_action_scale and "
+                                         "lowpass_alpha; a run trains with one action map"):
+        action_maps.from_metadata({"delta_action_scale": 1.0, "lowpass_alpha": 0.5})
+    with pytest.raises(ValueError, match="alpha must be in"):
+        action_maps.from_metadata({"lowpass_alpha": 2.0})
+
+
+def test_dotted_paths_outside_the_code_resolve():
+    """Every ``eye_gym.agents...`` path the hyperparameter files, the docs and the shipped
+    metadata name (env_wrapper, vec_env_wrapper, callback, functions in commands) imports,
+    the old paths of zoo run folders' config.yml included."""
+    import importlib
+    import re
+
+    texts = [p.read_text() for p in (*(ROOT / "hyperparams").glob("*.yml"),
+                                      *(ROOT / "docs").glob("*.md"), ROOT / "README.md",
+                                      *SHIPPED_DIR.glob("*/metadata.json"))]
+    texts.append("eye_gym.agents.vec_env.batched eye_gym.agents.callbacks.BioEyeRunCallback "
+                 "eye_gym.agents.rl.LowPassAction eye_gym.agents.rl.PotentialShaping")
+    paths = {m for t in texts for m in re.findall(r"eye_gym\.agents(?:\.\w+)+", t)}
+    assert len(paths) > 15  # measured 21
+    for path in sorted(paths):
+        try:
+            importlib.import_module(path)
+            continue
+        except ModuleNotFoundError:
+            pass
+        module, _, name = path.rpartition(".")
+        obj = importlib.import_module(module)
+        assert hasattr(obj, name), path
+
+
+def test_batched_refuses_wrappers_it_cannot_reproduce():
+    """The batched VecEnv reproduces the Monitor, the shaping and the action maps; any other
+    wrapper of the zoo's sub-envs used to be dropped silently (the guard meant to catch ours
+    tested ``__module__.startswith("agents.")``, which never matches eye_gym.agents)."""
+    from gymnasium.wrappers import ClipAction
+    from stable_baselines3.common.monitor import Monitor
+
+    from eye_gym.agents.rl.vec_env import batched as to_batched
+
+    for wrap, name in ((GoalCycleWrapper, "eye_gym.agents.rl.wrappers.GoalCycleWrapper"),
+                       (ClipAction, "ClipAction")):
+        venv = DummyVecEnv([lambda wrap=wrap: wrap(Monitor(gym.make("BioEye-v0")))] * 2)
+        with pytest.raises(ValueError, match=f"cannot reproduce the wrapper .*{name}"):
+            to_batched(venv)

@@ -37,7 +37,7 @@ import numpy as np
 
 from eye_gym import rotations as rot
 from eye_gym.agents.base import OpenLoopPolicy
-from eye_gym.agents.conditions import describe, records_mismatch
+from eye_gym.agents.rl.conditions import describe, records_mismatch
 from eye_gym.analysis.figures import _new, save_figure
 from eye_gym.analysis.tables import PAPER, main_sequence_of, record_metrics
 from eye_gym.envs import BioEyeEnv

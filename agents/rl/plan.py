@@ -11,13 +11,14 @@ action. It is an amortised optimiser: one forward pass per saccade.
     from eye_gym.agents.registry import make_policy
     policy = make_policy("ppo-plan")        # shipped: eye_gym/data/agents/ppo-plan/
 
-The artefacts are read by :func:`eye_gym.agents.rl.load_artifacts` (the loader of ``ppo`` and
-``sac``, with BioEyePlan-v0's spaces), so every check of :func:`eye_gym.agents.rl.load_policy`
-applies (corrupt files, missing statistics or metadata, plant digest, spaces), and at every
-reset the BioEye env's task conditions are checked against the training env's
-(:mod:`eye_gym.agents.conditions`: control period, plant, cost, pretension, ``u_max``, motor
-noise; ``allow_mismatch`` names those that may differ). The plan-shape arguments
-(:data:`PLAN_ARGUMENTS`) cannot differ: the policy rebuilds its parametrisation from them.
+The artefacts are read by :func:`eye_gym.agents.rl.artifacts.load_artifacts` (the loader of
+``ppo`` and ``sac``, with BioEyePlan-v0's spaces), so every check of
+:func:`eye_gym.agents.rl.load_policy` applies (corrupt files, missing statistics or metadata,
+plant digest, spaces), and at every reset the BioEye env's task conditions are checked against
+the training env's (:mod:`eye_gym.agents.rl.conditions`: control period, plant, cost,
+pretension, ``u_max``, motor noise; ``allow_mismatch`` names those that may differ). The
+plan-shape arguments (:data:`PLAN_ARGUMENTS`) cannot differ: the policy rebuilds its
+parametrisation from them.
 """
 
 from __future__ import annotations
@@ -30,13 +31,14 @@ import numpy as np
 
 from eye_gym import PLAN_ENV_ID
 from eye_gym.agents.base import OpenLoopPolicy
-from eye_gym.agents.conditions import PLAN_SHAPE_ARGUMENTS
-from eye_gym.agents.rl import SB3Policy, load_artifacts, shipped_name
+from eye_gym.agents.rl.artifacts import load_artifacts, shipped_name
+from eye_gym.agents.rl.conditions import PLAN_SHAPE_ARGUMENTS
+from eye_gym.agents.rl.policy import SB3Policy
 from eye_gym.envs.plan import BioEyePlanEnv, PlanBasis, listing_coordinates, plan_observation
 
 PLAN_ARGUMENTS = PLAN_SHAPE_ARGUMENTS
 """BioEyePlan-v0 arguments that define the parametrisation (read from the run's env kwargs;
-their role in :data:`eye_gym.agents.conditions.ENV_ARGUMENT_ROLES`)."""
+their role in :data:`eye_gym.agents.rl.conditions.ENV_ARGUMENT_ROLES`)."""
 
 
 class PlanPolicy(OpenLoopPolicy):
