@@ -197,3 +197,24 @@ def get_set(name: str, seed: int | None = None) -> SaccadeSet:
     if name == "paper" or seed is None:
         return SETS[name]()
     return SETS[name](seed=seed)
+
+
+QUICK_LABELS: tuple[str, ...] = ("R5", "U11.3", "RU11.3", "R22.6", "U22.6", "RU22.6")
+"""The paper-set saccades of a quick run (``evaluate.py --quick``; other sets: their first 6)."""
+
+
+def quick_subset(s: SaccadeSet) -> SaccadeSet:
+    """6 saccades of ``s``: :data:`QUICK_LABELS` of the paper set, the first 6 of another."""
+    if s.name == "paper":
+        items = tuple(x for x in s.saccades if x.label in QUICK_LABELS)
+    else:
+        items = s.saccades[:6]
+    return SaccadeSet(s.name, items, s.sequences, s.description + " (quick subset)")
+
+
+def sequences_for(s: SaccadeSet, requested) -> list[str]:
+    """The sequences ``s`` is run in of those ``requested``: a set of given starts (the
+    oculomotor grid) always runs ``"given"``, the others the requested ones they allow."""
+    if s.sequences == ("given",):
+        return ["given"]
+    return [q for q in requested if q in s.sequences]

@@ -132,10 +132,10 @@ def test_registry():
 
 
 def _load_evaluate():
-    spec = importlib.util.spec_from_file_location("evaluate_cli", ROOT / "evaluate.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    """The library module of ``evaluate.py`` (the script is a thin entry over it)."""
+    import eye_gym.cli.evaluate as ev
+
+    return ev
 
 
 def test_evaluate_quick_writes_outputs(tmp_path, capsys):
@@ -161,7 +161,9 @@ def test_evaluate_quick_writes_outputs(tmp_path, capsys):
         assert name in pngs
     assert (out / "report.txt").read_text().count("==") > 4
     # the atomic writes (temp file, temp folder) leave the modes a plain open()/mkdir would give
-    umask = ev.current_umask()
+    from eye_gym.files import current_umask
+
+    umask = current_umask()
     assert (out.stat().st_mode & 0o777) == 0o777 & ~umask
     for f in (out / "report.txt", out / "saccades.csv", out / "figures" / pngs_dir(out)):
         assert (f.stat().st_mode & 0o777) == 0o666 & ~umask, f
@@ -234,8 +236,15 @@ def test_optimality_gap_and_rl_flags(env, tmp_path):
     kw = ev.rl_kwargs(args, "ppo")
     assert kw["path"] == tmp_path / "ppo" / "BioEye-v0_3" / "rl_model_5000_steps.zip"
     assert kw["deterministic"] is False
-    assert ev.parse_kwargs(["lambda_energy:0.2", "cost:paper-linear"]) == {
+    # --env-kwargs: one rule with train.py's (eye_gym.cli.args.parse_kwargs): Python literals,
+    # so a string is quoted; a bare word, once a string here and an error in train.py, is an
+    # error in both
+    from eye_gym.cli.args import UsageError, parse_kwargs
+
+    assert parse_kwargs(["lambda_energy:0.2", "cost:'paper-linear'"]) == {
         "lambda_energy": 0.2, "cost": "paper-linear"}
+    with pytest.raises(UsageError, match="value of 'cost' must be a Python literal"):
+        parse_kwargs(["cost:paper-linear"])
 
 
 def test_continuous_sequence_restarts_when_the_eye_leaves_the_range():
@@ -607,9 +616,9 @@ from eye_gym.agents import registry
 registry.POLICIES["slow"] = registry.PolicySpec("slow", "slowpolicy", "SlowPolicy", "baseline",
                                                 "sleeps 0.2 s a step", default=False)
 if __name__ == "__main__":
-    import evaluate
+    from eye_gym.cli.evaluate import main
 
-    raise SystemExit(evaluate.main())
+    raise SystemExit(main())
 """
 
 
@@ -669,7 +678,11 @@ def load_records_J(path: Path) -> float:
     (["--env-kwargs", "badkey"], "--env-kwargs: expected KEY:VALUE, got 'badkey'"),
     (["--env-kwargs", "foo:1"], "'foo' is not a BioEye-v0 keyword argument; allowed: "
                                 "control_dt_ms"),
-    (["--env-kwargs", "cost:nope"], "unknown cost preset 'nope'"),
+    # one rule with train.py's: a value is a Python literal (a bare word was a string here and
+    # an error there)
+    (["--env-kwargs", "cost:nope"], "argument --env-kwargs: value of 'cost' must be a Python "
+                                    "literal (quote strings: cost:'text'), got 'nope'"),
+    (["--env-kwargs", "cost:'nope'"], "argument --env-kwargs: cost: unknown cost preset 'nope'"),
     (["--exp-id", "7", "--algo", "ppo"], "--exp-id 7: no run folder"),
     (["--jobs", "0"], "argument --jobs/-j: must be a whole number >= 1, got '0'"),
     (["--seed", "-1"], "argument --seed: must be a whole number >= 0, got '-1'"),
@@ -682,8 +695,8 @@ def load_records_J(path: Path) -> float:
     (["--exp-id", "0", "--load-best", "--load-checkpoint", "5"],
      "argument --load-checkpoint: not allowed with argument --load-best"),
     (["--allow-env-mismatch", "dt"], "argument --allow-env-mismatch: invalid choice: 'dt'"),
-], ids=["no-colon", "unknown-key", "bad-cost", "missing-run", "jobs-0", "seed-negative",
-        "seed-float", "exp-id-negative", "checkpoint-negative", "best-without-run",
+], ids=["no-colon", "unknown-key", "bare-word", "bad-cost", "missing-run", "jobs-0",
+        "seed-negative", "seed-float", "exp-id-negative", "checkpoint-negative", "best-without-run",
         "checkpoint-without-run", "best-and-checkpoint", "unknown-condition"])
 def test_cli_errors_are_one_line(tmp_path, capsys, argv, names):
     ev = _load_evaluate()
@@ -803,9 +816,10 @@ def test_seeds_output_folder_is_checked_before_the_runs(tmp_path, capsys, monkey
     """evaluate.py seeds writes only at the end: a -f through a symlink to nowhere, or one that
     cannot be written, is an error before any run (it was a traceback after all of them)."""
     from eye_gym.agents.rl import SHIPPED_DIR
+    from eye_gym.cli import seeds
 
     ev = _load_evaluate()
-    monkeypatch.setattr(ev, "make_env", lambda kw: pytest.fail("the runs started"))
+    monkeypatch.setattr(seeds, "load_run", lambda *a: pytest.fail("the runs started"))
     dangling = tmp_path / "dangling"
     dangling.symlink_to("nowhere")
     (tmp_path / "file").write_text("")
@@ -829,7 +843,8 @@ def test_evaluate_runs_one_thread_per_process_unless_told():
     import subprocess
     import sys
 
-    code = ("import evaluate, os, numpy; "
+    code = ("import os, runpy; runpy.run_path('evaluate.py', run_name='not_main'); "
+            "import numpy; "
             "print(os.environ['OMP_NUM_THREADS'], os.environ['OPENBLAS_NUM_THREADS'])")
     env = {k: v for k, v in os.environ.items()
            if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}

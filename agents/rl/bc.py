@@ -4,7 +4,7 @@ Three steps, each reusing the project's one implementation of what it needs:
 
 1. **Teacher data** (:func:`collect_teacher_data`): the teacher (a policy of
    :func:`eye_gym.agents.registry.make_policy`, e.g. ``linear-qp``) plays saccades through the
-   project's episode runner :func:`eye_gym.evaluation.run_saccade` on a ``BioEyeEnv`` with the
+   project's episode runner :func:`eye_gym.runner.run_saccade` on a ``BioEyeEnv`` with the
    training env kwargs (ppo.yml: ``start_mode="mixture"``, random starts up to 30 deg, goal
    amplitudes 2-50 deg). Each start and goal is the env's own draw (a ``reset`` without
    options), then replayed explicitly: the start quaternion (with its torsion for a
@@ -161,7 +161,7 @@ def collect_teacher_data(teacher: str | SaccadePolicy, n_saccades: int, env_kwar
     from eye_gym import rotations as rot
     from eye_gym.agents.registry import make_policy
     from eye_gym.envs.bioeye import BioEyeEnv
-    from eye_gym.evaluation import run_saccade
+    from eye_gym.runner import run_saccade
 
     if isinstance(teacher, str):
         if teacher not in TEACHERS:
@@ -378,12 +378,12 @@ SCORE_GROUPS: tuple[tuple[str, str], ...] = (("paper", "zero"), ("paper", "conti
 def score(policy, groups: tuple[tuple[str, str], ...] = SCORE_GROUPS,
           env_kwargs: dict | None = None) -> dict[str, dict[str, float]]:
     """Mean J and the per-saccade J of ``policy`` on each ``(set, sequence)`` group, played by
-    :func:`eye_gym.evaluation.run_set` on a ``BioEyeEnv(**env_kwargs)`` (default: the
+    :func:`eye_gym.runner.run_set` on a ``BioEyeEnv(**env_kwargs)`` (default: the
     evaluation's default env). Returns ``{"<set>/<sequence>": {"mean_J": ..., "J": [...],
     "gaze_error_deg": mean, "ended": fraction ended by the 10% rule before T_max,
     "duration_ms": mean saccade end T, "terms": mean weighted cost terms}}``."""
     from eye_gym.envs.bioeye import BioEyeEnv
-    from eye_gym.evaluation import run_set
+    from eye_gym.runner import run_set
     from eye_gym.saccade_sets import get_set
 
     out = {}

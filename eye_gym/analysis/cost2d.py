@@ -45,7 +45,7 @@ from eye_gym.analysis.fixation import (
 from eye_gym.analysis.tables import PAPER, analyse_group
 from eye_gym.cost import CostParams, parse_cost_spec
 from eye_gym.envs import BioEyeEnv
-from eye_gym.evaluation import run_set
+from eye_gym.runner import run_set
 from eye_gym.saccade_sets import oculomotor_set, paper_set
 
 COSTS = ("default", "gaze-2d")

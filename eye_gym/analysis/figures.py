@@ -35,7 +35,7 @@ def _new(w: float, h: float, nrows: int = 1, ncols: int = 1, **kw):
 def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
     """Write ``fig`` as PNG (folders created, :func:`eye_gym.evaluation.atomic_write`: a reader
     never sees half a file); a pyplot figure is closed afterwards."""
-    from eye_gym.evaluation import atomic_write
+    from eye_gym.files import atomic_write
 
     path = Path(path)
     buf = io.BytesIO()

@@ -41,8 +41,8 @@ from eye_gym.agents.rl.conditions import describe, records_mismatch
 from eye_gym.analysis.figures import _new, save_figure
 from eye_gym.analysis.tables import PAPER, main_sequence_of, record_metrics
 from eye_gym.envs import BioEyeEnv
-from eye_gym.evaluation import run_saccade
 from eye_gym.noise import HUMAN_MOTOR_NOISE, motor_noise_coefficient
+from eye_gym.runner import run_saccade
 from eye_gym.saccade_sets import paper_set
 
 SEED0 = 12_000

@@ -1,4 +1,4 @@
-"""What the command lines (``evaluate.py``, ``train.py``) share: stop signals and output paths.
+"""Stop signals of the command lines (``evaluate.py``, ``train.py``).
 
 Stop signals (SIGINT from Ctrl-C, SIGTERM from ``kill`` or a scheduler, SIGHUP from a closed
 terminal) raise :class:`Stopped` in the main process inside :class:`StopSignals`, so that the
@@ -14,7 +14,6 @@ import os
 import signal
 import threading
 from collections.abc import Iterator
-from pathlib import Path
 
 STOP_SIGNALS: tuple[signal.Signals, ...] = tuple(
     getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
@@ -47,7 +46,7 @@ class StopSignals:
 
     After the first signal every stop signal is ignored until the context exits, so the
     clean-up that the first one starts is not itself cut short (it must be bounded: see
-    ``evaluate.py``'s ``stop_workers``). A signal that was ignored on entry (``nohup``, a
+    :func:`eye_gym.cli.workers.stop_workers`). A signal that was ignored on entry (``nohup``, a
     background job's SIGINT) stays ignored. Outside the main thread (where Python cannot set
     handlers) it does nothing. :attr:`signum` is the signal that arrived, or None; it stays set
     when the :class:`Stopped` was caught on the way (the zoo catches it to save the model).
@@ -112,61 +111,19 @@ def signals_deferred() -> Iterator[None]:
             raise Stopped(signum)
 
 
-def dangling_link(path: Path) -> tuple[Path, Path] | None:
-    """The first symlink on ``path`` (itself or a folder above it) whose target does not exist,
-    with that target; None if there is none."""
-    p = Path(os.path.abspath(path))
-    for q in (*reversed(p.parents), p):
-        if q.is_symlink() and not q.exists():
-            return q, Path(os.path.join(q.parent, os.readlink(q)))
-    return None
+EXIT_WATCHDOG_S = 10.0
+"""After a stop signal, seconds the exit of the process may take (the interpreter joins the
+worker pool's threads) before it is cut short."""
 
 
-def check_dangling(path: Path, flag: str) -> None:
-    """Raises ValueError (naming ``flag``, the link and its target) if ``path`` runs through a
-    symlink whose target does not exist: the command would otherwise fail with "File exists"
-    or write a folder in place of the link. The target is not created: a link that points
-    nowhere is more often a mistake (a scratch disk not mounted) than an instruction."""
-    bad = dangling_link(path)
-    if bad is not None:
-        link, target = bad
-        raise ValueError(f"{flag}: {link} is a symlink to {target}, which does not exist; "
-                         f"create it (mkdir -p {target}) or name another folder")
-
-
-def writable_folder(path: Path, flag: str) -> Path:
-    """Create the folder ``path`` (and the folders above it) if needed, through symlinks, and
-    check that a file can be written in it; returns ``path``.
-
-    Raises:
-        ValueError: a dangling symlink on the way, a file in the way, or no permission; the
-            message names ``flag`` and the path.
-    """
-    check_dangling(path, flag)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / f".write-test-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as e:
-        raise ValueError(f"{flag}: cannot write to {path}: {e.strerror or e}") from e
-    return path
-
-
-def worker_init() -> None:
-    """Initializer of ``evaluate.py``'s ``--jobs`` workers (a function of the package, so that
-    it pickles by name however the script was loaded).
-
-    Ctrl-C in a terminal signals every process of the job; only the main process handles it, so
-    the workers ignore SIGINT (else each would print a KeyboardInterrupt traceback, or stop
-    inside the pool's queue and leave it locked, or go on with its group) and are ended by the
-    main process. And tqdm gets a thread lock: its default one is a multiprocessing lock, a
-    named semaphore that a terminated worker cannot remove, which made the resource tracker warn
-    of "leaked semaphore objects" after every stop (the workers draw no bars).
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        from tqdm.std import tqdm
-    except ImportError:
-        return
-    tqdm.set_lock(threading.RLock())
+def exit_with(status: int) -> None:
+    """``SystemExit(status)`` of a command's ``main``; after a stop signal (``status`` > 128)
+    nothing is left to write, so no exit hook may hang the exit: further stop signals are
+    ignored and a watchdog ends the process after :data:`EXIT_WATCHDOG_S`."""
+    if status > 128:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, signal.SIG_IGN)
+        watchdog = threading.Timer(EXIT_WATCHDOG_S, os._exit, (status,))
+        watchdog.daemon = True  # it must not itself hold up the exit
+        watchdog.start()
+    raise SystemExit(status)
