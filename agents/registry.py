@@ -42,6 +42,7 @@ import importlib.util
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from eye_gym import PLAN_ENV_ID
 from eye_gym.agents.base import SaccadePolicy
 
 
@@ -86,8 +87,8 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
     PolicySpec("sac", "eye_gym.agents.rl", "load_policy", "rl",
                "trained SAC agent (Stable-Baselines3)"),
     PolicySpec("ppo-plan", "eye_gym.agents.rl.plan", "load_plan_policy", "rl-plan",
-               "trained PPO agent over whole open-loop plans (BioEyePlan-v0): one forward pass "
-               "per saccade"),
+               f"trained PPO agent over whole open-loop plans ({PLAN_ENV_ID}): one forward "
+               "pass per saccade"),
     PolicySpec("ppo-bc", "eye_gym.agents.rl", "load_policy", "rl-teacher",
                "PPO initialised by behaviour cloning of linear-qp, fine-tuned on the exact cost"),
     PolicySpec("ppo-noise", "eye_gym.agents.rl", "load_policy", "rl",

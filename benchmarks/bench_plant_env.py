@@ -18,7 +18,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-import eye_gym  # noqa: F401
+from eye_gym import ENV_ID
 from eye_gym import rotations as rot
 from eye_gym.plant import EyePlant
 from eye_gym.plant import kernels as K
@@ -51,14 +51,14 @@ def main() -> None:
     n = 20_000 if args.quick else 100_000
 
     print("== 1. single env, gymnasium.make, random actions (best of 3) ==")
-    bio = best_of(lambda: steps_per_s("BioEye-v0", n))
+    bio = best_of(lambda: steps_per_s(ENV_ID, n))
     pen = best_of(lambda: steps_per_s("Pendulum-v1", n))
-    print(f"BioEye-v0   {bio:10,.0f} steps/s")
+    print(f"{ENV_ID}   {bio:10,.0f} steps/s")
     print(f"Pendulum-v1 {pen:10,.0f} steps/s   (anchor)   ratio {bio / pen:.2f}  target >= 1")
 
     print("== 2. native batched env (vector_entry_point), one core ==")
     N = 1024
-    venv = gym.make_vec("BioEye-v0", num_envs=N, vectorization_mode="vector_entry_point")
+    venv = gym.make_vec(ENV_ID, num_envs=N, vectorization_mode="vector_entry_point")
     venv.reset(seed=0)
     rng = np.random.default_rng(0)
     A = rng.uniform(-1, 1, (50, N, 6)).astype(np.float32)

@@ -7,6 +7,8 @@ envs, all in one run, with the bare batched env stepped with random actions as t
 PPO rows share every algorithm setting (hyperparams/ppo.yml with a rollout of 16384 steps and
 minibatches of 4096, so each row does the same gradient work per env step); only the VecEnv
 and the split of the rollout into eyes x n_steps differ. The "shipped" row is ppo.yml as is.
+Each model is the one the zoo builds from the yml (:func:`eye_gym.agents.rl.zoo.zoo_model`, the
+manager's public ``setup_experiment``), on default-argument eyes.
 """
 
 from __future__ import annotations
@@ -38,57 +40,52 @@ def bare_batched_rate(n: int = 256, seconds: float = 2.0) -> float:
     return k * n / (time.perf_counter() - t0)
 
 
-def make_venv(kind: str, n: int, gamma: float, norm_reward: bool, shaping: bool = False):
-    import gymnasium as gym
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import VecNormalize
+ROOT = Path(__file__).resolve().parent.parent
 
-    import eye_gym  # noqa: F401
-    from eye_gym.agents.rl import PotentialShaping
-    from eye_gym.agents.rl.vec_env import BioEyeBatchedVecEnv
 
-    if kind == "batched":
-        tmpl = PotentialShaping(gym.make("BioEye-v0"), gamma=gamma) if shaping else None
-        venv = BioEyeBatchedVecEnv(n, shaping=tmpl)
-        venv.seed(0)
-    else:
-        wrap = (lambda e: PotentialShaping(e, gamma=gamma)) if shaping else None
-        venv = make_vec_env("BioEye-v0", n_envs=n, seed=0, wrapper_class=wrap)
-    return VecNormalize(venv, norm_obs=True, norm_reward=norm_reward, gamma=gamma)
+def zoo_model(algo: str, kind: str, n: int, log_folder: str, **overrides):
+    """The model the zoo builds from ``hyperparams/<algo>.yml`` (its normalisation, its
+    shaping for SAC), on ``n`` default BioEye-v0 eyes (``env_kwargs`` {}, as the rows of this
+    benchmark have always run) in the batched VecEnv or the zoo's DummyVecEnv."""
+    from eye_gym import ENV_ID
+    from eye_gym.agents.rl.zoo import zoo_model as build
+
+    hp = {"n_envs": n, "env_kwargs": {}, **overrides}
+    if kind != "batched":
+        hp["vec_env_wrapper"] = None  # the zoo's DummyVecEnv
+    return build(algo, ROOT / "hyperparams" / f"{algo}.yml", ENV_ID, log_folder, hp, seed=0)
 
 
 def ppo_rate(kind: str, n: int, n_steps: int, batch_size: int, rollouts: int) -> float:
+    import tempfile
+
     import torch
 
     torch.set_num_threads(1)
-    from stable_baselines3 import PPO
-
-    import train
-
-    kwargs = train.zoo_hyperparams("ppo")
-    kwargs.update(n_steps=n_steps, batch_size=batch_size)
-    model = PPO(env=make_venv(kind, n, kwargs["gamma"], True), seed=0, device="cpu", **kwargs)
-    t0 = time.perf_counter()
-    model.learn(rollouts * n * n_steps)
-    return model.num_timesteps / (time.perf_counter() - t0)
+    with tempfile.TemporaryDirectory() as tmp:
+        model = zoo_model("ppo", kind, n, tmp, n_steps=n_steps, batch_size=batch_size)
+        t0 = time.perf_counter()
+        model.learn(rollouts * n * n_steps)
+        return model.num_timesteps / (time.perf_counter() - t0)
 
 
 def sac_rate(kind: str, n: int, steps: int, gradient_steps: int, batch_size: int) -> float:
+    import tempfile
+
     import torch
 
+    from eye_gym.agents.rl.artifacts import read_zoo_config
+
     torch.set_num_threads(1)
-    from stable_baselines3 import SAC
+    from eye_gym import ENV_ID
 
-    import train
-
-    kwargs = train.zoo_hyperparams("sac")
-    kwargs.update(gradient_steps=gradient_steps, batch_size=batch_size,
-                  learning_starts=min(kwargs["learning_starts"], steps // 4))
-    model = SAC(env=make_venv(kind, n, kwargs["gamma"], False, shaping=True), seed=0,
-                device="cpu", **kwargs)
-    t0 = time.perf_counter()
-    model.learn(steps)
-    return model.num_timesteps / (time.perf_counter() - t0)
+    starts = read_zoo_config(ROOT / "hyperparams" / "sac.yml")[ENV_ID]["learning_starts"]
+    with tempfile.TemporaryDirectory() as tmp:
+        model = zoo_model("sac", kind, n, tmp, gradient_steps=gradient_steps,
+                          batch_size=batch_size, learning_starts=min(starts, steps // 4))
+        t0 = time.perf_counter()
+        model.learn(steps)
+        return model.num_timesteps / (time.perf_counter() - t0)
 
 
 def main() -> None:

@@ -19,9 +19,9 @@ torch.set_num_threads(1)
 from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
-import train  # noqa: E402
 from eye_gym import rotations as rot  # noqa: E402
 from eye_gym.agents.rl import bc, load_policy  # noqa: E402
+from eye_gym.cli import train  # noqa: E402
 from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
 from eye_gym.envs.layout import OBS  # noqa: E402
 
@@ -79,7 +79,8 @@ def test_clone_moves_the_policy_to_the_teacher(data: bc.TeacherData):
     assert h["train_value_mse"][-1] < 0.03 * r.value_target_var, (h, r.value_target_var)
 
 
-def test_bc_checkpoint_pair_fine_tunes_through_dash_i(data: bc.TeacherData, tmp_path: Path):
+def test_bc_checkpoint_pair_fine_tunes_through_dash_i(data: bc.TeacherData, tmp_path: Path,
+                                                      capsys):
     """``train.py bc`` writes a zoo checkpoint pair; ``train.py --algo ppo -i`` restores the
     cloned weights and its VecNormalize statistics (learning rate 0: the weights stay the
     cloned ones, the statistics keep the teacher's counts), and ``ship --name ppo-bc`` carries
@@ -98,10 +99,11 @@ def test_bc_checkpoint_pair_fine_tunes_through_dash_i(data: bc.TeacherData, tmp_
     assert bc_vn.obs_rms.count == pytest.approx(len(data.obs), abs=1e-3)
     # the BC policy alone, from its run folder (its only model: the checkpoint pair)
     bc_policy = load_policy("ppo", run, which="last-checkpoint")
+    capsys.readouterr()
     run2 = train.main(["--algo", "ppo", "-i", str(ckpt), "-n", "64", "-f", str(tmp_path),
                        "-params", *small, "learning_rate:0.0", "--eval-freq", "100000"])
-    em = train._manager_class().last
-    assert em._own("vecnormalize") == run / "rl_model_vecnormalize_0_steps.pkl"
+    assert ("Loading the trained agent's VecNormalize stats "
+            f"{run / 'rl_model_vecnormalize_0_steps.pkl'}") in capsys.readouterr().out
     final_vn = VecNormalize.load(str(run2 / "BioEye-v0" / "vecnormalize.pkl"),
                                  DummyVecEnv([BioEyeEnv]))
     # restored, then updated: the teacher's rows plus the fine-tune's (a fresh VecNormalize

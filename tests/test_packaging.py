@@ -45,3 +45,149 @@ def test_installed_import_name_is_eye_gym_agents(tmp_path):
     assert Path(out[0]) in (ROOT / "agents",) or Path(out[0]).parts[-2:] == ("eye_gym", "agents")
     # a top-level "agents" may belong to another distribution, never to this checkout
     assert out[1] == "None" or Path(out[1]) != ROOT / "agents"
+
+
+# --- layout (issue 19): one home per concern, imports that run one way ----------------------
+
+def _python_files() -> list[Path]:
+    return [*(ROOT / "eye_gym").rglob("*.py"), *(ROOT / "agents").rglob("*.py"),
+            ROOT / "train.py", ROOT / "evaluate.py", *(ROOT / "benchmarks").rglob("*.py")]
+
+
+def _module_of(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    if parts[0] == "agents":
+        parts = ("eye_gym", *parts)
+    return ".".join(parts).removesuffix(".__init__")
+
+
+def _imports(path: Path) -> set[str]:
+    """Every module ``path`` imports (function-level imports included); ``from a import b``
+    counts as ``a.b`` where ``b`` is a module of ours."""
+    import ast
+
+    out = set()
+    for n in ast.walk(ast.parse(path.read_text())):
+        if isinstance(n, ast.Import):
+            out |= {a.name for a in n.names}
+        elif isinstance(n, ast.ImportFrom) and n.module and n.level == 0:
+            out.add(n.module)
+            out |= {f"{n.module}.{a.name}" for a in n.names}
+    return out
+
+
+def _node(module: str) -> str | None:
+    """The subpackage of a module (eye_gym's top-level modules: each its own node)."""
+    p = module.split(".")
+    if p[0] in ("train", "evaluate"):
+        return "scripts"
+    if p[0] != "eye_gym" or len(p) == 1:
+        return None
+    if p[1] == "agents" and len(p) > 2 and p[2] == "rl":
+        return "eye_gym.agents.rl"
+    return f"eye_gym.{p[1]}"
+
+
+def _subpackage_graph() -> dict[str, set[str]]:
+    ours = {_module_of(f) for f in _python_files()}
+    graph: dict[str, set[str]] = {}
+    for f in _python_files():
+        if f.parent.name == "benchmarks" or f.name in ("train.py", "evaluate.py") and \
+                f.parent == ROOT:
+            src = "scripts" if f.parent == ROOT else None
+        else:
+            src = _node(_module_of(f))
+        if src is None:
+            continue
+        for m in _imports(f):
+            if m in ours or m.rsplit(".", 1)[0] in ours:
+                dst = _node(m if m in ours else m.rsplit(".", 1)[0])
+                if dst is not None and dst != src:
+                    graph.setdefault(src, set()).add(dst)
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected groups of more than one node (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = []
+            while True:
+                w = stack.pop()
+                group.append(w)
+                if w == v:
+                    break
+            if len(group) > 1:
+                out.append(sorted(group))
+
+    for v in sorted(set(graph) | {w for ws in graph.values() for w in ws}):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_command_lines_sit_on_top():
+    """No library module imports the command lines (eye_gym.cli, train.py, evaluate.py);
+    tests and benchmarks import library modules (eye_gym.cli included), never the scripts;
+    the episode runner and the file helpers import none of the layers above them."""
+    scripts = {"train", "evaluate"}
+    for f in _python_files() + list((ROOT / "tests").glob("*.py")):
+        if f in (ROOT / "train.py", ROOT / "evaluate.py"):
+            continue
+        imported = _imports(f)
+        assert not imported & scripts, (f, imported & scripts)
+        if f.parent.name in ("tests", "benchmarks") or _module_of(f).startswith("eye_gym.cli"):
+            continue
+        cli = {m for m in imported if m == "eye_gym.cli" or m.startswith("eye_gym.cli.")}
+        assert not cli, (f, cli)
+    for low in ("eye_gym/runner.py", "eye_gym/files.py"):
+        above = {m for m in _imports(ROOT / low) if m.startswith(
+            ("eye_gym.agents", "eye_gym.analysis", "eye_gym.evaluation", "eye_gym.cli"))}
+        assert not above, (low, above)
+
+
+def test_env_ids_are_written_once():
+    """The env ids are spelled in eye_gym/__init__.py only; code names them by
+    eye_gym.ENV_ID / PLAN_ENV_ID (docstrings and comments may spell them)."""
+    import ast
+
+    found = []
+    for f in _python_files():
+        tree = ast.parse(f.read_text())
+        docs = {id(st.value) for n in ast.walk(tree)
+                if isinstance(n, (ast.Module, ast.ClassDef, ast.FunctionDef,
+                                  ast.AsyncFunctionDef))
+                for st in n.body if isinstance(st, ast.Expr)
+                and isinstance(st.value, ast.Constant) and isinstance(st.value.value, str)}
+        found += [f"{f.relative_to(ROOT)}:{n.lineno}" for n in ast.walk(tree)
+                  if isinstance(n, ast.Constant) and isinstance(n.value, str)
+                  and id(n) not in docs and ("BioEye-v0" in n.value
+                                             or "BioEyePlan-v0" in n.value)]
+    assert found == ["eye_gym/__init__.py:21", "eye_gym/__init__.py:33"]
+
+
+@pytest.mark.xfail(strict=True, reason="issue 19 phase B: analysis' experiment drivers "
+                   "(cost2d, noise) import controllers, controllers and models import "
+                   "analysis.figures")
+def test_subpackages_import_without_cycles():
+    assert _cycles(_subpackage_graph()) == []
+
+
+def test_the_only_import_cycle_is_phase_b():
+    """Until phase B: the one cycle left runs through analysis (drivers that import
+    controllers; analysis.figures imported by controllers and models)."""
+    assert _cycles(_subpackage_graph()) == [["eye_gym.agents", "eye_gym.agents.rl",
+                                             "eye_gym.analysis", "eye_gym.models"]]

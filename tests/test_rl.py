@@ -22,7 +22,6 @@ from stable_baselines3 import PPO, SAC  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
 import eye_gym  # noqa: E402,F401
-import train  # noqa: E402
 from eye_gym.agents.rl import (  # noqa: E402
     LOWPASS,
     SHIPPED_DIR,
@@ -37,6 +36,8 @@ from eye_gym.agents.rl import (  # noqa: E402
     map_action,
     paper_goals,
 )
+from eye_gym.agents.rl.artifacts import latest_checkpoint, model_algo  # noqa: E402
+from eye_gym.cli import train  # noqa: E402
 from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
 from eye_gym.evaluation import run_saccade, run_set  # noqa: E402
 from eye_gym.saccade_sets import paper_set  # noqa: E402
@@ -243,7 +244,7 @@ TINY_PPO = ["-params", "n_steps:128", "batch_size:64", "n_epochs:1",
             "policy_kwargs:dict(net_arch=[16, 16])"]
 
 
-def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
+def test_train_cli_zoo_layout_and_resume(tmp_path: Path, capsys):
     # ppo.yml trains on the batched VecEnv (its Monitor CSV: batched.monitor.csv)
     run = _cli(tmp_path, "ppo", "-n", "512", "-tb", str(tmp_path / "tb"), *TINY_PPO,
                "--env-kwargs", "beta:0.005")
@@ -278,19 +279,21 @@ def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
     final = VecNormalize.load(str(run / "BioEye-v0" / "vecnormalize.pkl"),
                               DummyVecEnv([lambda: BioEyeEnv()]))
     assert not np.allclose(own.obs_rms.mean, final.obs_rms.mean)
+    capsys.readouterr()
     run2 = _cli(tmp_path, "ppo", "-i", str(ckpt), "-n", "256", *TINY_PPO[:4])
     assert run2 == tmp_path / "ppo" / "BioEye-v0_2"
-    em = train._manager_class().last
-    assert em._own("vecnormalize") == run / "rl_model_vecnormalize_200_steps.pkl"
+    assert ("Loading the trained agent's VecNormalize stats "
+            f"{run / 'rl_model_vecnormalize_200_steps.pkl'}") in capsys.readouterr().out
     # a run folder as -i resolves to its latest complete checkpoint
     (run / "rl_model_vecnormalize_400_steps.pkl").unlink()
-    assert train.latest_checkpoint(run).name == "rl_model_200_steps.zip"
+    assert latest_checkpoint(run).name == "rl_model_200_steps.zip"
 
 
 def test_runs_started_together_get_their_own_folders(tmp_path: Path):
     # the zoo picks <env>_<N> when its manager is built and creates the folder only when the
     # run starts: two runs started in the same second into one -f shared BioEye-v0_3 (logs/vf)
-    manager = train._manager_class()
+    from eye_gym.agents.rl.zoo import BioEyeExperimentManager as manager
+
     conf = str(train.HYPERPARAMS_DIR / "ppo.yml")
     (tmp_path / "ppo" / "BioEye-v0_4").mkdir(parents=True)  # an earlier run
     a, b = (manager(argparse.Namespace(), "ppo", "BioEye-v0", str(tmp_path), config=conf,
@@ -387,13 +390,22 @@ def _run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess
 
 
 @pytest.mark.parametrize("extra, message", [
-    (["--env-kwargs", "badkey"], "expected key:value"),
-    (["--env-kwargs", "foo:1"], "unknown env argument 'foo'"),
+    # one rule with evaluate.py's (eye_gym.cli.args.parse_kwargs)
+    (["--env-kwargs", "badkey"], "argument --env-kwargs: expected KEY:VALUE, got 'badkey'"),
+    (["--env-kwargs", "foo:1"], "argument --env-kwargs: 'foo' is not a BioEye-v0 keyword "
+                                "argument; allowed: control_dt_ms"),
+    (["--env-kwargs", "render_mode:'human'"], "'render_mode' is not a BioEye-v0 keyword"),
     (["--env-kwargs", "cost:nope"], "must be a Python literal"),
     (["--env-kwargs", "cost:'nope'"], "cost"),
     (["--n-envs", "0"], "--n-envs: must be >= 1"),
     (["-n", "-5"], "-n/--n-timesteps: must be > 0"),
     (["-i", "MISSING.zip"], "is not a saved model"),
+    # the ymls name the batched VecEnv, which replaces the zoo's DummyVecEnv (it was a
+    # ValueError traceback from the zoo)
+    (["--vec-env", "subproc"], "argument --vec-env: subproc cannot run the batched VecEnv"),
+    (["--vec-env", "subproc", "-params", "vec_env_wrapper:'eye_gym.agents.vec_env.batched'"],
+     "vec_env_wrapper: eye_gym.agents.vec_env.batched"),
+    (["--unknown-flag"], "unrecognized arguments: --unknown-flag"),
     (["-f", "/dev/null/logs"], "-f/--log-folder: cannot write"),
     (["--env", "Foo-v0"], "--env: 'Foo-v0' is not an env of"),
     (["--env", "Foo-v0"], "(--algo ppo); supported: BioEye-v0, BioEyePlan-v0"),
@@ -493,7 +505,7 @@ def test_train_cli_errors_in_process(tmp_path: Path):
     ppo = tmp_path / "ppo.zip"
     PPO("MlpPolicy", BioEyeEnv(), n_steps=64, device="cpu",
         policy_kwargs=dict(net_arch=[8])).save(ppo)
-    assert train.model_algo(ppo) == "ppo"
+    assert model_algo(ppo) == "ppo"
     with pytest.raises(SystemExit) as e:
         train.main(["--algo", "sac", "-i", str(ppo), "-f", str(tmp_path)])
     assert e.value.code == 2
@@ -537,8 +549,10 @@ def test_ship_agent_round_trip(tmp_path: Path, capsys):
     assert SHIPPED_DIR.name == "agents"
     # -i from a shipped agent continues with its own VecNormalize statistics (the zoo looks
     # only in <dir>/BioEye-v0/ and would silently start from fresh ones)
+    capsys.readouterr()
     run2 = _cli(tmp_path, "ppo", "-i", str(out / "model.zip"), "-n", "256", *TINY_PPO[:4])
-    assert train._manager_class().last._trained_stats() == out / "vecnormalize.pkl"
+    assert ("Loading the trained agent's VecNormalize stats "
+            f"{out / 'vecnormalize.pkl'}") in capsys.readouterr().out
     assert (run2 / "BioEye-v0.zip").is_file()
     # a chain of -i runs ships with its whole history: run3 <- run2 <- run
     run3 = _cli(tmp_path, "ppo", "-i", str(run2 / "BioEye-v0.zip"), "-n", "256", *TINY_PPO[:4])
@@ -576,6 +590,79 @@ def test_train_narx_subcommand(monkeypatch):
     monkeypatch.delattr(eye_gym.models, "narx_train", raising=False)
     with pytest.raises(SystemExit, match="narx_train is not available"):
         train.main(["narx"])
+
+
+def test_train_subproc_without_the_batched_wrapper(tmp_path: Path):
+    """--vec-env subproc with the yml's batched wrapper is one line (test above); without it the
+    zoo's SubprocVecEnv trains, and the run has its metadata.json (the run callback could not
+    find the folder from a SubprocVecEnv's Monitor files)."""
+    run = train.main(["--algo", "ppo", "-f", str(tmp_path), "--vec-env", "subproc",
+                      "--n-envs", "2", "-n", "256", "--seed", "0", "--eval-freq", "-1",
+                      "--verbose", "0", *TINY_PPO[:4], "vec_env_wrapper:None"])
+    meta = json.loads((run / "metadata.json").read_text())
+    assert meta["vec_env"] == "SubprocVecEnv" and meta["num_timesteps"] == 256
+    assert (run / "BioEye-v0.zip").is_file()
+
+
+def test_train_dash_i_needs_a_zip_name(tmp_path: Path, capsys):
+    """The zoo continues only from a name ending in .zip (else it trains from scratch,
+    silently, or fails its assert): a model saved under another name is one line."""
+    import shutil
+
+    model = tmp_path / "model.bin"
+    shutil.copyfile(SHIPPED_DIR / "ppo" / "model.zip", model)
+    with pytest.raises(SystemExit) as e:
+        train.main(["--algo", "ppo", "-f", str(tmp_path), "-n", "64", "-i", str(model)])
+    assert e.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        f"train.py: error: argument -i/--trained-agent: {model} is not a saved model (.zip)")
+
+
+def test_train_narx_outputs_are_checked_first(tmp_path: Path, capsys):
+    """``train.py narx`` writes its weights, data and figures after minutes of training: an
+    output through a symlink to nowhere is one line before any work (it was a FileExistsError
+    traceback from save_narx at the end)."""
+    (tmp_path / "dangling").symlink_to("nowhere")
+    for flag in ("--out", "--data", "--figures"):
+        with pytest.raises(SystemExit) as e:
+            train.main(["narx", flag, str(tmp_path / "dangling" / "x.npz")])
+        assert e.value.code == 2
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        assert f"error: argument {flag}: {tmp_path / 'dangling'} is a symlink to " \
+               f"{tmp_path / 'nowhere'}, which does not exist" in last, last
+    assert not (tmp_path / "nowhere").exists()
+
+
+def test_train_flags_are_the_zoos(tmp_path: Path):
+    """train.py's parser (its own, since the zoo's train() builds its manager by a module
+    global) has every flag of the installed rl_zoo3.train with the zoo's defaults, except
+    the documented ones: --algo's choices, --env, -n and -conf, --vec-env batched, and the
+    env kwargs (literals, parsed by eye_gym.cli.args.parse_kwargs)."""
+    import ast
+    import inspect
+
+    import rl_zoo3.train as zoo_train
+
+    ours = {a.dest: a for a in train.build_parser()._actions}
+    tree = ast.parse(inspect.getsource(zoo_train))
+    n = 0
+    for call in ast.walk(tree):
+        if not (isinstance(call, ast.Call) and getattr(call.func, "attr", "") == "add_argument"
+                and getattr(call.func.value, "id", "") == "parser"):
+            continue
+        flags = [a.value for a in call.args]
+        kw = {k.arg: k.value for k in call.keywords}
+        dest = flags[-1].lstrip("-").replace("-", "_")
+        assert dest in ours, flags
+        assert set(flags) <= set(ours[dest].option_strings), (flags, ours[dest].option_strings)
+        n += 1
+        if dest in ("algo", "env", "n_timesteps", "conf_file", "vec_env", "env_kwargs",
+                    "eval_env_kwargs"):
+            continue
+        default = ast.literal_eval(kw["default"]) if "default" in kw else None
+        assert ours[dest].default == default, (dest, ours[dest].default, default)
+    assert n == 43  # measured: the zoo 2.9's train flags
+    assert set(ours["vec_env"].choices) == {"dummy", "subproc", "batched"}
 
 
 def test_artefact_errors(tmp_path: Path):

@@ -138,7 +138,8 @@ class BioEyeRunCallback(BaseCallback):
     def _on_training_start(self) -> None:
         self.t0 = time.time()
         self._acc = np.zeros((self.training_env.num_envs, len(COST_TERMS)))
-        self.run_dir = monitor_folder(self.training_env)
+        # told by train.py's manager (eye_gym.agents.rl.zoo), else the Monitor CSV's folder
+        self.run_dir = self.run_dir or monitor_folder(self.training_env)
         root = self.locals.get("callback")
         siblings = _flatten(root) if isinstance(root, BaseCallback) else []
         for cb in siblings:

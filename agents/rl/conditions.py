@@ -36,6 +36,8 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from eye_gym import ENV_ID
+
 EVALUATION = "evaluation"
 PLAN_SHAPE = "plan-shape"
 NOT_RECORDED = "<not recorded>"
@@ -163,7 +165,7 @@ def env_conditions(env) -> dict[str, Any]:
             out[c.name] = c.read(base)
         except AttributeError as e:
             raise ValueError(f"cannot read the {c.name} of {type(base).__name__} (an agent "
-                             f"plays a BioEye-v0 env, eye_gym.envs.BioEyeEnv): {e}") from None
+                             f"plays a {ENV_ID} env, eye_gym.envs.BioEyeEnv): {e}") from None
     return out
 
 
@@ -197,7 +199,7 @@ def training_conditions(metadata: Mapping[str, Any]) -> dict[str, Any]:
             env = BioEyeEnv(**scalar)
         except (TypeError, ValueError) as e:
             raise ValueError(f"the agent's metadata env_kwargs {scalar} are not valid "
-                             f"BioEye-v0 arguments: {e}") from e
+                             f"{ENV_ID} arguments: {e}") from e
         derived = env_conditions(env)
     for c in _SCALAR:
         if c.name in recorded:

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from eye_gym.files import check_dangling
 from eye_gym.models.narx import DEFAULT_WEIGHTS, NarxNet, gather, save_narx, window_index
 from eye_gym.models.narx_data import DataConfig, NarxData, coverage_deg, generate, plot_coverage
 
@@ -339,6 +340,14 @@ def main(argv: list[str] | None = None) -> dict:
                     help="figure folder ('' for none)")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
+    # the outputs are written after minutes of training: a path through a symlink to nowhere
+    # is one line now, not a traceback then
+    for flag, path in (("--out", args.out), ("--data", args.data), ("--figures", args.figures)):
+        try:
+            if path:
+                check_dangling(Path(path), f"argument {flag}")
+        except ValueError as e:
+            ap.error(str(e))
     torch.set_num_threads(args.threads)
     os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
 
