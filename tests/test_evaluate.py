@@ -952,3 +952,33 @@ def test_seeds_refuses_runs_of_other_conditions(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err.startswith("evaluate.py seeds: error: argument --runs: ppo: ppo was trained "
                           "under other conditions than this env's: u_max: trained 3.0, env 4.0")
+
+
+def test_seeds_loads_the_algorithm_its_metadata_records(tmp_path, capsys):
+    """evaluate.py seeds guessed the algorithm from the agent's name ("ppo" in it, else sac):
+    a SAC run named ppo-... was loaded as PPO and refused. It reads the run's metadata.json
+    (algo and env); a run without one is one line."""
+    pytest.importorskip("torch")
+    import shutil
+
+    from eye_gym.agents.rl import SHIPPED_DIR
+    from eye_gym.cli import seeds
+
+    run = tmp_path / "ppo-named-sac"
+    shutil.copytree(SHIPPED_DIR / "sac", run)
+    assert seeds.run_algo(run) == ("sac", "BioEye-v0")
+    pol = seeds.load_run(run)
+    assert type(pol.model).__name__ == "SAC" and pol.name == "sac"
+    plan = tmp_path / "plan"
+    shutil.copytree(SHIPPED_DIR / "ppo-plan", plan)
+    assert seeds.run_algo(plan) == ("ppo", "BioEyePlan-v0")
+    assert type(seeds.load_run(plan)).__name__ == "PlanPolicy"
+    (run / "metadata.json").unlink()
+    ev = _load_evaluate()
+    with pytest.raises(SystemExit) as e:
+        ev.main(["seeds", "--runs", f"ppo={run}", "-f", str(tmp_path / "o"), "--no-progress"])
+    assert e.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        f"evaluate.py seeds: error: argument --runs: ppo: {run} has no metadata.json (a "
+        "train.py run folder always has one: it records the run's algorithm, action map and "
+        "conditions)")

@@ -77,14 +77,13 @@ def _imports(path: Path) -> set[str]:
 
 
 def _node(module: str) -> str | None:
-    """The subpackage of a module (eye_gym's top-level modules: each its own node)."""
+    """The subpackage of a module (eye_gym.agents with its rl/; eye_gym's top-level modules:
+    each its own node)."""
     p = module.split(".")
     if p[0] in ("train", "evaluate"):
         return "scripts"
     if p[0] != "eye_gym" or len(p) == 1:
         return None
-    if p[1] == "agents" and len(p) > 2 and p[2] == "rl":
-        return "eye_gym.agents.rl"
     return f"eye_gym.{p[1]}"
 
 
@@ -189,5 +188,5 @@ def test_subpackages_import_without_cycles():
 def test_the_only_import_cycle_is_phase_b():
     """Until phase B: the one cycle left runs through analysis (drivers that import
     controllers; analysis.figures imported by controllers and models)."""
-    assert _cycles(_subpackage_graph()) == [["eye_gym.agents", "eye_gym.agents.rl",
-                                             "eye_gym.analysis", "eye_gym.models"]]
+    assert _cycles(_subpackage_graph()) == [["eye_gym.agents", "eye_gym.analysis",
+                                             "eye_gym.models"]]

@@ -618,6 +618,29 @@ def test_train_dash_i_needs_a_zip_name(tmp_path: Path, capsys):
         f"train.py: error: argument -i/--trained-agent: {model} is not a saved model (.zip)")
 
 
+def test_dash_i_checkpoint_needs_its_own_statistics(tmp_path: Path, capsys):
+    """-i of a checkpoint uses that checkpoint's statistics only (the loader's rule,
+    artifacts.vecnormalize_for): the run's final ones, of another step, used to be taken when
+    its own were missing."""
+    import shutil
+
+    run = tmp_path / "old"
+    (run / "BioEye-v0").mkdir(parents=True)
+    shutil.copyfile(SHIPPED_DIR / "ppo" / "model.zip", run / "rl_model_100_steps.zip")
+    shutil.copyfile(SHIPPED_DIR / "ppo" / "vecnormalize.pkl", run / "BioEye-v0" /
+                    "vecnormalize.pkl")
+    with pytest.raises(SystemExit) as e:
+        train.main(["--algo", "ppo", "-f", str(tmp_path / "logs"), "-n", "64", "-i",
+                    str(run / "rl_model_100_steps.zip")])
+    assert e.value.code == 2
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert last.startswith("train.py: error: argument -i/--trained-agent: no VecNormalize "
+                           f"statistics found for {run / 'rl_model_100_steps.zip'} (expected "
+                           f"{run / 'rl_model_vecnormalize_100_steps.pkl'}; a checkpoint "
+                           "continues with its own statistics only"), last
+    assert not list((tmp_path / "logs" / "ppo").glob("BioEye-v0_*"))  # no stub run folder
+
+
 def test_train_narx_outputs_are_checked_first(tmp_path: Path, capsys):
     """``train.py narx`` writes its weights, data and figures after minutes of training: an
     output through a symlink to nowhere is one line before any work (it was a FileExistsError

@@ -185,7 +185,8 @@ def expected_vecnormalize(model_path: Path, env_id: str = ENV_ID) -> str:
     d = model_path.parent
     if model_path.stem == "model":
         return str(d / "vecnormalize.pkl")
-    return f"{d / 'best_vecnormalize.pkl'} or {params_folder(d, env_id) / 'vecnormalize.pkl'}"
+    best = f"{d / 'best_vecnormalize.pkl'}, " if model_path.stem == "best_model" else ""
+    return f"{best}{d / 'vecnormalize.pkl'} or {params_folder(d, env_id) / 'vecnormalize.pkl'}"
 
 
 def replay_buffer_for(model_path: str | Path) -> Path | None:

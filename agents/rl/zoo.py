@@ -41,6 +41,8 @@ from typing import Any
 from rl_zoo3.exp_manager import ExperimentManager
 
 from eye_gym.agents.rl.artifacts import (
+    checkpoint_steps,
+    expected_vecnormalize,
     params_folder,
     replay_buffer_for,
     run_folder_name,
@@ -95,13 +97,15 @@ class BioEyeExperimentManager(ExperimentManager):
         if self.continue_training and self.trained_stats is None and self.normalize:
             # the zoo would start from fresh statistics: every input the model knew would be
             # rescaled (the v1 ppo-noise run started that way, J 1.0 -> 1.7)
+            ta = Path(self.trained_agent)
+            where = expected_vecnormalize(ta, str(self.env_name))
+            if checkpoint_steps(ta) is not None:
+                where += ("; a checkpoint continues with its own statistics only: the run's "
+                          "others are of another step")
             raise MissingStatsError(
-                f"argument -i/--trained-agent: no VecNormalize statistics found for "
-                f"{self.trained_agent} (looked for the checkpoint's own, "
-                "best_vecnormalize.pkl, vecnormalize.pkl and "
-                f"{self.env_name}/vecnormalize.pkl beside it); put the statistics it "
-                "was trained with there, or pass -params normalize:False if it was "
-                "trained without normalisation")
+                f"argument -i/--trained-agent: no VecNormalize statistics found for {ta} "
+                f"(expected {where}); put the statistics it was trained with there, or pass "
+                "-params normalize:False if it was trained without normalisation")
         env = super().create_envs(n_envs, eval_env, no_log)
         if self.trained_stats is None:
             return env
