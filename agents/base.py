@@ -75,3 +75,38 @@ class RandomPolicy(SaccadePolicy):
 
     def act(self, obs) -> np.ndarray:
         return self.rng.uniform(-1.0, 1.0, 6).astype(np.float32)
+
+
+class CallablePolicy(SaccadePolicy):
+    """Any callable ``obs -> action`` as a closed-loop :class:`SaccadePolicy`: a policy of
+    another library (a CleanRL or TorchRL actor behind a numpy function, a hand-written
+    controller) played through the same env and runner as every other policy.
+
+    Args:
+        fn: called with each observation (float32, shape (21,): the layout of
+            :mod:`eye_gym.envs.layout`); returns the normalised action, 6 numbers in [-1, 1]
+            (array-like: numpy, a list, or a CPU tensor without gradient).
+        name: the name in the records.
+
+    Raises:
+        TypeError: ``fn`` is not callable.
+        ValueError: at ``act``, an action that is not 6 numbers.
+    """
+
+    def __init__(self, fn, name: str = "policy") -> None:
+        if not callable(fn):
+            raise TypeError(f"fn must be a callable obs -> action, got {type(fn).__name__}")
+        self.fn = fn
+        self.name = str(name)
+
+    def reset(self, env, obs, info) -> None:
+        pass
+
+    def act(self, obs) -> np.ndarray:
+        out = self.fn(np.array(obs, np.float32))
+        a = np.asarray(out, np.float32)
+        if a.shape != (6,):
+            raise ValueError(f"policy {self.name!r} returned an action of shape {a.shape}; "
+                             "expected 6 numbers in [-1, 1], shape (6,) (drop a batch axis: "
+                             "action[0])")
+        return a
