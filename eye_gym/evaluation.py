@@ -1,581 +1,351 @@
-"""The episode runner: plays any :class:`eye_gym.agents.base.SaccadePolicy` through the Gymnasium
-env on fixed saccades, records everything the analysis suite needs, and reads and writes the
-records.
+"""Scoring any policy the way ``evaluate.py`` scores ours: :func:`score`.
 
-There are two "evaluate" things, with one job each:
+The policy may be a callable ``obs -> action`` (numpy in and out: a CleanRL or TorchRL actor
+behind a small function), a Stable-Baselines3 model, or a
+:class:`~eye_gym.agents.base.SaccadePolicy`; it plays the fixed saccade sets through the one
+episode runner (:mod:`eye_gym.runner`, fresh env per (set, sequence) group as ``evaluate.py``'s
+groups) and is scored by the analysis suite (:mod:`eye_gym.analysis.tables`): mean J, the gap
+to the plant-sqp optimum with its 95 % paired bootstrap interval over saccades, and the IQM of
+J, the very rows ``evaluate.py`` writes to ``tables/optimality_gap.csv``::
 
-* this module, the **runner** (a library): :func:`run_saccade` plays one episode, :func:`run_set`
-  a saccade set in one sequence, :func:`run_group` one (policy, set, sequence) group from
-  picklable factories (what ``evaluate.py`` sends to its worker processes). Every caller that
-  plays episodes for scoring (``evaluate.py``, the tests, the training callbacks, the learning
-  curves) uses these; there is no other episode loop. It also owns the record files: their
-  fingerprint (:func:`group_fingerprint`, :func:`fingerprint_differences`) and their atomic
-  writing and checked reading (:func:`atomic_write`, :func:`save_records`,
-  :func:`load_records`).
-* ``evaluate.py``, the **command line** (a script): chooses policies, sets and sequences, runs
-  the groups through :func:`run_group` (serially or in ``--jobs`` processes), scores them with
-  :mod:`eye_gym.analysis`, and writes the report, tables, records and figures into its output
-  folder. It plays no episode itself.
+    from eye_gym.evaluation import score
 
-Every policy, RL or optimal control, runs the same way: ``env.reset(options={"goal": ...,
-"start": ...})``, ``policy.reset(env.unwrapped, obs, info)``, then ``policy.act(obs)`` per control
-step until the episode terminates. The record keeps the state after every control step, the
-commands and tensions, the rewards, and the paper cost recomputed from the trajectory by
-:func:`eye_gym.cost.episode_cost`; the runner checks that the summed reward equals ``-J``.
+    result = score(lambda obs: my_actor(obs), sets=("paper",), sequences=("zero",))
+    print(result)                 # the gap table
+    result.records                # one eye_gym.runner.SaccadeRecord per saccade
+
+The reference is computed on the same saccades (plant-sqp: about 1-2 s of CPU per saccade, so
+20-40 s per set and sequence, with a progress bar) unless given: the records of an earlier
+run (a list, or an ``evaluate.py`` output folder, whose ``records/`` hold them), checked to be
+of the same saccades, cost, env and plant.
+
+This module also re-exports the runner's names (:mod:`eye_gym.runner`: records, runs,
+fingerprints, record files) and the atomic writes of :mod:`eye_gym.files`, so
+``eye_gym.evaluation.run_set`` is the runner's ``run_set``.
 """
 
 from __future__ import annotations
 
-import csv
-import hashlib
-import inspect
-import io
-import json
-import os
-import tempfile
-import time
-from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from tqdm.auto import tqdm
 
-from eye_gym import rotations as rot
-from eye_gym.cost import REWARD_TERMS, CostParams, episode_cost
-from eye_gym.params import PlantParams
-from eye_gym.saccade_sets import SEQUENCES, Saccade, SaccadeSet
+from eye_gym import ENV_ID
+from eye_gym.files import atomic_write, current_umask, to_jsonable, write_csv, write_json
+from eye_gym.runner import (
+    FINGERPRINT_FORMAT,
+    MAX_STEPS,
+    REWARD_TOLERANCE,
+    GroupTask,
+    RecordFileError,
+    SaccadeRecord,
+    env_settings,
+    fingerprint_differences,
+    group_fingerprint,
+    load_records,
+    policy_fingerprint,
+    run_group,
+    run_group_timed,
+    run_saccade,
+    run_set,
+    saccades_fingerprint,
+    save_records,
+    timed_call,
+)
+from eye_gym.saccade_sets import SETS, SaccadeSet, get_set, sequences_for
 
-MAX_STEPS = 100_000
-"""Safety cap on control steps per episode (the env terminates after at most T_max + W)."""
+__all__ = [
+    "FINGERPRINT_FORMAT", "MAX_STEPS", "REWARD_TOLERANCE", "GroupTask", "RecordFileError",
+    "SaccadeRecord", "Score", "as_policy", "atomic_write", "current_umask", "env_settings",
+    "fingerprint_differences", "group_fingerprint", "load_records", "policy_fingerprint",
+    "run_group", "run_group_timed", "run_saccade", "run_set", "saccades_fingerprint",
+    "save_records", "score", "timed_call", "to_jsonable", "write_csv", "write_json",
+]
 
-REWARD_TOLERANCE = 1e-9
-"""Relative tolerance of the check sum(rewards) == -J."""
+SEQUENCE_CHOICES: tuple[str, ...] = ("zero", "continuous")
+"""What :func:`score`'s ``sequences`` may name (a set of given starts, the oculomotor grid,
+always runs its own)."""
 
-_ARRAYS = ("goal_azel", "goal_rotvec", "start_quat", "u_hold", "quat", "rotvec", "omega",
-           "commands", "tension", "actions", "rewards")
+_SAME_TASK = ("saccades", "cost", "env", "plant_digest")
+"""Fingerprint fields a reference's records must share with the scored ones (all but the
+policy): the same saccades, played on the same env, plant and cost."""
 
 
-def to_jsonable(x, max_size: int = 20_000):
-    """numpy -> plain Python, recursively; arrays bigger than ``max_size`` become a note."""
-    if isinstance(x, dict):
-        return {str(k): to_jsonable(v, max_size) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [to_jsonable(v, max_size) for v in x]
-    if isinstance(x, np.ndarray):
-        return x.tolist() if x.size <= max_size else f"<array {x.shape} omitted>"
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.floating):
-        return float(x)
-    if isinstance(x, (str, int, float, bool)) or x is None:
-        return x
-    if hasattr(x, "to_dict"):
-        return to_jsonable(x.to_dict(), max_size)
-    return repr(x)
+def as_policy(policy: Any, name: str | None = None, vec_normalize: Any = None,
+              deterministic: bool = True):
+    """``policy`` as a :class:`~eye_gym.agents.base.SaccadePolicy`.
+
+    Args:
+        policy: a ``SaccadePolicy`` (anything with ``reset(env, obs, info)`` and ``act(obs)``:
+            kept as it is), a Stable-Baselines3 model (an
+            :class:`~eye_gym.agents.rl.policy.SB3Policy` around it: no training metadata, so
+            absolute actions and no condition checks, which its records say), or a callable
+            ``obs -> action`` (a :class:`~eye_gym.agents.base.CallablePolicy`).
+        name: the name in the records (default: the policy's ``name``, the SB3 algorithm, or
+            ``"policy"``).
+        vec_normalize: for an SB3 model trained on normalised observations, its
+            ``VecNormalize`` (the object or its pickle's path), applied frozen; None: raw
+            observations.
+        deterministic: an SB3 model acts with its mean action (True) or samples.
+
+    Raises:
+        TypeError: ``policy`` is none of these.
+        ValueError: ``vec_normalize`` for a policy that is not an SB3 model, or statistics
+            that do not fit the model.
+    """
+    from eye_gym.agents.base import CallablePolicy, SaccadePolicy
+
+    sb3 = getattr(sys.modules.get("stable_baselines3.common.base_class"), "BaseAlgorithm", None)
+    if sb3 is not None and isinstance(policy, sb3):
+        from eye_gym.agents.rl.artifacts import obs_rms_of, read_obs_rms
+        from eye_gym.agents.rl.policy import SB3Policy
+
+        if vec_normalize is None:
+            stats: tuple = (None, 10.0, 1e-8)
+        elif isinstance(vec_normalize, (str, Path)):
+            stats = read_obs_rms(Path(vec_normalize))
+        else:
+            stats = obs_rms_of(vec_normalize)
+        return SB3Policy(policy, name or type(policy).__name__.lower(), *stats,
+                         deterministic=deterministic)
+    if vec_normalize is not None:
+        raise ValueError(f"vec_normalize applies to a Stable-Baselines3 model, not to a "
+                         f"{type(policy).__name__}; normalise inside the policy instead")
+    if isinstance(policy, SaccadePolicy) or (callable(getattr(policy, "reset", None))
+                                             and callable(getattr(policy, "act", None))):
+        return policy  # named in the records by score's name (the object is left as it is)
+    if callable(policy):
+        return CallablePolicy(policy, name or "policy")
+    raise TypeError(f"policy must be a callable obs -> action, a Stable-Baselines3 model or an "
+                    f"eye_gym.agents.base.SaccadePolicy, got {type(policy).__name__}")
+
+
+def _sets(sets: str | SaccadeSet | Sequence[str | SaccadeSet], seed: int) -> list[SaccadeSet]:
+    items = [sets] if isinstance(sets, (str, SaccadeSet)) else list(sets)
+    out = []
+    for s in items:
+        if isinstance(s, SaccadeSet):
+            out.append(s)
+        elif isinstance(s, str):
+            if s not in SETS:
+                raise ValueError(f"sets: unknown saccade set {s!r}; choose from {sorted(SETS)} "
+                                 "or pass an eye_gym.saccade_sets.SaccadeSet")
+            out.append(get_set(s, seed=seed if s == "oculomotor" else None))
+        else:
+            raise TypeError(f"sets: expected set names or SaccadeSets, got {type(s).__name__}")
+    if not out:
+        raise ValueError("sets: give at least one saccade set")
+    return out
+
+
+def _groups(sets: list[SaccadeSet], sequences: Sequence[str]) -> list[tuple[SaccadeSet, str]]:
+    sequences = [sequences] if isinstance(sequences, str) else list(sequences)
+    bad = [q for q in sequences if q not in SEQUENCE_CHOICES]
+    if bad or not sequences:
+        raise ValueError(f"sequences: expected some of {SEQUENCE_CHOICES}, got {sequences!r}")
+    groups = [(s, q) for s in sets for q in sequences_for(s, sequences)]
+    for s in sets:
+        if not any(g[0] is s for g in groups):
+            raise ValueError(f"sequences: the set {s.name!r} runs in {s.sequences}, none of "
+                             f"{sequences!r}")
+    return groups
+
+
+def _check_same_task(ours: list[SaccadeRecord], ref: list[SaccadeRecord], key: str,
+                     where: str) -> None:
+    """The reference records of group ``key`` are of the scored records' saccades, env, plant
+    and cost (their fingerprints, all but the policy).
+
+    Raises:
+        ValueError: naming what differs, or records without a fingerprint.
+    """
+    if not ref or not ref[0].fingerprint:
+        raise ValueError(f"reference: the {key} records of {where} carry no fingerprint, so "
+                         "they cannot be checked to be of the same saccades and env (play them "
+                         "with eye_gym.runner.run_set or evaluate.py)")
+    a = {k: ours[0].fingerprint.get(k) for k in _SAME_TASK}
+    b = {k: ref[0].fingerprint.get(k) for k in _SAME_TASK}
+    diff = fingerprint_differences(b, a)
+    if diff:
+        raise ValueError(f"reference: the {key} records of {where} are of another task than "
+                         f"the scored ones (reference != scored): {'; '.join(diff)}")
 
 
 @dataclass
-class SaccadeRecord:
-    """One saccade played through the env. Per-step arrays have one row per control step
-    (row k = state after command k, time (k + 1) dt_ms).
+class Score:
+    """What :func:`score` returns. ``print`` it for the gap table.
 
-    | field | shape / type | unit |
-    |---|---|---|
-    | ``policy``, ``set_name``, ``sequence``, ``label`` | str | |
-    | ``index`` | int | position in the set |
-    | ``goal_azel`` | (2,) | deg (azimuth right +, elevation up +) |
-    | ``goal_rotvec`` | (3,) | rad/2, the zero-torsion goal x_G |
-    | ``start_quat`` | (4,) | orientation at rest before the first command |
-    | ``dt_ms`` | float | control period |
-    | ``quat`` / ``rotvec`` / ``omega`` | (n, 4) / (n, 3) / (n, 3) | -, rad/2, rad/s (eye frame) |
-    | ``commands`` / ``tension`` | (n, 6) | rad / N, IR..SO |
-    | ``actions`` | (n, 6) | normalised actions sent to the env |
-    | ``rewards`` | (n, 4) | per-step reward terms (:data:`eye_gym.cost.REWARD_TERMS`: duration, |
-    | | | accuracy, energy, fixation; records written before J_F have 3 columns) |
-    | ``u_hold`` | (6,) | rad, pretension at the start (action 0) |
-    | ``cost`` | dict | :class:`eye_gym.cost.CostTerms` of the trajectory (J, J_*, T, T_ms) |
-    | ``weighted`` | dict | lambda-weighted terms (duration, accuracy, energy, fixation) |
-    | ``reward_sum`` | float | sum of the env's rewards (== -cost["J"]) |
-    | ``plan_time_s`` / ``act_time_s`` | float | s in ``policy.reset`` / in all ``policy.act`` |
-    | ``info`` | dict | the env's info at termination (gaze_error_deg, is_success, ...) |
-    | ``plan_info`` | dict | the policy's ``plan_info`` (if any), JSON-safe |
-    | ``fingerprint`` | dict | :func:`group_fingerprint` of the group (set by :func:`run_set`) |
+    Attributes:
+        policy: the scored policy's name; ``reference`` the reference's (None: none).
+        records: the policy's records (:class:`eye_gym.runner.SaccadeRecord`), group by group.
+        reference_records: the reference's records of the same groups.
+        analyses: :func:`eye_gym.analysis.tables.analyse_records` of each, by name.
+        gaps: :func:`eye_gym.analysis.tables.optimality_gaps` of ``analyses``: one row per
+            (policy, set/sequence group), the reference's own included (gap 0), exactly the
+            rows ``evaluate.py`` writes to ``tables/optimality_gap.csv`` for these records.
     """
 
     policy: str
-    set_name: str
-    sequence: str
-    index: int
-    label: str
-    goal_azel: np.ndarray
-    goal_rotvec: np.ndarray
-    start_quat: np.ndarray
-    dt_ms: float
-    quat: np.ndarray
-    rotvec: np.ndarray
-    omega: np.ndarray
-    commands: np.ndarray
-    tension: np.ndarray
-    actions: np.ndarray
-    rewards: np.ndarray
-    u_hold: np.ndarray
-    cost: dict
-    weighted: dict
-    cost_params: dict
-    reward_sum: float
-    plan_time_s: float
-    act_time_s: float
-    info: dict = field(default_factory=dict)
-    plan_info: dict = field(default_factory=dict)
-    fingerprint: dict = field(default_factory=dict)
-    """What produced the record (:func:`group_fingerprint`); empty for a bare
-    :func:`run_saccade` and in records written before fingerprints existed."""
+    reference: str | None
+    records: list[SaccadeRecord]
+    reference_records: list[SaccadeRecord]
+    analyses: dict[str, dict]
+    gaps: list[dict]
 
     @property
-    def n_steps(self) -> int:
-        return len(self.quat)
+    def table(self) -> list[dict]:
+        """One row per group of the scored policy: ``group``, ``n``, ``J_mean`` and, with a
+        reference, ``J_ref_mean``, ``gap_of_means`` and its ``gap_ci_low`` / ``gap_ci_high``,
+        ``median_gap``; always ``J_iqm`` with ``J_iqm_ci_low`` / ``J_iqm_ci_high`` (95 %
+        bootstrap over saccades, :mod:`eye_gym.analysis.stats`)."""
+        if self.reference is not None:
+            return [r for r in self.gaps if r["policy"] == self.policy]
+        from eye_gym.analysis.stats import CONFIDENCE, SEED, iqm_ci
 
-    @property
-    def J(self) -> float:
-        return float(self.cost["J"])
+        rows = []
+        for key, g in self.analyses[self.policy]["groups"].items():
+            j = np.array([m["J"] for m in g["metrics"]], float)
+            q, lo, hi = iqm_ci(j, seed=SEED)
+            rows.append({"policy": self.policy, "group": key, "n": len(j),
+                         "J_mean": float(j.mean()), "J_iqm": q, "J_iqm_ci_low": lo,
+                         "J_iqm_ci_high": hi, "confidence": CONFIDENCE})
+        return rows
 
-    @property
-    def start_azel(self) -> tuple[float, float]:
-        az, el = rot.gaze_to_azel(rot.gaze_direction(self.start_quat))
-        return float(az), float(el)
-
-    @property
-    def slack_samples(self) -> int:
-        """Control samples at which at least one cable was slack."""
-        return int(np.sum(np.any(self.tension <= 0.0, axis=1)))
-
-    @property
-    def min_tension(self) -> float:
-        return float(np.min(self.tension))
-
-    def to_dict(self, arrays: bool = True) -> dict:
-        d = {k: getattr(self, k) for k in self.__dataclass_fields__}
-        if not arrays:
-            for k in ("quat", "rotvec", "omega", "commands", "tension", "actions", "rewards"):
-                d.pop(k)
-        return to_jsonable(d, max_size=10**9)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> SaccadeRecord:
-        kw = dict(d)
-        for k in _ARRAYS:
-            kw[k] = np.asarray(kw[k], float)
-        return cls(**kw)
-
-
-def _plan_info(policy) -> dict:
-    info = getattr(policy, "plan_info", None)
-    return to_jsonable(dict(info)) if isinstance(info, dict) else {}
+    def __str__(self) -> str:
+        rows = self.table
+        conf = f"{rows[0]['confidence']:.0%}" if rows else "95%"
+        ref = self.reference
+        head = (f"score of {self.policy!r} on {ENV_ID}: mean J, "
+                + (f"gap to {ref} (mean J / mean J_{ref} - 1) and " if ref else "")
+                + f"IQM of J, {conf} {'paired ' if ref else ''}bootstrap CI over saccades")
+        cols = f"{'group':22s} {'n':>3s} {'mean J':>9s}"
+        if ref:
+            cols += f" {'J ' + ref:>13s} {'gap [CI]':>31s}"
+        cols += f" {'IQM J [CI]':>26s}"
+        lines = [head, cols]
+        for r in rows:
+            line = f"{r['group']:22s} {r['n']:3d} {r['J_mean']:9.4f}"
+            if ref:
+                gap = (f"{r['gap_of_means']:+.1%} [{r['gap_ci_low']:+.1%}, "
+                       f"{r['gap_ci_high']:+.1%}]")
+                line += f" {r['J_ref_mean']:13.4f} {gap:>31s}"
+            q = f"{r['J_iqm']:.4g} [{r['J_iqm_ci_low']:.4g}, {r['J_iqm_ci_high']:.4g}]"
+            lines.append(line + f" {q:>26s}")
+        return "\n".join(lines)
 
 
-def run_saccade(env, policy, goal, start="zero", *, policy_name: str | None = None,
-                set_name: str = "", sequence: str = "", index: int = 0, label: str = "",
-                seed: int | None = None, check_reward: bool = True) -> SaccadeRecord:
-    """Play one saccade and record it.
+def score(policy: Any, sets: str | SaccadeSet | Sequence[str | SaccadeSet] = ("paper",),
+          sequences: str | Sequence[str] = ("zero", "continuous"),
+          env_kwargs: dict | None = None,
+          reference: str | Path | Sequence[SaccadeRecord] | None = "plant-sqp", *,
+          name: str | None = None, vec_normalize: Any = None, deterministic: bool = True,
+          reference_policy: str = "plant-sqp", seed: int = 0,
+          progress: bool = True) -> Score:
+    """Score any policy on fixed saccade sets as ``evaluate.py`` does (module docstring).
 
     Args:
-        env: ``gymnasium.make("BioEye-v0", ...)`` or a :class:`eye_gym.envs.BioEyeEnv`.
-        policy: a :class:`eye_gym.agents.base.SaccadePolicy`.
-        goal: (azimuth, elevation) deg.
-        start: ``"zero"``, ``"continuous"``, ``"random"``, (azimuth, elevation) deg or a
-            quaternion (passed to ``env.reset`` as ``options["start"]``).
-        seed: passed to ``env.reset`` (only matters for random starts / goals).
-        check_reward: raise ``RuntimeError`` unless sum(rewards) == -J (relative 1e-9).
+        policy: a callable ``obs -> action`` (numpy in and out), a Stable-Baselines3 model or
+            a :class:`~eye_gym.agents.base.SaccadePolicy` (:func:`as_policy`).
+        sets: set names of :data:`eye_gym.saccade_sets.SETS` (``"paper"``: the paper's 24
+            targets, ``"heldout"``, ``"oculomotor"``) or :class:`SaccadeSet` objects (e.g. a
+            subset).
+        sequences: of ``"zero"`` (each saccade from primary) and ``"continuous"`` (each from
+            where the last ended); the oculomotor grid runs from its own starts.
+        env_kwargs: :data:`eye_gym.ENV_ID` arguments of every group's env (cost, control
+            period, plant, ...); the reference plays the same env.
+        reference: ``"plant-sqp"`` (default: computed on the same saccades, with a progress
+            bar) or another policy name of :data:`eye_gym.agents.registry.POLICIES`; the
+            records of an earlier run (a list of :class:`SaccadeRecord`, or the path of an
+            ``evaluate.py`` output folder, whose ``records/<reference_policy>_<set>_<seq>.json``
+            are read); or None (no gap, the J table only).
+        name: the scored policy's name in the records and the table.
+        vec_normalize, deterministic: for an SB3 model (:func:`as_policy`).
+        reference_policy: the policy whose records an output folder's ``reference`` holds.
+        seed: the seed of each group's first reset (as ``evaluate.py --seed``) and of the
+            oculomotor grid.
+        progress: progress bars.
 
     Returns:
-        The :class:`SaccadeRecord` (its ``fingerprint`` is left empty: :func:`run_set` sets it).
+        A :class:`Score`: the records, the reference's, and the gap table.
 
     Raises:
-        ValueError: a goal or start the env rejects.
-        RuntimeError: the reward check fails, or the episode does not end.
+        TypeError, ValueError: a policy, set, sequence or reference of the wrong kind, naming
+            it and what is allowed; reference records of other saccades, env or cost, or
+            missing a group.
     """
-    base = env.unwrapped
-    obs, info = env.reset(seed=seed, options={"goal": tuple(float(g) for g in goal),
-                                              "start": start})
-    t0 = time.perf_counter()
-    policy.reset(base, obs, info)
-    plan_time = time.perf_counter() - t0
-    start_quat = base.start_state.quat.copy()
-    u_hold = base.u_hold
-    rows: dict[str, list] = {k: [] for k in ("quat", "rotvec", "omega", "commands", "tension",
-                                             "actions", "rewards", "elastic_torque")}
-    act_time = 0.0
-    reward_sum = 0.0
-    terminated = truncated = False
-    for _ in range(MAX_STEPS):
-        t1 = time.perf_counter()
-        a = np.asarray(policy.act(obs), np.float32)
-        act_time += time.perf_counter() - t1
-        obs, r, terminated, truncated, info = env.step(a)
-        reward_sum += r
-        rows["quat"].append(info["quat"])
-        rows["rotvec"].append(info["rotvec"])
-        rows["omega"].append(info["omega"])
-        rows["commands"].append(info["motor_angles"])
-        rows["tension"].append(info["tension"])
-        rows["elastic_torque"].append(info["elastic_torque"])
-        rows["actions"].append(np.clip(a, -1.0, 1.0))
-        rows["rewards"].append(tuple(info[f"reward_{k}"] for k in REWARD_TERMS))
-        if terminated or truncated:
-            break
+    import gymnasium as gym
+
+    from eye_gym.agents import registry
+    from eye_gym.analysis.tables import analyse_records, optimality_gaps
+
+    pol = as_policy(policy, name, vec_normalize, deterministic)
+    name = name or getattr(pol, "name", None) or "policy"
+    groups = _groups(_sets(sets, seed), sequences)
+    kwargs = dict(env_kwargs or {})
+    gym.make(ENV_ID, disable_env_checker=True, **kwargs).close()  # bad kwargs: one error now
+    make_env = partial(gym.make, ENV_ID, **kwargs)
+
+    def play(make_policy: Callable, policy_name: str) -> dict[tuple[str, str], list]:
+        return {(s.name, q): run_group(GroupTask(make_env, make_policy, policy_name, s, q,
+                                                 seed), progress)
+                for s, q in groups}
+
+    if isinstance(reference, str) and reference in registry.POLICIES:
+        ref_name = reference
+    elif reference is None:
+        ref_name = None
+    elif isinstance(reference, (str, Path)):
+        ref_name = reference_policy
     else:
-        raise RuntimeError(f"episode did not terminate within {MAX_STEPS} steps")
-    arr = {k: np.asarray(v, float) for k, v in rows.items()}
-    torque = arr.pop("elastic_torque")  # J_F's hold part; not a record field (from quat, u)
-    terms = episode_cost(arr["rotvec"], arr["omega"], arr["commands"], u_hold,
-                         base.goal_rotvec, base.control_dt_ms, base.cost, tension=arr["tension"],
-                         torque=torque)
-    if check_reward and terminated and \
-            abs(reward_sum + terms.J) > REWARD_TOLERANCE * max(1.0, abs(terms.J)):
-        raise RuntimeError(f"sum of rewards {reward_sum!r} != -J = {-terms.J!r} "
-                           f"(saccade {label or index})")
-    final = {k: v for k, v in info.items() if k not in ("quat", "rotvec", "omega")}
-    final["terminated"] = bool(terminated)
-    final["truncated"] = bool(truncated)
-    return SaccadeRecord(
-        policy=policy_name or getattr(policy, "name", type(policy).__name__),
-        set_name=set_name, sequence=sequence, index=int(index), label=label,
-        goal_azel=np.asarray(base.goal_azel, float).copy(),
-        goal_rotvec=np.asarray(base.goal_rotvec, float).copy(),
-        start_quat=start_quat, dt_ms=float(base.control_dt_ms), u_hold=u_hold,
-        cost=terms.to_dict(), weighted=terms.weighted(base.cost),
-        cost_params=base.cost.to_dict(), reward_sum=float(reward_sum),
-        plan_time_s=float(plan_time), act_time_s=float(act_time),
-        info=to_jsonable(final), plan_info=_plan_info(policy), **arr)
+        ref_records = list(reference)
+        names = {r.policy for r in ref_records}
+        if not ref_records or not all(isinstance(r, SaccadeRecord) for r in ref_records) or \
+                len(names) != 1:
+            raise ValueError("reference: expected a policy name, an evaluate.py output folder, "
+                             "None, or the records of one policy (eye_gym.runner.SaccadeRecord)"
+                             f"; got {len(ref_records)} items of {len(names)} policies")
+        ref_name = names.pop()
+    if ref_name is not None and ref_name == name:
+        raise ValueError(f"name: the scored policy and the reference are both named "
+                         f"{name!r}; pass another name=")
 
-
-def run_set(env, policy, saccades: SaccadeSet | Sequence[Saccade], sequence: str = "zero",
-            progress: bool = True, *, policy_name: str | None = None, set_name: str | None = None,
-            seed: int | None = 0, check_reward: bool = True) -> list[SaccadeRecord]:
-    """Play a set of saccades in a sequence (one env and one policy, in order).
-
-    Args:
-        sequence: ``"zero"`` (each from primary), ``"continuous"`` (the first from its own
-            start, each later one from where the previous ended: env start ``"continuous"``,
-            or the policy's ``continuous_start``, e.g. ``"chain"`` for NARX-SQP) or ``"given"``
-            (each from its own start).
-        seed: passed to the first ``env.reset`` of the set (None: leave the env's generator).
-
-    Returns:
-        One record per saccade, each carrying the group's :func:`group_fingerprint`.
-    """
-    if sequence not in SEQUENCES:
-        raise ValueError(f"sequence must be one of {SEQUENCES}, got {sequence!r}")
-    items: Iterable[Saccade] = saccades.saccades if isinstance(saccades, SaccadeSet) else saccades
-    items = list(items)
-    if set_name is None:
-        set_name = saccades.name if isinstance(saccades, SaccadeSet) else ""
-    name = policy_name or getattr(policy, "name", type(policy).__name__)
-    # taken before the first episode, while the policy is as it was built
-    fingerprint = group_fingerprint(env, policy, items, sequence, seed, policy_name=name,
-                                    set_name=set_name)
-    out: list[SaccadeRecord] = []
-    bar = tqdm(items, desc=f"{name} {set_name}/{sequence}", disable=not progress, leave=False,
-               unit="sacc")
-    for i, s in enumerate(bar):
-        if sequence == "zero":
-            start = "zero"
-        elif sequence == "continuous":
-            # a policy may ask for the paper's NARX chaining (state and command carried over)
-            start = s.start if i == 0 else getattr(policy, "continuous_start", "continuous")
-        else:
-            start = s.start
-        kw = dict(policy_name=name, set_name=set_name, sequence=sequence, index=i,
-                  label=s.label, seed=seed if i == 0 else None, check_reward=check_reward)
-        # a continuous sequence whose last saccade ended where no start is valid (outside the
-        # oculomotor range: a floor baseline can throw the eye anywhere) restarts from primary
-        why = env.unwrapped.carried_start_problem(start) \
-            if sequence == "continuous" and i > 0 and isinstance(start, str) else None
-        rec = run_saccade(env, policy, s.goal_azel, "zero" if why else start, **kw)
-        if why:
-            rec.info["restarted_from_primary"] = why
-        rec.fingerprint = fingerprint
-        out.append(rec)
-    return out
-
-
-# --- fingerprints -----------------------------------------------------------------------------
-
-FINGERPRINT_FORMAT = 1
-"""Version of the :func:`group_fingerprint` layout (a record of another format is not reused)."""
-
-_COST_KWARGS = ("cost", "lambda_accuracy", "lambda_duration", "lambda_energy", "beta",
-                "omega_scale")
-"""Env arguments that only set the cost: the fingerprint keeps the resulting cost parameters
-instead, so that ``cost:"paper-linear"`` and the same weights given one by one agree."""
-
-_NOT_RESULTS = ("render_mode",)
-"""Env arguments that cannot change a result."""
-
-
-def _digest(obj) -> str:
-    """Short SHA-256 of a JSON-able object (keys sorted) or of bytes."""
-    blob = obj if isinstance(obj, bytes) else json.dumps(to_jsonable(obj, max_size=10**9),
-                                                          sort_keys=True).encode()
-    return hashlib.sha256(blob).hexdigest()[:16]
-
-
-def _canonical(obj):
-    """JSON round trip, so that a fingerprint compares equal to the one read from a file."""
-    return json.loads(json.dumps(to_jsonable(obj, max_size=10**9), sort_keys=True))
-
-
-def env_settings(env) -> dict:
-    """Every constructor argument of the env that can change a result, defaults included.
-
-    Read from the arguments the env was built with (``EzPickle``, else ``env.spec.kwargs``) and
-    bound to its signature, so a new keyword of :class:`eye_gym.envs.BioEyeEnv` is covered
-    without a change here. The plant parameters and cost arguments are left out: the plant
-    digest and the cost parameters in :func:`group_fingerprint` stand for them.
-    """
-    base = getattr(env, "unwrapped", env)
-    args = getattr(base, "_ezpickle_args", None)
-    kwargs = getattr(base, "_ezpickle_kwargs", None)
-    if args is None and kwargs is None:
-        spec = getattr(env, "spec", None)
-        args, kwargs = (), dict(getattr(spec, "kwargs", None) or {})
-    try:
-        bound = inspect.signature(type(base)).bind_partial(*(args or ()), **(kwargs or {}))
-        bound.apply_defaults()
-        values = dict(bound.arguments)
-    except (TypeError, ValueError):  # not introspectable: what was given
-        values = dict(kwargs or {})
-    skip = set(_COST_KWARGS) | set(_NOT_RESULTS) | {"plant_params"}
-    return {k: v for k, v in values.items() if k not in skip}
-
-
-def policy_fingerprint(policy, name: str | None = None) -> dict:
-    """Name and version of a policy.
-
-    ``package_version`` is ``eye_gym.__version__``; ``version`` the policy's own ``version``
-    attribute (None where it has none); ``settings`` its public scalar attributes (e.g.
-    ``n_durations`` of linear-qp, ``deterministic`` of an RL agent). A trained agent (an object
-    with ``model.policy.state_dict()``, i.e. Stable-Baselines3) adds ``model_digest``, a hash of
-    its network weights and observation-normalisation statistics, and ``metadata_digest``, a
-    hash of its training metadata, so a retrained agent with the same name is told apart.
-    """
-    from eye_gym import __version__
-
-    settings = {}
-    for k, v in sorted(vars(policy).items()) if hasattr(policy, "__dict__") else ():
-        if k.startswith("_") or k == "name":
-            continue
-        if isinstance(v, (bool, int, float, str, type(None))) or (
-                isinstance(v, tuple) and all(isinstance(x, (bool, int, float, str)) for x in v)):
-            settings[k] = v
-        elif isinstance(v, CostParams):  # e.g. planning weights other than the env's
-            settings[k] = v.to_dict()
-        elif isinstance(v, PlantParams):
-            settings[k] = v.digest()
-    fp = {"name": name or getattr(policy, "name", type(policy).__name__),
-          "class": f"{type(policy).__module__}.{type(policy).__qualname__}",
-          "package_version": __version__, "version": getattr(policy, "version", None),
-          "settings": settings}
-    model = getattr(policy, "model", None)
-    state_dict = getattr(getattr(model, "policy", None), "state_dict", None)
-    if callable(state_dict):
-        h = hashlib.sha256()
-        for k, t in state_dict().items():
-            h.update(k.encode())
-            h.update(np.ascontiguousarray(t.detach().cpu().numpy()).tobytes())
-        for attr in ("_mean", "_std"):  # VecNormalize statistics, if any
-            a = getattr(policy, attr, None)
-            if a is not None:
-                h.update(np.ascontiguousarray(a, np.float64).tobytes())
-        fp["model_digest"] = h.hexdigest()[:16]
-    metadata = getattr(policy, "metadata", None)
-    if isinstance(metadata, dict):
-        fp["metadata_digest"] = _digest(metadata)
-    return fp
-
-
-def saccades_fingerprint(saccades: SaccadeSet | Sequence[Saccade], sequence: str,
-                         seed: int | None, set_name: str | None = None) -> dict:
-    """Name, size and content (goals, starts, labels) of a saccade list and how it is run."""
-    items = list(saccades.saccades if isinstance(saccades, SaccadeSet) else saccades)
-    if set_name is None:
-        set_name = saccades.name if isinstance(saccades, SaccadeSet) else ""
-    return {"set": set_name, "sequence": sequence, "seed": seed, "n": len(items),
-            "content_digest": _digest([s.to_dict() for s in items])}
-
-
-def group_fingerprint(env, policy, saccades: SaccadeSet | Sequence[Saccade], sequence: str,
-                      seed: int | None = 0, *, policy_name: str | None = None,
-                      set_name: str | None = None) -> dict:
-    """What determines the records of one (policy, set, sequence) group.
-
-    Returns:
-        A JSON-safe dict: ``format``, ``policy`` (:func:`policy_fingerprint`), ``cost`` (the
-        env's :class:`eye_gym.cost.CostParams` fields), ``env`` (:func:`env_settings`),
-        ``plant_digest`` (:meth:`eye_gym.params.PlantParams.digest`) and ``saccades``
-        (:func:`saccades_fingerprint`). Two runs with equal fingerprints give equal records.
-    """
-    base = getattr(env, "unwrapped", env)
-    plant = getattr(base, "plant", None)
-    cost = getattr(base, "cost", None)
-    return _canonical({
-        "format": FINGERPRINT_FORMAT,
-        "policy": policy_fingerprint(policy, policy_name),
-        "cost": cost.to_dict() if hasattr(cost, "to_dict") else None,
-        "env": env_settings(env),
-        "plant_digest": plant.params.digest() if plant is not None else None,
-        "saccades": saccades_fingerprint(saccades, sequence, seed, set_name),
-    })
-
-
-def fingerprint_differences(stored: dict, expected: dict, prefix: str = "") -> list[str]:
-    """Fields that differ between two fingerprints, as ``"path: stored value != expected"``
-    lines (dotted paths, e.g. ``"cost.lambda_energy: 0.67 != 1.0"``); empty when equal."""
-    out = []
-    for k in sorted(set(stored) | set(expected), key=str):
-        path = f"{prefix}{k}"
-        a, b = stored.get(k, "<missing>"), expected.get(k, "<missing>")
-        if isinstance(a, dict) and isinstance(b, dict):
-            out += fingerprint_differences(a, b, path + ".")
-        elif a != b:
-            out.append(f"{path}: {a!r} != {b!r}")
-    return out
-
-
-# --- files ------------------------------------------------------------------------------------
-
-class RecordFileError(ValueError):
-    """A record file that cannot be read back (truncated, not JSON, not records)."""
-
-
-def current_umask() -> int:
-    """The process's file-mode creation mask (read by setting and restoring it)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def atomic_write(path: str | Path, data: bytes | str) -> Path:
-    """Write ``data`` to ``path`` so that readers see the old file or the whole new one, never
-    a part: a temporary file in the same folder (so the rename stays on one file system),
-    flushed to disk, then ``os.replace``. Folders are created."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    blob = data.encode() if isinstance(data, str) else data
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(blob)
-            f.flush()
-            os.fsync(f.fileno())
-        # mkstemp creates 0600; the result gets the mode a plain open() would have given it
-        os.chmod(tmp, 0o666 & ~current_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def write_json(path: str | Path, obj) -> Path:
-    """``obj`` as indented JSON (numpy converted, NaN allowed), written atomically."""
-    return atomic_write(path, json.dumps(to_jsonable(obj, max_size=10**9), indent=1,
-                                         allow_nan=True))
-
-
-def write_csv(path: str | Path, rows: Sequence[dict]) -> Path:
-    """Rows of dicts as CSV (columns: every key, in order of first appearance), atomically."""
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    buf = io.StringIO(newline="")
-    w = csv.DictWriter(buf, fieldnames=keys)
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: r.get(k, "") for k in keys})
-    return atomic_write(path, buf.getvalue())
-
-
-def save_records(path: str | Path, records: Sequence[SaccadeRecord]) -> Path:
-    """A group's records as one JSON list (full arrays), written atomically."""
-    return write_json(path, [r.to_dict() for r in records])
-
-
-def load_records(path: str | Path) -> list[SaccadeRecord]:
-    """Records written by :func:`save_records`.
-
-    Raises:
-        FileNotFoundError: no such file.
-        RecordFileError: the file is truncated, not JSON, or not a list of records; the message
-            names the file.
-    """
-    path = Path(path)
-    text = path.read_text()
-    try:
-        rows = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise RecordFileError(
-            f"{path} is not a complete record file ({len(text)} bytes; JSON error at char "
-            f"{e.pos}: {e.msg}); delete it to run the group again") from e
-    if not isinstance(rows, list):
-        raise RecordFileError(f"{path} holds a {type(rows).__name__}, not a list of records")
-    try:
-        return [SaccadeRecord.from_dict(r) for r in rows]
-    except (TypeError, KeyError, ValueError) as e:
-        raise RecordFileError(f"{path} does not hold saccade records: {e}") from e
-
-
-# --- groups -----------------------------------------------------------------------------------
-
-@dataclass(frozen=True)
-class GroupTask:
-    """One (policy, set, sequence) group, described by picklable factories so that it can run
-    in a worker process (``concurrent.futures.ProcessPoolExecutor``).
-
-    Attributes:
-        make_env: builds a fresh env, e.g. ``functools.partial(gym.make, "BioEye-v0", ...)``.
-        make_policy: builds a fresh policy, e.g. ``functools.partial(registry.make_policy,
-            "linear-qp")``.
-        policy_name: name written into the records.
-        saccades: the set (or list) to play.
-        sequence: ``"zero"``, ``"continuous"`` or ``"given"``.
-        seed: seed of the group's first ``env.reset`` (:func:`run_set`).
-    """
-
-    make_env: Callable
-    make_policy: Callable
-    policy_name: str
-    saccades: SaccadeSet | tuple[Saccade, ...]
-    sequence: str
-    seed: int | None = 0
-
-
-def run_group(task: GroupTask, progress: bool = False) -> list[SaccadeRecord]:
-    """Play one group with a fresh env and a fresh policy (:func:`run_set`).
-
-    Nothing is shared with any other group, so the records are the same whether the groups run
-    one after another or in parallel processes, and in any order.
-    """
-    env = task.make_env()
-    try:
-        policy = task.make_policy()
-        return run_set(env, policy, task.saccades, task.sequence, progress,
-                       policy_name=task.policy_name, seed=task.seed)
-    finally:
-        env.close()
-
-
-def run_group_timed(task: GroupTask, progress: bool = False) -> tuple[list[SaccadeRecord], float]:
-    """(records, wall seconds) of :func:`run_group`."""
-    records, seconds = timed_call(run_group, task, progress)
-    return records, seconds
-
-
-def timed_call(fn: Callable, *args, **kwargs) -> tuple[object, float]:
-    """(``fn(*args, **kwargs)``, wall seconds): a picklable wrapper for worker processes."""
-    t0 = time.perf_counter()
-    out = fn(*args, **kwargs)
-    return out, time.perf_counter() - t0
+    ours = play(lambda: pol, name)
+    ref: dict[tuple[str, str], list] = {}
+    if ref_name is not None and isinstance(reference, str) and reference in registry.POLICIES:
+        ref = play(partial(registry.make_policy, ref_name, seed=seed), ref_name)
+    elif isinstance(reference, (str, Path)):
+        folder = Path(reference)
+        if not (folder / "records").is_dir():
+            raise ValueError(f"reference: {str(reference)!r} is neither a policy (known: "
+                             f"{', '.join(registry.POLICIES)}) nor an evaluate.py output folder "
+                             "(no records/ folder in it)")
+        for key in ours:
+            path = folder / "records" / f"{ref_name}_{key[0]}_{key[1]}.json"
+            if not path.is_file():
+                raise ValueError(f"reference: {folder} has no {ref_name} records of "
+                                 f"{key[0]}/{key[1]} ({path} does not exist)")
+            ref[key] = load_records(path)
+    elif ref_name is not None:
+        for r in ref_records:
+            ref.setdefault((r.set_name, r.sequence), []).append(r)
+        missing = [f"{s}/{q}" for s, q in ours if (s, q) not in ref]
+        if missing:
+            raise ValueError(f"reference: the records hold no group {', '.join(missing)} "
+                             f"(they hold {', '.join(f'{s}/{q}' for s, q in ref)})")
+    for key in ref:
+        if key in ours:
+            _check_same_task(ours[key], ref[key], f"{key[0]}/{key[1]}",
+                             str(reference) if isinstance(reference, (str, Path))
+                             else "the reference")
+    records = [r for key in ours for r in ours[key]]
+    ref_list = [r for key in ours for r in ref.get(key, [])]
+    analyses = {name: analyse_records(records)}
+    if ref_name is not None:
+        analyses[ref_name] = analyse_records(ref_list)
+    gaps = optimality_gaps(analyses, reference=ref_name) if ref_name is not None else []
+    return Score(name, ref_name, records, ref_list, analyses, gaps)

@@ -22,9 +22,10 @@ from stable_baselines3 import PPO, SAC  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
 import eye_gym  # noqa: E402,F401
-import train  # noqa: E402
 from eye_gym.agents.rl import (  # noqa: E402
+    LOWPASS,
     SHIPPED_DIR,
+    ActionMap,
     FixedGoalWrapper,
     GoalCycleWrapper,
     LowPassAction,
@@ -35,6 +36,8 @@ from eye_gym.agents.rl import (  # noqa: E402
     map_action,
     paper_goals,
 )
+from eye_gym.agents.rl.artifacts import latest_checkpoint, model_algo  # noqa: E402
+from eye_gym.cli import train  # noqa: E402
 from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
 from eye_gym.evaluation import run_saccade, run_set  # noqa: E402
 from eye_gym.saccade_sets import paper_set  # noqa: E402
@@ -241,7 +244,7 @@ TINY_PPO = ["-params", "n_steps:128", "batch_size:64", "n_epochs:1",
             "policy_kwargs:dict(net_arch=[16, 16])"]
 
 
-def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
+def test_train_cli_zoo_layout_and_resume(tmp_path: Path, capsys):
     # ppo.yml trains on the batched VecEnv (its Monitor CSV: batched.monitor.csv)
     run = _cli(tmp_path, "ppo", "-n", "512", "-tb", str(tmp_path / "tb"), *TINY_PPO,
                "--env-kwargs", "beta:0.005")
@@ -257,7 +260,7 @@ def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
     assert "-n 512" in meta["command"]
     # the resolved task conditions: the loaded agent plays an env with its cost, and refuses
     # the default one (another beta)
-    from eye_gym.agents.conditions import ConditionMismatch
+    from eye_gym.agents.rl.conditions import ConditionMismatch
 
     assert meta["task_conditions"] == {"control_dt_ms": 3.0, "integrator": "rk4",
                                        "pretension_theta": 2.0, "u_max": 4.0,
@@ -276,19 +279,21 @@ def test_train_cli_zoo_layout_and_resume(tmp_path: Path):
     final = VecNormalize.load(str(run / "BioEye-v0" / "vecnormalize.pkl"),
                               DummyVecEnv([lambda: BioEyeEnv()]))
     assert not np.allclose(own.obs_rms.mean, final.obs_rms.mean)
+    capsys.readouterr()
     run2 = _cli(tmp_path, "ppo", "-i", str(ckpt), "-n", "256", *TINY_PPO[:4])
     assert run2 == tmp_path / "ppo" / "BioEye-v0_2"
-    em = train._manager_class().last
-    assert em._own("vecnormalize") == run / "rl_model_vecnormalize_200_steps.pkl"
+    assert ("Loading the trained agent's VecNormalize stats "
+            f"{run / 'rl_model_vecnormalize_200_steps.pkl'}") in capsys.readouterr().out
     # a run folder as -i resolves to its latest complete checkpoint
     (run / "rl_model_vecnormalize_400_steps.pkl").unlink()
-    assert train.latest_checkpoint(run).name == "rl_model_200_steps.zip"
+    assert latest_checkpoint(run).name == "rl_model_200_steps.zip"
 
 
 def test_runs_started_together_get_their_own_folders(tmp_path: Path):
     # the zoo picks <env>_<N> when its manager is built and creates the folder only when the
     # run starts: two runs started in the same second into one -f shared BioEye-v0_3 (logs/vf)
-    manager = train._manager_class()
+    from eye_gym.agents.rl.zoo import BioEyeExperimentManager as manager
+
     conf = str(train.HYPERPARAMS_DIR / "ppo.yml")
     (tmp_path / "ppo" / "BioEye-v0_4").mkdir(parents=True)  # an earlier run
     a, b = (manager(argparse.Namespace(), "ppo", "BioEye-v0", str(tmp_path), config=conf,
@@ -304,8 +309,8 @@ def test_batched_vec_env_equals_dummy_vec_env():
     actions (the zoo's route: the batched factory reads the wrappers off the DummyVecEnv)."""
     from stable_baselines3.common.monitor import Monitor
 
-    from eye_gym.agents.vec_env import BioEyeBatchedVecEnv
-    from eye_gym.agents.vec_env import batched as to_batched
+    from eye_gym.agents.rl.vec_env import BioEyeBatchedVecEnv
+    from eye_gym.agents.rl.vec_env import batched as to_batched
 
     n = 5
     for kw, shaped, alpha in (({}, False, None), ({"start_mode": "random"}, True, None),
@@ -317,9 +322,10 @@ def test_batched_vec_env_equals_dummy_vec_env():
 
         dummy = DummyVecEnv([make] * n)
         tmpl = PotentialShaping(gym.make("BioEye-v0", **kw), gamma=0.99) if shaped else None
-        batched = BioEyeBatchedVecEnv(n, kw, shaping=tmpl, lowpass_alpha=alpha)
+        amap = None if alpha is None else ActionMap(LOWPASS, alpha)
+        batched = BioEyeBatchedVecEnv(n, kw, shaping=tmpl, action_map=amap)
         if alpha is not None:
-            assert to_batched(DummyVecEnv([make] * n)).lowpass_alpha == alpha
+            assert to_batched(DummyVecEnv([make] * n)).action_map == amap
         dummy.seed(11)
         batched.seed(11)
         assert np.array_equal(dummy.reset(), batched.reset())
@@ -384,13 +390,22 @@ def _run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess
 
 
 @pytest.mark.parametrize("extra, message", [
-    (["--env-kwargs", "badkey"], "expected key:value"),
-    (["--env-kwargs", "foo:1"], "unknown env argument 'foo'"),
+    # one rule with evaluate.py's (eye_gym.cli.args.parse_kwargs)
+    (["--env-kwargs", "badkey"], "argument --env-kwargs: expected KEY:VALUE, got 'badkey'"),
+    (["--env-kwargs", "foo:1"], "argument --env-kwargs: 'foo' is not a BioEye-v0 keyword "
+                                "argument; allowed: control_dt_ms"),
+    (["--env-kwargs", "render_mode:'human'"], "'render_mode' is not a BioEye-v0 keyword"),
     (["--env-kwargs", "cost:nope"], "must be a Python literal"),
     (["--env-kwargs", "cost:'nope'"], "cost"),
     (["--n-envs", "0"], "--n-envs: must be >= 1"),
     (["-n", "-5"], "-n/--n-timesteps: must be > 0"),
     (["-i", "MISSING.zip"], "is not a saved model"),
+    # the ymls name the batched VecEnv, which replaces the zoo's DummyVecEnv (it was a
+    # ValueError traceback from the zoo)
+    (["--vec-env", "subproc"], "argument --vec-env: subproc cannot run the batched VecEnv"),
+    (["--vec-env", "subproc", "-params", "vec_env_wrapper:'eye_gym.agents.vec_env.batched'"],
+     "vec_env_wrapper: eye_gym.agents.vec_env.batched"),
+    (["--unknown-flag"], "unrecognized arguments: --unknown-flag"),
     (["-f", "/dev/null/logs"], "-f/--log-folder: cannot write"),
     (["--env", "Foo-v0"], "--env: 'Foo-v0' is not an env of"),
     (["--env", "Foo-v0"], "(--algo ppo); supported: BioEye-v0, BioEyePlan-v0"),
@@ -490,7 +505,7 @@ def test_train_cli_errors_in_process(tmp_path: Path):
     ppo = tmp_path / "ppo.zip"
     PPO("MlpPolicy", BioEyeEnv(), n_steps=64, device="cpu",
         policy_kwargs=dict(net_arch=[8])).save(ppo)
-    assert train.model_algo(ppo) == "ppo"
+    assert model_algo(ppo) == "ppo"
     with pytest.raises(SystemExit) as e:
         train.main(["--algo", "sac", "-i", str(ppo), "-f", str(tmp_path)])
     assert e.value.code == 2
@@ -534,8 +549,10 @@ def test_ship_agent_round_trip(tmp_path: Path, capsys):
     assert SHIPPED_DIR.name == "agents"
     # -i from a shipped agent continues with its own VecNormalize statistics (the zoo looks
     # only in <dir>/BioEye-v0/ and would silently start from fresh ones)
+    capsys.readouterr()
     run2 = _cli(tmp_path, "ppo", "-i", str(out / "model.zip"), "-n", "256", *TINY_PPO[:4])
-    assert train._manager_class().last._trained_stats() == out / "vecnormalize.pkl"
+    assert ("Loading the trained agent's VecNormalize stats "
+            f"{out / 'vecnormalize.pkl'}") in capsys.readouterr().out
     assert (run2 / "BioEye-v0.zip").is_file()
     # a chain of -i runs ships with its whole history: run3 <- run2 <- run
     run3 = _cli(tmp_path, "ppo", "-i", str(run2 / "BioEye-v0.zip"), "-n", "256", *TINY_PPO[:4])
@@ -573,6 +590,102 @@ def test_train_narx_subcommand(monkeypatch):
     monkeypatch.delattr(eye_gym.models, "narx_train", raising=False)
     with pytest.raises(SystemExit, match="narx_train is not available"):
         train.main(["narx"])
+
+
+def test_train_subproc_without_the_batched_wrapper(tmp_path: Path):
+    """--vec-env subproc with the yml's batched wrapper is one line (test above); without it the
+    zoo's SubprocVecEnv trains, and the run has its metadata.json (the run callback could not
+    find the folder from a SubprocVecEnv's Monitor files)."""
+    run = train.main(["--algo", "ppo", "-f", str(tmp_path), "--vec-env", "subproc",
+                      "--n-envs", "2", "-n", "256", "--seed", "0", "--eval-freq", "-1",
+                      "--verbose", "0", *TINY_PPO[:4], "vec_env_wrapper:None"])
+    meta = json.loads((run / "metadata.json").read_text())
+    assert meta["vec_env"] == "SubprocVecEnv" and meta["num_timesteps"] == 256
+    assert (run / "BioEye-v0.zip").is_file()
+
+
+def test_train_dash_i_needs_a_zip_name(tmp_path: Path, capsys):
+    """The zoo continues only from a name ending in .zip (else it trains from scratch,
+    silently, or fails its assert): a model saved under another name is one line."""
+    import shutil
+
+    model = tmp_path / "model.bin"
+    shutil.copyfile(SHIPPED_DIR / "ppo" / "model.zip", model)
+    with pytest.raises(SystemExit) as e:
+        train.main(["--algo", "ppo", "-f", str(tmp_path), "-n", "64", "-i", str(model)])
+    assert e.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        f"train.py: error: argument -i/--trained-agent: {model} is not a saved model (.zip)")
+
+
+def test_dash_i_checkpoint_needs_its_own_statistics(tmp_path: Path, capsys):
+    """-i of a checkpoint uses that checkpoint's statistics only (the loader's rule,
+    artifacts.vecnormalize_for): the run's final ones, of another step, used to be taken when
+    its own were missing."""
+    import shutil
+
+    run = tmp_path / "old"
+    (run / "BioEye-v0").mkdir(parents=True)
+    shutil.copyfile(SHIPPED_DIR / "ppo" / "model.zip", run / "rl_model_100_steps.zip")
+    shutil.copyfile(SHIPPED_DIR / "ppo" / "vecnormalize.pkl", run / "BioEye-v0" /
+                    "vecnormalize.pkl")
+    with pytest.raises(SystemExit) as e:
+        train.main(["--algo", "ppo", "-f", str(tmp_path / "logs"), "-n", "64", "-i",
+                    str(run / "rl_model_100_steps.zip")])
+    assert e.value.code == 2
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert last.startswith("train.py: error: argument -i/--trained-agent: no VecNormalize "
+                           f"statistics found for {run / 'rl_model_100_steps.zip'} (expected "
+                           f"{run / 'rl_model_vecnormalize_100_steps.pkl'}; a checkpoint "
+                           "continues with its own statistics only"), last
+    assert not list((tmp_path / "logs" / "ppo").glob("BioEye-v0_*"))  # no stub run folder
+
+
+def test_train_narx_outputs_are_checked_first(tmp_path: Path, capsys):
+    """``train.py narx`` writes its weights, data and figures after minutes of training: an
+    output through a symlink to nowhere is one line before any work (it was a FileExistsError
+    traceback from save_narx at the end)."""
+    (tmp_path / "dangling").symlink_to("nowhere")
+    for flag in ("--out", "--data", "--figures"):
+        with pytest.raises(SystemExit) as e:
+            train.main(["narx", flag, str(tmp_path / "dangling" / "x.npz")])
+        assert e.value.code == 2
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        assert f"error: argument {flag}: {tmp_path / 'dangling'} is a symlink to " \
+               f"{tmp_path / 'nowhere'}, which does not exist" in last, last
+    assert not (tmp_path / "nowhere").exists()
+
+
+def test_train_flags_are_the_zoos(tmp_path: Path):
+    """train.py's parser (its own, since the zoo's train() builds its manager by a module
+    global) has every flag of the installed rl_zoo3.train with the zoo's defaults, except
+    the documented ones: --algo's choices, --env, -n and -conf, --vec-env batched, and the
+    env kwargs (literals, parsed by eye_gym.cli.args.parse_kwargs)."""
+    import ast
+    import inspect
+
+    import rl_zoo3.train as zoo_train
+
+    ours = {a.dest: a for a in train.build_parser()._actions}
+    tree = ast.parse(inspect.getsource(zoo_train))
+    n = 0
+    for call in ast.walk(tree):
+        if not (isinstance(call, ast.Call) and getattr(call.func, "attr", "") == "add_argument"
+                and getattr(call.func.value, "id", "") == "parser"):
+            continue
+        flags = [a.value for a in call.args]
+        kw = {k.arg: k.value for k in call.keywords}
+        dest = flags[-1].lstrip("-").replace("-", "_")
+        assert dest in ours, flags
+        assert set(flags) <= set(ours[dest].option_strings), (flags, ours[dest].option_strings)
+        n += 1
+        if dest in ("algo", "env", "n_timesteps", "conf_file", "vec_env", "env_kwargs",
+                    "eval_env_kwargs"):
+            continue
+        default = ast.literal_eval(kw["default"]) if "default" in kw else None
+        assert ours[dest].default == default, (dest, ours[dest].default, default)
+    assert n == 43  # measured: the zoo 2.9's train flags
+    assert set(ours["vec_env"].choices) == {"dummy", "subproc", "batched"}
 
 
 def test_artefact_errors(tmp_path: Path):
@@ -636,7 +749,7 @@ def test_eval_keeps_the_training_action_map(tmp_path: Path):
     ev = np.load(run / "evaluations.npz")
     best = ev["results"].mean(axis=1)[list(ev["timesteps"]).index(meta["best"]["num_timesteps"])]
     pol = load_policy("ppo", run, which="best")
-    assert pol.lowpass_alpha == 0.5
+    assert pol.action_map == ActionMap(LOWPASS, 0.5)
     J = float(np.mean([r.J for r in run_set(BioEyeEnv(), pol, paper_set(), progress=False)]))
     assert -best == pytest.approx(J, abs=1e-5), (best, J)  # Monitor rounds returns to 1e-6
 
@@ -721,7 +834,7 @@ def test_conditions_table_classifies_every_env_argument():
     exactly its condition in the env's reading, and an evaluation argument changes none."""
     import inspect
 
-    from eye_gym.agents import conditions as C
+    from eye_gym.agents.rl import conditions as C
     from eye_gym.envs.plan import BioEyePlanEnv
     from eye_gym.params import DEFAULT_PARAMS
 
@@ -762,8 +875,8 @@ def test_rl_agents_refuse_other_task_conditions(name: str):
     override; the registry's torch-free pre-check says the same. Allowed, it plays and every
     record names what was overridden. (Before: the shipped PPO at u_max 3 played silently
     with 0.96 deg of gaze error; ppo-plan at pretension_theta 1.5 with 1.45 deg.)"""
-    from eye_gym.agents.conditions import ConditionMismatch
     from eye_gym.agents.registry import check_env_conditions, make_policy
+    from eye_gym.agents.rl.conditions import ConditionMismatch
     from eye_gym.noise import HUMAN_MOTOR_NOISE
 
     own = {"motor_noise": "human"} if name == "ppo-noise" else {}
@@ -796,7 +909,7 @@ def test_rl_agents_refuse_other_task_conditions(name: str):
 
 def test_cost_and_plant_are_conditions_too():
     """The cost field by field and the plant digest, at every reset (a user-built env)."""
-    from eye_gym.agents.conditions import ConditionMismatch
+    from eye_gym.agents.rl.conditions import ConditionMismatch
     from eye_gym.params import DEFAULT_PARAMS
 
     pol = load_policy("ppo")
@@ -827,11 +940,11 @@ def test_agent_without_metadata_is_refused(tmp_path: Path):
                                          "map.*allow_missing_metadata=True"):
         load_policy("ppo", bare)
     pol = load_policy("ppo", bare, allow_missing_metadata=True)
-    assert pol.lowpass_alpha is None and load_policy("ppo").lowpass_alpha == 0.25
+    assert pol.action_map is None and load_policy("ppo").action_map == ActionMap(LOWPASS, 0.25)
     rec = run_saccade(BioEyeEnv(u_max=3.0), pol, GOAL)  # nothing can be checked
     assert set(rec.plan_info["training_mismatch"]) == {"metadata"}
     with pytest.raises(ValueError, match="plan agent cannot be loaded without"):
-        from eye_gym.agents.plan_rl import load_plan_policy
+        from eye_gym.agents.rl.plan import load_plan_policy
 
         load_plan_policy(allow_missing_metadata=True)
     run = tmp_path / "run"
@@ -875,3 +988,85 @@ def test_noise_study_runs_agents_at_other_noise_explicitly():
     assert rows[0]["training_mismatch"] == "motor_noise: trained 0.0, env 0.39"
     rows, _, _ = N.run_controller("linear-qp", 0.39, 2, saccades=paper_set().saccades[:1])
     assert rows[0]["training_mismatch"] == ""
+
+
+# --- the action-map table (issue 19): every reader of an action map reads ACTION_MAPS --------
+
+def test_action_map_table_is_what_every_reader_uses(tmp_path: Path):
+    """For each map of ACTION_MAPS: its dotted path (the ymls' env_wrapper) is its wrapper;
+    the batched VecEnv finds it on the zoo's sub-envs; the metadata record reads back as the
+    same map; and SB3Policy acts through it exactly as the wrapper does."""
+    import importlib
+
+    from stable_baselines3.common.monitor import Monitor
+
+    from eye_gym.agents.rl import ACTION_MAPS, action_maps
+    from eye_gym.agents.rl.vec_env import batched as to_batched
+
+    assert {k.name for k in ACTION_MAPS} == {"delta", "lowpass"}
+    assert len({k.metadata_key for k in ACTION_MAPS}) == len(ACTION_MAPS)
+    model = PPO("MlpPolicy", BioEyeEnv(), n_steps=64, device="cpu", seed=0,
+                policy_kwargs=dict(net_arch=[8]))
+    obs = np.stack([BioEyeEnv().reset(seed=s)[0] for s in range(4)])
+    for kind, value in zip(ACTION_MAPS, (0.7, 0.25), strict=True):
+        amap = ActionMap(kind, value)
+        module, _, name = kind.path.rpartition(".")
+        assert getattr(importlib.import_module(module), name) is kind.wrapper
+        record = action_maps.metadata_of(amap)
+        assert record[kind.metadata_key] == value and \
+            sum(v is not None for v in record.values()) == 1
+        assert action_maps.from_metadata(json.loads(json.dumps(record))) == amap
+        venv = DummyVecEnv([lambda m=amap: m.wrap(Monitor(gym.make("BioEye-v0")))] * 2)
+        assert to_batched(venv).action_map == amap
+        pol = SB3Policy(model, "t", metadata={"algo": "ppo", **record})
+        assert pol.action_map == amap
+        for o in obs:
+            raw = model.predict(o, deterministic=True)[0]
+            want = kind.apply(o[action_maps.PREV_ACTION_SLICE], raw, value)
+            assert np.array_equal(pol.act(o), want)
+    with pytest.raises(ValueError, match="metadata records both delta_action_scale and "
+                                         "lowpass_alpha; a run trains with one action map"):
+        action_maps.from_metadata({"delta_action_scale": 1.0, "lowpass_alpha": 0.5})
+    with pytest.raises(ValueError, match="alpha must be in"):
+        action_maps.from_metadata({"lowpass_alpha": 2.0})
+
+
+def test_dotted_paths_outside_the_code_resolve():
+    """Every ``eye_gym.agents...`` path the hyperparameter files, the docs and the shipped
+    metadata name (env_wrapper, vec_env_wrapper, callback, functions in commands) imports,
+    the old paths of zoo run folders' config.yml included."""
+    import importlib
+    import re
+
+    texts = [p.read_text() for p in (*(ROOT / "hyperparams").glob("*.yml"),
+                                      *(ROOT / "docs").glob("*.md"), ROOT / "README.md",
+                                      *SHIPPED_DIR.glob("*/metadata.json"))]
+    texts.append("eye_gym.agents.vec_env.batched eye_gym.agents.callbacks.BioEyeRunCallback "
+                 "eye_gym.agents.rl.LowPassAction eye_gym.agents.rl.PotentialShaping")
+    paths = {m for t in texts for m in re.findall(r"eye_gym\.agents(?:\.\w+)+", t)}
+    assert len(paths) > 15  # measured 21
+    for path in sorted(paths):
+        try:
+            importlib.import_module(path)
+            continue
+        except ModuleNotFoundError:
+            pass
+        module, _, name = path.rpartition(".")
+        obj = importlib.import_module(module)
+        assert hasattr(obj, name), path
+
+
+def test_batched_refuses_wrappers_it_cannot_reproduce():
+    """The batched VecEnv reproduces the Monitor, the shaping and the action maps; any other
+    wrapper of the zoo's sub-envs used to be dropped silently (the guard meant to catch ours
+    tested ``__module__.startswith("agents.")``, which never matches eye_gym.agents)."""
+    from gymnasium.wrappers import ClipAction
+    from stable_baselines3.common.monitor import Monitor
+
+    from eye_gym.agents.rl.vec_env import batched as to_batched
+
+    for wrap, name in ((GoalCycleWrapper, "eye_gym.agents.rl.wrappers.GoalCycleWrapper"),
+                       (ClipAction, "ClipAction")):
+        venv = DummyVecEnv([lambda wrap=wrap: wrap(Monitor(gym.make("BioEye-v0")))] * 2)
+        with pytest.raises(ValueError, match=f"cannot reproduce the wrapper .*{name}"):
+            to_batched(venv)

@@ -47,7 +47,7 @@ from eye_gym.analysis.listing import PARAMETRISATIONS, POPULATIONS, ListingFit
 from eye_gym.analysis.tables import PAPER, analyse_group
 from eye_gym.cost import CostParams, parse_cost_spec
 from eye_gym.envs import BioEyeEnv
-from eye_gym.evaluation import run_set
+from eye_gym.runner import run_set
 from eye_gym.saccade_sets import oculomotor_set, paper_set
 
 COSTS = ("default", "rotvec-2d", "gaze-2d", "gaze-2d-fixation")
