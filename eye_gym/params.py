@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,6 +26,12 @@ CABLES: tuple[str, ...] = ("IR", "MR", "SR", "LR", "IO", "SO")
 
 CABLE_PATHS: tuple[str, ...] = ("straight", "wrapped")
 """The values of :attr:`PlantParams.cable_path`."""
+
+PRIMARY_PATH_LENGTH: dict[str, Callable[[PlantParams], np.ndarray]] = {}
+"""``cable_path`` -> the (6,) path lengths E -> H (m) at primary position (R = I), for the
+paths that are not straight: registered by :mod:`eye_gym.plant.kernels`, which owns the path
+geometry (one source for it, and no import of the plant from its parameters; ``import eye_gym``
+loads the kernels)."""
 
 ANTAGONIST_PAIRS: tuple[tuple[int, int], ...] = ((1, 3), (0, 2), (4, 5))
 """Index pairs (MR-LR, IR-SR, IO-SO) of agonist-antagonist cables."""
@@ -176,9 +183,7 @@ class PlantParams:
             return np.linalg.norm(self.head_points - self.eye_points, axis=1) + self.extra_length
         cached = self.__dict__.get("_wrapped_rest")
         if cached is None:  # once per object (the parameters are immutable)
-            from eye_gym.plant.kernels import primary_path_length
-
-            cached = primary_path_length(self) + self.extra_length
+            cached = PRIMARY_PATH_LENGTH[self.cable_path](self) + self.extra_length
             cached.setflags(write=False)
             object.__setattr__(self, "_wrapped_rest", cached)
         return cached.copy()

@@ -278,7 +278,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--sequences", nargs="+", default=["zero"], choices=list(SEQUENCES),
                     help="sequences (default: %(default)s)")
     ap.add_argument("--rl-path", default=None, metavar="DIR",
-                    help="a training run folder (train.py -f LOGS: LOGS/ppo/BioEye-v0_N) that "
+                    help="a training run folder (train.py -f LOGS: LOGS/ppo/<env id>_N) that "
                          "the RL policies in --runs load (its best model) instead of the shipped "
                          "agent")
     ap.add_argument("--progress", action="store_true", help="print each run's time")

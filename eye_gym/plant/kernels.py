@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from eye_gym._jit import njit
-from eye_gym.params import PlantParams
+from eye_gym.params import PRIMARY_PATH_LENGTH, PlantParams
 
 # offsets into the packed parameter vector
 _I, _IINV, _D, _K, _RS, _DZW, _DZT, _DZON = 0, 3, 6, 9, 10, 11, 12, 13
@@ -87,6 +87,9 @@ def primary_path_length(p: PlantParams) -> np.ndarray:
     path_geometry(P, np.array([1.0, 0.0, 0.0, 0.0]), L, np.empty((3, 6)), np.empty((6, 3)),
                   np.empty(6))
     return L
+
+
+PRIMARY_PATH_LENGTH["wrapped"] = primary_path_length
 
 
 @njit(cache=True, inline="always", fastmath=FASTMATH)
