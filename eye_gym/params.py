@@ -14,8 +14,9 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -200,7 +201,23 @@ class PlantParams:
         return out
 
     @classmethod
-    def from_dict(cls, d: dict) -> PlantParams:
+    def from_dict(cls, d: Mapping[str, Any]) -> PlantParams:
+        """Parameters from a mapping of field names to values (the others take their
+        defaults): ``PlantParams.from_dict({"cable_path": "wrapped"})``, or the output of
+        :meth:`to_dict`.
+
+        Raises:
+            TypeError: not a mapping, or a key that is not a field (naming it and the fields).
+            ValueError: a value the fields' checks reject.
+        """
+        if not isinstance(d, Mapping):
+            raise TypeError(f"PlantParams.from_dict needs a mapping of field names to values, "
+                            f"got {type(d).__name__}")
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = [k for k in d if k not in names]
+        if unknown:
+            raise TypeError(f"PlantParams has no field(s) {unknown}; allowed: "
+                            f"{', '.join(names)}")
         return cls(**d)
 
     def digest(self) -> str:

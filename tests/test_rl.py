@@ -149,12 +149,13 @@ def test_save_load_round_trip(tmp_path: Path):
     np.testing.assert_allclose(np.stack([pol2.act(o) for o in obs]), got, atol=0)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "ppo-bc", "ppo-noise"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "ppo-bc", "ppo-noise", "ppo-wrapped"])
 def test_shipped_agent_regression(algo: str):
     """Each shipped agent's mean J on fixed goals stays within 5 % of the value measured when
     it was shipped (metadata ``regression_J``: PPO 0.8777, SAC 1.4547, ppo-bc 1.6761, ppo-noise
-    0.9652 on 6 goals, noise-free env); the policy is deterministic, so any change of env, cost
-    or loader shows here."""
+    0.9652 on 6 goals, noise-free env; ppo-wrapped 0.8615 on the wrapped-cable plant, its
+    ``env_kwargs``); the policy is deterministic, so any change of env, cost or loader shows
+    here."""
     # ppo-noise was trained under motor_noise="human"; its regression value is noise-free
     noise_free = algo == "ppo-noise"
     pol = load_policy(algo, allow_mismatch="motor_noise" if noise_free else None)
@@ -166,7 +167,8 @@ def test_shipped_agent_regression(algo: str):
     goals = {tuple(g) for g in reg["goals_azel_deg"]}
     sacc = [s for s in paper_set().saccades if tuple(s.goal_azel) in goals]
     assert len(sacc) == len(goals) == 6
-    recs = run_set(BioEyeEnv(), pol, sacc, reg["start"], progress=False)
+    recs = run_set(BioEyeEnv(**reg.get("env_kwargs", {})), pol, sacc, reg["start"],
+                   progress=False)
     J = float(np.mean([r.J for r in recs]))
     assert J == pytest.approx(reg["mean_J"], rel=0.05), (J, reg["mean_J"])
     # under its own conditions nothing is overridden; ppo-noise's records say what was
@@ -868,7 +870,8 @@ def test_conditions_table_classifies_every_env_argument():
     assert C.allowed_conditions(("u_max", "plant")) == ("plant", "u_max")
 
 
-@pytest.mark.parametrize("name", ["ppo", "sac", "ppo-bc", "ppo-noise", "ppo-plan"])
+@pytest.mark.parametrize("name", ["ppo", "sac", "ppo-bc", "ppo-noise", "ppo-plan",
+                                  "ppo-wrapped"])
 def test_rl_agents_refuse_other_task_conditions(name: str):
     """Every trained agent, at the first reset of an env that differs from its training env
     in a task condition, raises a ValueError naming the condition, both values and the
@@ -879,7 +882,8 @@ def test_rl_agents_refuse_other_task_conditions(name: str):
     from eye_gym.agents.rl.conditions import ConditionMismatch
     from eye_gym.noise import HUMAN_MOTOR_NOISE
 
-    own = {"motor_noise": "human"} if name == "ppo-noise" else {}
+    own = {"ppo-noise": {"motor_noise": "human"},
+           "ppo-wrapped": {"plant_params": {"cable_path": "wrapped"}}}.get(name, {})
     pol = make_policy(name)
     # its own conditions and other starts and goals are fine (the env built by hand, wrapped)
     env = LowPassAction(gym.make("BioEye-v0", start_mode="random", oculomotor_range_deg=45.0,
@@ -904,6 +908,13 @@ def test_rl_agents_refuse_other_task_conditions(name: str):
         rec.plan_info["training_mismatch"]
     if name == "ppo-noise":  # noise-free is outside its training conditions too
         with pytest.raises(ConditionMismatch, match=f"motor_noise: trained {HUMAN_MOTOR_NOISE}"):
+            run_saccade(BioEyeEnv(), pol, GOAL)
+    if name == "ppo-wrapped":  # so is the default (straight-cable) plant
+        from eye_gym.params import DEFAULT_PARAMS, PlantParams
+
+        with pytest.raises(ConditionMismatch, match=f"plant: trained "
+                                                    f"'{PlantParams(cable_path='wrapped').digest()}"
+                                                    f"', env '{DEFAULT_PARAMS.digest()}'"):
             run_saccade(BioEyeEnv(), pol, GOAL)
 
 

@@ -49,10 +49,12 @@ from eye_gym import ENV_ID, PLAN_ENV_ID
 from eye_gym.agents.rl.conditions import allowed_conditions, check_values
 from eye_gym.agents.rl.policy import ALGO_NAMES, SB3Policy, algo_class
 
-AGENT_ALGOS: dict[str, str] = {"ppo": "ppo", "sac": "sac", "ppo-bc": "ppo", "ppo-noise": "ppo"}
+AGENT_ALGOS: dict[str, str] = {"ppo": "ppo", "sac": "sac", "ppo-bc": "ppo", "ppo-noise": "ppo",
+                               "ppo-wrapped": "ppo"}
 """Shipped BioEye-v0 agent name -> its SB3 algorithm; the agent lives in
 ``eye_gym/data/agents/<name>`` (``ppo-bc``: PPO initialised by behaviour cloning of linear-qp,
-``train.py bc``, docs/rl_bc.md)."""
+``train.py bc``, docs/rl_bc.md; ``ppo-wrapped``: the shipped PPO fine-tuned on the wrapped-cable
+plant, ``PlantParams(cable_path="wrapped")``, docs/wrapped.md)."""
 SHIPPED_DIR = Path(eye_gym.__file__).resolve().parent / "data" / "agents"
 METADATA_FILE = "metadata.json"
 
@@ -516,20 +518,20 @@ def load_artifacts(algo: str, path: str | Path | None = None, which: str = "best
         raise ValueError(f"could not load a {algo} model from {model_path}: "
                          f"{type(e).__name__}: {e}") from e
     run_kwargs = meta.get("env_kwargs") or {}
-    obs_space, act_space, digest = _reference_spaces(
+    obs_space, act_space, _ = _reference_spaces(
         {k: v for k, v in run_kwargs.items() if k in space_kwargs}, env_id)
-    if plant_params is not None:
-        digest = plant_params.digest()
     if not _same_box(model.observation_space, obs_space):
         raise ValueError(f"{model_path}: observation space {model.observation_space} does not "
                          f"match {env_id}'s {obs_space}")
     if not _same_box(model.action_space, act_space):
         raise ValueError(f"{model_path}: action space {model.action_space} does not match "
                          f"{env_id}'s {act_space}")
-    if meta.get("plant_digest"):  # early, as at every reset (SB3Policy.check_env)
-        where = "plant_params'" if plant_params is not None else "the default plant's"
-        check_values(f"{model_path}", {"plant": meta["plant_digest"]}, {"plant": digest},
-                     allow, where)
+    if meta.get("plant_digest") and plant_params is not None:
+        # early, as at every reset (SB3Policy.check_env), which checks the env's plant when
+        # none is named here: an agent trained on another plant than the default (ppo-wrapped)
+        # loads, and is refused by an env of another plant
+        check_values(f"{model_path}", {"plant": meta["plant_digest"]},
+                     {"plant": plant_params.digest()}, allow, "plant_params'")
     if vn_path is not None and normalized is not False:
         obs_rms, clip_obs, eps = read_obs_rms(vn_path)
         return model, obs_rms, clip_obs, eps, metadata
@@ -550,8 +552,9 @@ def load_policy(algo: str, path: str | Path | None = None, deterministic: bool =
         deterministic: act with the mean action.
         which: for a run folder, "best" (``best_model.zip``), "final" (``BioEye-v0.zip``) or
             "last-checkpoint"; one that the folder lacks is an error naming those it has.
-        plant_params: the :class:`eye_gym.PlantParams` the policy will act on (None: the
-            default plant); its digest is checked against the metadata's at once.
+        plant_params: the :class:`eye_gym.PlantParams` the policy will act on; its digest is
+            checked against the metadata's at once (None: at each ``reset``, against the env's
+            plant, as every task condition).
         allow_mismatch: task conditions (:data:`eye_gym.agents.rl.conditions.CONDITION_NAMES`:
             ``"control_dt_ms"``, ``"integrator"``, ``"plant"``, ``"cost"``,
             ``"pretension_theta"``, ``"u_max"``, ``"motor_noise"``; or ``"all"``) in which the
@@ -566,7 +569,8 @@ def load_policy(algo: str, path: str | Path | None = None, deterministic: bool =
     Raises:
         ValueError: unknown algo, missing/corrupt file, no ``metadata.json`` (unless
             allowed), a model of another algorithm, spaces that differ from BioEye-v0's, or a
-            plant digest that differs from the metadata's (unless ``"plant"`` is allowed).
+            ``plant_params`` whose digest differs from the metadata's (unless ``"plant"`` is
+            allowed).
     """
     name = str(algo).lower()
     algo = AGENT_ALGOS.get(name, name)

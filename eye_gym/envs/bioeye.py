@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -173,7 +174,9 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     | ``control_dt_ms`` | 3 | control period (ms), a whole number of physics steps (``dt`` of |
     |  |  | ``plant_params``, 1 ms by default), <= 1000 ms and <= 1000 steps |
     | ``integrator`` | "rk4" | plant integrator, "rk4" or "reference" |
-    | ``plant_params`` | None | a ``PlantParams`` (None: the authors' simulator); parameters for |
+    | ``plant_params`` | None | a ``PlantParams`` (None: the authors' simulator), or a dict of |
+    |  |  | its fields, the others the defaults (``{"cable_path": "wrapped"}``: the wrapped |
+    |  |  | cables; what a command line's ``--env-kwargs`` can pass); parameters for |
     |  |  | which the integrator is unstable at their ``dt`` (linearised at rest at primary |
     |  |  | with the pretension, :meth:`EyePlant.check_integration_stable`) are a ``ValueError`` |
     | ``cost`` | "default" | ``CostParams``, preset name or dict |
@@ -208,7 +211,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self,
         control_dt_ms: int = 3,
         integrator: str = DEFAULT_INTEGRATOR,
-        plant_params: PlantParams | None = None,
+        plant_params: PlantParams | Mapping[str, Any] | None = None,
         cost: CostParams | str | dict = "default",
         lambda_accuracy: float | None = None,
         lambda_duration: float | None = None,
@@ -234,9 +237,18 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
+        if isinstance(plant_params, Mapping):
+            # a dict of fields (the others the defaults), so that a command line's literal
+            # --env-kwargs "plant_params:{'cable_path': 'wrapped'}" can name a plant
+            try:
+                plant_params = PlantParams.from_dict(plant_params)
+            except TypeError as e:
+                raise TypeError(f"plant_params: {e}") from None
+            except ValueError as e:
+                raise ValueError(f"plant_params: {e}") from None
         if plant_params is not None and not isinstance(plant_params, PlantParams):
-            raise TypeError(f"plant_params must be a PlantParams or None, got "
-                            f"{type(plant_params).__name__}")
+            raise TypeError(f"plant_params must be a PlantParams, a dict of its fields or None, "
+                            f"got {type(plant_params).__name__}")
         rng_deg = real_arg("oculomotor_range_deg", oculomotor_range_deg,
                            f"in (0, {MAX_OCULOMOTOR_RANGE_DEG:g}] deg",
                            lambda v: 0 < v <= MAX_OCULOMOTOR_RANGE_DEG)

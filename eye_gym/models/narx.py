@@ -15,7 +15,10 @@ a few percent of its range, comparable with that of omega.
 
 Weights ship as ``eye_gym/data/narx/narx_default.npz`` (arrays + metadata JSON, with a checksum)
 beside a human-readable ``narx_default.json``; :func:`load_narx` refuses files made for other
-plant parameters, another architecture or that are corrupt, with a ``ValueError``.
+plant parameters, another architecture or that are corrupt, with a ``ValueError``. One file per
+shipped plant (:data:`SHIPPED_WEIGHTS`: the straight cables' ``narx_default``, the wrapped
+cables' ``narx_wrapped``, issue 21); without a path, :func:`load_narx` takes the one trained on
+the plant asked for (:func:`default_weights`, by plant digest).
 """
 
 from __future__ import annotations
@@ -34,6 +37,10 @@ from eye_gym.params import DEFAULT_PARAMS, PlantParams
 FORMAT_VERSION = "narx-weights-1"
 DATA_DIR = Path(__file__).resolve().parent.parent / "data" / "narx"
 DEFAULT_WEIGHTS = DATA_DIR / "narx_default.npz"
+SHIPPED_WEIGHTS: dict[str, Path] = {"straight": DEFAULT_WEIGHTS,
+                                    "wrapped": DATA_DIR / "narx_wrapped.npz"}
+"""``PlantParams.cable_path`` -> the weights shipped for the default plant with that cable path
+(``python train.py narx [--cable-path wrapped]`` writes them; docs/narx.md, docs/wrapped.md)."""
 
 STATE_SIZE = 6
 COMMAND_SIZE = 6
@@ -152,12 +159,34 @@ def save_narx(model: NarxNet, path: str | Path, meta: dict | None = None) -> Pat
     return path
 
 
+def stored_plant_digest(path: str | Path) -> str | None:
+    """The ``plant_digest`` recorded in a weights file (None: unreadable or not recorded)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return json.loads(str(z["meta"])).get("plant_digest")
+    except (zipfile.BadZipFile, OSError, KeyError, json.JSONDecodeError, EOFError, ValueError,
+            AttributeError):
+        return None
+
+
+def default_weights(plant_params: PlantParams | None = None) -> Path:
+    """The shipped weights (:data:`SHIPPED_WEIGHTS`) trained on ``plant_params`` (default: the
+    reference simulator's), chosen by the plant digest each file records; :data:`DEFAULT_WEIGHTS`
+    when none was (:func:`load_narx` then refuses it, naming both digests)."""
+    digest = (DEFAULT_PARAMS if plant_params is None else plant_params).digest()
+    for path in SHIPPED_WEIGHTS.values():
+        if path.is_file() and stored_plant_digest(path) == digest:
+            return path
+    return DEFAULT_WEIGHTS
+
+
 def load_narx(path: str | Path | None = None, plant_params: PlantParams | None = None,
               arch: dict | None = None, check_plant: bool = True) -> NarxNet:
     """Load NARX weights, refusing a mismatch with a clear ``ValueError``.
 
     Args:
-        path: ``.npz`` file (default: the shipped :data:`DEFAULT_WEIGHTS`).
+        path: ``.npz`` file (default: the shipped weights of ``plant_params``,
+            :func:`default_weights`).
         plant_params: the plant the model will stand for (default: the reference simulator's);
             its digest must equal the one the weights were trained on.
         arch: an expected architecture (:func:`architecture`); default: whatever is stored,
@@ -171,7 +200,7 @@ def load_narx(path: str | Path | None = None, plant_params: PlantParams | None =
         ValueError: for a missing, unreadable or corrupt file (checksum), another format,
             architecture or plant, or non-finite weights or non-positive scalers.
     """
-    path = Path(DEFAULT_WEIGHTS if path is None else path)
+    path = Path(default_weights(plant_params) if path is None else path)
     if not path.is_file():
         raise ValueError(f"NARX weights {path} not found; run `python -m eye_gym.models.narx_train`"
                          " to regenerate them")
@@ -221,13 +250,20 @@ def load_narx(path: str | Path | None = None, plant_params: PlantParams | None =
         if meta.get("plant_digest") != params.digest():
             raise ValueError(
                 f"NARX weights {path} were trained on plant parameters {meta.get('plant_digest')}"
-                f", not on these ({params.digest()}); retrain with `python -m "
-                f"eye_gym.models.narx_train` for this plant")
+                f", not on these ({params.digest()}); the shipped weights cover "
+                f"{_shipped_plants()}; retrain with `python -m eye_gym.models.narx_train` for "
+                f"this plant")
     model.load_state_dict({k: torch.as_tensor(v, dtype=torch.float32)
                            for k, v in arrays.items()})
     model.meta = meta
     model.eval()
     return model
+
+
+def _shipped_plants() -> str:
+    """``"straight (89380c094122ed7e), wrapped (...)"``: what :data:`SHIPPED_WEIGHTS` hold."""
+    return ", ".join(f"{k} ({stored_plant_digest(p)})" for k, p in SHIPPED_WEIGHTS.items()
+                     if p.is_file()) or "no plant"
 
 
 # --- windows over a data set -------------------------------------------------------------------

@@ -8,8 +8,9 @@ period (3 ms, like the paper and like the env).
 One event (all durations whole control periods, so a command is held over each 3-ms period):
 
 * step level ``u_step = u0 + D d + C c + jitter``: an antagonist differential ``d`` per pair
-  (MR-LR horizontal up to +/-0.5 rad, IR-SR vertical and IO-SO torsional up to +/-1 rad), a
-  common-mode co-contraction ``c`` per pair (+/-0.3 rad) and per-motor jitter (0.03 rad);
+  (``DataConfig.differential_rad``; straight cables: MR-LR horizontal up to +/-0.5 rad, IR-SR
+  vertical and IO-SO torsional up to +/-1 rad), a common-mode co-contraction ``c`` per pair
+  (+/-0.3 rad) and per-motor jitter (0.03 rad);
 * a pulse before it (probability 0.85) of 1-20 periods (3-60 ms):
   ``u_pulse = u_step + g (u_step - u_step_prev)`` with overshoot gain ``g`` in [0, 3], sometimes
   with per-motor noise, so that saturated commands (0 and 3 rad) and slack cables occur, as in
@@ -40,6 +41,22 @@ from eye_gym.plant import kernels as K
 GENERATOR_VERSION = "narx-data-1"
 """Bumped whenever the command generator changes (stored in every data file)."""
 
+DIFFERENTIALS_RAD: dict[str, tuple[float, float, float]] = {
+    "straight": (0.5, 1.0, 1.0),
+    "wrapped": (1.25, 1.3, 1.0),
+}
+"""``PlantParams.cable_path`` -> the largest antagonist differential (rad) of the MR-LR, IR-SR
+and IO-SO pairs (:attr:`DataConfig.differential_rad`) for data that cover the same orientations.
+The straight plant's were chosen for it (1st-99th percentile of the data: horizontal -48..+61,
+vertical +/-33, torsion +/-18 deg). The wrapped eye needs far larger horizontal differentials
+for the same gaze (the Eq. (22) pretension's LR - MR at 30 deg right / left: +1.05 / -1.91 rad
+wrapped, +0.56 / -0.15 straight; the wrapped LR keeps its full moment arm ``eye_radius``): with
+the straight ranges its data reach only +/-20 deg horizontally (4 x 30 s, seed 0). The wrapped
+ranges were picked from 4 x 30-s probes (1.5/2.0/2.5 x the horizontal range, 1.2-1.3 x the
+vertical) as the smallest with comparable coverage; the full wrapped set (20 x 1e5 ms, seed 0)
+covers horizontal -48..+46, vertical -32..+32, torsion -20..+20 deg, and 12 % of its commands
+sit at a bound of [0, 3] rad (straight: 4 %)."""
+
 
 @dataclass(frozen=True)
 class DataConfig:
@@ -54,6 +71,8 @@ class DataConfig:
     | ``u_max`` | 3 | rad | upper motor bound |
     | ``max_angle_deg`` | 75 | deg | largest excursion from primary an event may cause |
     | ``integrator`` | "rk4" | | plant integrator |
+    | ``differential_rad`` | (0.5, 1, 1) | rad | largest antagonist differential of MR-LR, IR-SR, |
+    |  |  |  | IO-SO (:data:`DIFFERENTIALS_RAD` per cable path) |
     """
 
     n_sequences: int = 20
@@ -63,8 +82,14 @@ class DataConfig:
     u_max: float = U_MAX
     max_angle_deg: float = 75.0
     integrator: str = "rk4"
+    differential_rad: tuple[float, float, float] = DIFFERENTIALS_RAD["straight"]
 
     def __post_init__(self) -> None:
+        d = tuple(float(v) for v in self.differential_rad)
+        if len(d) != 3 or not all(np.isfinite(v) and v >= 0 for v in d):
+            raise ValueError(f"differential_rad must be 3 finite values >= 0 (rad), got "
+                             f"{self.differential_rad!r}")
+        object.__setattr__(self, "differential_rad", d)
         if self.n_sequences < 1:
             raise ValueError(f"n_sequences must be >= 1, got {self.n_sequences}")
         if self.dt_ms < 1 or int(self.dt_ms) != self.dt_ms:
@@ -108,9 +133,10 @@ class NarxData:
 
 
 def _draw_event(rng: np.random.Generator, u0: np.ndarray, u_prev_step: np.ndarray,
-                u_max: float, shrink: float) -> tuple[np.ndarray, np.ndarray, int, int]:
+                u_max: float, shrink: float, differential: tuple[float, float, float]
+                ) -> tuple[np.ndarray, np.ndarray, int, int]:
     """(pulse level, step level, pulse periods, hold periods) of one random pulse-step."""
-    d = rng.uniform(-1.0, 1.0, 3) * np.array([0.5, 1.0, 1.0]) * shrink  # MR-LR, IR-SR, IO-SO
+    d = rng.uniform(-1.0, 1.0, 3) * np.array(differential) * shrink  # MR-LR, IR-SR, IO-SO
     c = rng.uniform(-0.3, 0.3, 3)
     step = u0.copy()
     # (agonist, antagonist) per pair: +d on LR/SR/SO, -d on MR/IR/IO
@@ -162,7 +188,8 @@ def _simulate_sequence(plant: EyePlant, cfg: DataConfig, u0: np.ndarray, rng: np
         shrink = 1.0
         accepted = False
         for _attempt in range(6):
-            pulse, step, n_p, n_h = _draw_event(rng, u0, u_step_prev, cfg.u_max, shrink)
+            pulse, step, n_p, n_h = _draw_event(rng, u0, u_step_prev, cfg.u_max, shrink,
+                                                     cfg.differential_rad)
             n_ev = min(n_p + n_h, n - k)
             U = np.empty((n_ev, 6))
             U[:n_p] = pulse
@@ -226,7 +253,7 @@ def generate(cfg: DataConfig | None = None, plant: EyePlant | None = None,
         "plant_digest": plant.params.digest(),
         "integrator": plant.integrator,
         "substeps": plant.substeps,
-        "config": asdict(cfg),
+        "config": json.loads(json.dumps(asdict(cfg))),  # as a file holds it (lists)
         "physics_dt_ms": plant.dt * 1000.0,
         "sample_dt_ms": cfg.dt_ms,
         "total_ms": cfg.n_sequences * cfg.n_samples * cfg.dt_ms,

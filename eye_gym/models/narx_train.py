@@ -15,6 +15,13 @@ Pipeline (each stage's numbers go into the weights' metadata):
 5. test-set report: one-step RMSE / R^2 per state component (and a persistence baseline),
    free-running error over 100, 200 and 300 ms; figures ``docs/figures/narx_prediction.png`` and
    ``docs/figures/narx_coverage.png``.
+
+``--cable-path wrapped`` does all of it on the wrapped-cable plant
+(``PlantParams(cable_path="wrapped")``, issue 21): its own data cache
+(``results/narx/narx_data_wrapped.npz``), weights (``eye_gym/data/narx/narx_wrapped.npz``, which
+:func:`eye_gym.models.narx.load_narx` picks for that plant) and figures
+(``narx_wrapped_*.png``), with the command ranges that make its data cover the same
+orientations (:data:`eye_gym.models.narx_data.DIFFERENTIALS_RAD`).
 """
 
 from __future__ import annotations
@@ -32,11 +39,24 @@ import numpy as np
 import torch
 
 from eye_gym.files import check_dangling
-from eye_gym.models.narx import DEFAULT_WEIGHTS, NarxNet, gather, save_narx, window_index
-from eye_gym.models.narx_data import DataConfig, NarxData, coverage_deg, generate, plot_coverage
+from eye_gym.models.narx import SHIPPED_WEIGHTS, NarxNet, gather, save_narx, window_index
+from eye_gym.models.narx_data import (
+    DIFFERENTIALS_RAD,
+    DataConfig,
+    NarxData,
+    coverage_deg,
+    generate,
+    plot_coverage,
+)
+from eye_gym.params import CABLE_PATHS, PlantParams
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_DATA = REPO / "results" / "narx" / "narx_data.npz"
+
+
+def _suffix(cable_path: str) -> str:
+    """File-name suffix of a cable path's outputs: none for the straight (default) plant."""
+    return "" if cable_path == "straight" else f"_{cable_path}"
 SPLITS = {"train": (0.0, 0.70), "val": (0.70, 0.85), "test": (0.85, 1.0)}
 HORIZONS_MS = (99, 201, 300)
 COMPONENTS = ("r_x", "r_y", "r_z", "w_x", "w_y", "w_z")
@@ -322,7 +342,12 @@ def main(argv: list[str] | None = None) -> dict:
     """CLI: regenerate the data set, train, evaluate, write the weights and the figures."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0],
                                  formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    ap.add_argument("--data", default=str(DEFAULT_DATA), help="data .npz (cache)")
+    ap.add_argument("--cable-path", choices=CABLE_PATHS, default="straight",
+                    help="the plant's cable path (PlantParams.cable_path); the other parameters "
+                         "are the defaults")
+    ap.add_argument("--data", default=None,
+                    help="data .npz (cache); default results/narx/narx_data<_cable-path>.npz "
+                         "(no suffix for straight)")
     ap.add_argument("--regenerate", action="store_true", help="regenerate the data even if cached")
     ap.add_argument("--n-sequences", type=int, default=20)
     ap.add_argument("--sequence-ms", type=int, default=100_000)
@@ -335,11 +360,20 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--multistep-horizon", type=int, default=33, help="samples (3 ms each)")
     ap.add_argument("--time-budget-s", type=float, default=800.0)
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--out", default=str(DEFAULT_WEIGHTS), help="weights .npz")
+    ap.add_argument("--out", default=None,
+                    help="weights .npz; default the shipped file of the cable path "
+                         "(eye_gym/data/narx/narx_default.npz, narx_wrapped.npz)")
     ap.add_argument("--figures", default=str(REPO / "docs" / "figures"),
-                    help="figure folder ('' for none)")
+                    help="figure folder ('' for none); files narx<_cable-path>_coverage.png, "
+                         "narx<_cable-path>_prediction.png")
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
+    suffix = _suffix(args.cable_path)
+    if args.data is None:
+        args.data = str(DEFAULT_DATA.with_name(f"narx_data{suffix}.npz"))
+    if args.out is None:
+        args.out = str(SHIPPED_WEIGHTS[args.cable_path])
+    params = PlantParams(cable_path=args.cable_path)
     # the outputs are written after minutes of training: a path through a symlink to nowhere
     # is one line now, not a traceback then
     for flag, path in (("--out", args.out), ("--data", args.data), ("--figures", args.figures)):
@@ -352,21 +386,24 @@ def main(argv: list[str] | None = None) -> dict:
     os.environ.setdefault("OMP_NUM_THREADS", str(args.threads))
 
     cfg = DataConfig(n_sequences=args.n_sequences, sequence_ms=args.sequence_ms,
-                     seed=args.data_seed)
+                     seed=args.data_seed, differential_rad=DIFFERENTIALS_RAD[args.cable_path])
     data_path = Path(args.data)
     data = None
     if data_path.is_file() and not args.regenerate:
         data = NarxData.load(data_path)
+        # a cache made with other settings or on another plant is regenerated, not trained on
         if data.meta.get("config") != json.loads(json.dumps(cfg.__dict__)) or \
-                data.meta.get("generator_version") is None:
+                data.meta.get("generator_version") is None or \
+                data.meta.get("plant_digest") != params.digest():
             data = None
     if data is None:
-        data = generate(cfg, progress=not args.no_progress)
+        from eye_gym.plant import EyePlant
+
+        data = generate(cfg, EyePlant(params, integrator=cfg.integrator),
+                        progress=not args.no_progress)
         data.save(data_path)
         print(f"data: {data.meta['total_ms']} ms in {data.meta['generation_s']} s -> {data_path}")
-    from eye_gym.params import DEFAULT_PARAMS
-
-    if data.meta["plant_digest"] != DEFAULT_PARAMS.digest():
+    if data.meta["plant_digest"] != params.digest():
         raise ValueError("the data set was generated for other plant parameters")
     model, hist = train(data, seed=args.seed, n_hidden=args.hidden, adam_epochs=args.adam_epochs,
                         lbfgs_iters=args.lbfgs_iters, multistep_epochs=args.multistep_epochs,
@@ -379,6 +416,7 @@ def main(argv: list[str] | None = None) -> dict:
     metrics["train_onestep_mse_all"] = train_eval["mse_all"]
     meta = {
         "plant_digest": data.meta["plant_digest"],
+        "cable_path": args.cable_path,
         "data": {k: data.meta[k] for k in ("generator_version", "config", "sample_dt_ms",
                                            "total_ms", "integrator")},
         "coverage_deg": coverage_deg(data),
@@ -396,8 +434,8 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"weights -> {path} (eval {time.perf_counter() - t0:.1f} s)")
     print(json.dumps(metrics, indent=1))
     if args.figures:
-        plot_coverage(data, Path(args.figures) / "narx_coverage.png")
-        plot_prediction(model, data, Path(args.figures) / "narx_prediction.png")
+        plot_coverage(data, Path(args.figures) / f"narx{suffix}_coverage.png")
+        plot_prediction(model, data, Path(args.figures) / f"narx{suffix}_prediction.png")
     return meta
 
 
