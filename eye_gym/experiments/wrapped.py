@@ -78,6 +78,10 @@ SETS: tuple[str, ...] = ("paper", "heldout")
 SEQUENCES: tuple[str, ...] = ("zero", "continuous")
 CLAIM = ("narx-sqp", "linear-qp")
 """The Conclusion's comparison: the NARX controller against the linearised one."""
+FD_CHECK = "linear-qp-fd"
+"""linear-qp with the Jacobians of its linearisation by central differences of the compiled
+plant (``method="fd"``) instead of the closed forms: the linearisation re-derived by
+differentiation, played on the zero-initial groups beside the analytic one."""
 
 _COST = {"plant-sqp": 10.0, "plant-sqp-chain": 10.0, "narx-sqp": 3.0, "linear-qp": 1.0}
 """Rough CPU per saccade (relative), so that the longest groups start first."""
@@ -135,21 +139,26 @@ def study_sets(names: Sequence[str] = SETS, labels: Sequence[str] | None = None
 
 
 def group_tasks(plant: str, controllers: Sequence[str], sets: Sequence[SaccadeSet],
-                sequences: Sequence[str], seed: int = 0) -> dict[tuple, GroupTask]:
+                sequences: Sequence[str], seed: int = 0, fd_check: bool = False
+                ) -> dict[tuple, GroupTask]:
     """``{(plant, policy, set, sequence): GroupTask}``; ``plant-sqp-chain`` only in continuous
-    groups (from primary it is plant-sqp)."""
+    groups (from primary it is plant-sqp); with ``fd_check`` also :data:`FD_CHECK` in the
+    zero-initial groups."""
     import gymnasium as gym
 
     from eye_gym.agents import registry
 
     make_env = partial(gym.make, ENV_ID, **env_kwargs(plant))
     out = {}
-    for c in controllers:
-        name = policy_name(c, plant)
-        factory = partial(registry.make_policy, name, seed=seed)
+    runs = [(policy_name(c, plant), policy_name(c, plant), {}) for c in controllers]
+    if fd_check:
+        runs.append((FD_CHECK, "linear-qp", {"method": "fd"}))
+    for name, registered, kwargs in runs:
+        factory = partial(registry.make_policy, registered, seed=seed, **kwargs)
         for s in sets:
             for q in sequences_for(s, sequences):
-                if name == CHAIN_REFERENCE and q != "continuous":
+                if (name == CHAIN_REFERENCE and q != "continuous") or \
+                        (name == FD_CHECK and q != "zero"):
                     continue
                 out[(plant, name, s.name, q)] = GroupTask(make_env, factory, name, s, q, seed)
     return out
@@ -228,8 +237,9 @@ def play(tasks: dict[tuple, GroupTask], jobs: int = 1, records: Path | None = No
 def analyse(results: dict[tuple, list]) -> dict[str, dict[str, dict]]:
     """``{plant: {policy: analyse_records(...)}}`` of the played records."""
     by: dict[str, dict[str, list]] = {}
-    for (plant, name, _s, _q), recs in results.items():
-        by.setdefault(plant, {}).setdefault(name, []).extend(recs)
+    order = {p: i for i, p in enumerate(PLANTS)}  # the same order however the groups ran
+    for key in sorted(results, key=lambda k: (order.get(k[0], len(order)), *k)):
+        by.setdefault(key[0], {}).setdefault(key[1], []).extend(results[key])
     return {p: {n: analyse_records(r) for n, r in d.items()} for p, d in by.items()}
 
 
@@ -318,6 +328,58 @@ def _verdict(d: tuple[float, float, float], a: str, b: str) -> str:
     if lo > 0:
         return f"{a}'s gap grows more than {b}'s (the Conclusion does not hold)"
     return f"no difference resolved at {CONFIDENCE:.0%} (estimate {est:+.2%})"
+
+
+def transition_rows(results: dict[tuple, list], names: Sequence[str] = CLAIM) -> list[dict]:
+    """Where the gap grows: per (policy, group), the saccades on the wrapped plant during which
+    a cable meets or leaves the globe (its wrapping, ``EyePlant.cable_paths``, changes between
+    the start and any sample: the cable's stiffness jumps there) against the others, and the
+    mean growth of the per-saccade gap (J - J_ref) / J_ref to the like-for-like optimum, wrapped
+    minus straight, of each kind."""
+    from eye_gym.plant import EyePlant
+
+    plant = EyePlant(plant_params("wrapped"))
+    rows = []
+    for (p, name, set_name, seq), recs in sorted(results.items()):
+        if p != "wrapped" or name not in names:
+            continue
+        ref = reference_of(name, seq)
+        try:
+            ws, wr = recs, results[("wrapped", ref, set_name, seq)]
+            ss, sr = (results[("straight", n, set_name, seq)] for n in (name, ref))
+        except KeyError:
+            continue
+        moved, growth = [], []
+        for r, rr, q, qr in zip(ws, wr, ss, sr, strict=True):
+            w0 = plant.cable_paths(r.start_quat)[3] > 0.0
+            moved.append(any(((plant.cable_paths(x)[3] > 0.0) != w0).any() for x in r.quat))
+            growth.append((r.J - rr.J) / rr.J - (q.J - qr.J) / qr.J)
+        moved, growth = np.array(moved), np.array(growth)
+        rows.append({"policy": name, "group": f"{set_name}/{seq}", "n": len(recs),
+                     "n_transition": int(moved.sum()),
+                     "growth_mean_transition": float(growth[moved].mean()) if moved.any()
+                     else float("nan"),
+                     "growth_mean_no_transition": float(growth[~moved].mean())
+                     if (~moved).any() else float("nan")})
+    return rows
+
+
+def fd_rows(results: dict[tuple, list]) -> list[dict]:
+    """linear-qp with finite-difference Jacobians (:data:`FD_CHECK`) against the analytic one,
+    per (plant, group): the largest difference of J and of the commands over the saccades."""
+    rows = []
+    for (plant, name, set_name, seq), recs in sorted(results.items()):
+        ref = results.get((plant, "linear-qp", set_name, seq))
+        if name != FD_CHECK or ref is None:
+            continue
+        dJ = [abs(a.J - b.J) for a, b in zip(recs, ref, strict=True)]
+        du = [float(np.abs(a.commands - b.commands).max()) if a.commands.shape ==
+              b.commands.shape else float("inf") for a, b in zip(recs, ref, strict=True)]
+        rows.append({"plant": plant, "group": f"{set_name}/{seq}", "n": len(recs),
+                     "J_mean_fd": float(np.mean([r.J for r in recs])),
+                     "J_mean_analytic": float(np.mean([r.J for r in ref])),
+                     "max_abs_dJ": float(max(dJ)), "max_abs_dcommand_rad": float(max(du))})
+    return rows
 
 
 def model_error_rows(results: dict[tuple, list], names: Sequence[str] = CLAIM) -> list[dict]:
@@ -464,7 +526,10 @@ def study_table(analyses: dict[str, dict[str, dict]], gaps: list[dict],
                                              "std_deg": t["std_deg"], "max_deg": t["max_deg"]}
                                             for t in P["torsion_listing"]
                                             if t["bin"] != "outside"]}
-                row[f"pairing {g}"] = grp["pairing"]
+                row[f"pairing {g}"] = [{k: x[k] for k in ("direction", "n_saccades",
+                                                           "agonists", "antagonists",
+                                                           "role_consistency")}
+                                        for x in grp["pairing"]]
                 s = grp["summary"]
                 row[f"kinematics {g}"] = {"abs_error_deg": s["abs_error_deg"]["mean"],
                                           "duration_ms": s["duration_ms"]["mean"],
@@ -480,7 +545,9 @@ def _flat(rows: list[dict]) -> list[dict]:
     for r in rows:
         flat = {}
         for k, v in r.items():
-            if isinstance(v, dict):
+            if k.startswith("pairing "):
+                flat[k] = _pairing_text(v, [x["direction"] for x in v])
+            elif isinstance(v, dict):
                 for kk, vv in v.items():
                     flat[f"{k} {kk}"] = vv if not isinstance(vv, list) else str(vv)
             elif isinstance(v, list):
@@ -588,6 +655,26 @@ def report(summary: dict) -> str:
     for m in summary["model_error"]:
         L.append(f"| {m['policy']} | {m['plant']} | {m['group']} | {m['J_pred_mean']:.4f} | "
                  f"{m['J_mean']:.4f} | {m['rel_miss_mean']:+.2%} | {m['rel_miss_abs_mean']:.2%} |")
+    if summary.get("transitions"):
+        L += ["", "Where the gaps grow: saccades on the wrapped plant during which a cable meets "
+              "or leaves the globe (its stiffness jumps there) against the others, and the mean "
+              "growth of the per-saccade gap (J - J_ref) / J_ref, wrapped minus straight:", "",
+              "| policy | group | saccades with a transition | mean growth, with | without |",
+              "|---|---|---|---|---|"]
+        for t in summary["transitions"]:
+            L.append(f"| {t['policy']} | {t['group']} | {t['n_transition']} of {t['n']} | "
+                     f"{t['growth_mean_transition']:+.2%} | "
+                     f"{t['growth_mean_no_transition']:+.2%} |")
+    if summary.get("fd_check"):
+        L += ["", "linear-qp with its linearisation's Jacobians by central differences of the "
+              "compiled plant (`method=\"fd\"`) instead of the closed forms, zero-initial:", "",
+              "| plant | group | n | mean J, fd / analytic | max abs dJ | max abs d command "
+              "(rad) |",
+              "|---|---|---|---|---|---|"]
+        for f in summary["fd_check"]:
+            L.append(f"| {f['plant']} | {f['group']} | {f['n']} | {f['J_mean_fd']:.4f} / "
+                     f"{f['J_mean_analytic']:.4f} | {f['max_abs_dJ']:.1e} | "
+                     f"{f['max_abs_dcommand_rad']:.1e} |")
     L += ["", "## The plants: pretension, linearisation, NARX", ""]
     L += ["| | " + " | ".join(p["plant"] for p in summary["plants"]) + " |",
           "|---|" + "---|" * len(summary["plants"])]
@@ -607,12 +694,14 @@ def report(summary: dict) -> str:
         lambda p: f"{max(j['A_rel_err'] for j in p['jacobian_check']):.1e}, "
                   f"{max(j['B_rel_err'] for j in p['jacobian_check']):.1e}")
     if all("table_I" in p for p in summary["plants"]):
-        row("Table I: orientation limit, worst / median direction, primary (deg)",
-            lambda p: f"{p['table_I']['primary']['orientation_worst_deg']:.1f} / "
-                      f"{p['table_I']['primary']['orientation_median_deg']:.1f}")
-        row("Table I: the same at 30 deg right (deg)",
-            lambda p: f"{p['table_I']['ecc30']['orientation_worst_deg']:.1f} / "
-                      f"{p['table_I']['ecc30']['orientation_median_deg']:.1f}")
+        def lim(x: float) -> str:
+            return f"{x:.1f}" if np.isfinite(x) else "> 60"
+
+        for site, where in (("primary", "primary"), ("ecc30", "30 deg right")):
+            row(f"Table I: orientation limit (5 % error), worst / median of 26 directions, "
+                f"{where} (deg; paper {7.85 if site == 'primary' else 5.89})",
+                lambda p, site=site: f"{lim(p['table_I'][site]['orientation_worst_deg'])} / "
+                                     f"{lim(p['table_I'][site]['orientation_median_deg'])}")
         row("Table I: velocity limit (deg/s), primary / 30 deg",
             lambda p: " / ".join("no max" if not np.isfinite(p['table_I'][s]['velocity_worst_dps'])
                                  else f"{p['table_I'][s]['velocity_worst_dps']:.0f}"
@@ -640,7 +729,8 @@ def report(summary: dict) -> str:
                                    n["coverage_deg"]["vertical_y"],
                                    n["coverage_deg"]["torsion_x"])))
     L += ["", "Files: `summary.json` (everything), `table.csv` (the study table), `gaps.csv`, "
-          "`claim.csv`, `model_error.csv`, `plants.json`.", ""]
+          "`claim.csv`, `model_error.csv`, `transitions.csv`, `fd_check.csv`, "
+          "`plants.json`.", ""]
     return "\n".join(L)
 
 
@@ -650,7 +740,8 @@ def run(out: Path | None = DEFAULT_OUT, *, sets: Sequence[SaccadeSet] | None = N
         sequences: Sequence[str] = SEQUENCES, controllers: Sequence[str] = CONTROLLERS,
         plants: Sequence[str] = tuple(PLANTS), jobs: int = 1,
         records: Path | None = DEFAULT_RECORDS, reuse: bool = False, table_one: bool = True,
-        seed: int = 0, command: str = "", say: Callable[[str], None] = print) -> dict:
+        fd_check: bool = True, seed: int = 0, command: str = "",
+        say: Callable[[str], None] = print) -> dict:
     """Play every group, analyse, and write the report (``out`` None: nothing written).
 
     Returns:
@@ -661,18 +752,21 @@ def run(out: Path | None = DEFAULT_OUT, *, sets: Sequence[SaccadeSet] | None = N
     sets = study_sets() if sets is None else list(sets)
     tasks: dict[tuple, GroupTask] = {}
     for plant in plants:
-        tasks.update(group_tasks(plant, controllers, sets, sequences, seed))
+        tasks.update(group_tasks(plant, controllers, sets, sequences, seed,
+                                 fd_check and "linear-qp" in controllers))
     say(f"wrapped-cable study: {len(tasks)} groups on {', '.join(plants)}; "
         f"{', '.join(f'{s.name} ({len(s)})' for s in sets)}; {jobs} job(s)")
     results = play(tasks, jobs, records, reuse, say)
-    analyses = analyse(results)
+    analyses = analyse({k: v for k, v in results.items() if k[1] != FD_CHECK})
     gaps = gap_rows(analyses)
     summary = {"command": command or "eye_gym.experiments.wrapped.run()",
                "results": results, "analyses": analyses, "gaps": gaps,
                "table": study_table(analyses, gaps, controllers),
                "claim": claim_rows(analyses, seed=seed) if set(CLAIM) <= set(controllers)
                and {"straight", "wrapped"} <= set(plants) else [],
-               "model_error": model_error_rows(results),
+               "model_error": model_error_rows(results), "fd_check": fd_rows(results),
+               "transitions": transition_rows(results) if {"straight", "wrapped"} <= set(plants)
+               else [],
                "plants": [plant_facts(p, table_one) for p in plants],
                "narx": [narx_facts(p) for p in plants] if "narx-sqp" in controllers else []}
     summary["seconds"] = time.perf_counter() - t0
@@ -694,6 +788,8 @@ def write(out: Path, summary: dict) -> None:
     write_csv(out / "gaps.csv", summary["gaps"])
     write_csv(out / "claim.csv", summary["claim"])
     write_csv(out / "model_error.csv", summary["model_error"])
+    write_csv(out / "fd_check.csv", summary["fd_check"])
+    write_csv(out / "transitions.csv", summary["transitions"])
     write_json(out / "plants.json", to_jsonable({"plants": summary["plants"],
                                                  "narx": summary["narx"]}, max_size=10**6))
 
