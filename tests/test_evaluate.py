@@ -996,3 +996,24 @@ def test_seeds_loads_the_algorithm_its_metadata_records(tmp_path, capsys):
         f"evaluate.py seeds: error: argument --runs: ppo: {run} has no metadata.json (a "
         "train.py run folder always has one: it records the run's algorithm, action map and "
         "conditions)")
+
+
+def test_cold_start_schedule_compiles_each_kernel_set_once():
+    """With 2 workers and plant-sqp, the adjoint's and the env's kernels are warmed up side by
+    side first and the planners' groups go last (by weight among themselves); a run without an
+    adjoint planner, or with one worker, keeps the plain longest-first order. Both warm-up
+    parts run (compiling or loading from the cache) and an unknown part is an error."""
+    from eye_gym.cli.evaluate import schedule
+    from eye_gym.cli.workers import warm_kernels
+
+    todo = [("plant-sqp", "paper", "zero"), ("plant-sqp", "paper", "continuous"),
+            ("linear-qp", "paper", "zero"), ("zero", "paper", "zero")]
+    parts, order = schedule(todo, 2)
+    assert parts == ("adjoint", "env")
+    assert order == todo[2:] + todo[:2]
+    assert schedule(todo, 1) == ((), todo)
+    assert schedule(todo[2:], 2) == ((), todo[2:])
+    for part in parts:
+        warm_kernels(part, {})
+    with pytest.raises(ValueError, match="part must be one of"):
+        warm_kernels("narx", {})

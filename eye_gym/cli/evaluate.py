@@ -92,7 +92,15 @@ from eye_gym.cli.output import (
     swap_in,
 )
 from eye_gym.cli.stop import Stopped, StopSignals, signals_deferred
-from eye_gym.cli.workers import DEFAULT_JOBS, SerialExecutor, start_workers, stop_workers
+from eye_gym.cli.workers import (
+    ADJOINT_POLICIES,
+    DEFAULT_JOBS,
+    WARM_UP_PARTS,
+    SerialExecutor,
+    start_workers,
+    stop_workers,
+    warm_kernels,
+)
 from eye_gym.files import atomic_write, write_csv, write_json
 from eye_gym.models.linear import table1
 from eye_gym.runner import (
@@ -339,6 +347,19 @@ def resolve_policies(args) -> list[tuple[str, partial]]:
     if not out:
         raise UsageError("no policy could be built")
     return out
+
+
+def schedule(todo: list[tuple[str, str, str]], n_workers: int
+             ) -> tuple[tuple[str, ...], list[tuple[str, str, str]]]:
+    """(kernel warm-up parts to submit first, the groups in submission order) for groups
+    ``todo`` sorted by decreasing weight. With several workers and a planner that uses the
+    adjoint, the two largest kernel sets are compiled side by side first
+    (:func:`eye_gym.cli.workers.warm_kernels`: on a cold cache each is compiled once, not once
+    per worker) and the planners' groups go last, by weight among themselves: by then their
+    kernels are in the cache. The order changes no record."""
+    if n_workers < 2 or not any(k[0] in ADJOINT_POLICIES for k in todo):
+        return (), list(todo)
+    return WARM_UP_PARTS, sorted(todo, key=lambda k: k[0] in ADJOINT_POLICIES)  # stable
 
 
 def _weight(name: str, n: int) -> float:
@@ -594,6 +615,9 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
     n_workers = min(args.jobs, max(1, len(todo) + want_table1))
     pool = SerialExecutor() if n_workers == 1 else start_workers(
         n_workers, rl=any(registry.POLICIES[k[0]].kind.startswith("rl") for k in todo))
+    warm_parts, todo = schedule(todo, n_workers)
+    for part in warm_parts:
+        pool.submit(warm_kernels, part, env_kwargs)
     futures: dict[tuple[str, str, str], Future] = {}
     saved: set[tuple[str, str, str]] = set()
 

@@ -113,3 +113,45 @@ def worker_init() -> None:
     except ImportError:
         return
     tqdm.set_lock(threading.RLock())
+
+
+ADJOINT_POLICIES = frozenset({"plant-sqp", "plant-sqp-chain", "plant-mpc", "minvar-sqp"})
+"""The policies that plan through the plant's adjoint (:mod:`eye_gym.plant.adjoint`), the
+largest set of compiled kernels (about half of a cold start's compile time)."""
+
+WARM_UP_PARTS = ("adjoint", "env")
+
+
+def warm_kernels(part: str, env_kwargs: dict) -> None:
+    """Compile, or load from numba's on-disk cache, one part of the kernels an evaluation uses,
+    by running that part once on a 5 deg saccade: ``"adjoint"`` plans it with plant-sqp (the
+    adjoint, the plant's rollouts and linear-qp's warm start), ``"env"`` plays it with the zero
+    policy through the env's step kernel.
+
+    ``evaluate.py`` submits one of each first, to different workers, so that on a cold cache
+    (a fresh install) the two workers compile different kernels at the same time instead of the
+    same ones twice; the planners' groups come after the others, by when the adjoint's kernels
+    are in the cache. On a warm cache each call takes about a second. It changes no result:
+    every group still builds its own env and policy."""
+    import gymnasium as gym
+
+    from eye_gym import ENV_ID
+
+    if part not in WARM_UP_PARTS:
+        raise ValueError(f"part must be one of {WARM_UP_PARTS}, got {part!r}")
+    env = gym.make(ENV_ID, **env_kwargs)
+    try:
+        env.reset(seed=0, options={"goal": (5.0, 0.0), "start": "zero"})
+        if part == "adjoint":
+            from eye_gym.agents.registry import make_policy
+
+            make_policy("plant-sqp").plan(env.unwrapped)
+        else:
+            import numpy as np
+
+            hold = np.zeros(env.action_space.shape, np.float32)
+            terminated = truncated = False
+            while not (terminated or truncated):
+                _, _, terminated, truncated, _ = env.step(hold)
+    finally:
+        env.close()
