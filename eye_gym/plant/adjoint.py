@@ -457,6 +457,13 @@ def cost_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, W, lam_a, lam_e, o
     return ja, je, S, G
 
 
+@njit(cache=True, inline="always")
+def _set_row(S, n, s):
+    """S[n, :] = s, element by element."""
+    for i in range(s.shape[0]):
+        S[n, i] = s[i]
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, C, want_grad):
     """Fixed-T cost of a command sequence on the plant and its exact gradient.
@@ -492,7 +499,9 @@ def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, C, want_grad
     nphys = n_hi * n_ms
     S = np.empty((K + 1, s0.shape[0]))
     s = s0.copy()
-    S[0] = s
+    # rows copied element by element: a row assignment S[n] = s compiles numba's shape-mismatch
+    # error path (string formatting), 2-5 s of every cold start for nothing
+    _set_row(S, 0, s)
     if want_grad and integ != 1:
         raise ValueError("cost_grad: the gradient needs the rk4 integrator (id 1)")
     YS = np.empty((nphys if want_grad else 0, nsub, 4, 7))
@@ -503,11 +512,11 @@ def cost_terms_grad(P, integ, nsub, n_ms, s0, U, u_prev, gy, gz, T, C, want_grad
                 _rk4_stages(P, s, U[k], nsub, YS[k * n_ms + j], AS[k * n_ms + j])
             else:
                 step(P, integ, nsub, s, U[k])
-        S[k + 1] = s
+        _set_row(S, k + 1, s)
     for k in range(n_hi, K):  # states past the window do not enter the cost
         for _ in range(n_ms):
             step(P, integ, nsub, s, U[k])
-        S[k + 1] = s
+        _set_row(S, k + 1, s)
     ja = 0.0
     jf = 0.0
     ten = np.empty(6)
