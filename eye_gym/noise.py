@@ -51,7 +51,7 @@ HUMAN_MOTOR_NOISE = 0.39
 endpoint scatter on the paper set (SD of the gaze at the saccade end along the saccade, mean over
 the 24 saccades) is 5.5% of the amplitude, the human 5-6% of Kowler & Blaser (1995, Vision Res
 35:1741; literature, not measured here). Measured: 5.41% at s = 0.388 (20 repeats), 5.55% at
-0.39 (50 repeats); ``python -m eye_gym.analysis.noise --calibrate``, ``docs/noise.md``."""
+0.39 (50 repeats); ``python -m eye_gym.experiments.noise --calibrate``, ``docs/noise.md``."""
 
 MOTOR_NOISE_LEVELS = {"human": HUMAN_MOTOR_NOISE}
 """Named noise levels accepted by the envs' ``motor_noise`` argument."""

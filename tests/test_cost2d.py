@@ -323,7 +323,7 @@ def test_cost2d_cli_refuses_an_agent_trained_on_another_cost(tmp_path, capsys):
     """``--runs ppo@gaze-2d`` ran the shipped PPO (trained on the 3-D cost) under the 2-D one
     without a word; it is one error line naming the differing cost field (read from the
     agent's metadata, before anything runs), as is an unknown policy."""
-    from eye_gym.analysis import cost2d
+    from eye_gym.experiments import cost2d
 
     for run, message in (("ppo@gaze-2d", "argument --runs: ppo was trained under other "
                                          "conditions than this env's: cost.accuracy: "
@@ -336,7 +336,7 @@ def test_cost2d_cli_refuses_an_agent_trained_on_another_cost(tmp_path, capsys):
             cost2d.main(["--runs", run, "--out", str(tmp_path / "o")])
         assert e.value.code == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert message in err[-1] and err[-1].startswith("python -m eye_gym.analysis.cost2d: ")
+        assert message in err[-1] and err[-1].startswith("python -m eye_gym.experiments.cost2d: ")
         assert not (tmp_path / "o").exists()
 
 
@@ -346,7 +346,7 @@ def test_cost2d_driver_reports_both_populations(tmp_path):
     primary position, the parametrisation check, the holds and the static fixation optimum."""
     import json
 
-    from eye_gym.analysis import cost2d
+    from eye_gym.experiments import cost2d
 
     assert cost2d.main(["--runs", "linear-qp@gaze-2d", "--out", str(tmp_path)]) == 0
     summ = json.loads((tmp_path / "summary.json").read_text())

@@ -403,8 +403,8 @@ def test_reuse_errors(tmp_path, capsys):
 def test_atomic_writes_keep_the_old_file(tmp_path, monkeypatch):
     import os
 
-    from eye_gym.analysis.figures import _new, save_figure
     from eye_gym.evaluation import atomic_write
+    from eye_gym.plotting import new_figure, save_figure
 
     p = tmp_path / "x.json"
     atomic_write(p, "old")
@@ -417,7 +417,7 @@ def test_atomic_writes_keep_the_old_file(tmp_path, monkeypatch):
         atomic_write(p, "new" * 1000)
     assert p.read_text() == "old" and sorted(q.name for q in tmp_path.iterdir()) == ["x.json"]
     monkeypatch.undo()
-    fig, _ = _new(2, 2)
+    fig, _ = new_figure(2, 2)
     png = save_figure(fig, tmp_path / "f" / "a.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [q.name for q in png.parent.iterdir()] == ["a.png"]  # no temporary file left

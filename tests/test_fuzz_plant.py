@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from eye_gym.plant import EyePlant, PlantState
-from eye_gym.plant.plant import COMMAND_LIMIT_RAD, OMEGA_LIMIT_RAD_S, TORQUE_LIMIT_NM
+from eye_gym.plant.inputs import COMMAND_LIMIT_RAD, OMEGA_LIMIT_RAD_S, TORQUE_LIMIT_NM
 
 FUZZ = settings(derandomize=True, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow])

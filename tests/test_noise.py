@@ -167,7 +167,7 @@ def test_minvar_qp():
 def test_monte_carlo_stats_and_cli(capsys):
     """Noise-free repeats have zero scatter and the undershoot of the metrics' amplitude; the
     CLI rejects a bad level with exit status 2."""
-    from eye_gym.analysis import noise as N
+    from eye_gym.experiments import noise as N
     from eye_gym.saccade_sets import paper_set
 
     sacc = paper_set().saccades[:1]

@@ -178,15 +178,52 @@ def test_env_ids_are_written_once():
     assert found == ["eye_gym/__init__.py:21", "eye_gym/__init__.py:33"]
 
 
-@pytest.mark.xfail(strict=True, reason="issue 19 phase B: analysis' experiment drivers "
-                   "(cost2d, noise) import controllers, controllers and models import "
-                   "analysis.figures")
 def test_subpackages_import_without_cycles():
-    assert _cycles(_subpackage_graph()) == []
+    """The subpackages import one way (issue 19): the experiment drivers sit on top of the
+    controllers and the analysis, the figure plumbing (eye_gym.plotting) below both."""
+    graph = _subpackage_graph()
+    assert _cycles(graph) == [], graph
 
 
-def test_the_only_import_cycle_is_phase_b():
-    """Until phase B: the one cycle left runs through analysis (drivers that import
-    controllers; analysis.figures imported by controllers and models)."""
-    assert _cycles(_subpackage_graph()) == [["eye_gym.agents", "eye_gym.analysis",
-                                             "eye_gym.models"]]
+def test_analysis_imports_no_controller_and_no_experiment():
+    """Scoring code never imports a controller (eye_gym.agents) or an experiment driver
+    (eye_gym.experiments), and no library module imports an experiment: only the drivers (and
+    tests, benchmarks) run controllers on sets."""
+    graph = _subpackage_graph()
+    assert not graph.get("eye_gym.analysis", set()) & {
+        "eye_gym.agents", "eye_gym.experiments", "eye_gym.evaluation", "eye_gym.cli"}
+    importers = sorted(src for src, dst in graph.items() if "eye_gym.experiments" in dst)
+    assert importers == [], importers
+    for low in ("eye_gym.agents", "eye_gym.models"):
+        assert "eye_gym.analysis" not in graph.get(low, set()), low
+
+
+def _module_graph() -> dict[str, set[str]]:
+    """Module -> the modules of ours it imports (library modules; function-level imports
+    included). ``from pkg import name`` is an edge to ``pkg.name`` where that is a module, to
+    ``pkg`` (its ``__init__``) for any other name."""
+    import ast
+
+    ours = {_module_of(f) for f in _python_files()}
+    graph: dict[str, set[str]] = {}
+    for f in _python_files():
+        src = _module_of(f)
+        if f.parent.name == "benchmarks" or src in ("train", "evaluate"):
+            continue
+        out: set[str] = set()
+        for n in ast.walk(ast.parse(f.read_text())):
+            if isinstance(n, ast.Import):
+                out |= {a.name for a in n.names if a.name in ours}
+            elif isinstance(n, ast.ImportFrom) and n.module and n.level == 0:
+                subs = {f"{n.module}.{a.name}" for a in n.names} & ours
+                out |= subs
+                if len(subs) < len(n.names) and n.module in ours:
+                    out.add(n.module)
+        graph[src] = out - {src}
+    return graph
+
+
+def test_modules_import_without_cycles():
+    """No module imports one that imports it back, inside a subpackage too (the plant and its
+    pretension solver did: both now validate through eye_gym.plant.inputs)."""
+    assert _cycles(_module_graph()) == []

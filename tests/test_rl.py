@@ -980,9 +980,9 @@ def test_which_names_the_models_a_run_has(tmp_path: Path):
 
 
 def test_noise_study_runs_agents_at_other_noise_explicitly():
-    """eye_gym.analysis.noise plays ppo (trained noise-free) under the noise on purpose: it
+    """eye_gym.experiments.noise plays ppo (trained noise-free) under the noise on purpose: it
     passes the override, and its rows say so."""
-    from eye_gym.analysis import noise as N
+    from eye_gym.experiments import noise as N
 
     rows, _, _ = N.run_controller("ppo", 0.39, 2, saccades=paper_set().saccades[:1])
     assert rows[0]["training_mismatch"] == "motor_noise: trained 0.0, env 0.39"

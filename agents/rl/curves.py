@@ -121,6 +121,6 @@ def plot_learning_curves(run_dirs: Sequence[str | Path], out: str | Path,
         axt.set_xlabel("wall time (min, this run's machine)")
         ax.set_title(f"{algo.upper()} on {ENV_ID}")
     fig.tight_layout()
-    from eye_gym.analysis.figures import save_figure
+    from eye_gym.plotting import save_figure
 
     return save_figure(fig, out, dpi=120)

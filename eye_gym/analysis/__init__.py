@@ -13,7 +13,14 @@ Modules (each works on plain arrays, so it can score any trajectory, recorded or
   plant-sqp, paired per saccade; the interquartile mean of J);
 * :mod:`~eye_gym.analysis.tables`: the paper's numbers with their source, and table assembly
   (including the optimality-gap table);
-* :mod:`~eye_gym.analysis.figures`: the paper's figures as PNG (matplotlib, Agg).
+* :mod:`~eye_gym.analysis.figures`: the paper's figures as PNG (matplotlib, Agg; the figure
+  plumbing is :mod:`eye_gym.plotting`);
+* :mod:`~eye_gym.analysis.fixation`: the static fixation optimum and the holds a controller chose;
+* :mod:`~eye_gym.analysis.noise`, :mod:`~eye_gym.analysis.cost2d`: the statistics, tables,
+  figures and reports of the motor-noise and 2-D cost experiments (their drivers, which play the
+  controllers, are :mod:`eye_gym.experiments`).
+
+The analysis imports no controller and no experiment: it scores records, whoever made them.
 
 Sample convention (as :mod:`eye_gym.cost`): trajectories are given as the state after each
 control command (row k = sample k + 1, at time (k + 1) dt), with the start state separately.

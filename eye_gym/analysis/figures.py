@@ -1,12 +1,13 @@
 """The paper's figures as PNG files (matplotlib's Agg canvas: no display, no pyplot state).
 
-Each function draws one figure from records / analysis dicts and returns the path written.
+Each function draws one figure from records / analysis dicts and returns the path written. The
+figure plumbing (:func:`~eye_gym.plotting.new_figure`, :func:`~eye_gym.plotting.save_figure`)
+is :mod:`eye_gym.plotting`, which the layers below the analysis draw with too.
 Rotation-vector components are shown in degrees, 2 atan(r) 180/pi, as in the paper's plots.
 """
 
 from __future__ import annotations
 
-import io
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -20,33 +21,10 @@ from eye_gym.analysis.listing import ListingFit
 from eye_gym.analysis.main_sequence import HUMAN_MAIN_SEQUENCE, saturating
 from eye_gym.analysis.metrics import component_velocity_deg_s, with_start
 from eye_gym.params import CABLES
+from eye_gym.plotting import new_figure, save_figure
 
 MOTOR_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 SEQ_MARKERS = {"zero": "o", "continuous": "^", "given": "s"}
-
-
-def _new(w: float, h: float, nrows: int = 1, ncols: int = 1, **kw):
-    fig = Figure(figsize=(w, h), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
-    return fig, axes
-
-
-def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
-    """Write ``fig`` as PNG (folders created, :func:`eye_gym.evaluation.atomic_write`: a reader
-    never sees half a file); a pyplot figure is closed afterwards."""
-    from eye_gym.files import atomic_write
-
-    path = Path(path)
-    buf = io.BytesIO()
-    fig.savefig(buf, dpi=dpi, format="png")
-    atomic_write(path, buf.getvalue())
-    if fig.canvas.manager is not None:  # made by pyplot: release it
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
-    return path
-
 
 
 def _rotvecs(rec) -> np.ndarray:
@@ -65,7 +43,7 @@ def listing_planes(groups: Sequence[tuple[str, Sequence, dict]], path, title: st
             :func:`eye_gym.analysis.listing.population_tables` (``{"end": {"listing": fit dict,
             ...}, "trajectory": {...}}``).
     """
-    fig, axes = _new(10, 3.6 * len(groups), len(groups), 2)
+    fig, axes = new_figure(10, 3.6 * len(groups), len(groups), 2)
     for row, (seq, recs, pops) in enumerate(groups):
         fit = ListingFit(**pops["trajectory"]["listing"])
         fit_end = ListingFit(**pops["end"]["listing"])
@@ -111,7 +89,7 @@ def listing_planes(groups: Sequence[tuple[str, Sequence, dict]], path, title: st
 def velocity_profiles(records: Sequence, path, title: str = "") -> Path:
     """Fig. 12: vertical (y) and horizontal (z) component velocities 2 dr/dt (deg/s) against
     time, one colour per saccade of the set."""
-    fig, axes = _new(10, 3.6, 1, 2)
+    fig, axes = new_figure(10, 3.6, 1, 2)
     cmap = colormaps["viridis"]
     n = max(1, len(records) - 1)
     for i, rec in enumerate(records):
@@ -132,7 +110,7 @@ def velocity_profiles(records: Sequence, path, title: str = "") -> Path:
 def main_sequence_figure(metrics: Sequence[dict], fits: dict, path, title: str = "") -> Path:
     """Fig. 13 (and supplementary Fig. 19): duration, Vpk * D and Vpk against amplitude, our
     fits (red) and the human references (grey)."""
-    fig, axes = _new(13, 3.8, 1, 3)
+    fig, axes = new_figure(13, 3.8, 1, 3)
     ok = [m for m in metrics if m["ended"] and m["amplitude_deg"] >= 0.5]
     A = np.array([m["amplitude_deg"] for m in ok])
     D = np.array([m["duration_ms"] for m in ok])
@@ -176,7 +154,7 @@ def main_sequence_figure(metrics: Sequence[dict], fits: dict, path, title: str =
 
 def error_figure(metrics: Sequence[dict], path, title: str = "") -> Path:
     """Fig. 11: absolute and relative gaze error against target amplitude."""
-    fig, axes = _new(10, 3.6, 1, 2)
+    fig, axes = new_figure(10, 3.6, 1, 2)
     for seq in dict.fromkeys(m["sequence"] for m in metrics):
         ms = [m for m in metrics if m["sequence"] == seq]
         A = [m["target_amplitude_deg"] for m in ms]
@@ -198,7 +176,7 @@ def motor_commands(records: Sequence, path, title: str = "") -> Path:
     """Figs. 14-15: motor commands minus pretension (rad) with the eye trace (rotation vector,
     rad/2) below, one column per saccade; the dashed line marks the saccade end T."""
     n = max(1, len(records))
-    fig, axes = _new(4.2 * n, 5.5, 2, n, sharex="col", height_ratios=(2, 1))
+    fig, axes = new_figure(4.2 * n, 5.5, 2, n, sharex="col", height_ratios=(2, 1))
     for j, rec in enumerate(records):
         t = np.arange(1, rec.n_steps + 1) * rec.dt_ms
         delta = rec.commands - rec.u_hold[None]
@@ -230,7 +208,7 @@ def cost_vs_T(per_T: Sequence[dict], path, title: str = "", chosen_T_ms: float |
     Solid: as predicted by the planner's model; dashed (if given): played on the true plant."""
     rows = sorted(per_T, key=lambda r: r["T_ms"])
     T = np.array([r["T_ms"] for r in rows])
-    fig, axes = _new(6.5, 4.2)
+    fig, axes = new_figure(6.5, 4.2)
     ax = axes[0, 0]
     series = (("J", "total", "tab:red"), ("wJ_D", "duration", "tab:blue"),
               ("wJ_A", "accuracy", "tab:green"), ("wJ_E", "energy", "tab:orange"))

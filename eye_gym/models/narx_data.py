@@ -285,6 +285,6 @@ def plot_coverage(data: NarxData, path: str | Path, window_ms: int = 3000,
     fig.suptitle(f"NARX training data: {total_s:.0f} s on the true plant, sampled at {dt} ms "
                  f"(sub-sample of {len(d)} points shown)")
     fig.tight_layout()
-    from eye_gym.analysis.figures import save_figure
+    from eye_gym.plotting import save_figure
 
     return save_figure(fig, path, dpi=110)

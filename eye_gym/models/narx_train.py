@@ -313,7 +313,7 @@ def plot_prediction(model: NarxNet, data: NarxData, path: str | Path, seq: int =
     ax[1].set(xlabel="time (ms)", ylabel="r_y (deg)", title=f"zoom: first {zoom_ms} ms")
     ax[1].legend(loc="upper right")
     fig.tight_layout()
-    from eye_gym.analysis.figures import save_figure
+    from eye_gym.plotting import save_figure
 
     return save_figure(fig, path, dpi=110)
 

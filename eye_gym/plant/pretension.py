@@ -26,6 +26,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from eye_gym.params import ANTAGONIST_PAIRS, MOTOR_MAX
+from eye_gym.plant.inputs import check_quat
 
 METHODS = ("active-set", "slsqp")
 """The ``method`` values of :func:`pretension`."""
@@ -97,8 +98,6 @@ def pretension(plant, quat=(1.0, 0.0, 0.0, 0.0), theta: float = 2.0, margin: flo
             ``method`` is not one of the two above.
         NoEquilibriumError: if no command in [0, u_max] satisfies the constraints there.
     """
-    from eye_gym.plant.plant import check_quat
-
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     quat = check_quat(quat)
@@ -332,11 +331,9 @@ def fixation_hold(plant, quat, fixation_tension: float | np.ndarray = 6.5, margi
 
     Raises:
         ValueError: ``fixation_tension`` (every entry), ``margin`` or ``u_max`` not finite and
-            positive, or a bad ``quat`` (:func:`eye_gym.plant.plant.check_quat`).
+            positive, or a bad ``quat`` (:func:`eye_gym.plant.inputs.check_quat`).
         NoEquilibriumError: no command in [0, u_max] holds the eye there with taut cables.
     """
-    from eye_gym.plant.plant import check_quat
-
     quat = check_quat(quat)
     f0 = np.broadcast_to(np.asarray(fixation_tension, float), (6,)).copy()
     if not np.all(np.isfinite(f0) & (f0 > 0)):
