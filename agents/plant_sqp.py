@@ -65,7 +65,10 @@ remaining cost); :class:`PlantMPCPolicy` plays its plan on in the window.
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import minimize
@@ -83,7 +86,9 @@ from eye_gym.agents.sqp_common import (
     solve_inner,
     true_cost,
 )
+from eye_gym.checks import integer_arg
 from eye_gym.cost import CostParams, CostTerms, duration_cost, get_cost
+from eye_gym.envs.bioeye import DEFAULT_CONTROL_DT_MS
 from eye_gym.plant.adjoint import (
     check_integrator,
     cost_terms_grad,
@@ -138,8 +143,8 @@ class PlantProblem:
         s0: start state (10,): quaternion eye->head, omega (rad/s, eye frame), tau.
         u_prev: command held at ``s0`` (6,) rad (``u_{-1}``).
         goal_rotvec: (3,) goal rotation vector (rad/2; its x part is ignored) or (G_y, G_z).
-        n_ms: physics steps (1 ms) per control period.
-        dt_ms: control period (ms).
+        n_ms: physics steps (``plant.params.dt`` each) per control period.
+        dt_ms: control period (ms), ``n_ms`` physics steps.
         cost: the cost (:class:`~eye_gym.cost.CostParams`).
         u_max: upper command bound of the optimiser (rad).
         env_u_max: the env's command clip (rad; default ``u_max``).
@@ -379,48 +384,21 @@ def _initial_plan(kind: str, K: int, prob: PlantProblem, warm: np.ndarray | None
     return None if U0 is None else np.clip(resample_commands(U0, K), 0.0, prob.u_max)
 
 
-def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: int = 10,
-             starts: tuple[str, ...] = DEFAULT_STARTS, refine: int | None = 2,
-             scan_maxiter: int = 40, maxiter: int = 150, ftol: float = 1e-10,
-             method: str = "L-BFGS-B", c_basis: float = C_BASIS, polish: int = 3,
-             raw_polish: bool = True, max_walk: int = 6, walk_radius: int = 2, walkers: int = 2,
-             restarts: int = 1, scan_stop: float | None = 0.02,
-             walk_solves: tuple[str, ...] = WALK_SOLVES, maxls: int = 5,
-             polish_method: str | None = None, branch_polish: int = 1,
-             durations: list[int] | None = None, earliest: bool = True,
-             flick_maxls: int = 20, walk_end_rule: bool = False, seed: int = 0) -> dict:
-    """Alg. 1 with multi-start on ``prob``; returns the best plan by true cost and a log.
+@dataclass(frozen=True)
+class SearchOptions:
+    """The search settings of :func:`optimise` (every keyword of :func:`optimise`,
+    :func:`optimal_plan` and :class:`PlantSQPPolicy`'s ``search``); the steps they tune are
+    :func:`optimise`'s.
 
-    0. Earliest end (``earliest``): the saccade ended at the first sample the env's end rule
-       allows (:func:`earliest_end`, T0 = 2 for a fresh saccade): per-sample solves
-       (``maxiter`` iterations) at T0 with the end-rule penalty
-       (:meth:`PlantProblem.end_penalty`) from :func:`flick_plans`. A flick
-       that reaches ``min_peak_speed`` and stops pays J_D(T0) (0.26 at 6 ms) where a plan whose
-       speed stays under ``min_peak_speed`` pays J_D(T_max) (0.93), which the fixed-T problems
-       of steps 1-3 cannot see (they price J_D at their planning T whether the rule fires
-       there or not; for a tiny goal or goal == start their optima never move fast enough).
-    1. Scan: at every planning duration one inner solve (``scan_maxiter`` iterations) from the
-       cheaper (fixed-T cost) of the best warm start and the previous duration's solution,
-       shortest first, until J has risen past ``scan_stop`` (over the best J of the scan and
-       of step 0) twice in a row.
-    2. Multi-start: at the ``refine`` durations whose scan plans have the lowest true cost (all
-       of them with ``refine=None``), one solve (``maxiter``) from each start kind in ``starts``
-       plus the scan's own plan (``"scan"``).
-    3. Polish (``raw_polish``): the ``polish`` best plans re-solved with one variable per
-       command at their planning T and the durations next to it; then walks in T (basis and
-       per-sample solves from the plan time-stretched to the neighbouring durations) from the
-       best plan and from the best at another planning T, while that lowers the true cost.
-       Durations below T0 are not tried (no saccade can end there).
-    4. Branch polish (``branch_polish``): see below; at T0 with the end-rule penalty.
-
-    Args:
-        candidates: warm starts (label, commands (n, 6) rad); each is scored as it is.
+    Attributes:
         d: number of planning durations (T_i = i T_max / d, cut to what is left of T_max).
         starts: start kinds of step 2 (:data:`START_KINDS`).
         refine: durations that get the multi-start (None: every one, 0: none).
         scan_maxiter, maxiter, ftol, method: inner solver limits and method
             (:func:`eye_gym.agents.sqp_common.solve_inner`).
+        c_basis: the basis size rule (:func:`eye_gym.agents.sqp_common.n_basis`).
         polish: the number of best plans (warm starts included) that step 3 re-solves.
+        raw_polish: run step 3 (the per-sample re-solves and the walks in T).
         max_walk: the most steps of step 3's walk in T.
         walk_radius: durations tried on each side of the walker at every step of the walk.
         walkers: walks from the best plan and from the best ones at other planning durations
@@ -454,93 +432,179 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
             (``benchmarks/check_plant_sqp.py --search '{"walk_end_rule": true}'``).
         seed: generator of the ``"jitter"`` starts.
 
-    Returns:
-        dict with ``commands``, ``J`` (true, still to pay), ``T`` (samples from the state),
-        ``source``, ``cost`` (the episode's terms), ``log``, ``multistart`` (per start kind the
-        best true J it reached; best, median and worst over kinds) and ``seconds``.
+    Raises:
+        ValueError: an unknown start kind or walk solve (naming the allowed ones).
     """
-    for k in starts:
-        if k not in START_KINDS:
-            raise ValueError(f"unknown start kind {k!r}; choose from {START_KINDS}")
-    for k in walk_solves:
-        if k not in WALK_SOLVES:
-            raise ValueError(f"unknown walk solve {k!r}; choose from {WALK_SOLVES}")
-    t0 = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    W = prob.cost.window
-    best: dict | None = None
-    log: list[dict] = []
-    plans: list[np.ndarray] = []  # the plan of each log entry
-    reached: dict[str, float] = {}
 
-    def consider(label: str, kind: str, U: np.ndarray, T_plan: int | None, extra: dict) -> float:
-        nonlocal best
-        J, T, ct = prob.true_cost(U)
-        log.append({"source": label, "T_plan": T_plan, "J_true": J, "T": T, **extra})
-        plans.append(U)
-        reached[kind] = min(reached.get(kind, np.inf), J)
-        if best is None or J < best["J"]:
-            best = {"source": label, "U": resample_commands(U, T + W), "J": J, "T": T,
-                    "cost": ct, "T_plan": T_plan if T_plan is not None else T}
+    d: int = 10
+    starts: tuple[str, ...] = DEFAULT_STARTS
+    refine: int | None = 2
+    scan_maxiter: int = 40
+    maxiter: int = 150
+    ftol: float = 1e-10
+    method: str = "L-BFGS-B"
+    c_basis: float = C_BASIS
+    polish: int = 3
+    raw_polish: bool = True
+    max_walk: int = 6
+    walk_radius: int = 2
+    walkers: int = 2
+    restarts: int = 1
+    scan_stop: float | None = 0.02
+    walk_solves: tuple[str, ...] = WALK_SOLVES
+    maxls: int = 5
+    polish_method: str | None = None
+    branch_polish: int = 1
+    durations: Sequence[int] | None = None
+    earliest: bool = True
+    flick_maxls: int = 20
+    walk_end_rule: bool = False
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for k in self.starts:
+            if k not in START_KINDS:
+                raise ValueError(f"unknown start kind {k!r}; choose from {START_KINDS}")
+        for k in self.walk_solves:
+            if k not in WALK_SOLVES:
+                raise ValueError(f"unknown walk solve {k!r}; choose from {WALK_SOLVES}")
+
+
+@dataclass(frozen=True)
+class Incumbent:
+    """The best plan found so far by true cost: its log label, commands (T + W, 6) rad, true J
+    still to pay, measured end T (samples from the state), the episode's cost terms and its
+    planning duration."""
+
+    source: str
+    U: np.ndarray
+    J: float
+    T: int
+    cost: CostTerms
+    T_plan: int
+
+
+class SearchState:
+    """The state of one :func:`optimise` call, changed only through its two methods.
+
+    :meth:`consider` scores a plan with the env's true cost and logs it (``log`` and ``plans``,
+    one entry each), keeps per start kind the best J it reached (``reached``) and the best plan
+    so far (``best``, an :class:`Incumbent`); :meth:`solve` runs one inner solve (in the basis
+    or per sample) and considers its result, also recording basis solutions in ``sols`` (true
+    J, planning T, commands) for the polish.
+    """
+
+    def __init__(self, prob: PlantProblem, opts: SearchOptions) -> None:
+        self.prob, self.opts = prob, opts
+        self.W = prob.cost.window
+        self.rng = np.random.default_rng(opts.seed)
+        self.log: list[dict] = []
+        self.plans: list[np.ndarray] = []  # the plan of each log entry
+        self.reached: dict[str, float] = {}
+        self.sols: list[tuple[float, int, np.ndarray]] = []  # basis solutions (J, T_plan, U)
+        self.best: Incumbent | None = None
+
+    def consider(self, label: str, kind: str, U: np.ndarray, T_plan: int | None,
+                 extra: dict) -> float:
+        """Score and log plan ``U``; returns its true J (still to pay)."""
+        J, T, ct = self.prob.true_cost(U)
+        self.log.append({"source": label, "T_plan": T_plan, "J_true": J, "T": T, **extra})
+        self.plans.append(U)
+        self.reached[kind] = min(self.reached.get(kind, np.inf), J)
+        if self.best is None or J < self.best.J:
+            self.best = Incumbent(label, resample_commands(U, T + self.W), J, T, ct,
+                                  T_plan if T_plan is not None else T)
         return J
 
-    sols: list[tuple[float, int, np.ndarray]] = []  # basis solutions (true J, T_plan, U)
-    best_warm = None
-    J_warm = np.inf
-    for name, U in candidates:
-        U = np.asarray(U, float)
-        J = consider(name, "given", U, None, {})
-        sols.append((J, log[-1]["T"], U))
-        if J < J_warm:
-            best_warm, J_warm = U, J
-
-    def solve(T: int, U0: np.ndarray, raw: bool, label: str, kind: str, iters: int,
-              ls: int = maxls, end_at_T: bool = False):
-        K = T + W
-        Phi = np.eye(K) if raw else gaussian_basis(n_basis(T, c_basis), K)
+    def solve(self, T: int, U0: np.ndarray, raw: bool, label: str, kind: str, iters: int,
+              ls: int | None = None, end_at_T: bool = False) -> tuple[np.ndarray, float]:
+        """One inner solve at planning duration T from ``U0`` (per sample if ``raw``, else in
+        the Gaussian basis; ``ls`` line-search steps, default ``maxls``; ``end_at_T``: with the
+        end-rule penalty), restarted where its line search stalled; returns (commands, true
+        J)."""
+        o, prob = self.opts, self.prob
+        ls = o.maxls if ls is None else ls
+        K = T + self.W
+        Phi = np.eye(K) if raw else gaussian_basis(n_basis(T, o.c_basis), K)
         M0 = np.clip(U0, 0.0, prob.u_max).T if raw else fit_coefficients(U0, Phi, prob.u_max)
         fg = prob.fun_grad(T, end_at_T)
-        meth = (polish_method or method) if kind == "polish" else method
-        res = solve_inner(fg, Phi, M0, prob.u_max, maxiter=iters, ftol=ftol, T=T, method=meth,
-                          maxls=ls)
+        meth = (o.polish_method or o.method) if kind == "polish" else o.method
+        res = solve_inner(fg, Phi, M0, prob.u_max, maxiter=iters, ftol=o.ftol, T=T,
+                          method=meth, maxls=ls)
         nit, secs, J0 = res.nit, res.seconds, res.J_init
         # the cost has kinks (slack cables) and jumps (the dead zone); L-BFGS-B's line search
         # stalls at them ("ABNORMAL"), and a restart with a fresh Hessian model often goes on
-        for _ in range(restarts):
+        for _ in range(o.restarts):
             if res.success or nit >= iters:
                 break
             M1 = res.commands.T if raw else fit_coefficients(res.commands, Phi, prob.u_max)
-            r2 = solve_inner(fg, Phi, M1, prob.u_max, maxiter=iters - nit, ftol=ftol, T=T,
+            r2 = solve_inner(fg, Phi, M1, prob.u_max, maxiter=iters - nit, ftol=o.ftol, T=T,
                              method=meth, maxls=ls)
             nit, secs = nit + r2.nit, secs + r2.seconds
             if r2.J_plan >= res.J_plan - 1e-12 * abs(res.J_plan):
                 break
             res = r2
-        J = consider(f"{label} from {kind}", kind, res.commands, T,
-                     {"J_plan": res.J_plan, "J_init": J0, "nit": nit,
-                      "seconds": round(secs, 4), "message": res.message})
+        J = self.consider(f"{label} from {kind}", kind, res.commands, T,
+                          {"J_plan": res.J_plan, "J_init": J0, "nit": nit,
+                           "seconds": round(secs, 4), "message": res.message})
         if not raw:
-            sols.append((J, T, res.commands))
+            self.sols.append((J, T, res.commands))
         return res.commands, J
 
-    # 0. the earliest end the rule allows, from flicks (tiny saccades, goal == start: the scan's
-    # plans there never reach the rule's minimum peak speed, so they pay J_D(T_max))
-    T0 = earliest_end(prob)
+    def ranked(self) -> list[tuple[float, int, int]]:
+        """(true J, planning T, log index) of every solved plan (warm starts left out), best
+        first (ties in log order)."""
+        return sorted(((e["J_true"], e["T_plan"], i) for i, e in enumerate(self.log)
+                       if e["T_plan"] is not None), key=lambda r: r[0])
+
+    def allowed(self, T: int, T0: int) -> bool:
+        """Whether planning duration T can end a saccade: from the earliest end T0 to what is
+        left of T_max."""
+        return T0 <= T <= self.prob.t_max_left
+
+
+def given_starts(search: SearchState, candidates: list[tuple[str, np.ndarray]]
+                 ) -> np.ndarray | None:
+    """Score the warm starts as they are; returns the best one (None without any)."""
+    best_warm, J_warm = None, np.inf
+    for name, U in candidates:
+        U = np.asarray(U, float)
+        J = search.consider(name, "given", U, None, {})
+        search.sols.append((J, search.log[-1]["T"], U))
+        if J < J_warm:
+            best_warm, J_warm = U, J
+    return best_warm
+
+
+def earliest_end_step(search: SearchState, T0: int, best_warm: np.ndarray | None) -> float:
+    """Step 0: per-sample solves at the earliest end T0 with the end-rule penalty from
+    :func:`flick_plans` (holding the best warm start's last command); returns the best true J
+    (inf where T0 is past what is left of T_max)."""
+    o, prob = search.opts, search.prob
     J_early = np.inf
-    if earliest and T0 <= prob.t_max_left:
+    if T0 <= prob.t_max_left:
         hold = best_warm[-1] if best_warm is not None else None
         for U0 in flick_plans(prob, hold):
-            J_early = min(J_early, solve(T0, U0, True, f"earliest T={T0}", "flick", maxiter,
-                                         flick_maxls, True)[1])
-    grid = durations or [T for T in duration_grid(prob.cost, prob.dt_ms, d)
-                         if T <= prob.t_max_left]
+            J_early = min(J_early, search.solve(T0, U0, True, f"earliest T={T0}", "flick",
+                                                o.maxiter, o.flick_maxls, True)[1])
+    return J_early
+
+
+def duration_scan(search: SearchState, best_warm: np.ndarray | None, J_early: float
+                  ) -> tuple[list[int], dict[int, tuple[np.ndarray, float]]]:
+    """Step 1: one basis solve per planning duration, shortest first, from the cheaper (fixed-T
+    cost) of the best warm start and the previous duration's solution, until J has risen past
+    ``scan_stop`` over the best so far (the scan's and step 0's) twice in a row. Returns the
+    durations scanned and ``{T: (commands, true J)}``."""
+    o, prob, W, rng = search.opts, search.prob, search.W, search.rng
+    grid = o.durations or [T for T in duration_grid(prob.cost, prob.dt_ms, o.d)
+                           if T <= prob.t_max_left]
     grid = sorted(set(grid)) or [prob.t_max_left]
-    # 1. scan
     scan: dict[int, tuple[np.ndarray, float]] = {}
     prev = None
     J_scan_best, n_above = J_early, 0  # J rising past the earliest end's too stops the scan
     for T in grid:
-        if scan_stop is not None and n_above >= 2:
+        if o.scan_stop is not None and n_above >= 2:
             break
         K = T + W
         inits = [U for U in (_initial_plan("warm", K, prob, best_warm, None, rng),
@@ -548,94 +612,184 @@ def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]], d: in
         if not inits:
             inits = [_initial_plan("paper", K, prob, None, None, rng)]
         U0 = min(inits, key=lambda U: prob.fixed_T_cost(U, T))
-        U, J = solve(T, U0, False, f"scan T={T}", "scan", scan_maxiter)
+        U, J = search.solve(T, U0, False, f"scan T={T}", "scan", o.scan_maxiter)
         scan[T] = (U, J)
         prev = U
-        n_above = n_above + 1 if J > J_scan_best * (1.0 + (scan_stop or 0.0)) else 0
+        n_above = n_above + 1 if J > J_scan_best * (1.0 + (o.scan_stop or 0.0)) else 0
         J_scan_best = min(J_scan_best, J)
-    grid = [T for T in grid if T in scan]
-    # 2. multi-start at the most promising durations
+    return [T for T in grid if T in scan], scan
+
+
+def multistart(search: SearchState, grid: list[int], scan: dict[int, tuple[np.ndarray, float]],
+               best_warm: np.ndarray | None) -> list[int]:
+    """Step 2: at the ``refine`` scanned durations of lowest true cost, one solve from the scan's
+    plan and one from each start kind; returns those durations."""
+    o, prob, rng = search.opts, search.prob, search.rng
     order = sorted(grid, key=lambda T: scan[T][1])
-    chosen = order if refine is None else order[:max(0, int(refine))]
+    chosen = order if o.refine is None else order[:max(0, int(o.refine))]
     for T in chosen:
-        K = T + W
+        K = T + search.W
         i = grid.index(T)
         prev_T = scan[grid[i - 1]][0] if i > 0 else None
-        solve(T, scan[T][0], False, f"T={T}", "scan", maxiter)
-        for kind in starts:
+        search.solve(T, scan[T][0], False, f"T={T}", "scan", o.maxiter)
+        for kind in o.starts:
             U0 = _initial_plan(kind, K, prob, best_warm, prev_T, rng)
             if U0 is not None:
-                solve(T, U0, False, f"T={T}", kind, maxiter)
-    # 3. polish: the measured T of a plan need not be its planning T and the local optima of
-    # neighbouring bases differ, so the best few plans are re-solved with one variable per
-    # command (no basis) at their planning T and its neighbours; then the best plan walks in T
-    # (raw solves at T -/+ 1 from the best) while that lowers the true cost
-    if raw_polish:
-        top = sorted(sols, key=lambda r: r[0])[:max(1, int(polish))]
-        for _, Tp, U in top:
-            for T in (Tp - 1, Tp, Tp + 1):
-                if T0 <= T <= prob.t_max_left:
-                    solve(T, stretch_plan(U, Tp, T, W), True, f"raw T={T}", "polish", maxiter)
-        # walkers: the best plan and the best one at another planning T (a second basin)
-        ranked = sorted(((e["J_true"], e["T_plan"], i) for i, e in enumerate(log)
-                         if e["T_plan"] is not None), key=lambda r: r[0])
-        starts_walk = []
-        for J, Tp, i in ranked:
-            if all(abs(Tp - t) > 1 for _, t, _ in starts_walk):
-                starts_walk.append((J, Tp, i))
-            if len(starts_walk) >= walkers:
+                search.solve(T, U0, False, f"T={T}", kind, o.maxiter)
+    return chosen
+
+
+def raw_polish(search: SearchState, T0: int) -> None:
+    """Step 3a: the measured T of a plan need not be its planning T and the local optima of
+    neighbouring bases differ, so the ``polish`` best basis plans (warm starts included) are
+    re-solved with one variable per command at their planning T and its two neighbours."""
+    o, W = search.opts, search.W
+    top = sorted(search.sols, key=lambda r: r[0])[:max(1, int(o.polish))]
+    for _, Tp, U in top:
+        for T in (Tp - 1, Tp, Tp + 1):
+            if search.allowed(T, T0):
+                search.solve(T, stretch_plan(U, Tp, T, W), True, f"raw T={T}", "polish",
+                             o.maxiter)
+
+
+def walk_in_T(search: SearchState, T0: int) -> None:
+    """Step 3b: walks in the planning duration from the best plan and from the best ones at
+    other planning durations (a second basin): each step solves at the durations within
+    ``walk_radius`` (nearest first, each once) from the walker's plan time-stretched to them,
+    and moves to the best that lowers the walker's true J, for at most ``max_walk`` steps."""
+    o, W = search.opts, search.W
+    walkers: list[tuple[float, int, int]] = []
+    for J, Tp, i in search.ranked():
+        if all(abs(Tp - t) > 1 for _, t, _ in walkers):
+            walkers.append((J, Tp, i))
+        if len(walkers) >= o.walkers:
+            break
+    for J_w, T_w, i in walkers:
+        Jc, Tc, Uc = J_w, T_w, search.plans[i]
+        done = {Tc}
+        for _ in range(o.max_walk):
+            step = None
+            for T in sorted(range(Tc - o.walk_radius, Tc + o.walk_radius + 1),
+                            key=lambda t: abs(t - Tc)):
+                if search.allowed(T, T0) and T not in done:
+                    done.add(T)
+                    for Ux, Jx in _walk_solves(search, T, stretch_plan(Uc, Tc, T, W)):
+                        if Jx < Jc and (step is None or Jx < step[0]):
+                            step = (Jx, T, Ux)
+            if step is None:
                 break
-        for J_w, T_w, i in starts_walk:
-            Jc, Tc, Uc = J_w, T_w, plans[i]
-            done = {Tc}
-            for _ in range(max_walk):
-                step = None
-                for T in sorted(range(Tc - walk_radius, Tc + walk_radius + 1),
-                                key=lambda t: abs(t - Tc)):
-                    if T0 <= T <= prob.t_max_left and T not in done:
-                        done.add(T)
-                        U0 = stretch_plan(Uc, Tc, T, W)
-                        tries = []
-                        if "basis" in walk_solves:
-                            tries.append(solve(T, U0, False, f"walk T={T}", "polish", maxiter))
-                        if "stretch" in walk_solves:
-                            tries.append(solve(T, U0, True, f"walk raw T={T}", "polish",
-                                               maxiter, end_at_T=walk_end_rule))
-                        if "basis_raw" in walk_solves and tries and "basis" in walk_solves:
-                            tries.append(solve(T, tries[0][0], True, f"walk raw T={T}",
-                                               "polish", maxiter))
-                        for Ux, Jx in tries:
-                            if Jx < Jc and (step is None or Jx < step[0]):
-                                step = (Jx, T, Ux)
-                if step is None:
-                    break
-                Jc, Tc, Uc = step
-    # 4. the optima end with the eye caught by the dead zone in the accuracy window, on the
-    # edge of the capture (where J jumps up by ~1e-4): L-BFGS-B stalls there; re-solve the best
-    # plans inside their dead-zone branch (a log barrier on the capture margins)
-    if branch_polish > 0:
-        ranked = sorted(((e["J_true"], e["T_plan"], i) for i, e in enumerate(log)
-                         if e["T_plan"] is not None), key=lambda r: r[0])
-        picked: list[tuple[int, int]] = []
-        for _, Tp, i in ranked:
-            if all(Tp != t for t, _ in picked):
-                picked.append((Tp, i))
-            if len(picked) >= branch_polish:
-                break
-        for Tp, i in picked:
-            U0 = resample_commands(np.clip(plans[i], 0.0, prob.u_max), Tp + W)
-            U, info = dead_zone_polish(prob, U0, Tp, end_at_T=Tp == T0)
-            consider(f"branch T={Tp}", "polish", U, Tp, info)
-    kinds = [k for k in ("scan", *starts) if k in reached]
-    vals = np.array([reached[k] for k in kinds])
-    multistart = {"per_start": {k: float(reached[k]) for k in kinds},
-                  "durations": [int(T) for T in chosen]}
+            Jc, Tc, Uc = step
+
+
+def _walk_solves(search: SearchState, T: int, U0: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """The solves of one walk step at duration T from the stretched plan ``U0``
+    (:data:`WALK_SOLVES`, in that order)."""
+    o = search.opts
+    tries = []
+    if "basis" in o.walk_solves:
+        tries.append(search.solve(T, U0, False, f"walk T={T}", "polish", o.maxiter))
+    if "stretch" in o.walk_solves:
+        tries.append(search.solve(T, U0, True, f"walk raw T={T}", "polish", o.maxiter,
+                                  end_at_T=o.walk_end_rule))
+    if "basis_raw" in o.walk_solves and tries and "basis" in o.walk_solves:
+        tries.append(search.solve(T, tries[0][0], True, f"walk raw T={T}", "polish",
+                                  o.maxiter))
+    return tries
+
+
+def dead_zone_step(search: SearchState, T0: int) -> None:
+    """Step 4: the optima end with the eye caught by the dead zone in the accuracy window, on
+    the edge of the capture (where J jumps up by ~1e-4), where L-BFGS-B stalls; the
+    ``branch_polish`` best plans (distinct planning durations) are re-solved inside their
+    dead-zone branch (:func:`dead_zone_polish`, with the end-rule penalty at T0)."""
+    prob, W = search.prob, search.W
+    picked: list[tuple[int, int]] = []
+    for _, Tp, i in search.ranked():
+        if all(Tp != t for t, _ in picked):
+            picked.append((Tp, i))
+        if len(picked) >= search.opts.branch_polish:
+            break
+    for Tp, i in picked:
+        U0 = resample_commands(np.clip(search.plans[i], 0.0, prob.u_max), Tp + W)
+        U, info = dead_zone_polish(prob, U0, Tp, end_at_T=Tp == T0)
+        search.consider(f"branch T={Tp}", "polish", U, Tp, info)
+
+
+def multistart_record(search: SearchState, chosen: list[int]) -> dict:
+    """``multistart``: per start kind of step 2 (and the scan) the best true J it reached, with
+    their best, median and worst, and the durations that got the multi-start."""
+    kinds = [k for k in ("scan", *search.opts.starts) if k in search.reached]
+    vals = np.array([search.reached[k] for k in kinds])
+    out = {"per_start": {k: float(search.reached[k]) for k in kinds},
+           "durations": [int(T) for T in chosen]}
     if len(vals):
-        multistart.update(best=float(vals.min()), median=float(np.median(vals)),
-                          worst=float(vals.max()))
-    return {"commands": best["U"], "J": float(best["J"]), "T": int(best["T"]),
-            "source": best["source"], "cost": best["cost"].to_dict(), "log": log,
-            "multistart": multistart, "seconds": time.perf_counter() - t0}
+        out.update(best=float(vals.min()), median=float(np.median(vals)),
+                   worst=float(vals.max()))
+    return out
+
+
+def optimise(prob: PlantProblem, candidates: list[tuple[str, np.ndarray]],
+             options: SearchOptions | None = None, **search) -> dict:
+    """Alg. 1 with multi-start on ``prob``; returns the best plan by true cost and a log.
+
+    Every plan tried is scored with the env's true cost (:meth:`SearchState.consider`); the best
+    wins, warm starts included. The steps, one function each, run in this order:
+
+    0. :func:`earliest_end_step` (``earliest``): the saccade ended at the first sample the env's
+       end rule allows (:func:`earliest_end`, T0 = 2 for a fresh saccade): per-sample solves
+       (``maxiter`` iterations) at T0 with the end-rule penalty
+       (:meth:`PlantProblem.end_penalty`) from :func:`flick_plans`. A flick that reaches
+       ``min_peak_speed`` and stops pays J_D(T0) (0.26 at 6 ms) where a plan whose speed stays
+       under ``min_peak_speed`` pays J_D(T_max) (0.93), which the fixed-T problems of steps 1-3
+       cannot see (they price J_D at their planning T whether the rule fires there or not; for
+       a tiny goal or goal == start their optima never move fast enough).
+    1. :func:`duration_scan`: at every planning duration one inner solve (``scan_maxiter``
+       iterations) from the cheaper (fixed-T cost) of the best warm start and the previous
+       duration's solution, shortest first, until J has risen past ``scan_stop`` (over the
+       best J of the scan and of step 0) twice in a row.
+    2. :func:`multistart`: at the ``refine`` durations whose scan plans have the lowest true
+       cost (all of them with ``refine=None``), one solve (``maxiter``) from each start kind in
+       ``starts`` plus the scan's own plan (``"scan"``).
+    3. Polish (``raw_polish``): :func:`raw_polish`, the ``polish`` best plans re-solved with one
+       variable per command at their planning T and the durations next to it; then
+       :func:`walk_in_T`, walks in T (basis and per-sample solves from the plan time-stretched
+       to the neighbouring durations) from the best plan and from the best at another planning
+       T, while that lowers the true cost. Durations below T0 are not tried (no saccade can end
+       there).
+    4. :func:`dead_zone_step` (``branch_polish``): the best plans re-solved per sample inside
+       their dead-zone branch; at T0 with the end-rule penalty.
+
+    Args:
+        candidates: warm starts (label, commands (n, 6) rad); each is scored as it is.
+        options: the search settings (:class:`SearchOptions`; default its defaults).
+        search: :class:`SearchOptions` fields, overriding ``options``'.
+
+    Raises:
+        TypeError: a keyword that is no :class:`SearchOptions` field.
+        ValueError: as :class:`SearchOptions`.
+
+    Returns:
+        dict with ``commands``, ``J`` (true, still to pay), ``T`` (samples from the state),
+        ``source``, ``cost`` (the episode's terms), ``log``, ``multistart`` (per start kind the
+        best true J it reached; best, median and worst over kinds) and ``seconds``.
+    """
+    opts = dataclasses.replace(options or SearchOptions(), **search)
+    t0 = time.perf_counter()
+    s = SearchState(prob, opts)
+    best_warm = given_starts(s, candidates)
+    T0 = earliest_end(prob)
+    J_early = earliest_end_step(s, T0, best_warm) if opts.earliest else np.inf
+    grid, scan = duration_scan(s, best_warm, J_early)
+    chosen = multistart(s, grid, scan, best_warm)
+    if opts.raw_polish:
+        raw_polish(s, T0)
+        walk_in_T(s, T0)
+    if opts.branch_polish > 0:
+        dead_zone_step(s, T0)
+    best = s.best
+    return {"commands": best.U, "J": float(best.J), "T": int(best.T), "source": best.source,
+            "cost": best.cost.to_dict(), "log": s.log, "multistart": multistart_record(s, chosen),
+            "seconds": time.perf_counter() - t0}
 
 
 def _branch_rows(prob: PlantProblem, U: np.ndarray, frac: float, delta: float):
@@ -754,6 +908,27 @@ def _warm_plans(env, names: tuple[str, ...], cache: dict, notes: dict):
     return out
 
 
+def control_period(plant, n_ms: int | None, dt_ms: float | None) -> tuple[int, float]:
+    """``(n_ms, dt_ms)``: physics steps per control period and the period (ms) of ``plant``
+    (its ``params.dt``), the one given deriving the other, as the env derives its ``n_ms``
+    from ``control_dt_ms`` (:meth:`eye_gym.plant.EyePlant.physics_steps`).
+
+    Raises:
+        TypeError, ValueError: ``dt_ms`` not a positive whole number of physics steps, ``n_ms``
+            not a whole number >= 1, neither given, or both given and disagreeing.
+    """
+    if dt_ms is not None:
+        steps = plant.physics_steps(dt_ms, "dt_ms")
+        if n_ms is not None and integer_arg("n_ms", n_ms, ">= 1", lambda n: n >= 1) != steps:
+            raise ValueError(f"n_ms = {n_ms!r} physics steps of {plant.params.dt * 1e3:g} ms "
+                             f"disagree with dt_ms = {dt_ms!r} ms ({steps} steps); give one")
+        return steps, float(dt_ms)
+    if n_ms is None:
+        raise ValueError("control_period needs n_ms or dt_ms")
+    n = integer_arg("n_ms", n_ms, ">= 1 (physics steps per control period)", lambda n: n >= 1)
+    return n, float(n * plant.params.dt * 1000.0)
+
+
 def optimal_plan(env_or_plant, goal_azel, state: np.ndarray, u_held: np.ndarray, *,
                  cost: CostParams | str | None = None, n_ms: int | None = None,
                  dt_ms: float | None = None, u_max: float | None = None, elapsed: int = 0,
@@ -769,7 +944,10 @@ def optimal_plan(env_or_plant, goal_azel, state: np.ndarray, u_held: np.ndarray,
             :mod:`eye_gym.plant.kernels`), or (7,) quaternion + omega.
         u_held: the command (6,) rad being held at ``state`` (``u_{-1}``).
         cost: the cost (default: the env's, or ``CostParams()`` for a plant).
-        n_ms, dt_ms: physics steps per command and control period (default: the env's, or 3).
+        n_ms, dt_ms: physics steps (``plant.params.dt`` each) per command and the control
+            period (ms); either one gives the other, both must agree (:func:`control_period`).
+            Default: the env's; for a plant the env's default control period
+            (:data:`eye_gym.envs.bioeye.DEFAULT_CONTROL_DT_MS`, 3 ms) whatever its ``dt``.
         u_max: command bound (rad; default the env's, or 4).
         elapsed, peak_speed: for a mid-saccade state, the control samples the current episode
             has played and its peak speed so far (rad/s); the plan then minimises the rest of
@@ -786,15 +964,17 @@ def optimal_plan(env_or_plant, goal_azel, state: np.ndarray, u_held: np.ndarray,
     if hasattr(base, "plant"):
         plant = base.plant
         cost = base.cost if cost is None else get_cost(cost)
-        n_ms = int(base.n_ms if n_ms is None else n_ms)
-        dt_ms = float(base.control_dt_ms if dt_ms is None else dt_ms)
+        if n_ms is None and dt_ms is None:
+            n_ms, dt_ms = int(base.n_ms), float(base.control_dt_ms)
+        else:
+            n_ms, dt_ms = control_period(plant, n_ms, dt_ms)
         env_u_max = float(base.u_max)
         u_max = env_u_max if u_max is None else min(float(u_max), env_u_max)
     else:
         plant = base
         cost = get_cost(cost)
-        n_ms = int(3 if n_ms is None else n_ms)
-        dt_ms = float(n_ms * plant.params.dt * 1000.0 if dt_ms is None else dt_ms)
+        n_ms, dt_ms = control_period(plant, n_ms, DEFAULT_CONTROL_DT_MS
+                                     if n_ms is None and dt_ms is None else dt_ms)
         u_max = float(4.0 if u_max is None else u_max)
         env_u_max = u_max
     s = np.asarray(state, float).ravel()
@@ -824,8 +1004,12 @@ class PlantSQPPolicy(OpenLoopPolicy):
             (``"linear-qp"``, ``"narx-sqp"``; the latter costs ~2 s per saccade, so it is off by
             default); failing ones are skipped and noted in ``plan_info``.
         u_max: upper command bound (default: the env's ``u_max``, the true problem's bound).
-        search: keyword arguments of :func:`optimise` (``d``, ``starts``, ``refine``,
-            ``maxiter``, ``method``, ...).
+        search: the search settings, :class:`SearchOptions` fields (``d``, ``starts``,
+            ``refine``, ``maxiter``, ``method``, ...).
+
+    Raises:
+        TypeError, ValueError: a setting that is no :class:`SearchOptions` field, or a value
+            it refuses.
     """
 
     name = "plant-sqp"
@@ -837,10 +1021,7 @@ class PlantSQPPolicy(OpenLoopPolicy):
         super().__init__()
         self.warm_starts = list(warm_starts or [])
         self.warm_policies = tuple(warm_policies)
-        self.search = {"starts": DEFAULT_STARTS, **search}
-        for k in self.search["starts"]:
-            if k not in START_KINDS:
-                raise ValueError(f"unknown start kind {k!r}; choose from {START_KINDS}")
+        self.options = SearchOptions(**search)  # checked here, not at the first plan
         self.u_max = u_max
         self._warm_policy_objs: dict = {}
 
@@ -849,7 +1030,7 @@ class PlantSQPPolicy(OpenLoopPolicy):
         notes: dict = {}
         cands = [(f"given{i}", np.asarray(U, float)) for i, U in enumerate(self.warm_starts)]
         cands += _warm_plans(env, self.warm_policies, self._warm_policy_objs, notes)
-        res = optimise(prob, cands, **self.search)
+        res = optimise(prob, cands, self.options)
         self.plan_info = {k: v for k, v in res.items() if k != "commands"}
         self.plan_info["warm_start_notes"] = notes
         return res["commands"]

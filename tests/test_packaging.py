@@ -227,3 +227,17 @@ def test_modules_import_without_cycles():
     """No module imports one that imports it back, inside a subpackage too (the plant and its
     pretension solver did: both now validate through eye_gym.plant.inputs)."""
     assert _cycles(_module_graph()) == []
+
+
+@pytest.mark.parametrize("name", ["noise", "cost2d"])
+def test_moved_experiment_commands_name_their_new_place(name):
+    """``python -m eye_gym.analysis.<name>`` (the command of the earlier reports) is one error
+    line naming ``python -m eye_gym.experiments.<name>``, exit 2 (the analysis module keeps the
+    scoring, tables and figures, and imports no experiment)."""
+    out = subprocess.run([sys.executable, "-m", f"eye_gym.analysis.{name}", "--out", "x"],
+                         cwd=ROOT, capture_output=True, text=True)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == [
+        f"python -m eye_gym.analysis.{name}: error: the "
+        f"{'Monte Carlo' if name == 'noise' else 'experiment'} driver moved to python -m "
+        f"eye_gym.experiments.{name} (same arguments)"]

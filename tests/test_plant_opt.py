@@ -183,3 +183,59 @@ def test_dead_zone_polish_reaches_the_committed_optimum_of_a_stalled_saccade(env
     assert info["J_plan"] <= prob.fixed_T_cost(U0, T)
     # the polish scores with the gradient pass, equal to the env rollout to ~1e-16
     assert prob.fixed_T_cost(U1, T) == pytest.approx(info["J_plan"], rel=1e-12, abs=0)
+
+
+def test_search_options_are_checked_once_and_override_in_order(env):
+    """optimise's settings are one SearchOptions (checked when a policy is built, not at its
+    first plan); keywords override an options object; a keyword that is no setting is a
+    TypeError naming it."""
+    from eye_gym.agents.plant_sqp import FAST_SEARCH, SearchOptions, optimise
+
+    with pytest.raises(ValueError, match="unknown start kind 'warmest'; choose from"):
+        PlantSQPPolicy(starts=("warmest",))
+    with pytest.raises(ValueError, match="unknown walk solve 'newton'"):
+        SearchOptions(walk_solves=("newton",))
+    with pytest.raises(TypeError, match="no_such_setting"):
+        PlantSQPPolicy(no_such_setting=1)
+    assert PlantSQPPolicy(**FAST_SEARCH).options == SearchOptions(**FAST_SEARCH)
+    env.reset(options={"goal": (5.0, 0.0), "start": "zero"})
+    prob = PlantProblem.from_env(env)
+    kw = dict(d=3, scan_maxiter=5, refine=0, raw_polish=False, branch_polish=0,
+              earliest=False)
+    a = optimise(prob, [], SearchOptions(**kw, scan_stop=None))
+    b = optimise(prob, [], SearchOptions(**kw), scan_stop=None)
+    strip = [{k: v for k, v in e.items() if k != "seconds"} for e in a["log"]]
+    assert strip == [{k: v for k, v in e.items() if k != "seconds"} for e in b["log"]]
+    from eye_gym.agents.sqp_common import duration_grid
+
+    assert [e["source"] for e in a["log"]] == [  # scan_stop=None: every duration (23, 46, 70)
+        f"scan T={T} from scan" for T in duration_grid(prob.cost, prob.dt_ms, 3)]
+    with pytest.raises(TypeError, match="no_such_setting"):
+        optimise(prob, [], no_such_setting=1)
+
+
+def test_control_period_of_a_bare_plant_is_the_envs_default_in_ms():
+    """optimal_plan on a plant: the control period defaults to the env's 3 ms whatever the
+    plant's dt (was: 3 physics steps, i.e. 1.5 ms at dt = 0.5 ms), n_ms and dt_ms give each
+    other, and two that disagree are one error naming both."""
+    from eye_gym.agents.plant_sqp import control_period
+    from eye_gym.envs.bioeye import DEFAULT_CONTROL_DT_MS
+    from eye_gym.params import DEFAULT_PARAMS
+    from eye_gym.plant import EyePlant
+
+    fine = EyePlant(DEFAULT_PARAMS.replace(dt=5e-4))
+    assert control_period(fine, None, DEFAULT_CONTROL_DT_MS) == (6, 3.0)
+    assert control_period(fine, 4, None) == (4, 2.0)
+    assert control_period(EyePlant(), None, 3.0) == (3, 3.0) == control_period(EyePlant(), 3,
+                                                                               None)
+    with pytest.raises(ValueError, match=r"n_ms = 3 physics steps of 0.5 ms disagree with "
+                                         r"dt_ms = 3.0 ms \(6 steps\)"):
+        control_period(fine, 3, 3.0)
+    with pytest.raises(ValueError, match="dt_ms"):
+        control_period(fine, None, 0.7)  # not a whole number of 0.5-ms steps
+    with pytest.raises(ValueError, match="n_ms"):
+        control_period(fine, 0, None)
+    s0 = np.r_[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    uh = BioEyeEnv().rows.pretension.primary
+    with pytest.raises(ValueError, match="disagree"):
+        optimal_plan(fine, (5.0, 0.0), s0, uh, n_ms=3, dt_ms=3.0)

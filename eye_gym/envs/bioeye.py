@@ -24,6 +24,8 @@ from eye_gym.plant.plant import DEFAULT_INTEGRATOR
 _I_ROT, _I_QUAT, _I_OMEGA, _I_U, _I_TEN, _I_TAU = (
     L.INFO[k] for k in ("rotvec", "quat", "omega", "motor_angles", "tension", "elastic_torque"))
 
+DEFAULT_CONTROL_DT_MS = 3
+"""The default control period (ms): the paper's 3-ms command period."""
 MAX_CONTROL_DT_MS = 1000
 """Largest control period (ms): with the default 1-ms physics step one env step then
 integrates 1000 physics steps (about 1 ms of compute); longer periods would make a single step
@@ -206,7 +208,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
 
     def __init__(
         self,
-        control_dt_ms: int = 3,
+        control_dt_ms: int = DEFAULT_CONTROL_DT_MS,
         integrator: str = DEFAULT_INTEGRATOR,
         plant_params: PlantParams | None = None,
         cost: CostParams | str | dict = "default",
