@@ -66,7 +66,8 @@ BioEye-v0:
 # one step per episode = one saccade, reward -J of the whole plan, so gamma and gae_lambda do
 # not matter (the advantage is r - V(s)). Batched: each step plays 256 plans in one compiled
 # loop (eye_gym.envs.plan_vector). Starts: the mixture of zero, resting eccentric (up to 30 deg)
-# and continuous starts, goals 4-50 deg from the start (the held-out continuous sequence has
+# and continuous starts in equal parts (BioEye's start_mixture; not its default 0.25 / 0.25 /
+# 0.5, which ppo-plan was not trained on), goals 4-50 deg from the start (the held-out continuous sequence has
 # saccades up to 50 deg). The evaluation callback scores the fixed 24-target set from primary
 # with the exact cost. plan_duration_prior main-sequence: action 0 = 0 plans the human
 # main-sequence duration 2.2 A + 21 ms of the observed amplitude (x 2^a); with the default linear
@@ -78,7 +79,8 @@ BioEyePlan-v0:
   monitor_kwargs: "dict(info_keywords=('gaze_error_deg', 'saccade_end_ms', 'is_success'))"
   vec_env_wrapper: eye_gym.agents.rl.vec_env.batched
   env_kwargs:
-    start_mode: mix
+    start_mode: mixture
+    start_mixture: {zero: 1.0, random: 1.0, continuous: 1.0}
     random_start_max_deg: 30.0
     goal_amplitude_deg: [4.0, 50.0]
     plan_duration_prior: main-sequence

@@ -393,8 +393,7 @@ def test_bools_are_no_goals_starts_or_actions(make):
 
 def test_start_mixture_weights_near_the_float_limit_keep_their_ratios():
     """Was: weights of 1e308 overflowed the sum and every draw was "random"."""
-    from eye_gym.envs.episode import draw_start_mode
-    from eye_gym.envs.plan import check_start_mix
+    from eye_gym.envs.episode import check_start_mixture, draw_start_mode
 
     env = BioEyeEnv(start_mode="mixture",
                     start_mixture={"zero": 1e308, "random": 1e308, "continuous": 2e307})
@@ -404,17 +403,19 @@ def test_start_mixture_weights_near_the_float_limit_keep_their_ratios():
     for mode, p in (("zero", 1 / 2.2), ("random", 1 / 2.2), ("continuous", 0.2 / 2.2)):
         f = draws.count(mode) / n
         assert abs(f - p) < 4 * np.sqrt(p * (1 - p) / n), (mode, f)  # 4 binomial SDs
-    np.testing.assert_allclose(check_start_mix((1e308, 1e308, 0.0)), (0.5, 0.5, 0.0),
-                               rtol=1e-15)  # measured 0
+    modes, cdf = check_start_mixture({"zero": 1e308, "random": 1e308, "continuous": 0.0})
+    assert modes == ("zero", "random")  # a weight of 0 is never drawn
+    np.testing.assert_allclose(cdf, (0.5, 1.0), rtol=1e-15)  # measured 0
     for bad in ({"zero": inf}, {"zero": 1e308, "random": -1.0}, {"zero": 5e-324 * 0}):
         with pytest.raises(ValueError, match="start_mixture"):
             BioEyeEnv(start_mode="mixture", start_mixture=bad)
     with pytest.raises(TypeError, match="start_mixture"):
         BioEyeEnv(start_mode="mixture", start_mixture={"zero": True})
-    with pytest.raises(TypeError, match="start_mix"):
-        BioEyePlanEnv(start_mode="mix", start_mix=("1", "1", "1"))
-    with pytest.raises(ValueError, match="start_mix"):
-        BioEyePlanEnv(start_mode="mix", start_mix=(inf, 1.0, 1.0))
+    # the plan env's mixture is BioEye's, checked by the same rule
+    with pytest.raises(TypeError, match="start_mixture"):
+        BioEyePlanEnv(start_mode="mixture", start_mixture={"zero": "1", "random": "1"})
+    with pytest.raises(ValueError, match="start_mixture"):
+        BioEyePlanEnv(start_mode="mixture", start_mixture={"zero": inf, "random": 1.0})
 
 
 def test_render_before_reset_is_reset_needed():

@@ -32,8 +32,10 @@ from eye_gym.evaluation import run_saccade, run_set
 from eye_gym.saccade_sets import paper_set
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-MIX = {"start_mode": "mix", "random_start_max_deg": 30.0, "goal_amplitude_deg": (4.0, 50.0)}
-"""The training distribution of hyperparams/ppo.yml's BioEyePlan-v0 section."""
+MIX = {"start_mode": "mixture", "start_mixture": {"zero": 1.0, "random": 1.0, "continuous": 1.0},
+       "random_start_max_deg": 30.0, "goal_amplitude_deg": (4.0, 50.0)}
+"""The training distribution of hyperparams/ppo.yml's BioEyePlan-v0 section
+(:func:`test_training_kwargs_are_the_yml_section` checks it)."""
 
 
 class _PlayAction(OpenLoopPolicy):
@@ -60,7 +62,7 @@ def test_registration_and_checkers():
     assert isinstance(venv, BioEyePlanVectorEnv)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # any checker warning fails the test
-        for mode in ("zero", "random"):  # "continuous"/"mix" carry state over seeded resets
+        for mode in ("zero", "random"):  # "continuous"/"mixture" carry state over resets
             env = gym.make(eye_gym.PLAN_ENV_ID, start_mode=mode)
             assert isinstance(env.unwrapped, BioEyePlanEnv)
             check_env(env.unwrapped, skip_render_check=True)
@@ -75,7 +77,9 @@ def test_registration_and_checkers():
     assert env.action_space.shape == (19,)
     assert env.observation_structure == {"start_listing": 2, "goal": 2}
     for bad, match in (({"start_mode": "chain"}, "start_mode"), ({"n_basis": 0}, "n_basis"),
-                       ({"start_mix": (0, 0, 0)}, "start_mix"),
+                       ({"start_mixture": {"zero": 0, "random": 0}}, "start_mixture"),
+                       ({"start_mode": "mixture", "start_mixture": {"zero": 1, "chain": 1}},
+                        "start_mixture has unknown start modes \\['chain'\\]"),
                        ({"plan_duration_ms": (50, 20)}, "plan_duration_ms"),
                        ({"start_mode": "nope"}, "start_mode")):
         with pytest.raises(ValueError, match=match):
@@ -174,6 +178,66 @@ def test_main_sequence_duration_prior():
         BioEyePlanEnv(plan_duration_prior="fast")
     # the default mapping is unchanged: linear over the range, no observation needed
     assert float(BioEyePlanEnv().basis.planned_duration_ms(np.zeros(19))) == 97.5
+
+
+def test_old_start_mixture_names_are_refused_naming_the_new_ones():
+    """The plan env's own words for the start mixture ("mix", start_mix) became BioEye's
+    ("mixture", start_mixture, issue 19): the old ones are one clear error naming the new ones
+    (no silent alias), in the env and in an agent's recorded training kwargs."""
+    from eye_gym.agents.rl import conditions as C
+
+    with pytest.raises(ValueError, match="start_mode 'mix' was renamed 'mixture'.*start_mixture"):
+        BioEyePlanEnv(start_mode="mix")
+    with pytest.raises(TypeError, match="start_mix was renamed start_mixture"):
+        BioEyePlanEnv(start_mode="mixture", start_mix=(1, 1, 1))
+    with pytest.raises(ValueError, match="start_mix was renamed start_mixture"):
+        C.training_conditions({"env_kwargs": {"start_mode": "mix", "start_mix": [0.5, 0.5, 0]}})
+
+
+def test_training_kwargs_are_the_yml_section():
+    """hyperparams/ppo.yml's BioEyePlan-v0 env kwargs are the shipped ppo-plan's recorded
+    training kwargs (in the new words, with its equal weights) and this module's MIX; with
+    the mixture's modes in the draw's order."""
+    import json
+    from pathlib import Path
+
+    import yaml
+
+    from eye_gym.agents.rl.artifacts import SHIPPED_DIR
+
+    yml = yaml.safe_load((Path(__file__).resolve().parents[1] / "hyperparams" / "ppo.yml")
+                         .read_text())["BioEyePlan-v0"]["env_kwargs"]
+    meta = json.loads((SHIPPED_DIR / "ppo-plan" / "metadata.json").read_text())
+    assert meta["env_kwargs"] == yml
+    assert list(meta["env_kwargs"]["start_mixture"]) == ["zero", "random", "continuous"]
+    assert {k: v for k, v in yml.items() if k in MIX} == {k: list(v) if isinstance(v, tuple)
+                                                          else v for k, v in MIX.items()}
+    assert meta["env_kwargs_renamed"]["trained_as"]["start_mode"] == "mix"
+
+
+def test_mixture_draws_equal_weights_as_the_old_mix():
+    """With equal weights the rows' mixture draw picks zero, random, continuous for the uniform
+    draw u in [0, 1/3), [1/3, 2/3), [2/3, 1), as the plan env's own draw of "mix" did (its
+    cumulative probabilities (1/3, 2/3, 1) of the default start_mix); the single and batched
+    env report the drawn mode."""
+    from eye_gym.envs.episode import draw_start_mode
+
+    env = BioEyePlanEnv(**MIX)
+    rows = env.eye.rows
+    assert rows._mix_modes == ("zero", "random", "continuous")
+    assert np.array_equal(rows._mix_cdf, np.cumsum([1 / 3, 1 / 3, 1 / 3]))
+    seen = set()
+    for seed in range(12):
+        _, info = env.reset(seed=seed)
+        u = np.random.default_rng(seed).random()
+        want = draw_start_mode(np.random.default_rng(seed), rows._mix_modes, rows._mix_cdf)
+        assert info["start_mode"] == want == ("zero", "random", "continuous")[int(3 * u)]
+        seen.add(want)
+    assert seen == {"zero", "random", "continuous"}
+    venv = BioEyePlanVectorEnv(4, **MIX)
+    _, infos = venv.reset(seed=3)
+    single = [BioEyePlanEnv(**MIX).reset(seed=3 + i)[1]["start_mode"] for i in range(4)]
+    assert infos["start_mode"].tolist() == single
 
 
 def test_observation_varies_over_the_start_mixture():

@@ -82,7 +82,7 @@ _SCALAR = tuple(c for c in CONDITIONS if c.name not in ("plant", "cost"))
 
 EVALUATION_ARGUMENTS: tuple[str, ...] = (
     "start_mode", "random_start_max_deg", "goal_amplitude_deg", "oculomotor_range_deg",
-    "start_mixture", "start_mix", "render_mode")
+    "start_mixture", "render_mode")
 """Env arguments that choose starts and goals (or rendering): evaluation may set them freely."""
 PLAN_SHAPE_ARGUMENTS: tuple[str, ...] = (
     "n_basis", "basis_width", "plan_duration_ms", "weight_max_rad", "plan_duration_prior")
@@ -191,8 +191,12 @@ def training_conditions(metadata: Mapping[str, Any]) -> dict[str, Any]:
     if kwargs is not None:
         unknown = sorted(k for k in kwargs if k not in ENV_ARGUMENT_ROLES)
         if unknown:
+            from eye_gym.envs.plan import RENAMED
+
+            renamed = "".join(f"; {k} was renamed {RENAMED[k]} (issue 19): write that in the "
+                              f"metadata's env_kwargs" for k in unknown if k in RENAMED)
             raise ValueError(f"the agent's metadata env_kwargs name {unknown}, arguments this "
-                             "eye_gym's envs do not have")
+                             f"eye_gym's envs do not have{renamed}")
         scalar = {k: v for k, v in kwargs.items()
                   if ENV_ARGUMENT_ROLES[k] in {c.name for c in _SCALAR}}
         try:

@@ -71,27 +71,36 @@ def eccentricity_deg(gaze: np.ndarray) -> float:
 
 def draw_start_mode(rng: np.random.Generator, modes: tuple[str, ...], cdf: np.ndarray) -> str:
     """One of ``modes`` drawn with cumulative probabilities ``cdf`` from one uniform draw of
-    ``rng`` (the start draw of ``start_mode="mixture"`` and of BioEyePlan-v0's ``"mix"``)."""
+    ``rng``: the start draw of ``start_mode="mixture"`` (:meth:`EyeRows.reset`, for BioEye-v0
+    and BioEyePlan-v0, single and batched)."""
     k = int(np.searchsorted(cdf, rng.random(), side="right"))
     return modes[min(k, len(modes) - 1)]
 
 
-def check_start_mixture(mixture: Any) -> tuple[tuple[str, ...], np.ndarray]:
-    """Validated ``start_mixture``: (modes, cumulative probabilities).
+def check_start_mixture(mixture: Any, modes: tuple[str, ...] = BASE_START_MODES
+                        ) -> tuple[tuple[str, ...], np.ndarray]:
+    """Validated ``start_mixture``: (the modes of positive weight, their cumulative
+    probabilities), in the dict's order. A mode of weight 0 is left out, so no rounding of the
+    cumulative sum (its last entry can be 1 - 2^-53) ever draws it.
+
+    Args:
+        modes: the modes a mixture may name (BioEyePlan-v0 leaves out "chain").
 
     Raises:
         TypeError: not a dict of mode -> weight.
         ValueError: an unknown mode, a weight that is negative or not finite, or weights
             summing to 0.
     """
-    allowed = f"a dict mapping modes of {BASE_START_MODES} to weights >= 0 (not all 0)"
+    allowed = f"a dict mapping modes of {modes} to weights >= 0 (not all 0)"
     if not isinstance(mixture, dict) or not mixture:
         raise TypeError(f"start_mixture must be {allowed}; got {mixture!r}")
-    unknown = [k for k in mixture if k not in BASE_START_MODES]
+    unknown = [k for k in mixture if k not in modes]
     if unknown:
         raise ValueError(f"start_mixture has unknown start modes {unknown}; allowed: {allowed}")
     w = real_vector(list(mixture.values()), "start_mixture weights", allowed)
-    return tuple(mixture), np.cumsum(probabilities(w, "start_mixture", allowed, mixture))
+    p = probabilities(w, "start_mixture", allowed, mixture)
+    keep = p > 0
+    return tuple(m for m, k in zip(mixture, keep, strict=True) if k), np.cumsum(p[keep])
 
 
 def probabilities(w: np.ndarray, name: str, allowed: str, given: Any) -> np.ndarray:
@@ -314,6 +323,12 @@ class EyeRows:
         start_mode: the default start, one of :data:`START_MODES`.
         start_mixture: mode -> weight of ``start_mode="mixture"`` (None:
             :data:`DEFAULT_START_MIXTURE`).
+
+    Attributes:
+        episode_start_mode: per row, the start mode of its current episode (``"zero"``,
+            ``"random"``, ``"continuous"`` or ``"chain"``, the mixture's draw for
+            ``"mixture"``), or ``"given"`` for an explicit orientation; ``""`` before the first
+            reset.
         random_start_max_deg: eccentricity limit (deg) of "random" starts.
         goal_amplitude_deg: (low, high) deg amplitude range of drawn goals.
         oculomotor_range_deg: largest gaze eccentricity (deg) of starts and goals.
@@ -331,6 +346,7 @@ class EyeRows:
         mixture = DEFAULT_START_MIXTURE if start_mixture is None else start_mixture
         self._mix_modes, self._mix_cdf = check_start_mixture(mixture)
         self.start_mixture = dict(mixture)
+        self.episode_start_mode = np.full(n, "", dtype=f"<U{max(map(len, START_MODES))}")
         self.random_start_max_deg = float(random_start_max_deg)
         self.goal_amplitude_deg = goal_amplitude_deg
         self.oculomotor_range_deg = float(oculomotor_range_deg)
@@ -477,6 +493,7 @@ class EyeRows:
         self.goal_azel[i] = goal
         self.start_quat[i] = q0
         self.fallback_code[i] = fallback
+        self.episode_start_mode[i] = start if isinstance(start, str) else "given"
         g = rot.listing_rotvec(goal[0], goal[1])
         w = self.WS[i]
         EK.reset_row(self.plant.P, w, q0, u_hold, g[1:],

@@ -12,19 +12,41 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from eye_gym import rotations as rot
-from eye_gym.checks import check_seed, holds_bool, real_arg, real_vector
+from eye_gym.checks import check_seed, holds_bool, real_arg
 from eye_gym.cost import REWARD_TERMS
 from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.bioeye import BioEyeEnv, command_to_action
-from eye_gym.envs.episode import draw_start_mode, probabilities
+from eye_gym.envs.episode import check_start_mixture
 from eye_gym.envs.layout import Entry, chain_entries
 
-PLAN_START_MODES = ("zero", "random", "continuous", "mix")
-"""Start modes of the plan env: BioEye's "zero", "random" and "continuous", and "mix", a draw
-among those three per episode (``start_mix``). BioEye's "chain" (velocity carried over) is not
-one: the plan observation describes a start at rest."""
-MIX_MODES = ("zero", "random", "continuous")
-"""The modes a "mix" start draws from, in the order of ``start_mix``."""
+PLAN_START_MODES = ("zero", "random", "continuous", "mixture")
+"""Start modes of the plan env: BioEye's "zero", "random", "continuous" and "mixture" (a draw
+per episode with the weights ``start_mixture``, by BioEye's own draw in
+:class:`eye_gym.envs.episode.EyeRows`). BioEye's "chain" (velocity carried over) is not one: the
+plan observation describes a start at rest."""
+MIXTURE_MODES = ("zero", "random", "continuous")
+"""The modes a plan env's ``start_mixture`` may name."""
+RENAMED = {"start_mix": "start_mixture", "mix": "mixture"}
+"""Names of the plan env before issue 19 (its own words for BioEye's start mixture) -> BioEye's,
+which it uses now; the old ones are refused with a message naming the new ones
+(:func:`check_renamed`)."""
+
+
+def check_renamed(start_mode: Any, kwargs: dict) -> None:
+    """Refuse the plan env's old names for the start mixture, naming the new ones.
+
+    Raises:
+        TypeError: a ``start_mix`` keyword.
+        ValueError: ``start_mode="mix"``.
+    """
+    how = ('start_mode="mixture" with start_mixture, a dict mode -> weight of BioEye\'s '
+           'starts (e.g. {"zero": 1, "random": 1, "continuous": 1}, the old default; None: '
+           "BioEye's default mixture)")
+    if "start_mix" in kwargs:
+        raise TypeError(f"start_mix was renamed start_mixture (issue 19): use {how}; got "
+                        f"start_mix={kwargs['start_mix']!r}")
+    if isinstance(start_mode, str) and start_mode == "mix":
+        raise ValueError(f"start_mode 'mix' was renamed 'mixture' (issue 19): use {how}")
 
 
 PLAN_OBS_ENTRIES: tuple[Entry, ...] = chain_entries([
@@ -195,36 +217,12 @@ class PlanBasis:
         return np.clip(np.r_[a0, w], -1.0, 1.0).astype(np.float32)
 
 
-def check_start_mix(start_mix) -> tuple[float, float, float]:
-    """``start_mix`` as three probabilities (zero, random, continuous) summing to 1 (weights
-    normalised as BioEye's ``start_mixture``: :func:`eye_gym.envs.episode.probabilities`).
-
-    Raises:
-        TypeError: not real numbers (strings, bools, ...).
-        ValueError: not three finite numbers >= 0 with a positive sum.
-    """
-    allowed = "three weights (zero, random, continuous), each finite and >= 0, not all 0"
-    p = real_vector(start_mix, "start_mix", allowed)
-    if p.shape != (3,):
-        raise ValueError(f"start_mix must be {allowed}, got {start_mix!r}")
-    p = probabilities(p, "start_mix", allowed, start_mix)
-    return float(p[0]), float(p[1]), float(p[2])
-
-
-def draw_start(rng: np.random.Generator, start_mix: tuple[float, float, float]) -> str:
-    """One start mode of :data:`MIX_MODES` drawn with the probabilities ``start_mix``, by
-    BioEye's own mixture draw (:func:`eye_gym.envs.episode.draw_start_mode`)."""
-    p = np.asarray(start_mix, float)
-    modes = tuple(m for m, q in zip(MIX_MODES, p, strict=True) if q > 0)
-    return draw_start_mode(rng, modes, np.cumsum(p[p > 0]))
-
-
 def check_plan_start(start: Any) -> None:
     """Raises ValueError for a start the plan env cannot describe (BioEye's "chain")."""
     if isinstance(start, str) and start == "chain":
         raise ValueError("options['start'] 'chain' is not a plan-env start (the velocity would "
                          f"carry over, which the plan observation does not show); allowed: "
-                         f"{MIX_MODES}, (azimuth_deg, elevation_deg) or a quaternion")
+                         f"{MIXTURE_MODES}, (azimuth_deg, elevation_deg) or a quaternion")
 
 
 class BioEyePlanEnv(gym.Env, EzPickle):
@@ -286,12 +284,13 @@ class BioEyePlanEnv(gym.Env, EzPickle):
     a resting orientation in Listing's plane up to ``random_start_max_deg``, ``"continuous"``
     where the eye is, i.e. where the last saccade of this env ended (pretension re-solved
     there; the carry-over rule of :class:`eye_gym.envs.episode.EyeRows`; the same fallback of
-    invalid carried starts, ``info["start_fallback"]``), or ``"mix"``: each episode draws one of
-    those three with the probabilities ``start_mix`` from ``self.np_random`` (``info["start_mode"]``
-    says which). The goal is drawn as in BioEye (amplitude in ``goal_amplitude_deg`` from the
-    start, direction uniform); ``options={"goal": (az, el), "start": ...}`` as in BioEye, except
-    ``"chain"``. The whole episode draws from ``self.np_random`` (shared with the inner BioEye
-    env), so the batched env with the same seeds reproduces it.
+    invalid carried starts, ``info["start_fallback"]``), or ``"mixture"``: each episode draws
+    one of those three with the weights ``start_mixture`` from ``self.np_random``, by BioEye's
+    own draw (``info["start_mode"]`` says which). The goal is drawn as in BioEye (amplitude in
+    ``goal_amplitude_deg`` from the start, direction uniform); ``options={"goal": (az, el),
+    "start": ...}`` as in BioEye, except ``"chain"``. The whole episode draws from
+    ``self.np_random`` (shared with the inner BioEye env), so the batched env with the same
+    seeds reproduces it.
 
     ## Episode End
     Every episode terminates after its one step; the env does not truncate (a ``TimeLimit`` of 1
@@ -304,8 +303,9 @@ class BioEyePlanEnv(gym.Env, EzPickle):
 
     | argument | default | description |
     |---|---|---|
-    | ``start_mode`` | "zero" | "zero", "random", "continuous" or "mix" |
-    | ``start_mix`` | (1/3, 1/3, 1/3) | "mix": probabilities of "zero", "random", "continuous" |
+    | ``start_mode`` | "zero" | "zero", "random", "continuous" or "mixture" |
+    | ``start_mixture`` | None | "mixture": mode -> weight of "zero", "random", "continuous" |
+    |  |  | (None: BioEye's, zero 0.25, random 0.25, continuous 0.5) |
     | ``n_basis`` | 3 | Gaussians per motor, in [1, 10] |
     | ``basis_width`` | 0.7 | Gaussian width over the centre spacing, in (0, 5] |
     | ``plan_duration_ms`` | (15, 180) | range of T_p (ms), 0 < low < high <= T_max |
@@ -317,19 +317,24 @@ class BioEyePlanEnv(gym.Env, EzPickle):
     carried end of a "continuous" start and the generator state do not travel with it.
 
     ## Version History
-    - v0: initial release (``plan_duration_prior`` added later, default unchanged).
+    - v0: initial release (``plan_duration_prior`` added later, default unchanged; the start
+      mixture's ``"mix"`` / ``start_mix``, the plan env's own words, became BioEye's
+      ``"mixture"`` / ``start_mixture`` in issue 19: the old names are refused, naming the new
+      ones).
     """
 
     metadata = {"render_modes": []}
 
     def __init__(self, start_mode: str = "zero",
-                 start_mix: tuple[float, float, float] = (1 / 3, 1 / 3, 1 / 3),
+                 start_mixture: dict[str, float] | None = None,
                  n_basis: int = 3, basis_width: float = 0.7,
                  plan_duration_ms: tuple[float, float] = (15.0, 180.0),
                  weight_max_rad: float = 4.0, render_mode: str | None = None,
                  plan_duration_prior: str = "range", **kwargs: Any) -> None:
-        EzPickle.__init__(self, start_mode, start_mix, n_basis, basis_width, plan_duration_ms,
-                          weight_max_rad, render_mode, plan_duration_prior, **kwargs)
+        EzPickle.__init__(self, start_mode, start_mixture, n_basis, basis_width,
+                          plan_duration_ms, weight_max_rad, render_mode, plan_duration_prior,
+                          **kwargs)
+        check_renamed(start_mode, kwargs)
         if not isinstance(plan_duration_prior, str) or plan_duration_prior not in DURATION_PRIORS:
             raise ValueError(f"plan_duration_prior must be one of {DURATION_PRIORS}, got "
                              f"{plan_duration_prior!r}")
@@ -340,15 +345,17 @@ class BioEyePlanEnv(gym.Env, EzPickle):
                              f"instead), got {render_mode!r}")
         self.render_mode = None
         self.start_mode = start_mode
-        self.start_mix = check_start_mix(start_mix)
         if isinstance(n_basis, (bool, np.bool_)) or not isinstance(n_basis, (int, np.integer)) \
                 or not 1 <= n_basis <= 10:
             raise ValueError(f"n_basis must be an int in [1, 10], got {n_basis!r}")
         width = real_arg("basis_width", basis_width, "in (0, 5]", lambda v: 0 < v <= 5)
         w_max = real_arg("weight_max_rad", weight_max_rad, "in (0, 100] rad",
                          lambda v: 0 < v <= 100)
-        self.eye = BioEyeEnv(start_mode="zero" if start_mode == "mix" else start_mode, **kwargs)
+        if start_mixture is not None:  # BioEye's check, without "chain"
+            check_start_mixture(start_mixture, MIXTURE_MODES)
+        self.eye = BioEyeEnv(start_mode=start_mode, start_mixture=start_mixture, **kwargs)
         e = self.eye
+        self.start_mixture = e.start_mixture
         self.plant, self.cost, self.u_max = e.plant, e.cost, e.u_max
         self.n_ms, self.control_dt_ms = e.n_ms, e.control_dt_ms
         t_max_ms = self.cost.t_max_steps(self.control_dt_ms) * self.control_dt_ms
@@ -393,18 +400,14 @@ class BioEyePlanEnv(gym.Env, EzPickle):
         opts = {} if options is None else dict(options) if isinstance(options, dict) else options
         if isinstance(opts, dict):  # anything else: BioEye's reset raises the TypeError
             check_plan_start(opts.get("start"))
-            if opts.get("start") is None:
-                opts["start"] = draw_start(self.np_random, self.start_mix) \
-                    if self.start_mode == "mix" else self.start_mode
         self.eye.np_random = self.np_random  # one generator for the whole episode
-        _, info = self.eye.reset(options=opts)
+        _, info = self.eye.reset(options=opts)  # no start: start_mode, "mixture" drawn there
         rows = self.eye.rows
         self._obs = plan_observation(listing_coordinates(rows.start_quat[0]),
                                      rows.WS[0, EK.W_GOAL:EK.W_GOAL + 2])[0]
         self._needs_reset = False
         self._reset_info = {"start_fallback": info["start_fallback"],
-                            "start_mode": opts["start"] if isinstance(opts["start"], str)
-                            else "given"}
+                            "start_mode": str(rows.episode_start_mode[0])}
         return self._obs.copy(), dict(self._reset_info)
 
     def step(self, action):

@@ -17,7 +17,6 @@ from eye_gym.envs.bioeye import command_to_action
 from eye_gym.envs.plan import (
     BioEyePlanEnv,
     check_plan_start,
-    draw_start,
     listing_coordinates,
     plan_observation,
 )
@@ -66,7 +65,7 @@ class BioEyePlanVectorEnv(VectorEnv):
         self.template = t
         self.plant, self.cost, self.u_max = t.plant, t.cost, t.u_max
         self.n_ms, self.control_dt_ms, self.basis = t.n_ms, t.control_dt_ms, t.basis
-        self.start_mode, self.start_mix = t.start_mode, t.start_mix
+        self.start_mode, self.start_mixture = t.start_mode, t.start_mixture
         self.motor_noise = t.eye.motor_noise
         self.cost_vector = t.eye.cost_vector
         self.single_observation_space = t.observation_space
@@ -78,7 +77,6 @@ class BioEyePlanVectorEnv(VectorEnv):
         self._A = np.zeros((N, 12 if self.motor_noise > 0 else 6))
         self._DONE = np.zeros(N, np.bool_)
         self._rngs = [seeding.np_random(None)[0] for _ in range(N)]
-        self._modes = np.full(N, "", dtype=object)
         self._obs = np.zeros(self.observation_space.shape, np.float32)
         self._needs_reset = False
 
@@ -88,14 +86,10 @@ class BioEyePlanVectorEnv(VectorEnv):
         return self.rows.goal_azel
 
     def _reset_rows(self, start=None, goals=None) -> None:
-        """Start every eye's next episode (the single env's draws, in the same order)."""
+        """Start every eye's next episode (the single env's draws, in the same order: no start
+        is ``start_mode``, a ``"mixture"`` drawn by the rows)."""
         for i in range(self.num_envs):
-            s = start
-            if s is None:
-                s = draw_start(self._rngs[i], self.start_mix) if self.start_mode == "mix" \
-                    else self.start_mode
-            self._modes[i] = s if isinstance(s, str) else "given"
-            self.rows.reset(i, self._rngs[i], s, None if goals is None else goals[i])
+            self.rows.reset(i, self._rngs[i], start, None if goals is None else goals[i])
         self._obs = plan_observation(listing_coordinates(self.rows.start_quat),
                                      self.rows.WS[:, EK.W_GOAL:EK.W_GOAL + 2])
         self._needs_reset = False
@@ -105,7 +99,7 @@ class BioEyePlanVectorEnv(VectorEnv):
         ones = np.ones(N, np.bool_)
         info = {f"reward_{t}": np.zeros(N) for t in REWARD_TERMS}
         info["start_fallback"] = self.rows.start_fallback
-        info["start_mode"] = self._modes.astype(str)
+        info["start_mode"] = self.rows.episode_start_mode.copy()
         for k in list(info):
             info["_" + k] = ones
         return info
@@ -200,7 +194,7 @@ class BioEyePlanVectorEnv(VectorEnv):
                 "saccade_ended": np.ones(N, np.bool_),
                 "planned_duration_ms": self.basis.planned_duration_ms(a, obs),
                 "n_steps": n_steps, "start_fallback": self.rows.start_fallback,
-                "start_mode": self._modes.astype(str)}
+                "start_mode": self.rows.episode_start_mode.copy()}
         ones = np.ones(N, np.bool_)
         for k in list(info):
             info["_" + k] = ones
