@@ -191,7 +191,7 @@ def training_conditions(metadata: Mapping[str, Any]) -> dict[str, Any]:
     if kwargs is not None:
         unknown = sorted(k for k in kwargs if k not in ENV_ARGUMENT_ROLES)
         if unknown:
-            from eye_gym.envs.plan import RENAMED
+            from eye_gym.envs.plan import RENAMED_ARGUMENTS as RENAMED
 
             renamed = "".join(f"; {k} was renamed {RENAMED[k]} (issue 19): write that in the "
                               f"metadata's env_kwargs" for k in unknown if k in RENAMED)

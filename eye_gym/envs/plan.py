@@ -26,7 +26,8 @@ per episode with the weights ``start_mixture``, by BioEye's own draw in
 plan observation describes a start at rest."""
 MIXTURE_MODES = ("zero", "random", "continuous")
 """The modes a plan env's ``start_mixture`` may name."""
-RENAMED = {"start_mix": "start_mixture", "mix": "mixture"}
+RENAMED_ARGUMENTS = {"start_mix": "start_mixture"}
+RENAMED_START_MODES = {"mix": "mixture"}
 """Names of the plan env before issue 19 (its own words for BioEye's start mixture) -> BioEye's,
 which it uses now; the old ones are refused with a message naming the new ones
 (:func:`check_renamed`)."""
@@ -42,11 +43,13 @@ def check_renamed(start_mode: Any, kwargs: dict) -> None:
     how = ('start_mode="mixture" with start_mixture, a dict mode -> weight of BioEye\'s '
            'starts (e.g. {"zero": 1, "random": 1, "continuous": 1}, the old default; None: '
            "BioEye's default mixture)")
-    if "start_mix" in kwargs:
-        raise TypeError(f"start_mix was renamed start_mixture (issue 19): use {how}; got "
-                        f"start_mix={kwargs['start_mix']!r}")
-    if isinstance(start_mode, str) and start_mode == "mix":
-        raise ValueError(f"start_mode 'mix' was renamed 'mixture' (issue 19): use {how}")
+    for old, new in RENAMED_ARGUMENTS.items():
+        if old in kwargs:
+            raise TypeError(f"{old} was renamed {new} (issue 19): use {how}; got "
+                            f"{old}={kwargs[old]!r}")
+    if isinstance(start_mode, str) and start_mode in RENAMED_START_MODES:
+        raise ValueError(f"start_mode {start_mode!r} was renamed "
+                         f"{RENAMED_START_MODES[start_mode]!r} (issue 19): use {how}")
 
 
 PLAN_OBS_ENTRIES: tuple[Entry, ...] = chain_entries([
