@@ -11,9 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
+from eye_gym._mujoco import select_gl_backend
 from eye_gym.params import PlantParams
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# MuJoCo fixes its OpenGL backend (MUJOCO_GL) when first imported: choose it as eye_gym's renderer
+# does (egl, then osmesa, headless) before a test imports mujoco (tests/test_mujoco.py does)
+select_gl_backend()
 
 DATA = Path(__file__).resolve().parent / "data"
 CASES = DATA / "plant-cases"

@@ -163,6 +163,19 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     first ``reset()`` raises ``gymnasium.error.ResetNeeded``, as Gymnasium's ``OrderEnforcing``
     wrapper does.
 
+    ## Rendering
+    ``render_mode="rgb_array"``: ``render()`` returns a 480 x 480 uint8 RGB frame of the eye in
+    3-D through MuJoCo's renderer (:mod:`eye_gym.envs.render_mujoco`; optional ``mujoco``
+    package): the globe at the current orientation, the six cables along the plant's paths
+    (wrapped over the globe where they wrap) coloured by tension, slack ones thin grey dashed,
+    the gaze line and the target. Without ``mujoco`` or an OpenGL context (headless, MuJoCo's
+    backend is ``MUJOCO_GL``: eye_gym picks egl, then osmesa, where it is unset, see
+    :mod:`eye_gym._mujoco`) it draws the same in 2-D with matplotlib
+    (:class:`eye_gym.envs.render.EyeRenderer`), with one warning per env saying why.
+    ``render_mode="human"``: MuJoCo's passive viewer (the matplotlib window without
+    ``mujoco``), updated at ``reset()`` and every step; without a display ``reset()`` raises
+    ``RuntimeError``. ``close()`` frees the GL context or closes the window.
+
     ## Arguments
     Each is validated here; a bad value is a ``ValueError`` (``TypeError`` for a wrong type,
     e.g. a bool or a string for a number) naming the argument, the value and what is allowed.
@@ -188,7 +201,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     | ``oculomotor_range_deg`` | 40 | largest allowed gaze eccentricity (deg), in (0, 90] |
     | ``pretension_theta`` | 2 | theta of Eq. (22) (rad), in (0, u_max], feasible at primary |
     | ``u_max`` | 4 | largest motor angle (rad), in (0, 100] |
-    | ``render_mode`` | None | "rgb_array" or "human" |
+    | ``render_mode`` | None | "rgb_array" or "human" (see Rendering) |
     | ``motor_noise`` | 0 | signal-dependent motor noise (:mod:`eye_gym.noise`): coefficient >= 0 |
     |  |  | or "human"; drawn from ``self.np_random``; the plant plays the noisy command |
     | ``start_mixture`` | None | mode -> weight of ``start_mode="mixture"`` (None: zero 0.25, |
@@ -305,7 +318,8 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self.goal_azel = np.zeros(2)
         self.goal_rotvec = np.zeros(3)
         self.start_state = PlantState.at_rest()
-        self._renderer = None
+        self._renderer = None  # made by the first render() (eye_gym.envs.render_mujoco)
+        self._render_note_given = False
 
     # -- public helpers for planners ---------------------------------------------------------
     @property
@@ -447,15 +461,20 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         if not self.rows.has_eye[0]:  # Gymnasium's OrderEnforcing raises the same
             raise gym.error.ResetNeeded("Cannot call render() before reset(): there is no eye "
                                         "state to draw yet")
-        from eye_gym.envs.render import EyeRenderer
-
         if self._renderer is None:
-            self._renderer = EyeRenderer(self.plant, human=self.render_mode == "human")
+            from eye_gym.envs.render_mujoco import make_renderer
+
+            self._renderer, note = make_renderer(self.plant, self.render_mode)
+            if note is not None and not self._render_note_given:
+                gym.logger.warn(note)  # one line, once per env
+                self._render_note_given = True
         buf = self._WS[0, EK.W_INFO:]
         frame = self._renderer.draw(buf[L.INFO["quat"]], buf[L.INFO["tension"]], self.goal_azel)
         return frame if self.render_mode == "rgb_array" else None
 
     def close(self):
+        """Closes the renderer: frees MuJoCo's GL context, or closes its viewer or the
+        matplotlib window (a later ``render()`` makes a new one)."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None

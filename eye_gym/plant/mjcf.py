@@ -101,7 +101,9 @@ class MujocoEye:
     """
 
     def __init__(self, params: PlantParams | None = None) -> None:
-        import mujoco
+        from eye_gym._mujoco import import_mujoco  # MUJOCO_GL chosen before the first import
+
+        mujoco = import_mujoco()
 
         self.mujoco = mujoco
         self.params = DEFAULT_PARAMS if params is None else params
