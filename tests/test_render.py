@@ -211,11 +211,13 @@ def test_tension_colour_and_slack(gl):
     slack = np.array([_px(frames[0.0], r, p) for p in pts])
     taut = np.array([_px(frames[14.0], r, p) for p in pts])
     sat = slack.max(axis=1) - slack.min(axis=1)
-    assert sat.max() <= 40, sat  # grey cable or the grey-blue background (measured 13)
-    assert (taut.max(axis=1) - taut.min(axis=1)).min() >= 100  # the taut one is coloured (170)
-    lit = slack.mean(axis=1) > np.median(slack.mean(axis=1)) + 15  # on a dash (brighter)
-    # dashes 4 mm, gaps 3 mm: about half the samples lit, many runs (measured 0.47, 26 edges)
-    assert 0.25 <= lit.mean() <= 0.75 and np.count_nonzero(np.diff(lit)) >= 6, lit
+    assert sat.max() <= 40, sat  # grey cable or the grey-blue background (measured 14)
+    assert (taut.max(axis=1) - taut.min(axis=1)).min() >= 100  # the taut one is coloured (162)
+    b = slack.mean(axis=1)
+    lit = b > (b.min() + b.max()) / 2  # on a dash (brighter than the background in the gaps)
+    # dashes 4 mm, gaps 3 mm: 4/7 of the samples lit, and the tube's width; many runs
+    # (measured 0.60 lit, 15 edges)
+    assert 0.4 <= lit.mean() <= 0.85 and np.count_nonzero(np.diff(lit)) >= 8, lit
     r.close()
 
 
@@ -335,6 +337,23 @@ def test_human_mode_without_a_display_is_an_error(monkeypatch):
     with pytest.raises(RuntimeError, match=r"render_mode='human' needs a display"):
         env.reset(seed=0)
     env.close()
+
+
+def test_human_mode_opens_the_viewer(gl):
+    """With a display (e.g. under xvfb-run): MuJoCo's passive viewer, synced each step with this
+    frame's cables, gaze line and target as its user geoms; close() closes it."""
+    if not M.has_display():
+        pytest.skip("no display (DISPLAY and WAYLAND_DISPLAY unset; run under xvfb-run)")
+    env = BioEyeEnv(render_mode="human", plant_params=WRAPPED)
+    env.reset(seed=0, options={"goal": (22.0, 0.0)})
+    viewer = env._renderer
+    assert isinstance(viewer, RM.MujocoEyeViewer) and viewer._handle.is_running()
+    assert env.render() is None
+    env.step(np.zeros(6, np.float32))
+    n_tubes = sum(len(p) - 1 for p in cable_polylines(env.plant, env.state_vector[:4]))
+    assert viewer._handle.user_scn.ngeom >= n_tubes + 6 + 2  # tubes, labels, gaze, target
+    env.close()
+    assert env._renderer is None and viewer._handle is None
 
 
 # -- the OpenGL backend ----------------------------------------------------------------------

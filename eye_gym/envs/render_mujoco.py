@@ -11,15 +11,19 @@ the scene as user geoms:
 * the six cables along the plant's own paths (:func:`eye_gym.envs.render.cable_polylines`:
   wrapped over the globe where they wrap), as tubes coloured by tension (plasma, 0 ..
   ``max_tension`` N); a slack cable is a thin grey dashed tube (MuJoCo's tendon drawing cannot
-  dash, so MuJoCo's own tendon drawing is off and the cables are drawn from these polylines);
-  each labelled "name tension N" at its routing point;
-* the gaze line (green) from the pupil out to the target's distance, and the target (red ball)
-  in the goal direction at that distance, so the line meets the ball when the gaze is on target.
+  dash, so MuJoCo's own tendon drawing is off and the cables are drawn from these polylines,
+  which agree with MuJoCo's own wrap: tests/test_render.py); each named at its routing point;
+* the gaze line (green) from the pupil out to :data:`TARGET_DISTANCE` eye radii, and the target
+  (red ball) in the goal direction at that distance: the line meets the ball on target.
 
-A text line at the top left gives gaze and target (deg). :class:`MujocoEyeRenderer` renders
-offscreen into uint8 (H, W, 3) frames; :class:`MujocoEyeViewer` shows the same scene in
-MuJoCo's passive viewer. Both need an OpenGL backend (:mod:`eye_gym._mujoco` chooses one);
-:func:`make_renderer` falls back to the matplotlib drawing where there is none.
+Text: gaze and target (deg) at the top left, the tensions (N, or "slack") at the bottom left,
+the colour legend at the top right. The camera (:data:`CAMERA`) looks from the right, a little
+behind and above, so that the lateral rectus' wrap, the cables' run to their routing points
+and goals within 40 deg all lie in the frame. :class:`MujocoEyeRenderer` renders offscreen
+into uint8 (H, W, 3) frames (MuJoCo's default 4x multisampling); :class:`MujocoEyeViewer`
+shows the same scene in MuJoCo's passive viewer. Both need an OpenGL backend
+(:mod:`eye_gym._mujoco` chooses one); :func:`make_renderer` falls back to the matplotlib
+drawing where there is none.
 """
 
 from __future__ import annotations
@@ -43,11 +47,11 @@ CABLE_RADIUS_M = 0.0009  # taut cable tube
 SLACK_RADIUS_M = 0.0004  # slack cable: thinner, grey, dashed
 SLACK_RGBA = (0.55, 0.55, 0.55, 1.0)
 DASH_M, GAP_M = 0.004, 0.003
-TARGET_DISTANCE = 2.6  # target and end of the gaze line, in eye radii from the centre
+TARGET_DISTANCE = 2.3  # target and end of the gaze line, in eye radii from the centre
 GAZE_RGBA = (0.1, 0.75, 0.2, 1.0)
 TARGET_RGBA = (0.9, 0.1, 0.1, 1.0)
 # the default view: from the right, a little behind, above (MuJoCo free camera; deg)
-CAMERA = {"lookat": (0.0, 0.005, 0.0), "distance": 0.36, "azimuth": 80.0,
+CAMERA = {"lookat": (0.0, 0.005, 0.0), "distance": 0.30, "azimuth": 80.0,
           "elevation": -25.0}
 INSTALL_HINT = "for the 3-D view install the mujoco extra: pip install 'eye_gym[mujoco]'"
 GL_HINT = ("for the 3-D view give MuJoCo an OpenGL backend: a display, or MUJOCO_GL=egl "
