@@ -57,6 +57,9 @@ def test_checkers_pass_without_warnings():
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # but render()'s one-line note where this machine cannot show a mode (check_env makes
+        # each declared render mode: human without a display, rgb_array without GL)
+        warnings.filterwarnings("ignore", message=".*BioEye render: ")
         gym_check(gym.make("BioEye-v0").unwrapped)
         sb3_check(gym.make("BioEye-v0"))
 

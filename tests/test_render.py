@@ -329,13 +329,20 @@ def test_fallback_in_a_process_without_gl(tmp_path):
     assert len(notes) == 1, r.stderr
 
 
-def test_human_mode_without_a_display_is_an_error(monkeypatch):
+def test_human_mode_without_a_display_shows_nothing_and_says_so_once(monkeypatch):
+    """No window can open: the env runs on (check_env makes every declared mode), one note."""
     monkeypatch.setattr(M.sys, "platform", "linux")
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     env = BioEyeEnv(render_mode="human")
-    with pytest.raises(RuntimeError, match=r"render_mode='human' needs a display"):
-        env.reset(seed=0)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        env.reset(seed=0)  # renders in human mode
+        env.step(np.zeros(6, np.float32))
+        assert env.render() is None
+    said = [str(w.message) for w in caught]
+    assert len(said) == 1 and "render_mode='human' shows nothing: no display" in said[0], said
+    assert isinstance(env._renderer, RM.NoWindow)
     env.close()
 
 

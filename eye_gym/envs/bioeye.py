@@ -173,8 +173,9 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     :mod:`eye_gym._mujoco`) it draws the same in 2-D with matplotlib
     (:class:`eye_gym.envs.render.EyeRenderer`), with one warning per env saying why.
     ``render_mode="human"``: MuJoCo's passive viewer (the matplotlib window without
-    ``mujoco``), updated at ``reset()`` and every step; without a display ``reset()`` raises
-    ``RuntimeError``. ``close()`` frees the GL context or closes the window.
+    ``mujoco``), updated at ``reset()`` and every step; without a display it shows nothing and
+    warns once (not an error: Gymnasium's ``check_env`` makes every declared render mode).
+    ``close()`` frees the GL context or closes the window.
 
     ## Arguments
     Each is validated here; a bad value is a ``ValueError`` (``TypeError`` for a wrong type,

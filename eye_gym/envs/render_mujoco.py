@@ -340,18 +340,31 @@ class MujocoEyeViewer:
             self._handle = None
 
 
+class NoWindow:
+    """The human-mode renderer without a display: draws nothing."""
+
+    def draw(self, quat, tension, goal_azel) -> None:
+        return None
+
+    def close(self) -> None:
+        return None
+
+
 def make_renderer(plant, mode: str, width: int = 480, height: int = 480):
     """(renderer, note): the MuJoCo renderer of ``mode`` ("rgb_array": offscreen frames;
     "human": the passive viewer), else the matplotlib :class:`EyeRenderer` with a one-line
     ``note`` saying why and how to get the 3-D view (None when MuJoCo renders).
 
     rgb_array falls back where ``mujoco`` is not importable or MuJoCo cannot create a GL
-    context; human falls back to a matplotlib window where ``mujoco`` is missing, and raises
-    RuntimeError without a display (no window of either kind could open).
+    context; human falls back to a matplotlib window where ``mujoco`` is missing or its viewer
+    fails, and shows nothing without a display (:class:`NoWindow`, with the note: no window of
+    either kind can open; not an error, so that tools which make every declared render mode,
+    such as Gymnasium's ``check_env``, still run headless).
     """
     if mode == "human" and not has_display():
-        raise RuntimeError("render_mode='human' needs a display (DISPLAY and WAYLAND_DISPLAY "
-                           "are unset); use render_mode='rgb_array' for frames")
+        return NoWindow(), ("BioEye render: render_mode='human' shows nothing: no display "
+                            "(DISPLAY and WAYLAND_DISPLAY are unset); use "
+                            "render_mode='rgb_array' for frames")
     try:
         import_mujoco()
     except ImportError as e:
