@@ -531,3 +531,22 @@ def test_bad_seeds_are_named(seed, exc):
             env.reset(seed=seed)
     with pytest.raises((TypeError, ValueError), match="seed"):
         BioEyeVectorEnv(2).reset(seed=seed)
+
+
+def test_start_mixture_draws_do_not_depend_on_the_dict_order():
+    """metadata.json is written with sorted keys: an env rebuilt from it must draw the same
+    start modes for the same seeds as the env it was trained on (the draw goes through the
+    modes in their fixed order, not the dict's)."""
+    w = {"zero": 0.25, "random": 0.25, "continuous": 0.5}
+    shuffled = {"continuous": 0.5, "zero": 0.25, "random": 0.25}
+    draws = []
+    for mix in (w, shuffled):
+        env = BioEyeEnv(start_mode="mixture", start_mixture=mix)
+        env.reset(seed=3)
+        modes = []
+        for _ in range(60):
+            env.reset()
+            modes.append(str(env.rows.episode_start_mode[0]))
+        draws.append(modes)
+    assert draws[0] == draws[1]
+    assert set(draws[0]) == {"zero", "random", "continuous"}

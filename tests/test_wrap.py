@@ -387,18 +387,17 @@ COST_ROUNDING = ("plan_J",)
 
 def test_straight_path_is_the_previous_kernel(tmp_path):
     """The default (straight) plant gives the outputs of the kernels before cable_path existed
-    (tests/data/straight_frozen.npz, written by tests/data/straight_frozen.py at 62d4cb0):
-    torques, tensions, every integrator's step, case-2 rollouts, the adjoint's cost, states
-    and gradient, and the pretension.
-
-    Bit for bit on the machine and toolchain that froze them, compiled afresh (a fresh numba
-    cache in a subprocess: a kernel loaded from the cache is linked without cross-function
-    optimisation, and its multiply-adds may round differently, so only a fresh compile is the
-    frozen file's condition). Everywhere, in this process, to 1e-12 relative (~5000 ulps: no
-    change of the model is that small). The adjoint's cost value (``plan_J``) is the cost
-    module's arithmetic, not the plant's: the packed cost of the compiled kernels (issue 23)
-    rounds it differently in the last bits (the kernels are compiled with fastmath), so it is
-    held to the 1e-12 only."""
+    (tests/data/straight_frozen.npz, written by tests/data/straight_frozen.py at 62d4cb0): torques,
+    tensions, every integrator's step, case-2 rollouts, the adjoint's cost, states and gradient, and
+    the pretension. Bit for bit on the machine and toolchain that froze them, compiled afresh for
+    that CPU (no NUMBA_CPU_NAME or NPY_DISABLE_CPU_FEATURES override: CI's generic run skips this
+    part) in a fresh numba cache in a subprocess (a kernel loaded from the cache is linked without
+    cross-function optimisation, and its multiply-adds may round differently, so only a fresh
+    compile is the frozen file's condition). Everywhere, in this process, to 1e-12 relative (~5000
+    ulps: no change of the model is that small). The adjoint's cost value (``plan_J``) is the cost
+    module's arithmetic, not the plant's: the packed cost of the compiled kernels (issue 23) rounds
+    it differently in the last bits (the kernels are compiled with fastmath), so it is held to the
+    1e-12 only."""
     sys.path.insert(0, str(DATA))
     try:
         import straight_frozen as sf
@@ -410,7 +409,7 @@ def test_straight_path_is_the_previous_kernel(tmp_path):
     for k, v in out.items():
         np.testing.assert_allclose(v, d[k], rtol=1e-12, atol=1e-12 * np.abs(d[k]).max(),
                                    err_msg=k)
-    if str(d["host"]) != sf.host():
+    if str(d["host"]) != sf.host() or not sf.default_target():
         return
     code = (f"import sys; sys.path.insert(0, {str(DATA)!r}); import numpy as np; "
             "import straight_frozen as sf; from eye_gym.plant import EyePlant; "

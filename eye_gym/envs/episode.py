@@ -80,8 +80,10 @@ def draw_start_mode(rng: np.random.Generator, modes: tuple[str, ...], cdf: np.nd
 def check_start_mixture(mixture: Any, modes: tuple[str, ...] = BASE_START_MODES
                         ) -> tuple[tuple[str, ...], np.ndarray]:
     """Validated ``start_mixture``: (the modes of positive weight, their cumulative
-    probabilities), in the dict's order. A mode of weight 0 is left out, so no rounding of the
-    cumulative sum (its last entry can be 1 - 2^-53) ever draws it.
+    probabilities), in the order of ``modes`` whatever the dict's order, so that the same
+    weights draw the same starts for the same seeds however the dict was written (metadata saved
+    with sorted keys and read back, a yml). A mode of weight 0 is left out, so no rounding of
+    the cumulative sum (its last entry can be 1 - 2^-53) ever draws it.
 
     Args:
         modes: the modes a mixture may name (BioEyePlan-v0 leaves out "chain").
@@ -99,8 +101,10 @@ def check_start_mixture(mixture: Any, modes: tuple[str, ...] = BASE_START_MODES
         raise ValueError(f"start_mixture has unknown start modes {unknown}; allowed: {allowed}")
     w = real_vector(list(mixture.values()), "start_mixture weights", allowed)
     p = probabilities(w, "start_mixture", allowed, mixture)
-    keep = p > 0
-    return tuple(m for m, k in zip(mixture, keep, strict=True) if k), np.cumsum(p[keep])
+    ordered = [m for m in modes if m in mixture]
+    q = p[[list(mixture).index(m) for m in ordered]]
+    keep = q > 0
+    return tuple(m for m, k in zip(ordered, keep, strict=True) if k), np.cumsum(q[keep])
 
 
 def probabilities(w: np.ndarray, name: str, allowed: str, given: Any) -> np.ndarray:

@@ -12,6 +12,7 @@ test compares to a few ulps (another CPU may contract multiply-adds differently)
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import llvmlite.binding as llvm
@@ -84,6 +85,17 @@ def outputs(plant_rk4: EyePlant, plant_ref: EyePlant, x: dict[str, np.ndarray]) 
 def host() -> str:
     """The machine and toolchain that computed the file."""
     return f"{llvm.get_host_cpu_name()} numba {numba.__version__} numpy {np.__version__}"
+
+
+TARGET_OVERRIDES = ("NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES", "NUMBA_OPT", "NUMBA_FASTMATH",
+                    "NPY_DISABLE_CPU_FEATURES", "NPY_ENABLE_CPU_FEATURES", "OPENBLAS_CORETYPE")
+
+
+def default_target() -> bool:
+    """Whether the kernels compile for this host's own CPU with numba's and numpy's defaults,
+    the condition the file was frozen under (CI's second run compiles for a generic CPU, whose
+    multiply-adds round differently)."""
+    return not any(os.environ.get(k) for k in TARGET_OVERRIDES)
 
 
 def main() -> None:
