@@ -53,7 +53,9 @@ nan, inf = float("nan"), float("inf")
     ({"start_mode": "sideways"}, ValueError, "start_mode must be one of"),
     ({"start_mode": 3}, ValueError, "start_mode"),
     ({"integrator": "euler"}, ValueError, "integrator"),
-    ({"plant_params": {}}, TypeError, "plant_params"),
+    ({"plant_params": 3}, TypeError, "plant_params must be a PlantParams"),
+    ({"plant_params": {"cable_k": 1.0, "spring": 2}}, TypeError, "plant_params.*'spring'"),
+    ({"plant_params": {"cable_path": "curly"}}, ValueError, "plant_params.*cable_path"),
     ({"render_mode": "ascii"}, ValueError, "render_mode.*'ascii'"),
 ])
 def test_bad_constructor_arguments_are_named(kwargs, exc, match):
