@@ -40,6 +40,7 @@ from eye_gym.agents.rl.artifacts import latest_checkpoint, model_algo  # noqa: E
 from eye_gym.cli import train  # noqa: E402
 from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
 from eye_gym.evaluation import run_saccade, run_set  # noqa: E402
+from eye_gym.params import PlantParams  # noqa: E402
 from eye_gym.saccade_sets import paper_set  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -223,8 +224,12 @@ def test_loader_errors(tmp_path: Path):
     PPO("MlpPolicy", BioEyeEnv(), n_steps=64, device="cpu",
         policy_kwargs=dict(net_arch=[8])).save(good / "model.zip")
     (good / "metadata.json").write_text(json.dumps({"algo": "ppo", "plant_digest": "0" * 16}))
-    with pytest.raises(ValueError, match="plant: trained '0000000000000000', env '[0-9a-f]{16}'"):
-        load_policy("ppo", good)
+    digest_error = "plant: trained '0000000000000000', env '[0-9a-f]{16}'"
+    with pytest.raises(ValueError, match=digest_error):  # a named plant: refused at load
+        load_policy("ppo", good, plant_params=PlantParams())
+    pol = load_policy("ppo", good)  # none named: refused by the env's plant at reset
+    with pytest.raises(ValueError, match="plant"):
+        pol.check_env(BioEyeEnv())
     assert load_policy("ppo", good, allow_mismatch="plant").name == "ppo"
     # metadata says sac, asked for ppo
     (good / "metadata.json").write_text(json.dumps({"algo": "sac"}))
@@ -910,7 +915,7 @@ def test_rl_agents_refuse_other_task_conditions(name: str):
         with pytest.raises(ConditionMismatch, match=f"motor_noise: trained {HUMAN_MOTOR_NOISE}"):
             run_saccade(BioEyeEnv(), pol, GOAL)
     if name == "ppo-wrapped":  # so is the default (straight-cable) plant
-        from eye_gym.params import DEFAULT_PARAMS, PlantParams
+        from eye_gym.params import DEFAULT_PARAMS
 
         with pytest.raises(ConditionMismatch, match=f"plant: trained "
                                                     f"'{PlantParams(cable_path='wrapped').digest()}"

@@ -349,10 +349,13 @@ def test_cable_path_in_params_and_digest():
     straight = PlantParams(cable_path="straight")
     assert straight == DEFAULT_PARAMS and straight.digest() == DEFAULT_PARAMS.digest()
     data = Path(__file__).resolve().parents[1] / "eye_gym" / "data"
-    shipped = {json.loads(f.read_text())["plant_digest"]
+    shipped = {f.parent.name: json.loads(f.read_text())["plant_digest"]
                for f in data.glob("agents/*/metadata.json")}
-    shipped.add(json.loads((data / "narx" / "narx_default.json").read_text())["plant_digest"])
-    assert shipped == {DEFAULT_PARAMS.digest()}
+    for f in data.glob("narx/narx_*.json"):
+        shipped[f.stem] = json.loads(f.read_text())["plant_digest"]
+    wrapped = {"ppo-wrapped", "narx_wrapped"}  # trained on the wrapped plant (docs/wrapped.md)
+    assert {k for k, v in shipped.items() if v == WRAPPED.digest()} == wrapped
+    assert {v for k, v in shipped.items() if k not in wrapped} == {DEFAULT_PARAMS.digest()}
     assert WRAPPED.digest() != DEFAULT_PARAMS.digest() and WRAPPED != DEFAULT_PARAMS
     assert PlantParams.from_dict(WRAPPED.to_dict()) == WRAPPED
     assert WRAPPED.to_dict()["cable_path"] == "wrapped"

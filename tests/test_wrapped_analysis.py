@@ -196,7 +196,12 @@ def test_wrapped_experiment_driver_on_two_saccades(tmp_path, monkeypatch):
               controllers=("linear-qp", "narx-sqp", "plant-sqp"), records=tmp_path / "rec",
               table_one=False, say=lambda _: None)
     assert set(s["results"]) == {(p, n, "paper", "zero") for p in ("straight", "wrapped")
-                                 for n in ("linear-qp", "narx-sqp", "plant-sqp")}
+                                 for n in ("linear-qp", "narx-sqp", "plant-sqp", W.FD_CHECK)}
+    for plant in ("straight", "wrapped"):  # the linearisation by central differences
+        J = np.array([r.J for r in s["results"][(plant, "linear-qp", "paper", "zero")]])
+        J_fd = np.array([r.J for r in s["results"][(plant, W.FD_CHECK, "paper", "zero")]])
+        # central differences' truncation and rounding; measured <= 3.3e-9 (fd_check.csv)
+        assert np.abs(J_fd - J).max() < 1e-7
     for plant, params in (("straight", None), ("wrapped", WRAPPED)):
         env = BioEyeEnv(plant_params=params)
         for name, pol in (("linear-qp", LinearQPPolicy()),
