@@ -69,6 +69,7 @@ import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
@@ -98,8 +99,8 @@ from eye_gym.plant.adjoint import (
 )
 
 __all__ = ["PlantMPCPolicy", "PlantProblem", "PlantSQPPolicy", "PlantSQPChainPolicy",
-           "FAST_SEARCH", "earliest_end", "env_episode_state", "flick_plans", "optimal_plan",
-           "true_cost"]
+           "FAST_SEARCH", "REPLAN_SEARCH", "TEACHER_SEARCH", "earliest_end",
+           "env_episode_state", "flick_plans", "optimal_plan", "replan", "true_cost"]
 
 START_KINDS = ("warm", "prev", "paper", "hold", "jitter")
 """Initial plans of the multi-start (see the module docstring)."""
@@ -1045,6 +1046,60 @@ class PlantSQPChainPolicy(PlantSQPPolicy):
     continuous_start = "chain"
 
 
+REPLAN_SEARCH: dict[str, Any] = {"starts": (), "refine": 0, "polish": 1, "max_walk": 2,
+                                 "maxiter": 100, "branch_polish": 0, "earliest": False}
+""":func:`optimise` arguments of a warm re-plan (:func:`replan`: plant-mpc's re-plans and a
+DAgger teacher's labels): no multi-start (the warm start is the start), per-sample commands
+with a short walk in T, no dead-zone polish and no earliest-end step (the plan the warm start
+came from has compared those already)."""
+
+TEACHER_SEARCH: dict[str, Any] = {"maxiter": 30, "max_walk": 0, "radius": 3}
+""":func:`replan` arguments (over :data:`REPLAN_SEARCH`) of a DAgger teacher's label at every
+state: 30 inner iterations at seven durations about the remaining one, no walk.
+``benchmarks/bench_teacher.py`` (6 paper saccades x 12 learner states, commands + 0.1 rad
+noise, one core, machine loaded): median 0.063 s a label (90th percentile 0.107 s) against a
+median 0.63 s for a cold :func:`optimal_plan` from the same state, and J within 1 % of the cold
+optimum's at all 24 checkpoints (worst +0.22 %, mean -0.55 %: the cold search lands on a worse
+local optimum at some). With ``radius`` 1 the worst was +0.997 %."""
+
+
+def replan(env, previous: np.ndarray, T_end: int, status: dict | None = None, radius: int = 1,
+           **search) -> dict:
+    """The optimal rest of the current episode from the env's current state, warm-started from
+    the plan made at an earlier state of it: :func:`optimal_plan` with ``elapsed`` and
+    ``peak_speed``, solved at the remaining planning duration and the ``radius`` durations on
+    each side of it, from ``previous``.
+
+    This is the teacher's label of a state the learner reached (DAgger) as well as plant-mpc's
+    re-plan: the plan of the state it came from, shifted, is close to this state's optimum, so a
+    few iterations reach it where a cold :func:`optimal_plan` searches durations and starts
+    (``benchmarks/bench_teacher.py`` times both and compares their J).
+
+    Args:
+        env: a (possibly wrapped) :class:`~eye_gym.envs.BioEyeEnv` in an episode.
+        previous: the earlier plan's commands from this state on (rad, (n, 6) at the control
+            period): e.g. ``plan[k:]`` after ``k`` more control steps.
+        T_end: the earlier plan's saccade end, in control samples from the episode's start.
+        status: :func:`env_episode_state` of ``env`` (None: read it now).
+        radius: planning durations tried on each side of the remaining one (control samples).
+        search: :func:`optimise` arguments over :data:`REPLAN_SEARCH`.
+
+    Returns:
+        :func:`optimal_plan`'s dict; ``log[0]`` is the warm start as it was (its ``J_true``, the
+        cost of playing ``previous`` unchanged), and ``J`` is never above it.
+    """
+    st = env_episode_state(env) if status is None else status
+    n = int(st["elapsed"])
+    t_left = env.unwrapped.cost.t_max_steps(env.unwrapped.control_dt_ms) - n
+    if t_left < 1:
+        raise ValueError(f"the episode has no control samples left to plan ({n} played)")
+    T_rem = int(np.clip(int(T_end) - n, 1, t_left))
+    durs = [T for T in range(T_rem - int(radius), T_rem + int(radius) + 1) if 1 <= T <= t_left]
+    return optimal_plan(env, env.unwrapped.goal_azel, st["state"], st["u_held"], elapsed=n,
+                        peak_speed=st["peak_speed"], warm_starts=[np.asarray(previous, float)],
+                        durations=durs, **{**REPLAN_SEARCH, **search})
+
+
 def env_episode_state(env) -> dict:
     """Where an env's episode stands now: :meth:`eye_gym.envs.BioEyeEnv.episode_status`."""
     return env.unwrapped.episode_status()
@@ -1070,7 +1125,8 @@ class PlantMPCPolicy(SaccadePolicy):
         every: control steps between re-plans (k >= 1).
         warm_policies, search: the first plan's warm starts and :func:`optimise` arguments
             (as :class:`PlantSQPPolicy`).
-        replan: :func:`optimise` arguments of the re-plans.
+        replan: :func:`optimise` arguments of the re-plans, over :data:`REPLAN_SEARCH`
+            (:func:`replan`).
     """
 
     name = "plant-mpc"
@@ -1082,9 +1138,7 @@ class PlantMPCPolicy(SaccadePolicy):
             raise ValueError(f"every must be >= 1 control step, got {every}")
         self.every = int(every)
         self._first = PlantSQPPolicy(warm_policies=warm_policies, **search)
-        self.replan = {"starts": (), "refine": 0, "polish": 1, "max_walk": 2, "maxiter": 100,
-                       "branch_polish": 0, "earliest": False,
-                       **(replan or {})}
+        self.replan = dict(replan or {})
         self.plan_info: dict = {}
         self._env = None
 
@@ -1117,13 +1171,8 @@ class PlantMPCPolicy(SaccadePolicy):
     def _replan(self, env, st: dict) -> None:
         t0 = time.perf_counter()
         n = st["elapsed"]
-        t_left = env.cost.t_max_steps(env.control_dt_ms) - n
         shifted = self._plan[min(self._i, len(self._plan) - 1):]
-        T_rem = int(np.clip(self._T - n, 1, t_left))
-        durs = sorted({T for T in (T_rem - 1, T_rem, T_rem + 1) if 1 <= T <= t_left})
-        res = optimal_plan(env, env.goal_azel, st["state"], st["u_held"], elapsed=n,
-                           peak_speed=st["peak_speed"], warm_starts=[shifted], durations=durs,
-                           **self.replan)
+        res = replan(env, shifted, self._T, st, **self.replan)
         J_shift = res["log"][0]["J_true"]
         self.plan_info["replans"].append({"elapsed": n, "J_shifted": J_shift, "J": res["J"],
                                           "T": n + res["T"],

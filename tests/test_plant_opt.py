@@ -7,12 +7,14 @@ import pytest
 from conftest import return_rtol
 
 from eye_gym.agents.plant_sqp import (
+    TEACHER_SEARCH,
     PlantMPCPolicy,
     PlantProblem,
     PlantSQPChainPolicy,
     PlantSQPPolicy,
     env_episode_state,
     optimal_plan,
+    replan,
 )
 from eye_gym.envs.bioeye import BioEyeEnv
 from eye_gym.evaluation import run_saccade, run_set
@@ -126,6 +128,34 @@ def test_mpc_never_worse_than_its_first_plan(env):
         assert r["J"] <= r["J_shifted"] + 1e-12
     assert rec.J <= info["J_first"] * (1 + 1e-6)
     assert info["act_s_per_step"] > 0.0
+
+
+def test_teacher_label_off_the_teachers_path(env):
+    """A DAgger teacher's label (issue 20): a learner plays the teacher's plan with 0.1 rad of
+    noise on each command, so that its states leave the plan's trajectory; the warm re-plan from
+    the previous label (TEACHER_SEARCH) is never worse than playing that label on, and lands
+    within 1 % of the cold optimal_plan from the same state (benchmarks/bench_teacher.py: 24 of
+    24 checkpoints, worst +0.22 %)."""
+    rng = np.random.default_rng(0)
+    env.reset(seed=0, options={"goal": (-11.3, 11.3), "start": "zero"})
+    first = optimal_plan(env, env.goal_azel, env_episode_state(env)["state"], env.u_hold)
+    plan, T_end = first["commands"], int(first["T"])
+    for _ in range(4):
+        u = np.clip(plan[0] + 0.1 * rng.standard_normal(6), -env.u_max, env.u_max)
+        env.step(env.command_to_action(u))
+        st = env_episode_state(env)
+        res = replan(env, plan[1:], T_end, st, **TEACHER_SEARCH)
+        assert res["log"][0]["source"] == "given0"  # the warm start, scored as it was
+        assert res["J"] <= res["log"][0]["J_true"]
+        plan, T_end = res["commands"], st["elapsed"] + int(res["T"])
+    cold = optimal_plan(env, env.goal_azel, st["state"], st["u_held"], elapsed=st["elapsed"],
+                        peak_speed=st["peak_speed"])
+    assert res["J"] <= cold["J"] * 1.01  # measured warm / cold - 1 = -6.2e-4 here
+    env.close()
+    with pytest.raises(ValueError, match="no control samples left"):
+        e = BioEyeEnv()
+        e.reset(options={"goal": (5.0, 0.0)})
+        replan(e, plan, T_end, {**st, "elapsed": e.cost.t_max_steps(e.control_dt_ms)})
 
 
 def test_optimal_plan_rejects_bad_state(env):
