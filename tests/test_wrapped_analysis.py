@@ -202,12 +202,14 @@ def test_wrapped_experiment_driver_on_two_saccades(tmp_path, monkeypatch):
         J_fd = np.array([r.J for r in s["results"][(plant, W.FD_CHECK, "paper", "zero")]])
         # central differences' truncation and rounding; measured <= 3.3e-9 (fd_check.csv)
         assert np.abs(J_fd - J).max() < 1e-7
+    first = W.study_sets(("paper",), ("R5",))[0]  # narx-sqp re-played on one saccade (2.8 s each)
     for plant, params in (("straight", None), ("wrapped", WRAPPED)):
         env = BioEyeEnv(plant_params=params)
-        for name, pol in (("linear-qp", LinearQPPolicy()),
-                          ("narx-sqp", NarxSQPPolicy(weights=SHIPPED_WEIGHTS[plant]))):
-            ref = run_set(env, pol, sets[0], "zero", progress=False)
-            got = s["results"][(plant, name, "paper", "zero")]
+        for name, pol, played in (
+                ("linear-qp", LinearQPPolicy(), sets[0]),
+                ("narx-sqp", NarxSQPPolicy(weights=SHIPPED_WEIGHTS[plant]), first)):
+            ref = run_set(env, pol, played, "zero", progress=False)
+            got = s["results"][(plant, name, "paper", "zero")][:len(ref)]
             assert [r.J for r in got] == [r.J for r in ref]  # the same code: exact
             np.testing.assert_array_equal(got[-1].commands, ref[-1].commands)
             assert got[0].fingerprint["plant_digest"] == (params or DEFAULT_PARAMS).digest()
