@@ -391,11 +391,14 @@ def group_fingerprint(env, policy, saccades: SaccadeSet | Sequence[Saccade], seq
     Returns:
         A JSON-safe dict: ``format``, ``policy`` (:func:`policy_fingerprint`), ``cost`` (the
         env's :class:`eye_gym.cost.CostParams` fields), ``env`` (:func:`env_settings`),
-        ``plant_digest`` (:meth:`eye_gym.params.PlantParams.digest`) and ``saccades``
+        ``plant_digest`` (:meth:`eye_gym.params.PlantParams.digest`; of the nominal plant of
+        a randomised env) and ``saccades``
         (:func:`saccades_fingerprint`). Two runs with equal fingerprints give equal records.
     """
     base = getattr(env, "unwrapped", env)
-    plant = getattr(base, "plant", None)
+    # a randomised env's own plant changes every episode: its nominal one (and the
+    # plant_randomization of env_settings) determine the records
+    plant = getattr(base, "nominal_plant", None) or getattr(base, "plant", None)
     cost = getattr(base, "cost", None)
     return _canonical({
         "format": FINGERPRINT_FORMAT,

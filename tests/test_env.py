@@ -466,7 +466,7 @@ def test_start_fallback_is_primary_where_nothing_nearer_is_feasible():
     env.reset(seed=0)
     # the eye is now (and a continuous start carries) out of the range
     env.rows.WS[0, :10] = np.r_[rot.listing_quat(60.0, 0.0), np.zeros(6)]
-    env.rows._solve = lambda q: None  # no equilibrium anywhere but the cached primary one
+    env.rows._solve = lambda i, q: None  # no equilibrium anywhere but the cached primary one
     obs, info = env.reset()
     assert info["start_fallback"] == "primary"
     np.testing.assert_array_equal(env.start_state.quat, [1, 0, 0, 0])

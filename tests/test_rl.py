@@ -847,7 +847,7 @@ def test_conditions_table_classifies_every_env_argument():
     task = {"control_dt_ms": 1, "integrator": "reference",
             "plant_params": DEFAULT_PARAMS.replace(cable_k=21.0), "cost": "paper-linear",
             "lambda_energy": 0.2, "beta": 0.01, "pretension_theta": 1.5, "u_max": 3.0,
-            "motor_noise": 0.3}
+            "motor_noise": 0.3, "plant_randomization": "orient"}
     assert set(task) | {"lambda_accuracy", "lambda_duration", "omega_scale"} == {
         a for c in C.CONDITIONS for a in c.arguments}
     for arg, value in task.items():

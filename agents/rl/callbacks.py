@@ -217,7 +217,7 @@ class BioEyeRunCallback(BaseCallback):
                 "clip_obs": vn.clip_obs, "epsilon": vn.epsilon, "gamma": vn.gamma},
             **maps.metadata_of(action_map),
             "reward_shaping": None if shaping is None else shaping_record(shaping),
-            "plant_digest": e.plant.params.digest(), "cost_params": e.cost.to_dict(),
+            "plant_digest": e.nominal_plant.params.digest(), "cost_params": e.cost.to_dict(),
             # the resolved task conditions the loader checks envs against (defaults included,
             # so a later change of a default does not change what this agent was trained on)
             "task_conditions": {k: v for k, v in env_conditions(getattr(e, "eye", e)).items()

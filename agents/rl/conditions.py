@@ -14,7 +14,9 @@ must be classified):
 * a **task condition** (:data:`CONDITIONS`), read from the unwrapped env by the condition's
   ``read``: ``control_dt_ms``, ``integrator``, ``plant`` (``plant_params``, compared by
   digest), ``cost`` (the preset and the weight overrides, compared field by field),
-  ``pretension_theta``, ``u_max``, ``motor_noise``;
+  ``pretension_theta``, ``u_max``, ``motor_noise``, ``plant_randomization`` (the
+  distribution of :mod:`eye_gym.randomization`, None or its fields: an agent trained under
+  ``"orient"`` runs on ``"orient"`` envs, a nominal one is refused there unless allowed);
 * an **evaluation** choice (:data:`EVALUATION_ARGUMENTS`): starts, goals, ranges, rendering;
 * a **plan-shape** argument of BioEyePlan-v0 (:data:`PLAN_SHAPE_ARGUMENTS`): the policy carries
   it (``ppo-plan`` rebuilds its parametrisation from its metadata), so no env can differ in it.
@@ -62,8 +64,8 @@ CONDITIONS: tuple[Condition, ...] = (
               "control period (ms): the step the agent acts at"),
     Condition("integrator", ("integrator",), lambda e: str(e.plant.integrator),
               "plant integrator"),
-    Condition("plant", ("plant_params",), lambda e: e.plant.params.digest(),
-              "plant parameters (their digest)"),
+    Condition("plant", ("plant_params",), lambda e: e.nominal_plant.params.digest(),
+              "plant parameters (their digest; the nominal ones of a randomised env)"),
     Condition("cost", ("cost", "lambda_accuracy", "lambda_duration", "lambda_energy", "beta",
                        "omega_scale"), lambda e: e.cost.to_dict(),
               "cost parameters: the reward the agent maximised"),
@@ -74,6 +76,11 @@ CONDITIONS: tuple[Condition, ...] = (
               "largest motor angle (rad): the command of action +1"),
     Condition("motor_noise", ("motor_noise",), lambda e: float(e.motor_noise),
               "coefficient of the signal-dependent motor noise"),
+    Condition("plant_randomization", ("plant_randomization",),
+              lambda e: None if e.plant_randomization is None
+              else e.plant_randomization.to_dict(),
+              "the distribution of plants, latencies and sensor noise the episodes draw from "
+              "(None: the nominal plant in every episode), compared field by field"),
 )
 CONDITION_NAMES: tuple[str, ...] = tuple(c.name for c in CONDITIONS)
 """What ``allow_mismatch`` may name (or ``"all"``)."""

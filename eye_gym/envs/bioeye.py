@@ -19,6 +19,7 @@ from eye_gym.noise import motor_noise_coefficient
 from eye_gym.params import MOTOR_MAX, PlantParams
 from eye_gym.plant import EyePlant, NoEquilibriumError, PlantState
 from eye_gym.plant.plant import DEFAULT_INTEGRATOR
+from eye_gym.randomization import PlantRandomization, check_randomization_stable, get_randomization
 
 # info block slices (the layout's; bound once: the single env builds an info dict per step)
 _I_ROT, _I_QUAT, _I_OMEGA, _I_U, _I_TEN, _I_TAU = (
@@ -163,6 +164,41 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     first ``reset()`` raises ``gymnasium.error.ResetNeeded``, as Gymnasium's ``OrderEnforcing``
     wrapper does.
 
+    ## Domain Randomisation
+    With ``plant_randomization`` (a :class:`~eye_gym.randomization.PlantRandomization`, a
+    dict of its fields, or a preset: ``"orient"``, ranges meant to cover a real build, or
+    ``"stress"``, about twice as wide; ``docs/sim2real.md`` gives each range and its reason,
+    engineering estimates, not measurements) every ``reset`` first draws a new eye from
+    ``self.np_random`` (:meth:`~eye_gym.randomization.PlantRandomization.draw` around
+    ``plant_params``): inertia, damping, cable constant, spindle radius, dead-zone thresholds,
+    insertion and routing points, a motor latency and an observation delay; then the start and
+    the goal on that plant, whose Eq. (22) pretension is solved anew (action 0 holds the drawn
+    eye). ``env.plant`` is the episode's plant (``env.nominal_plant`` the one of
+    ``plant_params``); the reset's ``info["plant_draw"]`` holds the draw
+    (:meth:`~eye_gym.randomization.PlantDraw.info`: the factors drawn / nominal, the point
+    offsets in mm, ``latency_ms``, ``obs_delay_steps`` and the noise SDs).
+
+    - Motor latency (whole ms, a whole number of physics steps): the plant plays each physics
+      step the command issued ``latency_ms`` earlier (with motor noise, the noisy one), so a
+      latency that is not a multiple of the control period shifts commands within periods;
+      at the start of an episode the commands in flight are the held command ``u_hold``.
+      ``info["motor_angles"]`` and J_E are the commands issued (what the controller did),
+      ``info["tension"]`` and ``info["elastic_torque"]`` those of the command the plant holds.
+    - Observation noise and delay: the ``rotvec`` and ``omega`` entries of the observation are
+      the sensor's reading of ``obs_delay_steps`` control steps ago (before the first step of
+      an episode, its first reading), each entry plus Gaussian noise (SD
+      ``radians(obs_noise_deg) / 2`` on the rotation vector, an orientation error of
+      ``obs_noise_deg`` per axis; ``0.05 radians(obs_noise_deg_s)`` on the scaled velocity),
+      drawn each step after the motor noise, clipped to the bounds. Every other entry
+      (goal, previous action, the saccade-end bookkeeping 14-18 of the reward, start) is
+      exact, and so are ``info``'s ``rotvec``, ``quat``, ``omega``: the observation is what
+      the agent sees, ``info`` what the eye did.
+
+    The reward stays exactly ``-J`` of the true trajectory of the drawn plant (the played
+    commands' response, the issued commands' J_E). A spec whose every range is 0 is none (the
+    nominal env, bit for bit). Specs whose stiffest corner makes the integrator unstable
+    (:meth:`~eye_gym.randomization.PlantRandomization.corners`) are a ``ValueError`` here.
+
     ## Arguments
     Each is validated here; a bad value is a ``ValueError`` (``TypeError`` for a wrong type,
     e.g. a bool or a string for a number) naming the argument, the value and what is allowed.
@@ -193,13 +229,17 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     |  |  | or "human"; drawn from ``self.np_random``; the plant plays the noisy command |
     | ``start_mixture`` | None | mode -> weight of ``start_mode="mixture"`` (None: zero 0.25, |
     |  |  | random 0.25, continuous 0.5; ``eye_gym.envs.episode.DEFAULT_START_MIXTURE``) |
+    | ``plant_randomization`` | None | per-episode draws of the plant, motor latency and sensor |
+    |  |  | (Domain Randomisation above): None, "orient", "stress", a ``PlantRandomization`` |
+    |  |  | or a dict of its fields |
 
     ## Version History
     - v0: initial release. Before the first release the observation changed: entries 17
       ``speed_to_peak`` (new) and 19-20 ``start_yz`` (the start's Listing coordinates) replaced
       the first layout's 18-20 ``start_rotvec``, and ``start_mode="mixture"`` was added. That
       development layout was registered as ``BioEye-v1`` for a while; no release carried
-      another id, so the env kept v0 (issue 18).
+      another id, so the env kept v0 (issue 18). ``plant_randomization`` was added later
+      (default None: unchanged).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
@@ -224,11 +264,13 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         render_mode: str | None = None,
         motor_noise: float | str = 0.0,
         start_mixture: dict[str, float] | None = None,
+        plant_randomization: PlantRandomization | str | dict | None = None,
     ) -> None:
         EzPickle.__init__(self, control_dt_ms, integrator, plant_params, cost, lambda_accuracy,
                           lambda_duration, lambda_energy, beta, omega_scale, start_mode,
                           random_start_max_deg, goal_amplitude_deg, oculomotor_range_deg,
-                          pretension_theta, u_max, render_mode, motor_noise, start_mixture)
+                          pretension_theta, u_max, render_mode, motor_noise, start_mixture,
+                          plant_randomization)
         if not isinstance(start_mode, str) or start_mode not in START_MODES:
             raise ValueError(f"start_mode must be one of {START_MODES}, got {start_mode!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -257,10 +299,13 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
                          lambda v: 0 < v <= u_max)
         # coefficient s of the signal-dependent motor noise (eye_gym.noise); 0: none
         self.motor_noise = motor_noise_coefficient(motor_noise)
-        self.plant = EyePlant(plant_params, integrator=integrator)
+        # the per-episode draws (None: the nominal plant in every episode)
+        self.plant_randomization = get_randomization(plant_randomization)
+        self.nominal_plant = EyePlant(plant_params, integrator=integrator)
         # physics steps per control period: control_dt_ms is in ms whatever PlantParams.dt is
-        self.n_ms = self.plant.physics_steps(control_dt_ms, "control_dt_ms",
-                                             MAX_PHYSICS_STEPS_PER_CONTROL, MAX_CONTROL_DT_MS)
+        self.n_ms = self.nominal_plant.physics_steps(control_dt_ms, "control_dt_ms",
+                                                     MAX_PHYSICS_STEPS_PER_CONTROL,
+                                                     MAX_CONTROL_DT_MS)
         self.control_dt_ms = float(control_dt_ms)
         self.cost = build_cost(cost, dict(lambda_accuracy=lambda_accuracy,
                                           lambda_duration=lambda_duration,
@@ -274,7 +319,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self.render_mode = render_mode
         self.metadata = dict(self.metadata, render_fps=int(round(1000.0 / self.control_dt_ms)))
         try:
-            pretension = PretensionCache(self.plant, theta, self.u_max)
+            pretension = PretensionCache(self.nominal_plant, theta, self.u_max)
         except NoEquilibriumError:
             raise ValueError(
                 f"pretension_theta={pretension_theta!r} with u_max={u_max!r} has no tensioned "
@@ -284,7 +329,10 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
             ) from None
         # stiff plant parameters: an error now, not NaN after a few steps (the runtime check
         # of the step kernel remains the safety net for what this linear estimate misses)
-        self.plant.check_integration_stable(pretension.primary)
+        self.nominal_plant.check_integration_stable(pretension.primary)
+        if self.plant_randomization is not None:
+            check_randomization_stable(self.plant_randomization, self.nominal_plant, theta,
+                                       self.u_max)
         # the cost constants as the step kernel reads them (public: the batched env shares it)
         self.cost_vector = EK.cost_vector(self.cost, self.control_dt_ms)
 
@@ -293,11 +341,19 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self.observation_structure = dict(L.OBSERVATION_STRUCTURE)
 
         # one workspace row and observation row of the shared (batched) kernel and reset path
-        self.rows = EyeRows(self.plant, self.cost_vector, 1, pretension, start_mode, max_start,
-                            (lo, hi), rng_deg, start_mixture)
+        self.rows = EyeRows(self.nominal_plant, self.cost_vector, 1, pretension, start_mode,
+                            max_start, (lo, hi), rng_deg, start_mixture, self.plant_randomization)
         self.start_mixture = self.rows.start_mixture
         self._WS = self.rows.WS
         self._OBS = self.rows.OBS
+        # the step kernel and its plant arguments, bound once (rows.P: updated in place)
+        self._kernel = EK.env_step_kernel if self.plant_randomization is None \
+            else EK.env_step_kernel_randomized
+        self._P = self.rows.P
+        self._integ, self._nsub = self.nominal_plant.integ_id, self.nominal_plant.substeps
+        self._sense_noise = self.plant_randomization is not None and (
+            self.plant_randomization.obs_noise_deg > 0 or
+            self.plant_randomization.obs_noise_deg_s > 0)
         self._A = np.zeros((1, 12 if self.motor_noise > 0 else 6))  # action, noise draws
         self._DONE = np.zeros(1, np.bool_)
         self._SKIP = np.zeros(1, np.bool_)
@@ -308,6 +364,20 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self._renderer = None
 
     # -- public helpers for planners ---------------------------------------------------------
+    @property
+    def plant(self) -> EyePlant:
+        """The plant this episode plays: ``nominal_plant`` (``plant_params``), or with
+        ``plant_randomization`` the one drawn at the last ``reset`` (the nominal one before
+        the first)."""
+        return self.rows.plants[0]
+
+    @property
+    def plant_draw(self):
+        """The :class:`~eye_gym.randomization.PlantDraw` of this episode (None without
+        ``plant_randomization`` or before the first ``reset``); ``info["plant_draw"]`` of the
+        reset holds its :meth:`~eye_gym.randomization.PlantDraw.info`."""
+        return self.rows.draws[0]
+
     @property
     def u_hold(self) -> np.ndarray:
         """Pretension (rad) of the current episode's start: the command of action 0."""
@@ -327,6 +397,8 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     def carried_start_problem(self, start: str | None = None) -> str | None:
         """Why the next ``start`` ("continuous" or "chain"; None: ``start_mode``) would not
         start where the last episode ended but fall back (``info["start_fallback"]``), or None.
+        With ``plant_randomization`` it is judged on this episode's plant (the next reset
+        draws a new one first, which may differ at the edge of feasibility).
         """
         return self.rows.carried_start_problem(0, self.start_mode if start is None else start)
 
@@ -361,6 +433,8 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
             self.render()
         info = self._info(0.0, 0.0, 0.0, 0.0)
         info["start_fallback"] = START_FALLBACKS[self.rows.fallback_code[0]]
+        if self.plant_randomization is not None:
+            info["plant_draw"] = self.rows.draws[0].info()
         return self._OBS[0].copy(), info
 
     def step(self, action):
@@ -375,9 +449,11 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self._A[0, :6] = a
         if self.motor_noise > 0:
             self._A[0, 6:] = self.motor_noise * self.np_random.standard_normal(6)
-        bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
-                                 self.n_ms, self.u_max, self.cost_vector, self._A, self._WS,
-                                 self._OBS, self._DONE, self._SKIP)
+        if self._sense_noise:  # the sensor's draws of this step, after the motors'
+            self._WS[0, EK.R_EPS:EK.R_EPS + 6] = self.np_random.standard_normal(6)
+        bad = self._kernel(self._P, self._integ, self._nsub, self.n_ms, self.u_max,
+                           self.cost_vector, self._A, self._WS, self._OBS, self._DONE,
+                           self._SKIP)
         if bad != -1:
             if bad < -1:  # diverged: the state is NaN, no episode to go on with
                 self._needs_reset = True
@@ -402,6 +478,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
             "has_eye": self.rows.has_eye.copy(),  # the carried state is the WS row itself
             "rows": (self.rows.goal_azel.copy(), self.rows.start_quat.copy(),
                      self.rows.fallback_code.copy()),
+            "draw": self.rows.draws[0],  # the episode's plant, latency and sensor
             "goal_azel": self.goal_azel.copy(), "goal_rotvec": self.goal_rotvec.copy(),
             "start_state": self.start_state,
             "np_random": None if self._np_random is None else self._np_random.bit_generator.state,
@@ -414,10 +491,12 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         EzPickle.__setstate__(self, state)
         if ep is None:
             return
+        r = self.rows
+        if ep.get("draw") is not None:  # first: it writes the row's randomisation columns
+            r.set_draw(0, ep["draw"])
         self._WS[:] = ep["WS"]
         self._OBS[:] = ep["OBS"]
         self._needs_reset = ep["needs_reset"]
-        r = self.rows
         r.has_eye[:] = ep["has_eye"]
         r.goal_azel[:], r.start_quat[:], r.fallback_code[:] = ep["rows"]
         self.goal_azel, self.goal_rotvec = ep["goal_azel"], ep["goal_rotvec"]

@@ -16,6 +16,13 @@ from eye_gym._jit import njit
 from eye_gym.checks import real_vector
 from eye_gym.envs import step_kernel as EK
 from eye_gym.plant import EyePlant, NoEquilibriumError
+from eye_gym.randomization import (
+    DRAW_INFO_FIELDS,
+    PlantDraw,
+    PlantRandomization,
+    latency_steps,
+    reading_sd,
+)
 
 BASE_START_MODES = ("zero", "random", "continuous", "chain")
 START_MODES = BASE_START_MODES + ("mixture",)
@@ -34,6 +41,9 @@ _ZERO3.setflags(write=False)
 """``info["start_fallback"]``: "" the start as asked, "nearest" the nearest feasible resting
 orientation on the same gaze direction, "primary" primary position (see :class:`EyeRows`)."""
 RESET_OPTIONS = ("goal", "start")
+MAX_REDRAWS = 100
+"""Draws of a randomised eye (:class:`EyeRows`) before a reset gives up on finding a drawn
+plant with a pretension at primary position (every draw of the presets has one: tested)."""
 
 
 class PretensionCache:
@@ -306,23 +316,37 @@ class EyeRows:
     ``options["start"]`` is never replaced: it is validated by :func:`parse_start` and an
     infeasible one raises ``ValueError``.
 
+    Randomisation (``randomization``, :mod:`eye_gym.randomization`): each :meth:`reset` first
+    draws row ``i``'s plant, motor latency and sensor from the row's generator
+    (:meth:`PlantRandomization.draw` around ``plant``'s parameters), then the start and the
+    goal as above on that plant (its own pretension solver; a carried start is checked on
+    the new plant). The drawn plant is ``plants[i]``, its packed parameters ``P[i]`` (the
+    kernels' per-row plants, :func:`step_kernel.env_step_kernel_randomized`), the draw
+    ``draws[i]`` and its ``info()`` values ``draw_info[key][i]``. A drawn plant without a
+    pretension at primary position is redrawn (at most :data:`MAX_REDRAWS` times; never
+    for the presets). Without randomisation every row plays ``plant`` (``P`` is its (N_PARAMS,)
+    packed parameters) and nothing extra is drawn.
+
     Args:
-        plant: the eye plant (its packed parameters are used by the kernels).
+        plant: the eye plant (its packed parameters are used by the kernels); with
+            ``randomization`` the nominal plant the draws are made around.
         cost_vector: the cost constants of :func:`step_kernel.cost_vector`.
         n: number of rows (eyes).
-        pretension: the Eq. (22) solver with its primary-position cache.
+        pretension: the Eq. (22) solver of ``plant`` with its primary-position cache.
         start_mode: the default start, one of :data:`START_MODES`.
         start_mixture: mode -> weight of ``start_mode="mixture"`` (None:
             :data:`DEFAULT_START_MIXTURE`).
         random_start_max_deg: eccentricity limit (deg) of "random" starts.
         goal_amplitude_deg: (low, high) deg amplitude range of drawn goals.
         oculomotor_range_deg: largest gaze eccentricity (deg) of starts and goals.
+        randomization: the per-episode draws (None: none).
     """
 
     def __init__(self, plant: EyePlant, cost_vector: np.ndarray, n: int, pretension:
                  PretensionCache, start_mode: str, random_start_max_deg: float,
                  goal_amplitude_deg: tuple[float, float], oculomotor_range_deg: float,
-                 start_mixture: dict[str, float] | None = None) -> None:
+                 start_mixture: dict[str, float] | None = None,
+                 randomization: PlantRandomization | None = None) -> None:
         self.plant = plant
         self.C = cost_vector
         self.n = int(n)
@@ -334,7 +358,25 @@ class EyeRows:
         self.random_start_max_deg = float(random_start_max_deg)
         self.goal_amplitude_deg = goal_amplitude_deg
         self.oculomotor_range_deg = float(oculomotor_range_deg)
-        self.WS = np.zeros((n, EK.W_SIZE))
+        self.randomization = randomization
+        self.plants = [plant] * n
+        self.pretensions = [pretension] * n
+        self.draws: list[PlantDraw | None] = [None] * n
+        width = EK.W_SIZE
+        if randomization is None:
+            self.P = plant.P
+            self.draw_info: dict[str, np.ndarray] = {}
+        else:
+            dt = plant.params.dt
+            self._latency_steps = {ms: latency_steps(ms, dt) for ms in
+                                   range(randomization.latency_ms[0],
+                                         randomization.latency_ms[1] + 1)}
+            self._lcap = max(self._latency_steps.values()) + 1
+            width = EK.randomized_width(self._lcap - 1, randomization.obs_delay_steps[1])
+            self.P = np.tile(plant.P, (n, 1))
+            self.draw_info = {k: np.zeros((n, *shape), dtype)
+                              for k, (shape, dtype) in DRAW_INFO_FIELDS.items()}
+        self.WS = np.zeros((n, width))
         self.OBS = np.zeros((n, EK.OBS_SIZE), np.float32)
         self.has_eye = np.zeros(n, np.bool_)  # row i holds an eye (it has been reset)
         self.goal_azel = np.zeros((n, 2))
@@ -350,7 +392,48 @@ class EyeRows:
         """A fresh set of ``n`` rows with the same configuration."""
         return EyeRows(self.plant, self.C, n, self.pretension, self.start_mode,
                        self.random_start_max_deg, self.goal_amplitude_deg,
-                       self.oculomotor_range_deg, self.start_mixture)
+                       self.oculomotor_range_deg, self.start_mixture, self.randomization)
+
+    def set_draw(self, i: int, draw: PlantDraw) -> None:
+        """Make ``draw`` row ``i``'s eye: its plant (and pretension solver), latency and
+        sensor. The next :meth:`reset` of the row draws anew; the current episode's
+        workspace is not touched here but for the randomisation's header columns.
+
+        Raises:
+            NoEquilibriumError: the drawn plant has no pretension at primary position.
+        """
+        r = self.randomization
+        if r.varies_plant:
+            plant = EyePlant(draw.params, integrator=self.plant.integrator,
+                             substeps=self.plant.substeps)
+            pret = PretensionCache(plant, self.pretension.theta, self.pretension.u_max)
+        else:  # latency and sensing only: the nominal plant and its solver
+            plant, pret = self.plant, self.pretension
+        self.plants[i], self.pretensions[i], self.draws[i] = plant, pret, draw
+        self.P[i] = plant.P
+        for k, v in draw.info().items():
+            self.draw_info[k][i] = v
+        w = self.WS[i]
+        sd_r, sd_w = reading_sd(draw)
+        w[EK.R_LAT] = self._latency_steps[draw.latency_ms]
+        w[EK.R_LCAP] = self._lcap
+        w[EK.R_DELAY] = draw.obs_delay_steps
+        w[EK.R_SD_R] = sd_r
+        w[EK.R_SD_W] = sd_w
+        w[EK.R_EPS:EK.R_EPS + 6] = 0.0
+
+    def _draw(self, i: int, rng: np.random.Generator) -> None:
+        """Row ``i``'s next eye from its generator (:meth:`PlantRandomization.draw`)."""
+        for _ in range(MAX_REDRAWS):
+            draw = self.randomization.draw(rng, self.plant.params)
+            try:
+                self.set_draw(i, draw)
+                return
+            except NoEquilibriumError:
+                continue
+        raise ValueError(f"plant_randomization {self.randomization}: {MAX_REDRAWS} drawn plants "
+                         f"in a row have no pretension at primary position (Eq. 22); allowed: "
+                         f"narrower ranges (e.g. the presets, whose every draw has one)")
 
     def check_options(self, options: dict | None, extra: tuple[str, ...] = ()) -> dict:
         """Validated reset options: ``goal`` as (azimuth, elevation), ``start`` through
@@ -374,7 +457,7 @@ class EyeRows:
     def end_episodes(self, rows: np.ndarray | int) -> tuple[np.ndarray, np.ndarray]:
         """``(gaze_error_deg, is_success)`` (:func:`end_metrics`) of the episodes of ``rows``
         (indices or a mask) that have just terminated."""
-        w = self.WS[rows].reshape(-1, EK.W_SIZE)
+        w = self.WS[rows].reshape(-1, self.WS.shape[1])
         return end_metrics(w[:, EK.W_INFO + EK.I_QUAT:EK.W_INFO + EK.I_QUAT + 4],
                            self.start_quat[rows].reshape(-1, 4),
                            self.goal_azel[rows].reshape(-1, 2))
@@ -391,19 +474,19 @@ class EyeRows:
             return f"the last episode ended in an invalid state {state.tolist()}"
         q = rot.quat_canonical(q)
         why = start_problem(q, self.oculomotor_range_deg)
-        if why is None and mode == "continuous" and self._solve(q) is None:
+        if why is None and mode == "continuous" and self._solve(i, q) is None:
             why = "there is no tensioned equilibrium there (Eq. 22)"
         return None if why is None else f"the last episode ended where {why}"
 
-    def _solve(self, q: np.ndarray) -> np.ndarray | None:
-        """Pretension at ``q``, or None where it has no solution."""
+    def _solve(self, i: int, q: np.ndarray) -> np.ndarray | None:
+        """Row ``i``'s pretension at ``q``, or None where it has no solution."""
         try:
-            u = self.pretension(q)
+            u = self.pretensions[i](q)
         except NoEquilibriumError:
             return None
         return u if np.all(np.isfinite(u)) else None
 
-    def _fallback(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    def _fallback(self, i: int, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
         """The documented replacement of an invalid drawn or carried start ``q``."""
         if np.all(np.isfinite(q)):
             g = rot.gaze_direction(q)
@@ -417,10 +500,10 @@ class EyeRows:
                     qn = rot.quat_canonical(
                         rot.listing_quat(*(float(x) for x in rot.gaze_to_azel(gf))))
                     if start_problem(qn, self.oculomotor_range_deg) is None:
-                        u = self._solve(qn)
+                        u = self._solve(i, qn)
                         if u is not None:
                             return qn, u, 1  # "nearest"
-        return PRIMARY_QUAT, self.pretension.primary, 2  # "primary"
+        return PRIMARY_QUAT, self.pretensions[i].primary, 2  # "primary"
 
     def reset(self, i: int, rng: np.random.Generator, start: str | np.ndarray | None = None,
               goal: np.ndarray | None = None) -> None:
@@ -436,6 +519,8 @@ class EyeRows:
         Raises:
             ValueError: an explicit ``start`` quaternion without a tensioned equilibrium.
         """
+        if self.randomization is not None:  # first the eye, then its start and goal
+            self._draw(i, rng)
         start = self.start_mode if start is None else start
         if isinstance(start, str) and start == "mixture":
             start = draw_start_mode(rng, self._mix_modes, self._mix_cdf)
@@ -458,7 +543,7 @@ class EyeRows:
         if q0 is not PRIMARY_QUAT and not chain:
             q0 = rot.quat_canonical(q0)
         if q0 is PRIMARY_QUAT:  # the common case, kept cheap (RL resets every ~20-75 steps)
-            u_hold = self.pretension.primary
+            u_hold = self.pretensions[i].primary
         else:
             ok = bool(np.all(np.isfinite(q0))) and \
                 start_problem(q0, self.oculomotor_range_deg) is None  # see carried_start_problem
@@ -466,12 +551,12 @@ class EyeRows:
                 u_hold = carry_command
             else:
                 chain = False
-                u_hold = self._solve(q0) if ok else None
+                u_hold = self._solve(i, q0) if ok else None
                 if u_hold is None:
                     if not isinstance(start, str):
                         raise ValueError(f"options['start'] {np.round(q0, 6).tolist()} is not a "
                                          "valid start: no tensioned equilibrium there (Eq. 22)")
-                    q0, u_hold, fallback = self._fallback(q0)
+                    q0, u_hold, fallback = self._fallback(i, q0)
         if goal is None:
             goal = sample_goal(rng, q0, self.goal_amplitude_deg, self.oculomotor_range_deg)
         self.goal_azel[i] = goal
@@ -479,10 +564,14 @@ class EyeRows:
         self.fallback_code[i] = fallback
         g = rot.listing_rotvec(goal[0], goal[1])
         w = self.WS[i]
-        EK.reset_row(self.plant.P, w, q0, u_hold, g[1:],
+        EK.reset_row(self.plants[i].P, w, q0, u_hold, g[1:],
                      _ZERO3 if q0 is PRIMARY_QUAT else q0[1:] / q0[0], self.C, self.OBS[i])
         self.has_eye[i] = True
         if chain:  # the full plant state and the last command carry over
             w[EK.W_S + 4:EK.W_S + 10] = carry_state[4:10]
             EK.write_outputs(w, w[EK.W_INFO + EK.I_U:EK.W_INFO + EK.I_U + 6], self.C,
                              self.OBS[i])
+        if self.randomization is not None:  # the latency ring and the first reading
+            if w[EK.R_SD_R] > 0.0 or w[EK.R_SD_W] > 0.0:
+                w[EK.R_EPS:EK.R_EPS + 6] = rng.standard_normal(6)
+            EK.reset_randomized(w, self.OBS[i])

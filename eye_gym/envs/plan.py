@@ -18,6 +18,7 @@ from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.bioeye import BioEyeEnv, command_to_action
 from eye_gym.envs.episode import draw_start_mode, probabilities
 from eye_gym.envs.layout import Entry, chain_entries
+from eye_gym.randomization import get_randomization
 
 PLAN_START_MODES = ("zero", "random", "continuous", "mix")
 """Start modes of the plan env: BioEye's "zero", "random" and "continuous", and "mix", a draw
@@ -300,7 +301,9 @@ class BioEyePlanEnv(gym.Env, EzPickle):
     ## Arguments
     The plan arguments below; every other keyword is a :class:`~eye_gym.envs.BioEyeEnv`
     argument (``cost``, ``control_dt_ms``, ``random_start_max_deg``, ``goal_amplitude_deg``,
-    ``motor_noise``, ...) and is validated there.
+    ``motor_noise``, ...) and is validated there. ``plant_randomization`` applies its plant and
+    latency parts as in BioEye (``info["plant_draw"]``); the plan observation is no sensor
+    reading, so its observation noise and delay are dropped (``docs/sim2real.md``).
 
     | argument | default | description |
     |---|---|---|
@@ -347,9 +350,14 @@ class BioEyePlanEnv(gym.Env, EzPickle):
         width = real_arg("basis_width", basis_width, "in (0, 5]", lambda v: 0 < v <= 5)
         w_max = real_arg("weight_max_rad", weight_max_rad, "in (0, 100] rad",
                          lambda v: 0 < v <= 100)
-        self.eye = BioEyeEnv(start_mode="zero" if start_mode == "mix" else start_mode, **kwargs)
+        spec = get_randomization(kwargs.pop("plant_randomization", None))
+        # the plan observation (commanded start, goal) is no sensor reading: no noise, no delay
+        self.eye = BioEyeEnv(start_mode="zero" if start_mode == "mix" else start_mode,
+                             plant_randomization=None if spec is None else
+                             get_randomization(spec.without_sensing()), **kwargs)
         e = self.eye
-        self.plant, self.cost, self.u_max = e.plant, e.cost, e.u_max
+        self.cost, self.u_max = e.cost, e.u_max
+        self.nominal_plant, self.plant_randomization = e.nominal_plant, e.plant_randomization
         self.n_ms, self.control_dt_ms = e.n_ms, e.control_dt_ms
         t_max_ms = self.cost.t_max_steps(self.control_dt_ms) * self.control_dt_ms
         try:
@@ -374,6 +382,11 @@ class BioEyePlanEnv(gym.Env, EzPickle):
         self._reset_info: dict = {}
 
     # -- helpers shared with the batched env and the ppo-plan agent ----------------------------
+    @property
+    def plant(self):
+        """The plant of this episode (BioEye's :attr:`~eye_gym.envs.BioEyeEnv.plant`)."""
+        return self.eye.plant
+
     @property
     def goal_azel(self) -> np.ndarray:
         """Goal (azimuth, elevation) deg of the current episode."""
@@ -405,6 +418,8 @@ class BioEyePlanEnv(gym.Env, EzPickle):
         self._reset_info = {"start_fallback": info["start_fallback"],
                             "start_mode": opts["start"] if isinstance(opts["start"], str)
                             else "given"}
+        if "plant_draw" in info:
+            self._reset_info["plant_draw"] = info["plant_draw"]
         return self._obs.copy(), dict(self._reset_info)
 
     def step(self, action):

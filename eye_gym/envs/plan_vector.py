@@ -64,7 +64,8 @@ class BioEyePlanVectorEnv(VectorEnv):
         self.num_envs = N = int(num_envs)
         t = BioEyePlanEnv(**kwargs)  # validates the arguments; its configuration is shared
         self.template = t
-        self.plant, self.cost, self.u_max = t.plant, t.cost, t.u_max
+        self.plant, self.cost, self.u_max = t.nominal_plant, t.cost, t.u_max
+        self.nominal_plant, self.plant_randomization = t.nominal_plant, t.plant_randomization
         self.n_ms, self.control_dt_ms, self.basis = t.n_ms, t.control_dt_ms, t.basis
         self.start_mode, self.start_mix = t.start_mode, t.start_mix
         self.motor_noise = t.eye.motor_noise
@@ -75,6 +76,7 @@ class BioEyePlanVectorEnv(VectorEnv):
         self.observation_space = batch_space(t.observation_space, N)
         self.action_space = batch_space(t.action_space, N)
         self.rows = t.eye.rows.with_rows(N)
+        self._kernel, self._P = t.eye._kernel, self.rows.P
         self._A = np.zeros((N, 12 if self.motor_noise > 0 else 6))
         self._DONE = np.zeros(N, np.bool_)
         self._rngs = [seeding.np_random(None)[0] for _ in range(N)]
@@ -106,6 +108,8 @@ class BioEyePlanVectorEnv(VectorEnv):
         info = {f"reward_{t}": np.zeros(N) for t in REWARD_TERMS}
         info["start_fallback"] = self.rows.start_fallback
         info["start_mode"] = self._modes.astype(str)
+        if self.plant_randomization is not None:
+            info["plant_draw"] = {k: v.copy() for k, v in self.rows.draw_info.items()}
         for k in list(info):
             info["_" + k] = ones
         return info
@@ -172,12 +176,12 @@ class BioEyePlanVectorEnv(VectorEnv):
             if self.motor_noise > 0:  # stepped eyes only, as each single env draws
                 for i in np.flatnonzero(~done):
                     self._A[i, 6:] = self.motor_noise * self._rngs[i].standard_normal(6)
-            bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
-                                     self.n_ms, self.u_max, self.cost_vector, self._A, WS,
-                                     rows.OBS, self._DONE, done)
+            bad = self._kernel(self._P, self.plant.integ_id, self.plant.substeps, self.n_ms,
+                               self.u_max, self.cost_vector, self._A, WS, rows.OBS, self._DONE,
+                               done)
             if bad != -1:  # the actions are finite (checked): the integration diverged
                 self._DONE[:] = False  # the rows stay non-finite: every step raises until reset()
-                raise EK.step_error(bad, self.plant, acts[:, k], batched=True)
+                raise EK.step_error(bad, rows.plants, acts[:, k], batched=True)
             live = ~done
             r = WS[:, EK.W_REW:EK.W_REW + len(REWARD_TERMS)]
             # added in term order, as BioEye's step adds them (bit-identical to the single env)
@@ -201,6 +205,8 @@ class BioEyePlanVectorEnv(VectorEnv):
                 "planned_duration_ms": self.basis.planned_duration_ms(a, obs),
                 "n_steps": n_steps, "start_fallback": self.rows.start_fallback,
                 "start_mode": self._modes.astype(str)}
+        if self.plant_randomization is not None:  # the plans' plants (the single env's too)
+            info["plant_draw"] = {k: v.copy() for k, v in self.rows.draw_info.items()}
         ones = np.ones(N, np.bool_)
         for k in list(info):
             info["_" + k] = ones

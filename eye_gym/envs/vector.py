@@ -131,7 +131,14 @@ class BioEyeVectorEnv(VectorEnv):
     ``infos`` holds the single env's keys as per-eye arrays, each with its ``_key`` mask:
     ``saccade_end_ms`` (NaN where the saccade has not ended, masked by ``saccade_ended``),
     ``gaze_error_deg`` and ``is_success`` where an episode finished this step (in same-step mode
-    inside ``final_info``), ``start_fallback`` where an eye was reset.
+    inside ``final_info``), ``start_fallback`` where an eye was reset, and with
+    ``plant_randomization`` ``plant_draw`` where an eye was reset (a dict of per-eye arrays,
+    every eye's current draw, :data:`eye_gym.randomization.DRAW_INFO_FIELDS`).
+
+    ``plant_randomization``: each eye draws its own plant, latency and sensor at each of its
+    resets from its own generator, as the single env does (:class:`eye_gym.envs.BioEyeEnv`,
+    Domain Randomisation); ``plants[i]`` is eye ``i``'s plant, ``plant`` (and
+    ``nominal_plant``) the nominal one.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -150,7 +157,9 @@ class BioEyeVectorEnv(VectorEnv):
                              f"BioEyeEnv instead), got {render_mode!r}")
         self.num_envs = N = int(num_envs)
         t = BioEyeEnv(**kwargs)  # validates the arguments; its configuration is shared
-        self.plant, self.cost, self.cost_vector = t.plant, t.cost, t.cost_vector
+        self.nominal_plant, self.cost, self.cost_vector = t.nominal_plant, t.cost, t.cost_vector
+        self.plant = self.nominal_plant
+        self.plant_randomization = t.plant_randomization
         self.n_ms, self.u_max, self.control_dt_ms = t.n_ms, t.u_max, t.control_dt_ms
         self.start_mode = t.start_mode
         self.motor_noise = t.motor_noise
@@ -161,6 +170,7 @@ class BioEyeVectorEnv(VectorEnv):
         self.action_space = batch_space(t.action_space, N)
         self.rows = t.rows.with_rows(N)
         self._WS, self._OBS = self.rows.WS, self.rows.OBS
+        self._kernel, self._P, self._sense_noise = t._kernel, self.rows.P, t._sense_noise
         self._A = np.zeros((N, 12 if self.motor_noise > 0 else 6))  # actions, noise draws
         self._DONE = np.zeros(N, np.bool_)
         self._needs_reset = np.zeros(N, np.bool_)
@@ -171,6 +181,12 @@ class BioEyeVectorEnv(VectorEnv):
     def goal_azel(self) -> np.ndarray:
         """(N, 2) goals (azimuth, elevation) deg of the current episodes."""
         return self.rows.goal_azel
+
+    @property
+    def plants(self) -> list:
+        """Eye ``i``'s plant of its current episode (``plant_randomization``: drawn at its
+        last reset; else every entry is ``plant``, the nominal one)."""
+        return list(self.rows.plants)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         N = self.num_envs
@@ -197,14 +213,19 @@ class BioEyeVectorEnv(VectorEnv):
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         # next-step: eyes that terminated last step are reset now instead of stepped
         resetting = self._no_skip if same_step else self._needs_reset.copy()
-        if self.motor_noise > 0:  # stepped eyes only, so that eye i replays a single env
+        if self.motor_noise > 0 or self._sense_noise:
+            # stepped eyes only, motors then sensor, so that eye i replays a single env
             for i in np.flatnonzero(~resetting):
-                self._A[i, 6:] = self.motor_noise * self._rngs[i].standard_normal(6)
-        bad = EK.env_step_kernel(self.plant.P, self.plant.integ_id, self.plant.substeps,
-                                 self.n_ms, self.u_max, self.cost_vector, self._A, self._WS,
-                                 self._OBS, self._DONE, resetting)
+                rng = self._rngs[i]
+                if self.motor_noise > 0:
+                    self._A[i, 6:] = self.motor_noise * rng.standard_normal(6)
+                if self._sense_noise:
+                    self._WS[i, EK.R_EPS:EK.R_EPS + 6] = rng.standard_normal(6)
+        bad = self._kernel(self._P, self.plant.integ_id, self.plant.substeps, self.n_ms,
+                           self.u_max, self.cost_vector, self._A, self._WS, self._OBS,
+                           self._DONE, resetting)
         if bad != -1:
-            raise EK.step_error(bad, self.plant, a, batched=True)
+            raise EK.step_error(bad, self.rows.plants, a, batched=True)
         rew = self._WS[:, EK.W_REW:EK.W_REW + 4].copy()
         terminated = self._DONE.copy()
         if not same_step:
@@ -264,4 +285,7 @@ class BioEyeVectorEnv(VectorEnv):
         if reset is not None and reset.any():
             info["start_fallback"] = np.where(reset, self.rows.start_fallback, "")  # strings
             info["_start_fallback"] = reset.copy()
+            if self.plant_randomization is not None:  # every eye's current draw
+                info["plant_draw"] = {k: v.copy() for k, v in self.rows.draw_info.items()}
+                info["_plant_draw"] = reset.copy()
         return info
