@@ -530,6 +530,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
 
         if self._renderer is None:
             self._renderer = EyeRenderer(self.plant, human=self.render_mode == "human")
+        self._renderer.plant = self.plant  # a randomised episode's own points
         buf = self._WS[0, EK.W_INFO:]
         frame = self._renderer.draw(buf[L.INFO["quat"]], buf[L.INFO["tension"]], self.goal_azel)
         return frame if self.render_mode == "rgb_array" else None
