@@ -349,10 +349,13 @@ def test_cable_path_in_params_and_digest():
     straight = PlantParams(cable_path="straight")
     assert straight == DEFAULT_PARAMS and straight.digest() == DEFAULT_PARAMS.digest()
     data = Path(__file__).resolve().parents[1] / "eye_gym" / "data"
-    shipped = {json.loads(f.read_text())["plant_digest"]
+    shipped = {f.parent.name: json.loads(f.read_text())["plant_digest"]
                for f in data.glob("agents/*/metadata.json")}
-    shipped.add(json.loads((data / "narx" / "narx_default.json").read_text())["plant_digest"])
-    assert shipped == {DEFAULT_PARAMS.digest()}
+    for f in data.glob("narx/narx_*.json"):
+        shipped[f.stem] = json.loads(f.read_text())["plant_digest"]
+    wrapped = {"ppo-wrapped", "narx_wrapped"}  # trained on the wrapped plant (docs/wrapped.md)
+    assert {k for k, v in shipped.items() if v == WRAPPED.digest()} == wrapped
+    assert {v for k, v in shipped.items() if k not in wrapped} == {DEFAULT_PARAMS.digest()}
     assert WRAPPED.digest() != DEFAULT_PARAMS.digest() and WRAPPED != DEFAULT_PARAMS
     assert PlantParams.from_dict(WRAPPED.to_dict()) == WRAPPED
     assert WRAPPED.to_dict()["cable_path"] == "wrapped"
@@ -387,18 +390,17 @@ COST_ROUNDING = ("plan_J",)
 
 def test_straight_path_is_the_previous_kernel(tmp_path):
     """The default (straight) plant gives the outputs of the kernels before cable_path existed
-    (tests/data/straight_frozen.npz, written by tests/data/straight_frozen.py at 62d4cb0):
-    torques, tensions, every integrator's step, case-2 rollouts, the adjoint's cost, states
-    and gradient, and the pretension.
-
-    Bit for bit on the machine and toolchain that froze them, compiled afresh (a fresh numba
-    cache in a subprocess: a kernel loaded from the cache is linked without cross-function
-    optimisation, and its multiply-adds may round differently, so only a fresh compile is the
-    frozen file's condition). Everywhere, in this process, to 1e-12 relative (~5000 ulps: no
-    change of the model is that small). The adjoint's cost value (``plan_J``) is the cost
-    module's arithmetic, not the plant's: the packed cost of the compiled kernels (issue 23)
-    rounds it differently in the last bits (the kernels are compiled with fastmath), so it is
-    held to the 1e-12 only."""
+    (tests/data/straight_frozen.npz, written by tests/data/straight_frozen.py at 62d4cb0): torques,
+    tensions, every integrator's step, case-2 rollouts, the adjoint's cost, states and gradient, and
+    the pretension. Bit for bit on the machine and toolchain that froze them, compiled afresh for
+    that CPU (no NUMBA_CPU_NAME or NPY_DISABLE_CPU_FEATURES override: CI's generic run skips this
+    part) in a fresh numba cache in a subprocess (a kernel loaded from the cache is linked without
+    cross-function optimisation, and its multiply-adds may round differently, so only a fresh
+    compile is the frozen file's condition). Everywhere, in this process, to 1e-12 relative (~5000
+    ulps: no change of the model is that small). The adjoint's cost value (``plan_J``) is the cost
+    module's arithmetic, not the plant's: the packed cost of the compiled kernels (issue 23) rounds
+    it differently in the last bits (the kernels are compiled with fastmath), so it is held to the
+    1e-12 only."""
     sys.path.insert(0, str(DATA))
     try:
         import straight_frozen as sf
@@ -410,7 +412,7 @@ def test_straight_path_is_the_previous_kernel(tmp_path):
     for k, v in out.items():
         np.testing.assert_allclose(v, d[k], rtol=1e-12, atol=1e-12 * np.abs(d[k]).max(),
                                    err_msg=k)
-    if str(d["host"]) != sf.host():
+    if str(d["host"]) != sf.host() or not sf.default_target():
         return
     code = (f"import sys; sys.path.insert(0, {str(DATA)!r}); import numpy as np; "
             "import straight_frozen as sf; from eye_gym.plant import EyePlant; "
