@@ -313,7 +313,7 @@ def test_runs_started_together_get_their_own_folders(tmp_path: Path):
 def test_batched_vec_env_equals_dummy_vec_env():
     """BioEyeBatchedVecEnv == DummyVecEnv of N Monitor-wrapped single envs with the same
     seeds, bit for bit across autoresets, with and without potential shaping and low-pass
-    actions (the zoo's route: the batched factory reads the wrappers off the DummyVecEnv)."""
+    actions, and with a randomised plant (its nested ``plant_draw`` info; the zoo's route: the batched factory reads the wrappers off the DummyVecEnv)."""
     from stable_baselines3.common.monitor import Monitor
 
     from eye_gym.agents.rl.vec_env import BioEyeBatchedVecEnv
@@ -321,7 +321,9 @@ def test_batched_vec_env_equals_dummy_vec_env():
 
     n = 5
     for kw, shaped, alpha in (({}, False, None), ({"start_mode": "random"}, True, None),
-                              ({"start_mode": "mixture"}, False, 0.5)):
+                              ({"start_mode": "mixture"}, False, 0.5),
+                              ({"start_mode": "mixture", "plant_randomization": "orient"},
+                               False, 0.25)):
         def make(kw=kw, shaped=shaped, alpha=alpha):
             env = Monitor(gym.make("BioEye-v0", **kw))
             env = PotentialShaping(env, gamma=0.99) if shaped else env
@@ -336,6 +338,11 @@ def test_batched_vec_env_equals_dummy_vec_env():
         dummy.seed(11)
         batched.seed(11)
         assert np.array_equal(dummy.reset(), batched.reset())
+        if "plant_randomization" in kw:  # a nested info: each eye's own draw, as the single's
+            for i in range(n):
+                d1, d2 = dummy.reset_infos[i]["plant_draw"], batched.reset_infos[i]["plant_draw"]
+                assert d1.keys() == d2.keys()
+                assert all(np.array_equal(d1[k], d2[k]) for k in d1)
         rng = np.random.default_rng(0)
         n_done = 0
         for _ in range(200):

@@ -250,6 +250,9 @@ class BioEyeBatchedVecEnv(VecEnv):
             mask = infos.get("_" + k)
             if mask is not None and not mask[i]:
                 continue
+            if isinstance(v, dict):  # a nested info (the randomised eye's "plant_draw")
+                row[k] = BioEyeBatchedVecEnv._row(v, i)
+                continue
             x = v[i]
             row[k] = x.item() if isinstance(x, np.generic) else x
         return row
