@@ -38,7 +38,7 @@ import scipy.sparse as sp
 from scipy.linalg import cho_factor, cho_solve
 
 from eye_gym import rotations as rot
-from eye_gym.agents.base import OpenLoopPolicy
+from eye_gym.agents.base import OpenLoopPolicy, played_plant
 from eye_gym.cost import CostParams, duration_cost, episode_cost, gaze_jacobian
 from eye_gym.models.linear import LinearModel, linearize
 
@@ -392,15 +392,17 @@ class LinearQPPolicy(OpenLoopPolicy):
         return g
 
     def _play(self, env, U: np.ndarray, cost: CostParams, T: int) -> dict:
-        """Cost of plan U on the true plant: at horizon T and by the env's 10% rule."""
+        """Cost of plan U on the true plant (the env's, also when planning on a model): at
+        horizon T and by the env's 10% rule."""
+        plant = played_plant(env)
         t_max = cost.t_max_steps(env.control_dt_ms)
         n = max(len(U), t_max + cost.window)
         Ufull = np.vstack([U, np.tile(U[-1], (n - len(U), 1))])
-        traj = env.plant.rollout(np.repeat(Ufull, env.n_ms, axis=0),
+        traj = plant.rollout(np.repeat(Ufull, env.n_ms, axis=0),
                                  env.start_state.to_vector())
         idx = np.arange(env.n_ms - 1, n * env.n_ms, env.n_ms)
         r, w, f = traj.rotvec[idx], traj.omega[idx], traj.tension[idx]
-        tau = env.plant.elastic_torques(traj.quat[idx], Ufull) if cost.lambda_fixation > 0 \
+        tau = plant.elastic_torques(traj.quat[idx], Ufull) if cost.lambda_fixation > 0 \
             else None
         at_T = episode_cost(r, w, Ufull, env.u_hold, env.goal_rotvec, env.control_dt_ms, cost,
                             T=T, tension=f, torque=tau)

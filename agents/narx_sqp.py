@@ -28,7 +28,7 @@ import numpy as np
 
 from eye_gym import rotations as rot
 from eye_gym._jit import njit
-from eye_gym.agents.base import OpenLoopPolicy
+from eye_gym.agents.base import OpenLoopPolicy, played_plant
 from eye_gym.agents.sqp_common import (
     C_BASIS,
     duration_cost_const,
@@ -370,6 +370,25 @@ class NarxSQPPolicy(OpenLoopPolicy):
         self._obs_hist: list[np.ndarray] = []
         self._played: np.ndarray | None = None
 
+    def set_model(self, model) -> None:
+        """Plan on the NARX weights trained on ``model`` (chosen by its digest,
+        :func:`eye_gym.models.narx.default_weights`, or the ``weights`` given, which must be
+        trained on it); loaded here, so that a plant without weights is refused at once.
+
+        Raises:
+            ValueError: no shipped weights were trained on ``model`` (the message names its
+                digest and the plants the shipped weights cover), or a bad ``model``.
+        """
+        super().set_model(model)
+        if self.planning_model is not None:
+            from eye_gym.models.narx import load_narx
+
+            try:
+                self._model = load_narx(self.weights, plant_params=self.planning_model)
+            except ValueError as e:
+                raise ValueError(f"model: narx-sqp plans on NARX weights trained on the model "
+                                 f"plant (digest {self.planning_model.digest()}): {e}") from None
+
     def model_for(self, env):
         if self._model is None or self._model.meta.get("plant_digest") != \
                 env.plant.params.digest():
@@ -425,7 +444,7 @@ class NarxSQPPolicy(OpenLoopPolicy):
         if self.evaluate_on_plant:  # what each duration's plan costs on the true plant
             s0 = env.start_state.to_vector()
             for row in res["table"]:
-                row["plant_J"] = true_cost(env.plant, s0, row["commands"], env.u_hold,
+                row["plant_J"] = true_cost(played_plant(env), s0, row["commands"], env.u_hold,
                                            env.goal_rotvec, env.n_ms, env.control_dt_ms,
                                            env.cost, env.u_max).J
         for row in res["table"]:

@@ -1088,8 +1088,10 @@ class PlantMPCPolicy(SaccadePolicy):
         self.plan_info: dict = {}
         self._env = None
 
+    plans_on_model = True
+
     def reset(self, env, obs, info) -> None:
-        self._env = env
+        self._env = env = self.planning_env(env)  # the model's view; the state is measured
         t0 = time.perf_counter()
         self._plan = np.asarray(self._first.plan(env), float)
         self._T = int(self._first.plan_info["T"])  # planned saccade end, samples from start

@@ -184,18 +184,40 @@ def check_env_conditions(name: str, env, rl: dict | None = None) -> dict[str, di
                               shipped=name, allow_missing_metadata=bool(
                                   rl.get("allow_missing_metadata", False)))
         trained = None if meta is None else conditions.training_conditions(meta)
+        dist = None if meta is None else conditions.training_distribution(meta)
         allow = conditions.allowed_conditions(rl.get("allow_mismatch"))
     except (FileNotFoundError, ValueError) as e:
         raise PolicyUnavailable(f"policy {name!r}: {e}") from e
-    return conditions.check(name, trained, env, allow)
+    return conditions.check(name, trained, env, allow, dist)
 
 
-def make_policy(name: str, seed: int = 0, rl: dict | None = None, **kwargs) -> SaccadePolicy:
+MODEL_POLICIES: tuple[str, ...] = ("linear-qp", "minvar-qp", "minvar-sqp", "narx-sqp",
+                                   "plant-sqp", "plant-sqp-chain", "plant-mpc")
+"""The model-based controllers: ``make_policy(name, model=...)`` makes them plan on a model
+other than the env's plant."""
+
+
+def make_policy(name: str, seed: int = 0, rl: dict | None = None, model=None,
+                **kwargs) -> SaccadePolicy:
     """Build a policy by name.
 
     Args:
         name: a key of :data:`POLICIES`.
         seed: seed of the ``random`` policy.
+        model: for the model-based controllers (:data:`MODEL_POLICIES`), the plant they plan
+            on: a :class:`~eye_gym.PlantParams` or a dict of its fields (the others the
+            defaults); the env still plays its own plant (sim-to-real: the model is what the
+            controller believes, the env the robot). None (default): the env's plant, as
+            without it. The planners read everything else from the env (the measured start
+            state and goal, the held command ``u_hold``, the cost, the control period;
+            plant-mpc re-plans from the env's true state). ``narx-sqp`` plans on the NARX
+            weights trained on ``model`` (by its digest; a plant with none is a ``ValueError``
+            naming the digest and the plants the shipped weights cover: train weights on it
+            with ``python train.py narx``). Trained agents have no model: to play one on
+            another plant allow it, ``rl={"allow_mismatch": "plant"}``
+            (:mod:`eye_gym.agents.rl.conditions`; an agent trained under a
+            ``plant_randomization``, ``ppo-dr``, accepts the plants inside that distribution
+            without it).
         rl: keyword arguments for :func:`eye_gym.agents.rl.load_policy` (``path``,
             ``deterministic``, ``which``, ``allow_mismatch``, ``allow_missing_metadata``, ...)
             for the BioEye-v0 agents, and for :func:`eye_gym.agents.rl.plan.load_plan_policy`
@@ -205,10 +227,20 @@ def make_policy(name: str, seed: int = 0, rl: dict | None = None, **kwargs) -> S
         kwargs: constructor arguments of the optimal-control policies.
 
     Raises:
-        ValueError: unknown name.
+        ValueError: unknown name; a ``model`` for a policy that plans on none, a ``model``
+            value its fields' checks reject, or (``narx-sqp``) one without trained weights.
+        TypeError: ``model`` neither a PlantParams, a dict of its fields nor None.
         PolicyUnavailable: module missing, or no trained RL agent where asked.
     """
+    from eye_gym.params import plant_params_arg
+
     spec = _spec(name)
+    model = plant_params_arg("model", model)
+    if model is not None and name not in MODEL_POLICIES:
+        how = (' (a trained agent acts on its observations; to play it on another plant, '
+               'allow it: rl={"allow_mismatch": "plant"})' if is_rl(name) else "")
+        raise ValueError(f"model: policy {name!r} plans on no model{how}; the model-based "
+                         f"controllers are {', '.join(MODEL_POLICIES)}")
     obj = _load(spec)
     if name == "zero":
         return obj()
@@ -221,4 +253,7 @@ def make_policy(name: str, seed: int = 0, rl: dict | None = None, **kwargs) -> S
         except (FileNotFoundError, ValueError) as e:
             raise PolicyUnavailable(f"policy {name!r}: {e}") from e
         return policy
-    return obj(**kwargs)
+    policy = obj(**kwargs)
+    if model is not None:
+        policy.set_model(model)
+    return policy

@@ -250,3 +250,25 @@ MOTOR_MAX: float = 4.0
 headroom is needed because with theta = 2 rad the Eq. (22) pretension needs SR above 3 rad beyond
 about 29 deg upward gaze (and IR beyond 28 deg downward); with 4 rad it exists to >= 52 deg
 eccentricity in every direction."""
+
+
+def plant_params_arg(name: str, value: Any) -> PlantParams | None:
+    """A plant argument (``BioEyeEnv(plant_params=...)``, ``make_policy(model=...)``) as
+    :class:`PlantParams`: one, a dict of its fields (the others the defaults, so that a command
+    line's literal ``{'cable_path': 'wrapped'}`` names a plant), or None (returned as is).
+
+    Raises:
+        TypeError: another type, or a key that is no field (the message names ``name``).
+        ValueError: a value the fields' checks reject (the message names ``name``).
+    """
+    if isinstance(value, Mapping):
+        try:
+            return PlantParams.from_dict(value)
+        except TypeError as e:
+            raise TypeError(f"{name}: {e}") from None
+        except ValueError as e:
+            raise ValueError(f"{name}: {e}") from None
+    if value is not None and not isinstance(value, PlantParams):
+        raise TypeError(f"{name} must be a PlantParams, a dict of its fields or None, "
+                        f"got {type(value).__name__}")
+    return value

@@ -206,6 +206,62 @@ class PlantRandomization:
                              "insertion_offset_mm": 1e3 * (params.eye_points - p.eye_points),
                              "routing_offset_mm": 1e3 * (params.head_points - p.head_points)})
 
+    def outside(self, params: PlantParams, nominal: PlantParams | None = None,
+                latency_ms: int = 0, obs_delay_steps: int = 0) -> list[str]:
+        """Why ``params`` (with a motor latency and an observation delay) is not a plant this
+        spec can draw around ``nominal`` (None: the authors' simulator): one line per field
+        outside its range, empty when every field is inside (the support of :meth:`draw`).
+
+        A relative field's factor (drawn / nominal, per axis) must lie in [1 - x, 1 + x], a
+        point's offset per coordinate in [-x, x] mm, each within a few ulps of the quantities
+        (the draws' own rounding: 8 eps relative, of the point coordinates for the offsets);
+        a field the spec does not draw (``extra_length``, ``eye_radius``, ``dt``,
+        ``cable_path``, ...) must equal the nominal one exactly, a relative field of nominal 0
+        must stay 0; the latency and the delay must lie in their ranges. A sensor noise below
+        the spec's (a plain env has none) is no reason: the SDs are settings, not draws.
+        Conservative for wrapped plants: an insertion point the draw moved onto the globe is
+        checked at its moved place, so it may be reported although the spec drew it.
+        """
+        p = DEFAULT_PARAMS if nominal is None else nominal
+        tol = 8.0 * np.finfo(float).eps
+        out: list[str] = []
+        factors = {"inertia": (params.inertia, p.inertia, self.inertia),
+                   "damping": (params.damping, p.damping, self.damping),
+                   "cable_k": (params.cable_k, p.cable_k, self.cable_k),
+                   "spindle_radius": (params.spindle_radius, p.spindle_radius,
+                                      self.spindle_radius),
+                   "deadzone_omega": (params.deadzone_omega, p.deadzone_omega, self.deadzone),
+                   "deadzone_torque": (params.deadzone_torque, p.deadzone_torque,
+                                       self.deadzone)}
+        for name, (a, b, x) in factors.items():
+            a, b = np.atleast_1d(np.asarray(a, float)), np.atleast_1d(np.asarray(b, float))
+            zero = b == 0.0
+            f = np.where(zero, 1.0, a / np.where(zero, 1.0, b))
+            bad = (zero & (a != 0.0)) | (np.abs(f - 1.0) > x * (1.0 + tol) + tol)
+            if bad.any():
+                out.append(f"{name}: factor {np.round(f, 6).tolist()} of the nominal, allowed "
+                           f"1 +/- {x:g}")
+        for name, a, b, x in (("eye_points", params.eye_points, p.eye_points,
+                               self.insertion_mm),
+                              ("head_points", params.head_points, p.head_points,
+                               self.routing_mm)):
+            d = 1e3 * (np.asarray(a) - np.asarray(b))
+            if np.any(np.abs(d) > x * (1.0 + tol) + 1e3 * tol * np.abs(np.asarray(b)).max()):
+                out.append(f"{name}: offsets up to {np.abs(d).max():.4g} mm, allowed +/- {x:g} "
+                           f"mm per coordinate")
+        drawn = {"inertia", "damping", "cable_k", "spindle_radius", "deadzone_omega",
+                 "deadzone_torque", "eye_points", "head_points"}
+        for f in dataclasses.fields(PlantParams):
+            if f.name not in drawn and not np.array_equal(getattr(params, f.name),
+                                                          getattr(p, f.name)):
+                out.append(f"{f.name}: {getattr(params, f.name)!r}, the spec draws none "
+                           f"(nominal {getattr(p, f.name)!r})")
+        for name, v, (lo, hi) in (("latency_ms", latency_ms, self.latency_ms),
+                                  ("obs_delay_steps", obs_delay_steps, self.obs_delay_steps)):
+            if not lo <= v <= hi:
+                out.append(f"{name}: {v}, allowed [{lo}, {hi}]")
+        return out
+
     def corners(self, nominal: PlantParams | None = None) -> list[PlantParams]:
         """The stiffest plants of the ranges, for the integrator's stability check: every
         inertia at its low end, the cable constant and the spindle radius at their high ends,

@@ -313,7 +313,8 @@ def test_runs_started_together_get_their_own_folders(tmp_path: Path):
 def test_batched_vec_env_equals_dummy_vec_env():
     """BioEyeBatchedVecEnv == DummyVecEnv of N Monitor-wrapped single envs with the same
     seeds, bit for bit across autoresets, with and without potential shaping and low-pass
-    actions, and with a randomised plant (its nested ``plant_draw`` info; the zoo's route: the batched factory reads the wrappers off the DummyVecEnv)."""
+    actions, and with a randomised plant (its nested ``plant_draw`` info); the zoo's route:
+    the batched factory reads the wrappers off the DummyVecEnv."""
     from stable_baselines3.common.monitor import Monitor
 
     from eye_gym.agents.rl.vec_env import BioEyeBatchedVecEnv

@@ -46,7 +46,11 @@ import numpy as np
 
 import eye_gym
 from eye_gym import ENV_ID, PLAN_ENV_ID
-from eye_gym.agents.rl.conditions import allowed_conditions, check_values
+from eye_gym.agents.rl.conditions import (
+    allowed_conditions,
+    check_values,
+    training_distribution,
+)
 from eye_gym.agents.rl.policy import ALGO_NAMES, SB3Policy, algo_class
 
 AGENT_ALGOS: dict[str, str] = {"ppo": "ppo", "sac": "sac", "ppo-bc": "ppo", "ppo-noise": "ppo",
@@ -526,10 +530,13 @@ def load_artifacts(algo: str, path: str | Path | None = None, which: str = "best
     if not _same_box(model.action_space, act_space):
         raise ValueError(f"{model_path}: action space {model.action_space} does not match "
                          f"{env_id}'s {act_space}")
-    if meta.get("plant_digest") and plant_params is not None:
+    dist = training_distribution(meta) if plant_params is not None else None
+    if meta.get("plant_digest") and plant_params is not None and (
+            dist is None or dist[0].outside(plant_params, dist[1])):
         # early, as at every reset (SB3Policy.check_env), which checks the env's plant when
         # none is named here: an agent trained on another plant than the default (ppo-wrapped)
-        # loads, and is refused by an env of another plant
+        # loads, and is refused by an env of another plant; one trained under a
+        # plant_randomization (ppo-dr) takes the plants inside it
         check_values(f"{model_path}", {"plant": meta["plant_digest"]},
                      {"plant": plant_params.digest()}, allow, "plant_params'")
     if vn_path is not None and normalized is not False:

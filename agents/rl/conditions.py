@@ -268,14 +268,61 @@ def check_values(policy: str, trained: Mapping[str, Any], actual: Mapping[str, A
     return {k: {"trained": a, "env": b} for k, (a, b) in diff.items()}
 
 
+def training_distribution(metadata: Mapping[str, Any]):
+    """``(spec, nominal)``: the :class:`~eye_gym.randomization.PlantRandomization` an agent
+    was trained under and the nominal :class:`~eye_gym.PlantParams` it drew around, from its
+    ``metadata.json``; None when it was trained on one plant, or when the nominal plant cannot
+    be rebuilt from its ``env_kwargs`` (``plant_params``, default the authors' simulator) with
+    the recorded ``plant_digest`` (then nothing is accepted beyond the exact conditions).
+    """
+    from eye_gym.params import plant_params_arg
+    from eye_gym.randomization import get_randomization
+
+    recorded = (metadata.get("task_conditions") or {}).get("plant_randomization")
+    kwargs = metadata.get("env_kwargs") or {}
+    try:
+        spec = get_randomization(recorded if recorded is not None
+                                 else kwargs.get("plant_randomization"))
+        nominal = plant_params_arg("plant_params", kwargs.get("plant_params"))
+    except (TypeError, ValueError):
+        return None
+    if spec is None or not spec.varies_plant:
+        return None
+    from eye_gym.params import DEFAULT_PARAMS
+
+    nominal = DEFAULT_PARAMS if nominal is None else nominal
+    if nominal.digest() != metadata.get("plant_digest"):
+        return None
+    return spec, nominal
+
+
 def check(policy: str, trained: Mapping[str, Any] | None, env,
-          allow: Iterable[str] = ()) -> dict[str, dict]:
+          allow: Iterable[str] = (), distribution=None) -> dict[str, dict]:
     """:func:`check_values` of an agent's training conditions against an env's
     (:func:`env_conditions`); ``trained`` None (no metadata) checks nothing and returns
-    :func:`unchecked`."""
+    :func:`unchecked`.
+
+    ``distribution`` (:func:`training_distribution`: an agent trained under a
+    ``plant_randomization``) accepts an env of one fixed plant (no ``plant_randomization``)
+    whose plant lies inside that distribution's ranges
+    (:meth:`eye_gym.randomization.PlantRandomization.outside` around the training nominal,
+    no latency, no delay): its ``plant`` and ``plant_randomization`` differences are then
+    allowed, and returned like every allowed difference (so every record says so). A plant
+    outside is refused, the message naming each field outside its range.
+    """
     if trained is None:
         return unchecked()
-    return check_values(policy, trained, env_conditions(env), allow)
+    actual = env_conditions(env)
+    where = "this env's"
+    if distribution is not None and actual.get("plant_randomization") is None:
+        spec, nominal = distribution
+        why = spec.outside(getattr(env, "unwrapped", env).plant.params, nominal)
+        if not why:
+            allow = (*allow, "plant", "plant_randomization")
+        else:
+            where = (f"this env's (its plant lies outside the training plant_randomization: "
+                     f"{'; '.join(why)})")
+    return check_values(policy, trained, actual, allow, where)
 
 
 def unchecked() -> dict[str, dict]:

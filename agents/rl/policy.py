@@ -13,7 +13,11 @@ import numpy as np
 from eye_gym.agents.base import SaccadePolicy
 from eye_gym.agents.rl import action_maps as maps
 from eye_gym.agents.rl.action_maps import PREV_ACTION_SLICE
-from eye_gym.agents.rl.conditions import allowed_conditions, training_conditions
+from eye_gym.agents.rl.conditions import (
+    allowed_conditions,
+    training_conditions,
+    training_distribution,
+)
 from eye_gym.agents.rl.conditions import check as check_conditions
 
 ALGO_NAMES: tuple[str, ...] = ("ppo", "sac")
@@ -66,6 +70,8 @@ class SB3Policy(SaccadePolicy):
         self.deterministic = bool(deterministic)
         self.allow_mismatch = allowed_conditions(allow_mismatch)
         self._trained = None if metadata is None else training_conditions(metadata)
+        # trained under a plant_randomization: the plants inside it are accepted (conditions)
+        self._distribution = None if metadata is None else training_distribution(metadata)
         self.metadata = dict(metadata or {})
         self.plan_info: dict = {}
         self.action_map = maps.from_metadata(self.metadata)
@@ -96,7 +102,8 @@ class SB3Policy(SaccadePolicy):
         Raises:
             ConditionMismatch: a difference ``allow_mismatch`` does not allow.
         """
-        return check_conditions(self.name, self._trained, env, self.allow_mismatch)
+        return check_conditions(self.name, self._trained, env, self.allow_mismatch,
+                                self._distribution)
 
     def reset(self, env, obs, info) -> None:
         mismatch = self.check_env(env)

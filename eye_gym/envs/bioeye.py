@@ -17,7 +17,7 @@ from eye_gym.envs import layout as L
 from eye_gym.envs import step_kernel as EK
 from eye_gym.envs.episode import START_FALLBACKS, START_MODES, EyeRows, PretensionCache
 from eye_gym.noise import motor_noise_coefficient
-from eye_gym.params import MOTOR_MAX, PlantParams
+from eye_gym.params import MOTOR_MAX, PlantParams, plant_params_arg
 from eye_gym.plant import EyePlant, NoEquilibriumError, PlantState
 from eye_gym.plant.plant import DEFAULT_INTEGRATOR
 from eye_gym.randomization import PlantRandomization, check_randomization_stable, get_randomization
@@ -295,18 +295,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
-        if isinstance(plant_params, Mapping):
-            # a dict of fields (the others the defaults), so that a command line's literal
-            # --env-kwargs "plant_params:{'cable_path': 'wrapped'}" can name a plant
-            try:
-                plant_params = PlantParams.from_dict(plant_params)
-            except TypeError as e:
-                raise TypeError(f"plant_params: {e}") from None
-            except ValueError as e:
-                raise ValueError(f"plant_params: {e}") from None
-        if plant_params is not None and not isinstance(plant_params, PlantParams):
-            raise TypeError(f"plant_params must be a PlantParams, a dict of its fields or None, "
-                            f"got {type(plant_params).__name__}")
+        plant_params = plant_params_arg("plant_params", plant_params)
         rng_deg = real_arg("oculomotor_range_deg", oculomotor_range_deg,
                            f"in (0, {MAX_OCULOMOTOR_RANGE_DEG:g}] deg",
                            lambda v: 0 < v <= MAX_OCULOMOTOR_RANGE_DEG)
