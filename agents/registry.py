@@ -17,6 +17,7 @@ name                    object                                      kind
 ``ppo-bc``              ``eye_gym.agents.rl.load_policy("ppo-bc")``         RL from a teacher
 ``ppo-noise``           ``eye_gym.agents.rl.load_policy("ppo-noise")``      RL under motor noise
 ``ppo-wrapped``         ``eye_gym.agents.rl.load_policy("ppo-wrapped")``    RL, wrapped cables
+``ppo-dr``              ``eye_gym.agents.rl.load_policy("ppo-dr")``         RL, randomised eyes
 ======================  ==========================================  ===================
 
 ``ppo-plan`` (kind ``"rl-plan"``) is trained on BioEyePlan-v0 (one whole open-loop plan per
@@ -98,6 +99,10 @@ POLICIES: dict[str, PolicySpec] = {s.name: s for s in (
     PolicySpec("ppo-wrapped", "eye_gym.agents.rl", "load_policy", "rl",
                "the shipped PPO fine-tuned on the wrapped-cable plant (PlantParams(cable_path="
                "'wrapped'); for that plant only, docs/wrapped.md)", default=False),
+    PolicySpec("ppo-dr", "eye_gym.agents.rl", "load_policy", "rl",
+               "the shipped PPO fine-tuned under plant_randomization='orient' (randomised "
+               "plants, latency, sensor noise; runs on the fixed plants inside that "
+               "distribution, docs/sim2real.md)", default=False),
     PolicySpec("zero", "eye_gym.agents.base", "ZeroPolicy", "baseline", "holds the pretension"),
     PolicySpec("random", "eye_gym.agents.base", "RandomPolicy", "baseline",
                "uniform random actions"),
@@ -108,7 +113,8 @@ DEFAULT_POLICIES: tuple[str, ...] = tuple(n for n, s in POLICIES.items() if s.de
 is in it (~1.6 s of CPU per saccade, the default run's 48 saccades in about 40 s on two worker
 processes), so every default run reports each policy's optimality gap. ``narx-sqp`` (~2-10 s per
 saccade), ``minvar-qp``, ``minvar-sqp`` and ``ppo-noise`` (meaningful with ``motor_noise``
-only), ``ppo-wrapped`` (the wrapped-cable plant only), ``plant-sqp-chain`` and
+only), ``ppo-wrapped`` (the wrapped-cable plant only), ``ppo-dr`` (robustness studies),
+``plant-sqp-chain`` and
 ``plant-mpc`` are asked for by name."""
 
 

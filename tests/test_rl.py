@@ -150,13 +150,15 @@ def test_save_load_round_trip(tmp_path: Path):
     np.testing.assert_allclose(np.stack([pol2.act(o) for o in obs]), got, atol=0)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "ppo-bc", "ppo-noise", "ppo-wrapped"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "ppo-bc", "ppo-noise", "ppo-wrapped",
+                                  "ppo-dr"])
 def test_shipped_agent_regression(algo: str):
     """Each shipped agent's mean J on fixed goals stays within 5 % of the value measured when
     it was shipped (metadata ``regression_J``: PPO 0.8777, SAC 1.4547, ppo-bc 1.6761, ppo-noise
     0.9652 on 6 goals, noise-free env; ppo-wrapped 0.8615 on the wrapped-cable plant, its
-    ``env_kwargs``); the policy is deterministic, so any change of env, cost or loader shows
-    here."""
+    ``env_kwargs``; ppo-dr, trained under plant_randomization="orient", on the nominal plant,
+    which lies inside its distribution); the policy is deterministic, so any change of env,
+    cost or loader shows here."""
     # ppo-noise was trained under motor_noise="human"; its regression value is noise-free
     noise_free = algo == "ppo-noise"
     pol = load_policy(algo, allow_mismatch="motor_noise" if noise_free else None)
@@ -176,6 +178,11 @@ def test_shipped_agent_regression(algo: str):
     from eye_gym.noise import HUMAN_MOTOR_NOISE
 
     expected = {"motor_noise": {"trained": HUMAN_MOTOR_NOISE, "env": 0.0}} if noise_free else {}
+    if algo == "ppo-dr":  # a fixed plant inside its distribution: accepted, and recorded
+        from eye_gym.randomization import PRESETS
+
+        expected = {"plant_randomization": {"trained": PRESETS["orient"].to_dict(),
+                                            "env": None}}
     assert all(r.plan_info.get("training_mismatch", {}) == expected for r in recs)
 
 
@@ -884,7 +891,7 @@ def test_conditions_table_classifies_every_env_argument():
 
 
 @pytest.mark.parametrize("name", ["ppo", "sac", "ppo-bc", "ppo-noise", "ppo-plan",
-                                  "ppo-wrapped"])
+                                  "ppo-wrapped", "ppo-dr"])
 def test_rl_agents_refuse_other_task_conditions(name: str):
     """Every trained agent, at the first reset of an env that differs from its training env
     in a task condition, raises a ValueError naming the condition, both values and the
@@ -896,7 +903,8 @@ def test_rl_agents_refuse_other_task_conditions(name: str):
     from eye_gym.noise import HUMAN_MOTOR_NOISE
 
     own = {"ppo-noise": {"motor_noise": "human"},
-           "ppo-wrapped": {"plant_params": {"cable_path": "wrapped"}}}.get(name, {})
+           "ppo-wrapped": {"plant_params": {"cable_path": "wrapped"}},
+           "ppo-dr": {"plant_randomization": "orient"}}.get(name, {})
     pol = make_policy(name)
     # its own conditions and other starts and goals are fine (the env built by hand, wrapped)
     env = LowPassAction(gym.make("BioEye-v0", start_mode="random", oculomotor_range_deg=45.0,

@@ -54,11 +54,12 @@ from eye_gym.agents.rl.conditions import (
 from eye_gym.agents.rl.policy import ALGO_NAMES, SB3Policy, algo_class
 
 AGENT_ALGOS: dict[str, str] = {"ppo": "ppo", "sac": "sac", "ppo-bc": "ppo", "ppo-noise": "ppo",
-                               "ppo-wrapped": "ppo"}
+                               "ppo-wrapped": "ppo", "ppo-dr": "ppo"}
 """Shipped BioEye-v0 agent name -> its SB3 algorithm; the agent lives in
 ``eye_gym/data/agents/<name>`` (``ppo-bc``: PPO initialised by behaviour cloning of linear-qp,
 ``train.py bc``, docs/rl_bc.md; ``ppo-wrapped``: the shipped PPO fine-tuned on the wrapped-cable
-plant, ``PlantParams(cable_path="wrapped")``, docs/wrapped.md)."""
+plant, ``PlantParams(cable_path="wrapped")``, docs/wrapped.md; ``ppo-dr``: the shipped PPO
+fine-tuned under ``plant_randomization="orient"``, docs/sim2real.md)."""
 SHIPPED_DIR = Path(eye_gym.__file__).resolve().parent / "data" / "agents"
 METADATA_FILE = "metadata.json"
 
