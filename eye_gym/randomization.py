@@ -19,7 +19,6 @@ ORIENT eye may differ from the model, not measurements: no data of a real build 
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -437,15 +436,3 @@ def latency_steps(latency_ms: int, dt_s: float) -> int:
                          f"of physics steps (PlantParams.dt = {dt_ms:g} ms); allowed: a latency "
                          f"range whose every whole ms is a multiple of dt")
     return k
-
-
-def reading_sd(draw: PlantDraw) -> tuple[float, float]:
-    """(SD of the rotation-vector entries in rad/2, SD of the angular-velocity entries in the
-    observation's units) of a draw's sensor noise: an orientation error of ``obs_noise_deg``
-    about an axis moves r = tan(rho/2) n by radians(obs_noise_deg) / 2 along it (to first
-    order), and the observation scales omega by
-    :data:`eye_gym.envs.layout.OMEGA_OBS_SCALE`."""
-    from eye_gym.envs.layout import OMEGA_OBS_SCALE
-
-    return (0.5 * math.radians(draw.obs_noise_deg),
-            OMEGA_OBS_SCALE * math.radians(draw.obs_noise_deg_s))

@@ -1,5 +1,5 @@
 """The robustness benchmark's driver (issue 22, item 4): a fixed, seeded plant set, every
-controller through the one runner, J / oracle with CIs, the targets, the files and the CLIs."""
+controller through the one runner, J / oracle with CIs, the targets, the files and the CLI."""
 
 import json
 
@@ -77,13 +77,9 @@ def test_policy_factories_plan_on_the_nominal_model_and_the_oracle_on_the_plant(
     (["--saccades", "7"], "argument --saccades: must be in 1..6, got 7"),
 ])
 def test_cli_errors_are_one_line(argv, message, capsys):
-    from eye_gym.cli.evaluate import main as evaluate_main
-
-    for run, prog in ((robust.main, "python -m eye_gym.experiments.robust"),
-                      (lambda a: evaluate_main(["robust", *a]), "evaluate.py robust")):
-        with pytest.raises(SystemExit) as e:
-            run(argv)
-        assert e.value.code == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert err[-1] == f"{prog}: error: {message}"
-        assert not any("Traceback" in x for x in err)
+    with pytest.raises(SystemExit) as e:
+        robust.main(argv)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == f"python -m eye_gym.experiments.robust: error: {message}"
+    assert not any("Traceback" in x for x in err)

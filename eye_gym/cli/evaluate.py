@@ -21,8 +21,6 @@ Usage (flags in the style of rl-baselines3-zoo's ``enjoy.py``)::
                                     # an agent outside its training conditions, on purpose
     python evaluate.py seeds --runs ppo=logs/ppo/BioEye-v0_1,logs/ppo/BioEye-v0_2 \
         --reference docs/results/saccades.csv -f docs/results/rl_seeds   # seeds x saccades
-    python evaluate.py robust --quick -f /tmp/robust    # the robustness benchmark
-                                    # (eye_gym.experiments.robust, docs/sim2real.md)
 
 Note: unlike ``enjoy.py``, ``-f`` is the *output* folder (default ``results/``); the folder of
 training runs is ``--log-folder`` (default ``logs/``).
@@ -499,10 +497,6 @@ def main(argv: list[str] | None = None) -> int:
                 from eye_gym.cli import seeds
 
                 return seeds.run(argv[1:])
-            if argv and argv[0] == "robust":  # the robustness benchmark (docs/sim2real.md)
-                from eye_gym.experiments import robust
-
-                return robust.main(argv[1:], prog=f"{PROG} robust")
             args = build_parser().parse_args(argv)
             try:
                 return _main(args, argv)

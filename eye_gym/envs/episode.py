@@ -15,13 +15,13 @@ from eye_gym import rotations as rot
 from eye_gym._jit import njit
 from eye_gym.checks import real_vector
 from eye_gym.envs import step_kernel as EK
+from eye_gym.envs.layout import OMEGA_OBS_SCALE
 from eye_gym.plant import EyePlant, NoEquilibriumError
 from eye_gym.randomization import (
     DRAW_INFO_FIELDS,
     PlantDraw,
     PlantRandomization,
     latency_steps,
-    reading_sd,
 )
 
 BASE_START_MODES = ("zero", "random", "continuous", "chain")
@@ -44,6 +44,16 @@ RESET_OPTIONS = ("goal", "start")
 MAX_REDRAWS = 100
 """Draws of a randomised eye (:class:`EyeRows`) before a reset gives up on finding a drawn
 plant with a pretension at primary position (every draw of the presets has one: tested)."""
+
+
+def reading_sd(draw: PlantDraw) -> tuple[float, float]:
+    """(SD of the rotation-vector entries in rad/2, SD of the angular-velocity entries in the
+    observation's units) of a draw's sensor noise: an orientation error of ``obs_noise_deg``
+    about an axis moves r = tan(rho/2) n by radians(obs_noise_deg) / 2 along it (to first
+    order), and the observation scales omega by
+    :data:`eye_gym.envs.layout.OMEGA_OBS_SCALE`."""
+    return (0.5 * math.radians(draw.obs_noise_deg),
+            OMEGA_OBS_SCALE * math.radians(draw.obs_noise_deg_s))
 
 
 class PretensionCache:

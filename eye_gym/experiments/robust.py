@@ -3,7 +3,9 @@ item 4).
 
     python -m eye_gym.experiments.robust                 # -> docs/results/robust/ (~10 min)
     python -m eye_gym.experiments.robust --quick -f /tmp/robust   # 1 plant a range x 2 saccades
-    python evaluate.py robust ...                        # the same command line
+
+(No ``evaluate.py robust``: the command line, :mod:`eye_gym.cli`, is a library module, and no
+library module imports an experiment driver; ``tests/test_packaging.py`` holds that layering.)
 
 The plants (:func:`plant_set`) are drawn once, from a generator seeded by ``--seed`` and the
 range, from the plant part of :data:`eye_gym.randomization.PRESETS`: ``"orient"`` (meant to
