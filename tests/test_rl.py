@@ -150,13 +150,15 @@ def test_save_load_round_trip(tmp_path: Path):
     np.testing.assert_allclose(np.stack([pol2.act(o) for o in obs]), got, atol=0)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "ppo-bc", "ppo-noise", "ppo-wrapped"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "ppo-bc", "ppo-noise", "ppo-wrapped",
+                                  "ppo-dr"])
 def test_shipped_agent_regression(algo: str):
     """Each shipped agent's mean J on fixed goals stays within 5 % of the value measured when
     it was shipped (metadata ``regression_J``: PPO 0.8777, SAC 1.4547, ppo-bc 1.6761, ppo-noise
     0.9652 on 6 goals, noise-free env; ppo-wrapped 0.8615 on the wrapped-cable plant, its
-    ``env_kwargs``); the policy is deterministic, so any change of env, cost or loader shows
-    here."""
+    ``env_kwargs``; ppo-dr, trained under plant_randomization="orient", on the nominal plant,
+    which lies inside its distribution); the policy is deterministic, so any change of env,
+    cost or loader shows here."""
     # ppo-noise was trained under motor_noise="human"; its regression value is noise-free
     noise_free = algo == "ppo-noise"
     pol = load_policy(algo, allow_mismatch="motor_noise" if noise_free else None)
@@ -176,6 +178,11 @@ def test_shipped_agent_regression(algo: str):
     from eye_gym.noise import HUMAN_MOTOR_NOISE
 
     expected = {"motor_noise": {"trained": HUMAN_MOTOR_NOISE, "env": 0.0}} if noise_free else {}
+    if algo == "ppo-dr":  # a fixed plant inside its distribution: accepted, and recorded
+        from eye_gym.randomization import PRESETS
+
+        expected = {"plant_randomization": {"trained": PRESETS["orient"].to_dict(),
+                                            "env": None}}
     assert all(r.plan_info.get("training_mismatch", {}) == expected for r in recs)
 
 
@@ -271,7 +278,7 @@ def test_train_cli_zoo_layout_and_resume(tmp_path: Path, capsys):
 
     assert meta["task_conditions"] == {"control_dt_ms": 3.0, "integrator": "rk4",
                                        "pretension_theta": 2.0, "u_max": 4.0,
-                                       "motor_noise": 0.0}
+                                       "motor_noise": 0.0, "plant_randomization": None}
     pol = load_policy("ppo", run)
     assert run_saccade(BioEyeEnv(beta=0.005), pol, GOAL).plan_info == {}
     with pytest.raises(ConditionMismatch, match=r"cost\.beta: trained 0\.005, env 0\.06"):
@@ -313,7 +320,8 @@ def test_runs_started_together_get_their_own_folders(tmp_path: Path):
 def test_batched_vec_env_equals_dummy_vec_env():
     """BioEyeBatchedVecEnv == DummyVecEnv of N Monitor-wrapped single envs with the same
     seeds, bit for bit across autoresets, with and without potential shaping and low-pass
-    actions (the zoo's route: the batched factory reads the wrappers off the DummyVecEnv)."""
+    actions, and with a randomised plant (its nested ``plant_draw`` info); the zoo's route:
+    the batched factory reads the wrappers off the DummyVecEnv."""
     from stable_baselines3.common.monitor import Monitor
 
     from eye_gym.agents.rl.vec_env import BioEyeBatchedVecEnv
@@ -321,7 +329,9 @@ def test_batched_vec_env_equals_dummy_vec_env():
 
     n = 5
     for kw, shaped, alpha in (({}, False, None), ({"start_mode": "random"}, True, None),
-                              ({"start_mode": "mixture"}, False, 0.5)):
+                              ({"start_mode": "mixture"}, False, 0.5),
+                              ({"start_mode": "mixture", "plant_randomization": "orient"},
+                               False, 0.25)):
         def make(kw=kw, shaped=shaped, alpha=alpha):
             env = Monitor(gym.make("BioEye-v0", **kw))
             env = PotentialShaping(env, gamma=0.99) if shaped else env
@@ -336,6 +346,11 @@ def test_batched_vec_env_equals_dummy_vec_env():
         dummy.seed(11)
         batched.seed(11)
         assert np.array_equal(dummy.reset(), batched.reset())
+        if "plant_randomization" in kw:  # a nested info: each eye's own draw, as the single's
+            for i in range(n):
+                d1, d2 = dummy.reset_infos[i]["plant_draw"], batched.reset_infos[i]["plant_draw"]
+                assert d1.keys() == d2.keys()
+                assert all(np.array_equal(d1[k], d2[k]) for k in d1)
         rng = np.random.default_rng(0)
         n_done = 0
         for _ in range(200):
@@ -854,7 +869,7 @@ def test_conditions_table_classifies_every_env_argument():
     task = {"control_dt_ms": 1, "integrator": "reference",
             "plant_params": DEFAULT_PARAMS.replace(cable_k=21.0), "cost": "paper-linear",
             "lambda_energy": 0.2, "beta": 0.01, "pretension_theta": 1.5, "u_max": 3.0,
-            "motor_noise": 0.3}
+            "motor_noise": 0.3, "plant_randomization": "orient"}
     assert set(task) | {"lambda_accuracy", "lambda_duration", "omega_scale"} == {
         a for c in C.CONDITIONS for a in c.arguments}
     for arg, value in task.items():
@@ -876,7 +891,7 @@ def test_conditions_table_classifies_every_env_argument():
 
 
 @pytest.mark.parametrize("name", ["ppo", "sac", "ppo-bc", "ppo-noise", "ppo-plan",
-                                  "ppo-wrapped"])
+                                  "ppo-wrapped", "ppo-dr"])
 def test_rl_agents_refuse_other_task_conditions(name: str):
     """Every trained agent, at the first reset of an env that differs from its training env
     in a task condition, raises a ValueError naming the condition, both values and the
@@ -888,7 +903,8 @@ def test_rl_agents_refuse_other_task_conditions(name: str):
     from eye_gym.noise import HUMAN_MOTOR_NOISE
 
     own = {"ppo-noise": {"motor_noise": "human"},
-           "ppo-wrapped": {"plant_params": {"cable_path": "wrapped"}}}.get(name, {})
+           "ppo-wrapped": {"plant_params": {"cable_path": "wrapped"}},
+           "ppo-dr": {"plant_randomization": "orient"}}.get(name, {})
     pol = make_policy(name)
     # its own conditions and other starts and goals are fine (the env built by hand, wrapped)
     env = LowPassAction(gym.make("BioEye-v0", start_mode="random", oculomotor_range_deg=45.0,
