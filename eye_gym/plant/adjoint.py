@@ -340,6 +340,90 @@ def _fixation_vjp(P, x, u, f0, c, gq, gu):
     _rotation_vjp(qw, qx, qy, qz, g00, g01, g02, g10, g11, g12, g20, g21, g22, gq)
 
 
+# --- the parameters (system identification, eye_gym.sysid) -------------------------------------
+
+N_PARAM_SLOTS = 11
+"""The packed parameters whose derivatives :func:`_deriv_param_vjp` gives: ``P[0:11]`` = the
+inertia I (3), its inverse 1/I (3, a separate entry of the packed vector: the chain rule to I
+is the caller's, d/dI = g[I] - g[1/I] / I^2), the damping D (3), the cable constant k and the
+spindle radius r. The dead-zone thresholds are not among them: the torque is piecewise constant
+in them (derivative 0 wherever it exists)."""
+assert (_I, _IINV, _D, _K, _RS) == (0, 3, 6, 9, 10)  # the slots above are P[0:11]
+
+
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _elastic_param_vjp(P, qw, qx, qy, qz, u, cx, cy, cz, gP):
+    """Adds c^T d tau / d(k, r) to gP[_K], gP[_RS] for the elastic torque tau(q, u) and a
+    cotangent c = (cx, cy, cz): per taut cable, tension f = k s / l0 with stretch
+    s = L + d + r u - l0, so df/dk = s / l0 and df/dr = k u / l0, times d(c . tau)/df = c . M
+    (M the moment arm, (e x (h - e)) / |h - e| straight, a n on the globe). Slack cables
+    contribute nothing (the left derivative, as :func:`_elastic_torque_vjp`)."""
+    R = rotation_matrix(qw, qx, qy, qz)
+    wrapped = P[_WRAP] != 0.0
+    for m in range(6):
+        if wrapped:
+            ln, mx, my, mz, _, _, _, _ = wrapped_geometry(P, R, m)
+            gf = cx * mx + cy * my + cz * mz
+        else:
+            dx, dy, dz, ln = cable_geometry(P, R, m)
+            ex, ey, ez = P[_E + 3 * m], P[_E + 3 * m + 1], P[_E + 3 * m + 2]
+            # c . (e x F) = F . (c x e), F = (f / ln) d
+            gf = ((cy * ez - cz * ey) * dx + (cz * ex - cx * ez) * dy
+                  + (cx * ey - cy * ex) * dz) / ln
+        l0 = P[_L0 + m]
+        stretch = ln + P[_DL + m] + P[_RS] * u[m] - l0
+        if stretch <= 0.0:
+            continue
+        gP[_K] += gf * stretch / l0
+        gP[_RS] += gf * P[_K] * u[m] / l0
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _deriv_param_vjp(P, y, u, g, gP):
+    """Vector-Jacobian product of the state derivative ``_deriv`` at y = (q, omega) (7,) with
+    command u (6,) with respect to the packed parameters: adds g^T d(_deriv)/dP[0:11] to gP
+    (:data:`N_PARAM_SLOTS`).
+
+    alpha = (1/I) (tau - omega x I omega): d/d(1/I_i) = tau_i - (omega x I omega)_i, and the
+    gyroscopic term gives d/dI; tau = elastic(q, u; k, r) - D omega, then the dead zone: where
+    it holds the torque is 0 and so are its derivatives (the branch the forward pass took, as
+    :func:`_deriv_vjp`). The quaternion kinematics hold no parameter."""
+    qw, qx, qy, qz, wx, wy, wz = y[0], y[1], y[2], y[3], y[4], y[5], y[6]
+    Ix, Iy, Iz = P[_I], P[_I + 1], P[_I + 2]
+    tx, ty, tz = elastic_torque(P, qw, qx, qy, qz, u)
+    tx -= P[_D] * wx
+    ty -= P[_D + 1] * wy
+    tz -= P[_D + 2] * wz
+    stuck = False
+    if P[_DZON] > 0.0:
+        dzw = P[_DZW]
+        dzt = P[_DZT]
+        if (abs(wx) < dzw and abs(wy) < dzw and abs(wz) < dzw
+                and abs(tx) < dzt and abs(ty) < dzt and abs(tz) < dzt):
+            stuck = True
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+    gax, gay, gaz = g[4], g[5], g[6]
+    # the gyroscopic term of kernels._euler_acc
+    gx = wy * Iz * wz - wz * Iy * wy
+    gy = wz * Ix * wx - wx * Iz * wz
+    gz = wx * Iy * wy - wy * Ix * wx
+    gP[_IINV] += gax * (tx - gx)
+    gP[_IINV + 1] += gay * (ty - gy)
+    gP[_IINV + 2] += gaz * (tz - gz)
+    cx, cy, cz = P[_IINV] * gax, P[_IINV + 1] * gay, P[_IINV + 2] * gaz
+    gP[_I] += cz * wy * wx - cy * wz * wx
+    gP[_I + 1] += cx * wz * wy - cz * wx * wy
+    gP[_I + 2] += cy * wx * wz - cx * wy * wz
+    if stuck:
+        return
+    gP[_D] -= cx * wx
+    gP[_D + 1] -= cy * wy
+    gP[_D + 2] -= cz * wz
+    _elastic_param_vjp(P, qw, qx, qy, qz, u, cx, cy, cz, gP)
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def _rk4_stages(P, s, u, nsub, Y, A):
     """One RK4 physics step from ``s`` (its first 7 entries are replaced by the new state) in
@@ -378,13 +462,12 @@ def _rk4_stages(P, s, u, nsub, Y, A):
             y[j] *= inv
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def _rk4_backward(P, u, nsub, lam, gu, Y, A, G, tmp, E, seeded):
-    """Pull the adjoint ``lam`` (7,) of the state after one RK4 physics step back to the state
-    before it (in place) and add the command's share to ``gu`` (6,), from the stages that
-    :func:`_rk4_stages` stored; G (4, 7) and tmp (7,) are work arrays. With ``seeded``, E
-    (nsub, 4, 7) is a further adjoint of each stage's input state Y[i, j] (a function of the
-    stage states, :func:`dead_zone_barrier_grad`); otherwise E is not read."""
+@njit(cache=True, inline="always", fastmath=FASTMATH)
+def _rk4_backward_of(P, u, nsub, lam, gu, Y, A, G, tmp, E, seeded, gP, want_p):
+    """:func:`_rk4_backward`, and with ``want_p`` also the parameters' share added to ``gP``
+    (:data:`N_PARAM_SLOTS`,) by :func:`_deriv_param_vjp` at every stage, with that stage's
+    cotangent (the parameters enter one step only through its four ``_deriv`` calls; ``dt`` is
+    not among them). Without ``want_p``, ``gP`` is not touched."""
     h = P[_DT] / nsub
     hh = 0.5 * h
     k6 = h / 6.0
@@ -412,6 +495,8 @@ def _rk4_backward(P, u, nsub, lam, gu, Y, A, G, tmp, E, seeded):
         for j in range(7):
             tmp[j] = 0.0
         _deriv_vjp(P, Y[i, 3], u, G[3], tmp, gu)
+        if want_p:
+            _deriv_param_vjp(P, Y[i, 3], u, G[3], gP)
         if seeded:
             for j in range(7):
                 tmp[j] += E[i, 3, j]
@@ -422,6 +507,8 @@ def _rk4_backward(P, u, nsub, lam, gu, Y, A, G, tmp, E, seeded):
         for j in range(7):
             tmp[j] = 0.0
         _deriv_vjp(P, Y[i, 2], u, G[2], tmp, gu)
+        if want_p:
+            _deriv_param_vjp(P, Y[i, 2], u, G[2], gP)
         if seeded:
             for j in range(7):
                 tmp[j] += E[i, 2, j]
@@ -432,6 +519,8 @@ def _rk4_backward(P, u, nsub, lam, gu, Y, A, G, tmp, E, seeded):
         for j in range(7):
             tmp[j] = 0.0
         _deriv_vjp(P, Y[i, 1], u, G[1], tmp, gu)
+        if want_p:
+            _deriv_param_vjp(P, Y[i, 1], u, G[1], gP)
         if seeded:
             for j in range(7):
                 tmp[j] += E[i, 1, j]
@@ -440,9 +529,21 @@ def _rk4_backward(P, u, nsub, lam, gu, Y, A, G, tmp, E, seeded):
             G[0, j] += hh * tmp[j]
         # a = f(y)
         _deriv_vjp(P, Y[i, 0], u, G[0], lam, gu)
+        if want_p:
+            _deriv_param_vjp(P, Y[i, 0], u, G[0], gP)
         if seeded:
             for j in range(7):
                 lam[j] += E[i, 0, j]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _rk4_backward(P, u, nsub, lam, gu, Y, A, G, tmp, E, seeded):
+    """Pull the adjoint ``lam`` (7,) of the state after one RK4 physics step back to the state
+    before it (in place) and add the command's share to ``gu`` (6,), from the stages that
+    :func:`_rk4_stages` stored; G (4, 7) and tmp (7,) are work arrays. With ``seeded``, E
+    (nsub, 4, 7) is a further adjoint of each stage's input state Y[i, j] (a function of the
+    stage states, :func:`dead_zone_barrier_grad`); otherwise E is not read."""
+    _rk4_backward_of(P, u, nsub, lam, gu, Y, A, G, tmp, E, seeded, tmp, False)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -726,6 +827,102 @@ def dead_zone_barrier_grad(P, nsub, n_ms, s0, U, steps, stages, comps, a, b, mu,
         for j in range(6):
             G[k, j] += gu[j]
     return B, m_min, G
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def param_vjp(P, nsub, s0, U, C):
+    """The gradient of a linear functional of an RK4 rollout's states with respect to the
+    parameters and the start, by one forward and one backward pass (the discrete adjoint).
+
+    Args:
+        P, nsub: packed parameters and RK4 substeps (the ``"rk4"`` integrator).
+        s0: start state (10,); its first 7 entries (q, omega) are differentiated.
+        U: commands (T, 6) rad, one row per physics step (``P[dt]``).
+        C: (T + 1, 7) cotangents of the states y_n = (q_n, omega_n), n = 0 (the start) .. T.
+
+    Returns:
+        (g0, gP): d(sum_n C[n] . y_n)/d s0[0:7] (7,) and /d P[0:11] (:data:`N_PARAM_SLOTS`;
+        1/I a separate slot).
+    """
+    T = U.shape[0]
+    YS = np.empty((T, nsub, 4, 7))
+    AS = np.empty((T, nsub, 4, 7))
+    s = s0.copy()
+    for p in range(T):
+        _rk4_stages(P, s, U[p], nsub, YS[p], AS[p])
+    lam = C[T].copy()
+    gP = np.zeros(N_PARAM_SLOTS)
+    gu = np.zeros(6)
+    G = np.empty((4, 7))
+    tmp = np.empty(7)
+    for p in range(T - 1, -1, -1):
+        _rk4_backward_of(P, U[p], nsub, lam, gu, YS[p], AS[p], G, tmp, YS[p], False, gP, True)
+        for j in range(7):
+            lam[j] += C[p, j]
+    return lam, gP
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def rollout_jacobian(P, nsub, s0, U):
+    """An RK4 rollout and the Jacobian of every state with respect to the parameters and the
+    start, from the discrete adjoint: each step's Jacobian (7 x (7 + 11)) is assembled row by
+    row, one :func:`_rk4_backward_of` pull-back per state component (7 per step), and the
+    sensitivities are carried forward, ``S_{p+1} = (dy'/dy) S_p + [dy'/dP, 0]``.
+
+    The Gauss-Newton fit of :mod:`eye_gym.sysid` needs the whole Jacobian (T x 7 x 18) rather
+    than one gradient; with 18 columns this costs about 7 backward steps per step, and every
+    entry is the exact derivative of the branch the forward pass took (slack cables, the dead
+    zone), the one :func:`param_vjp` gives for any cotangent (a test checks both against
+    central differences).
+
+    Args:
+        P, nsub, s0, U: as :func:`param_vjp`.
+
+    Returns:
+        (Y, S): states Y (T + 1, 7) (q, omega; row 0 = s0) and S (T + 1, 7, 11 + 7), S[n, i, j]
+        = dY[n, i] / d theta_j with theta = (P[0:11], s0[0:7]).
+    """
+    T = U.shape[0]
+    NP = N_PARAM_SLOTS
+    NC = NP + 7
+    Y = np.empty((T + 1, 7))
+    S = np.zeros((T + 1, 7, NC))
+    s = s0.copy()
+    for j in range(7):
+        Y[0, j] = s[j]
+        S[0, j, NP + j] = 1.0
+    YS = np.empty((nsub, 4, 7))
+    AS = np.empty((nsub, 4, 7))
+    G = np.empty((4, 7))
+    tmp = np.empty(7)
+    lam = np.empty(7)
+    gu = np.empty(6)
+    gP = np.empty(NP)
+    Phi = np.empty((7, 7))
+    Psi = np.empty((7, NP))
+    for p in range(T):
+        u = U[p]
+        _rk4_stages(P, s, u, nsub, YS, AS)
+        for r in range(7):
+            for j in range(7):
+                lam[j] = 0.0
+            lam[r] = 1.0
+            for j in range(NP):
+                gP[j] = 0.0
+            _rk4_backward_of(P, u, nsub, lam, gu, YS, AS, G, tmp, YS, False, gP, True)
+            for j in range(7):
+                Phi[r, j] = lam[j]
+            for j in range(NP):
+                Psi[r, j] = gP[j]
+        for j in range(7):
+            Y[p + 1, j] = s[j]
+        for r in range(7):
+            for c in range(NC):
+                acc = Psi[r, c] if c < NP else 0.0
+                for j in range(7):
+                    acc += Phi[r, j] * S[p, j, c]
+                S[p + 1, r, c] = acc
+    return Y, S
 
 
 def check_integrator(integ: int) -> None:
