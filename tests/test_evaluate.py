@@ -403,8 +403,8 @@ def test_reuse_errors(tmp_path, capsys):
 def test_atomic_writes_keep_the_old_file(tmp_path, monkeypatch):
     import os
 
-    from eye_gym.analysis.figures import _new, save_figure
     from eye_gym.evaluation import atomic_write
+    from eye_gym.plotting import new_figure, save_figure
 
     p = tmp_path / "x.json"
     atomic_write(p, "old")
@@ -417,7 +417,7 @@ def test_atomic_writes_keep_the_old_file(tmp_path, monkeypatch):
         atomic_write(p, "new" * 1000)
     assert p.read_text() == "old" and sorted(q.name for q in tmp_path.iterdir()) == ["x.json"]
     monkeypatch.undo()
-    fig, _ = _new(2, 2)
+    fig, _ = new_figure(2, 2)
     png = save_figure(fig, tmp_path / "f" / "a.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [q.name for q in png.parent.iterdir()] == ["a.png"]  # no temporary file left
@@ -996,3 +996,24 @@ def test_seeds_loads_the_algorithm_its_metadata_records(tmp_path, capsys):
         f"evaluate.py seeds: error: argument --runs: ppo: {run} has no metadata.json (a "
         "train.py run folder always has one: it records the run's algorithm, action map and "
         "conditions)")
+
+
+def test_cold_start_schedule_compiles_each_kernel_set_once():
+    """With 2 workers and plant-sqp, the adjoint's and the env's kernels are warmed up side by
+    side first and the planners' groups go last (by weight among themselves); a run without an
+    adjoint planner, or with one worker, keeps the plain longest-first order. Both warm-up
+    parts run (compiling or loading from the cache) and an unknown part is an error."""
+    from eye_gym.cli.evaluate import schedule
+    from eye_gym.cli.workers import warm_kernels
+
+    todo = [("plant-sqp", "paper", "zero"), ("plant-sqp", "paper", "continuous"),
+            ("linear-qp", "paper", "zero"), ("zero", "paper", "zero")]
+    parts, order = schedule(todo, 2)
+    assert parts == ("adjoint", "env")
+    assert order == todo[2:] + todo[:2]
+    assert schedule(todo, 1) == ((), todo)
+    assert schedule(todo[2:], 2) == ((), todo[2:])
+    for part in parts:
+        warm_kernels(part, {})
+    with pytest.raises(ValueError, match="part must be one of"):
+        warm_kernels("narx", {})

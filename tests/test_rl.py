@@ -40,6 +40,7 @@ from eye_gym.agents.rl.artifacts import latest_checkpoint, model_algo  # noqa: E
 from eye_gym.cli import train  # noqa: E402
 from eye_gym.envs.bioeye import BioEyeEnv  # noqa: E402
 from eye_gym.evaluation import run_saccade, run_set  # noqa: E402
+from eye_gym.params import PlantParams  # noqa: E402
 from eye_gym.saccade_sets import paper_set  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -149,12 +150,13 @@ def test_save_load_round_trip(tmp_path: Path):
     np.testing.assert_allclose(np.stack([pol2.act(o) for o in obs]), got, atol=0)
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "ppo-bc", "ppo-noise"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "ppo-bc", "ppo-noise", "ppo-wrapped"])
 def test_shipped_agent_regression(algo: str):
     """Each shipped agent's mean J on fixed goals stays within 5 % of the value measured when
     it was shipped (metadata ``regression_J``: PPO 0.8777, SAC 1.4547, ppo-bc 1.6761, ppo-noise
-    0.9652 on 6 goals, noise-free env); the policy is deterministic, so any change of env, cost
-    or loader shows here."""
+    0.9652 on 6 goals, noise-free env; ppo-wrapped 0.8615 on the wrapped-cable plant, its
+    ``env_kwargs``); the policy is deterministic, so any change of env, cost or loader shows
+    here."""
     # ppo-noise was trained under motor_noise="human"; its regression value is noise-free
     noise_free = algo == "ppo-noise"
     pol = load_policy(algo, allow_mismatch="motor_noise" if noise_free else None)
@@ -166,7 +168,8 @@ def test_shipped_agent_regression(algo: str):
     goals = {tuple(g) for g in reg["goals_azel_deg"]}
     sacc = [s for s in paper_set().saccades if tuple(s.goal_azel) in goals]
     assert len(sacc) == len(goals) == 6
-    recs = run_set(BioEyeEnv(), pol, sacc, reg["start"], progress=False)
+    recs = run_set(BioEyeEnv(**reg.get("env_kwargs", {})), pol, sacc, reg["start"],
+                   progress=False)
     J = float(np.mean([r.J for r in recs]))
     assert J == pytest.approx(reg["mean_J"], rel=0.05), (J, reg["mean_J"])
     # under its own conditions nothing is overridden; ppo-noise's records say what was
@@ -221,8 +224,12 @@ def test_loader_errors(tmp_path: Path):
     PPO("MlpPolicy", BioEyeEnv(), n_steps=64, device="cpu",
         policy_kwargs=dict(net_arch=[8])).save(good / "model.zip")
     (good / "metadata.json").write_text(json.dumps({"algo": "ppo", "plant_digest": "0" * 16}))
-    with pytest.raises(ValueError, match="plant: trained '0000000000000000', env '[0-9a-f]{16}'"):
-        load_policy("ppo", good)
+    digest_error = "plant: trained '0000000000000000', env '[0-9a-f]{16}'"
+    with pytest.raises(ValueError, match=digest_error):  # a named plant: refused at load
+        load_policy("ppo", good, plant_params=PlantParams())
+    pol = load_policy("ppo", good)  # none named: refused by the env's plant at reset
+    with pytest.raises(ValueError, match="plant"):
+        pol.check_env(BioEyeEnv())
     assert load_policy("ppo", good, allow_mismatch="plant").name == "ppo"
     # metadata says sac, asked for ppo
     (good / "metadata.json").write_text(json.dumps({"algo": "sac"}))
@@ -868,7 +875,8 @@ def test_conditions_table_classifies_every_env_argument():
     assert C.allowed_conditions(("u_max", "plant")) == ("plant", "u_max")
 
 
-@pytest.mark.parametrize("name", ["ppo", "sac", "ppo-bc", "ppo-noise", "ppo-plan"])
+@pytest.mark.parametrize("name", ["ppo", "sac", "ppo-bc", "ppo-noise", "ppo-plan",
+                                  "ppo-wrapped"])
 def test_rl_agents_refuse_other_task_conditions(name: str):
     """Every trained agent, at the first reset of an env that differs from its training env
     in a task condition, raises a ValueError naming the condition, both values and the
@@ -879,7 +887,8 @@ def test_rl_agents_refuse_other_task_conditions(name: str):
     from eye_gym.agents.rl.conditions import ConditionMismatch
     from eye_gym.noise import HUMAN_MOTOR_NOISE
 
-    own = {"motor_noise": "human"} if name == "ppo-noise" else {}
+    own = {"ppo-noise": {"motor_noise": "human"},
+           "ppo-wrapped": {"plant_params": {"cable_path": "wrapped"}}}.get(name, {})
     pol = make_policy(name)
     # its own conditions and other starts and goals are fine (the env built by hand, wrapped)
     env = LowPassAction(gym.make("BioEye-v0", start_mode="random", oculomotor_range_deg=45.0,
@@ -904,6 +913,13 @@ def test_rl_agents_refuse_other_task_conditions(name: str):
         rec.plan_info["training_mismatch"]
     if name == "ppo-noise":  # noise-free is outside its training conditions too
         with pytest.raises(ConditionMismatch, match=f"motor_noise: trained {HUMAN_MOTOR_NOISE}"):
+            run_saccade(BioEyeEnv(), pol, GOAL)
+    if name == "ppo-wrapped":  # so is the default (straight-cable) plant
+        from eye_gym.params import DEFAULT_PARAMS
+
+        with pytest.raises(ConditionMismatch, match=f"plant: trained "
+                                                    f"'{PlantParams(cable_path='wrapped').digest()}"
+                                                    f"', env '{DEFAULT_PARAMS.digest()}'"):
             run_saccade(BioEyeEnv(), pol, GOAL)
 
 
@@ -980,9 +996,9 @@ def test_which_names_the_models_a_run_has(tmp_path: Path):
 
 
 def test_noise_study_runs_agents_at_other_noise_explicitly():
-    """eye_gym.analysis.noise plays ppo (trained noise-free) under the noise on purpose: it
+    """eye_gym.experiments.noise plays ppo (trained noise-free) under the noise on purpose: it
     passes the override, and its rows say so."""
-    from eye_gym.analysis import noise as N
+    from eye_gym.experiments import noise as N
 
     rows, _, _ = N.run_controller("ppo", 0.39, 2, saccades=paper_set().saccades[:1])
     assert rows[0]["training_mismatch"] == "motor_noise: trained 0.0, env 0.39"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -24,6 +25,8 @@ from eye_gym.plant.plant import DEFAULT_INTEGRATOR
 _I_ROT, _I_QUAT, _I_OMEGA, _I_U, _I_TEN, _I_TAU = (
     L.INFO[k] for k in ("rotvec", "quat", "omega", "motor_angles", "tension", "elastic_torque"))
 
+DEFAULT_CONTROL_DT_MS = 3
+"""The default control period (ms): the paper's 3-ms command period."""
 MAX_CONTROL_DT_MS = 1000
 """Largest control period (ms): with the default 1-ms physics step one env step then
 integrates 1000 physics steps (about 1 ms of compute); longer periods would make a single step
@@ -163,6 +166,20 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     first ``reset()`` raises ``gymnasium.error.ResetNeeded``, as Gymnasium's ``OrderEnforcing``
     wrapper does.
 
+    ## Rendering
+    ``render_mode="rgb_array"``: ``render()`` returns a 480 x 480 uint8 RGB frame of the eye in
+    3-D through MuJoCo's renderer (:mod:`eye_gym.envs.render_mujoco`; optional ``mujoco``
+    package): the globe at the current orientation, the six cables along the plant's paths
+    (wrapped over the globe where they wrap) coloured by tension, slack ones thin grey dashed,
+    the gaze line and the target. Without ``mujoco`` or an OpenGL context (headless, MuJoCo's
+    backend is ``MUJOCO_GL``: eye_gym picks egl, then osmesa, where it is unset, see
+    :mod:`eye_gym._mujoco`) it draws the same in 2-D with matplotlib
+    (:class:`eye_gym.envs.render.EyeRenderer`), with one warning per env saying why.
+    ``render_mode="human"``: MuJoCo's passive viewer (the matplotlib window without
+    ``mujoco``), updated at ``reset()`` and every step; without a display it shows nothing and
+    warns once (not an error: Gymnasium's ``check_env`` makes every declared render mode).
+    ``close()`` frees the GL context or closes the window.
+
     ## Arguments
     Each is validated here; a bad value is a ``ValueError`` (``TypeError`` for a wrong type,
     e.g. a bool or a string for a number) naming the argument, the value and what is allowed.
@@ -173,7 +190,9 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     | ``control_dt_ms`` | 3 | control period (ms), a whole number of physics steps (``dt`` of |
     |  |  | ``plant_params``, 1 ms by default), <= 1000 ms and <= 1000 steps |
     | ``integrator`` | "rk4" | plant integrator, "rk4" or "reference" |
-    | ``plant_params`` | None | a ``PlantParams`` (None: the authors' simulator); parameters for |
+    | ``plant_params`` | None | a ``PlantParams`` (None: the authors' simulator), or a dict of |
+    |  |  | its fields, the others the defaults (``{"cable_path": "wrapped"}``: the wrapped |
+    |  |  | cables; what a command line's ``--env-kwargs`` can pass); parameters for |
     |  |  | which the integrator is unstable at their ``dt`` (linearised at rest at primary |
     |  |  | with the pretension, :meth:`EyePlant.check_integration_stable`) are a ``ValueError`` |
     | ``cost`` | "default" | ``CostParams``, preset name or dict |
@@ -188,7 +207,7 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
     | ``oculomotor_range_deg`` | 40 | largest allowed gaze eccentricity (deg), in (0, 90] |
     | ``pretension_theta`` | 2 | theta of Eq. (22) (rad), in (0, u_max], feasible at primary |
     | ``u_max`` | 4 | largest motor angle (rad), in (0, 100] |
-    | ``render_mode`` | None | "rgb_array" or "human" |
+    | ``render_mode`` | None | "rgb_array" or "human" (see Rendering) |
     | ``motor_noise`` | 0 | signal-dependent motor noise (:mod:`eye_gym.noise`): coefficient >= 0 |
     |  |  | or "human"; drawn from ``self.np_random``; the plant plays the noisy command |
     | ``start_mixture`` | None | mode -> weight of ``start_mode="mixture"`` (None: zero 0.25, |
@@ -206,9 +225,9 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
 
     def __init__(
         self,
-        control_dt_ms: int = 3,
+        control_dt_ms: int = DEFAULT_CONTROL_DT_MS,
         integrator: str = DEFAULT_INTEGRATOR,
-        plant_params: PlantParams | None = None,
+        plant_params: PlantParams | Mapping[str, Any] | None = None,
         cost: CostParams | str | dict = "default",
         lambda_accuracy: float | None = None,
         lambda_duration: float | None = None,
@@ -234,9 +253,18 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
+        if isinstance(plant_params, Mapping):
+            # a dict of fields (the others the defaults), so that a command line's literal
+            # --env-kwargs "plant_params:{'cable_path': 'wrapped'}" can name a plant
+            try:
+                plant_params = PlantParams.from_dict(plant_params)
+            except TypeError as e:
+                raise TypeError(f"plant_params: {e}") from None
+            except ValueError as e:
+                raise ValueError(f"plant_params: {e}") from None
         if plant_params is not None and not isinstance(plant_params, PlantParams):
-            raise TypeError(f"plant_params must be a PlantParams or None, got "
-                            f"{type(plant_params).__name__}")
+            raise TypeError(f"plant_params must be a PlantParams, a dict of its fields or None, "
+                            f"got {type(plant_params).__name__}")
         rng_deg = real_arg("oculomotor_range_deg", oculomotor_range_deg,
                            f"in (0, {MAX_OCULOMOTOR_RANGE_DEG:g}] deg",
                            lambda v: 0 < v <= MAX_OCULOMOTOR_RANGE_DEG)
@@ -305,7 +333,8 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         self.goal_azel = np.zeros(2)
         self.goal_rotvec = np.zeros(3)
         self.start_state = PlantState.at_rest()
-        self._renderer = None
+        self._renderer = None  # made by the first render() (eye_gym.envs.render_mujoco)
+        self._render_note_given = False
 
     # -- public helpers for planners ---------------------------------------------------------
     @property
@@ -447,15 +476,20 @@ oculomotor range, see :data:`eye_gym.params.MOTOR_MAX`). Out-of-range
         if not self.rows.has_eye[0]:  # Gymnasium's OrderEnforcing raises the same
             raise gym.error.ResetNeeded("Cannot call render() before reset(): there is no eye "
                                         "state to draw yet")
-        from eye_gym.envs.render import EyeRenderer
-
         if self._renderer is None:
-            self._renderer = EyeRenderer(self.plant, human=self.render_mode == "human")
+            from eye_gym.envs.render_mujoco import make_renderer
+
+            self._renderer, note = make_renderer(self.plant, self.render_mode)
+            if note is not None and not self._render_note_given:
+                gym.logger.warn(note)  # one line, once per env
+                self._render_note_given = True
         buf = self._WS[0, EK.W_INFO:]
         frame = self._renderer.draw(buf[L.INFO["quat"]], buf[L.INFO["tension"]], self.goal_azel)
         return frame if self.render_mode == "rgb_array" else None
 
     def close(self):
+        """Closes the renderer: frees MuJoCo's GL context, or closes its viewer or the
+        matplotlib window (a later ``render()`` makes a new one)."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
