@@ -349,12 +349,13 @@ def excitation_commands(duration_ms: int = 20_000, seed: int = 0,
     Each event is simulated on ``params`` (default: the nominal plant) and redrawn with a
     smaller pulse if it would carry the eye beyond ``max_angle_deg`` from primary.
     """
-    from eye_gym.models.narx_data import _draw_event  # the NARX generator's pulse-steps
+    from eye_gym.models.narx_data import DIFFERENTIALS_RAD, _draw_event  # NARX's pulse-steps
 
     n_ms = operator.index(duration_ms)
     if n_ms < 100:
         raise ValueError(f"duration_ms must be >= 100, got {duration_ms}")
     plant = EyePlant(params)
+    differential = DIFFERENTIALS_RAD[plant.params.cable_path]
     u0 = plant.pretension()
     rng = np.random.default_rng(seed)
     max_r = math.tan(math.radians(max_angle_deg) / 2.0)
@@ -371,7 +372,8 @@ def excitation_commands(duration_ms: int = 20_000, seed: int = 0,
                 U = _probe(plant, s, step_prev, rng, shrink)
                 new_step = U[-1]
             else:
-                pulse, new_step, n_p, n_h = _draw_event(rng, u0, step_prev, U_MAX, shrink)
+                pulse, new_step, n_p, n_h = _draw_event(rng, u0, step_prev, U_MAX, shrink,
+                                                            differential)
                 U = np.repeat(np.vstack([np.tile(pulse, (n_p, 1)), np.tile(new_step, (n_h, 1))]),
                               3, axis=0)
             s_try = s.copy()
@@ -529,6 +531,8 @@ class FitResult:
             curvature of their 1-D profile (None where it is flat there).
         rms_deg: rms of the orientation error angle over the observed samples (deg) at the
             solution; ``initial_rms_deg`` with ``initial`` (and the initial states estimated).
+        free_run_rms_deg: the same for each recording played as one free run from its first
+            estimated state (the cost the dead-zone thresholds are searched on).
         iterations: accepted Gauss-Newton steps (all rounds); ``rounds``: smooth / dead-zone
             alternations.
         n_samples, n_segments: observed samples and segments used.
@@ -544,6 +548,7 @@ class FitResult:
     rel_std: dict[str, list[float] | float | None]
     rms_deg: float
     initial_rms_deg: float
+    free_run_rms_deg: float
     iterations: int
     rounds: int
     n_samples: int
@@ -561,7 +566,8 @@ class FitResult:
         return {"params": self.params.to_dict(), "initial": self.initial.to_dict(),
                 "fitted": list(self.fitted), "anchor": self.anchor, "rel_std": self.rel_std,
                 "identifiable": self.identifiable, "rms_deg": self.rms_deg,
-                "initial_rms_deg": self.initial_rms_deg, "iterations": self.iterations,
+                "initial_rms_deg": self.initial_rms_deg,
+                "free_run_rms_deg": self.free_run_rms_deg, "iterations": self.iterations,
                 "rounds": self.rounds, "n_samples": self.n_samples,
                 "n_segments": self.n_segments, "time_s": self.time_s,
                 "history": self.history, "warnings": self.warnings}
@@ -655,10 +661,9 @@ def _start_state(seg: _Segment) -> np.ndarray:
     return K.initial_state(seg.q_ref, seg.omega0)
 
 
-def _seg_run(plant: EyePlant, seg: _Segment) -> tuple[np.ndarray, np.ndarray, float]:
+def _seg_run(plant: EyePlant, seg: _Segment) -> tuple[np.ndarray, np.ndarray]:
     """One segment from its start: (error rotation vectors (n_obs, 3) rad, the state (10,) at
-    its end, the smallest max_i |omega_i| (rad/s) it passes through: how near the dead zone it
-    comes)."""
+    its end)."""
     s = _start_state(seg)
     L = len(seg.U)
     q = np.empty((L + 1, 4))
@@ -667,18 +672,16 @@ def _seg_run(plant: EyePlant, seg: _Segment) -> tuple[np.ndarray, np.ndarray, fl
     K.rollout_kernel(plant.P, plant.integ_id, plant.substeps, s, seg.U, q[1:], w,
                      np.empty((L, 6)))
     if not np.all(np.isfinite(q)):
-        return np.full((int(seg.obs.sum()), 3), np.inf), s, 0.0
-    near = min(float(np.abs(seg.omega0).max()), float(np.abs(w).max(axis=1).min()))
-    return _rel(seg.qm[seg.obs], q[seg.obs]), s, near
+        return np.full((int(seg.obs.sum()), 3), np.inf), s
+    return _rel(seg.qm[seg.obs], q[seg.obs]), s
 
 
 def _follows(prev: _Segment | None, seg: _Segment) -> bool:
     return prev is not None and seg.rec == prev.rec and seg.i0 == prev.i0 + len(prev.U)
 
 
-def _run_all(plant: EyePlant, segs: list[_Segment], adopt: bool, candidates: bool = False,
-             fixed: dict[int, tuple[float, np.ndarray]] | None = None,
-             record: dict[int, tuple[float, np.ndarray, float]] | None = None) -> float:
+def _run_all(plant: EyePlant, segs: list[_Segment], adopt: bool, candidates: bool = False
+             ) -> float:
     """The cost of every segment, run in order.
 
     Each segment starts from its own orientation ``q_ref`` and, as a rule, its own angular
@@ -697,21 +700,12 @@ def _run_all(plant: EyePlant, segs: list[_Segment], adopt: bool, candidates: boo
             zone (every |omega_i| at 0.9 omega_dz), and take the cheapest: a start fitted in
             the wrong branch of the dead zone (stuck, or not) is a local minimum for the
             Gauss-Newton steps.
-        fixed: segment index -> (cost, end state) taken as given (segments a threshold search
-            cannot change).
-        record: filled with index -> (cost, end state, nearest approach to the dead zone: the
-            smallest max_i |omega_i| the run passes through, its start included).
     """
     total = 0.0
     end = None
     prev = None
     dzw = plant.params.deadzone_omega if plant.params.deadzone else 0.0
-    for i, seg in enumerate(segs):
-        if fixed is not None and i in fixed:
-            c, end = fixed[i]
-            total += c
-            prev = seg
-            continue
+    for seg in segs:
         chained = bool(dzw > 0 and end is not None and _follows(prev, seg)
                        and np.all(np.isfinite(end)) and np.abs(end[4:7]).max() < dzw)
         own = (seg.q_ref, seg.omega0)
@@ -725,10 +719,10 @@ def _run_all(plant: EyePlant, segs: list[_Segment], adopt: bool, candidates: boo
         best = None
         for q, w in cands:
             seg.q_ref, seg.omega0 = q, w
-            r, e, near = _seg_run(plant, seg)
+            r, e = _seg_run(plant, seg)
             c = float(np.sum(r ** 2))
             if best is None or c < best[0]:
-                best = (c, q, w, e, near)
+                best = (c, q, w, e)
         total += best[0]
         if adopt:
             seg.q_ref, seg.omega0, seg.chained = best[1], best[2], chained
@@ -736,8 +730,6 @@ def _run_all(plant: EyePlant, segs: list[_Segment], adopt: bool, candidates: boo
             seg.q_ref, seg.omega0 = own
         end = best[3]
         prev = seg
-        if record is not None:
-            record[i] = (best[0], best[3], best[4])
     return total
 
 
@@ -886,37 +878,79 @@ def _gauss_newton(params: PlantParams, smooth: _Smooth, segs: list[_Segment], su
     return params, accepted, (H, blocks), cost
 
 
-def _rms_deg(cost: float, segs: list[_Segment]) -> float:
-    n = sum(int(s.obs.sum()) for s in segs)
+def _rms_deg(cost: float, segs: list[_Segment] | int) -> float:
+    """rms error angle (deg) of a cost (rad^2) over the observed samples of ``segs`` (or
+    ``segs`` samples)."""
+    n = segs if isinstance(segs, int) else sum(int(s.obs.sum()) for s in segs)
     return math.degrees(math.sqrt(cost / n))
 
 
-def _search_threshold(params: PlantParams, name: str, segs: list[_Segment], substeps: int,
-                      span: float = 1.6, n_grid: int = 13, n_fine: int = 17,
-                      rtol: float = 1e-3) -> tuple[PlantParams, float, list[tuple[float, float]]]:
-    """1-D minimisation of the cost (:func:`_run_all` with its candidate starts; the starts
-    held) over one dead-zone threshold, from its value v in ``params``.
+@dataclass
+class _Track:
+    """One recording as a single free run: the (delay-shifted) commands from its first
+    segment's start row on, the measured orientations, and the segment whose start it takes."""
+    U: np.ndarray  # (L, 6)
+    qm: np.ndarray  # (L + 1, 4)
+    obs: np.ndarray  # (L + 1,) bool
+    seg: int  # index of the segment that supplies the start state
 
-    The cost is piecewise smooth in a threshold, with jumps where a trajectory that grazes the
-    dead zone switches between sticking and not: a log grid of ``n_grid`` points over
+
+def _tracks(recs: list[Recording], segs: list[_Segment], delay: int) -> list[_Track]:
+    out = []
+    for r_i, rec in enumerate(recs):
+        first = [i for i, s_ in enumerate(segs) if s_.rec == r_i]
+        if not first:
+            continue
+        i0 = segs[first[0]].i0
+        U = rec.commands
+        if delay:
+            U = np.vstack([np.tile(U[0], (delay, 1)), U[:-delay]])
+        out.append(_Track(np.ascontiguousarray(U[i0:len(rec) - 1]), rec.quat[i0:],
+                          rec.observed[i0:], first[0]))
+    return out
+
+
+def _free_run_cost(plant: EyePlant, tracks: list[_Track], segs: list[_Segment]) -> float:
+    """Sum of squared orientation errors (rad^2) of each recording played as one free run
+    from its first segment's estimated start (no further states fitted)."""
+    total = 0.0
+    for tr in tracks:
+        s = _start_state(segs[tr.seg])
+        L = len(tr.U)
+        q = np.empty((L + 1, 4))
+        q[0] = s[:4]
+        K.rollout_kernel(plant.P, plant.integ_id, plant.substeps, s, tr.U, q[1:],
+                         np.empty((L, 3)), np.empty((L, 6)))
+        if not np.all(np.isfinite(q)):
+            return math.inf
+        total += float(np.sum(_rel(tr.qm[tr.obs], q[tr.obs]) ** 2))
+    return total
+
+
+def _search_threshold(params: PlantParams, name: str, tracks: list[_Track],
+                      segs: list[_Segment], substeps: int, span: float = 1.6, n_grid: int = 13,
+                      n_fine: int = 17, rtol: float = 1e-3
+                      ) -> tuple[PlantParams, float, list[tuple[float, float]]]:
+    """1-D minimisation over one dead-zone threshold, from its value v in ``params``, of the
+    free-run cost (:func:`_free_run_cost`).
+
+    Why a free run: whether the eye sticks, and where, depends on its history (it enters the
+    dead zone coasting at the speed it had at the threshold and stays there until the elastic
+    torque exceeds tau_dz), so a segment started from a fitted state of its own can absorb
+    the thresholds' effect into that state; one rollout of the whole log cannot. The cost is
+    piecewise smooth in a threshold, with jumps where a trajectory that grazes the dead zone
+    switches between sticking and not: a log grid of ``n_grid`` points over
     [v / span, v span], one of ``n_fine`` points across the best coarse cell, then
-    golden-section to ``rtol`` (log) in the best fine cell. Segments whose speed never comes
-    within 1.5x of the largest threshold tried (or, for the torque threshold, of omega_dz) are
-    not rerun. Returns (params, cost, the evaluations (value, cost))."""
+    golden-section to ``rtol`` (log) in the best fine cell. Returns (params, cost, the
+    evaluations (value, cost))."""
     v0 = getattr(params, name)
     evals: dict[float, float] = {}
-    rec: dict[int, tuple[float, np.ndarray, float]] = {}
-    _run_all(EyePlant(params, substeps=substeps), segs, False, True, record=rec)
-    reach = 1.5 * (v0 * span if name == "deadzone_omega" else params.deadzone_omega)
-    # far: the run and the velocity it is entered with (if chained) stay clear of the dead zone
-    fixed = {i: (c, e) for i, (c, e, near) in rec.items() if near > reach
-             and (i == 0 or np.abs(rec[i - 1][1][4:7]).max() > reach)}
 
     def f(logv: float) -> float:
         v = float(math.exp(logv))
         if v not in evals:
-            evals[v] = _run_all(EyePlant(params.replace(**{name: v}), substeps=substeps),
-                                segs, False, True, fixed=fixed)
+            evals[v] = _free_run_cost(EyePlant(params.replace(**{name: v}), substeps=substeps),
+                                      tracks, segs)
         return evals[v]
 
     grid = np.linspace(math.log(v0 / span), math.log(v0 * span), n_grid)
@@ -1012,6 +1046,8 @@ def fit_plant(recordings, initial: PlantParams | None = None, fit: Sequence[str]
     check_integrator(EyePlant(initial, substeps=substeps).integ_id)
     recs = _as_recordings(recordings)
     segs = _segments(recs, initial.dt, seg_len, int(round(delay * 1e-3 / initial.dt)))
+    tracks = _tracks(recs, segs, int(round(delay * 1e-3 / initial.dt)))
+    n_free = sum(int(t_.obs.sum()) for t_ in tracks)
     smooth = _Smooth(tuple(smooth_names))
     params = initial
     plant0 = EyePlant(params, substeps=substeps)
@@ -1038,20 +1074,22 @@ def fit_plant(recordings, initial: PlantParams | None = None, fit: Sequence[str]
         iters += k
         entry = {"round": rnd + 1, "gn_steps": k, "rms_deg_smooth": _rms_deg(cost, segs)}
         before = {n: getattr(params, n) for n in dz}
+        fr = None
         for n in dz:
-            params, cost, dz_evals[n] = _search_threshold(
-                params, n, segs, substeps, span=1.6 if rnd == 0 else 1.15,
+            params, fr, dz_evals[n] = _search_threshold(
+                params, n, tracks, segs, substeps, span=1.6 if rnd == 0 else 1.15,
                 n_grid=13 if rnd == 0 else 7)
             entry[n] = getattr(params, n)
-        entry["rms_deg"] = _rms_deg(cost, segs)
+        if dz:
+            entry["rms_deg_free_run"] = _rms_deg(fr, n_free)
         history.append(entry)
         if log:
             log(f"round {rnd + 1}: " + ", ".join(f"{k_}={v:.6g}" if isinstance(v, float) else
                                                  f"{k_}={v}" for k_, v in entry.items()))
         if not dz:
             break
-        if best is None or cost < best[0]:
-            best = (cost, params, [(s_.q_ref.copy(), s_.omega0.copy()) for s_ in segs],
+        if best is None or fr < best[0]:
+            best = (fr, params, [(s_.q_ref.copy(), s_.omega0.copy()) for s_ in segs],
                     dict(dz_evals))
         if rnd and all(abs(getattr(params, n) / before[n] - 1.0) < 3e-3 for n in dz):
             break
@@ -1062,6 +1100,8 @@ def fit_plant(recordings, initial: PlantParams | None = None, fit: Sequence[str]
         _run_all(EyePlant(params, substeps=substeps), segs, adopt=True, candidates=True)
         params, k, lin, cost = _gauss_newton(params, smooth, segs, substeps, max_iter, tol, log)
         iters += k
+    free_rms = _rms_deg(_free_run_cost(EyePlant(params, substeps=substeps), tracks, segs),
+                        n_free)
     H = lin[0]
     n_obs = sum(int(s.obs.sum()) for s in segs)
     n_unknown = len(smooth.labels) + 6 * len(segs) + len(dz)
@@ -1092,6 +1132,7 @@ def fit_plant(recordings, initial: PlantParams | None = None, fit: Sequence[str]
         rel_std["cable_k"] = 0.0 if anchor == "cable_k" else None
     return FitResult(params=params, initial=initial, fitted=names, anchor=used_anchor,
                      rel_std=rel_std, rms_deg=_rms_deg(cost, segs), initial_rms_deg=initial_rms,
+                     free_run_rms_deg=free_rms,
                      iterations=iters, rounds=done, n_samples=n_obs, n_segments=len(segs),
                      time_s=time.perf_counter() - t_start, history=history, warnings=warnings)
 
@@ -1127,7 +1168,8 @@ def _table(res: FitResult) -> str:
     if res.anchor:
         lines.append(f"scale: {res.anchor} held at its initial value (orientation data fix only "
                      f"I/k, D/k, tau_dz/k)")
-    lines.append(f"residual rms {res.rms_deg:.4f} deg (initial {res.initial_rms_deg:.4f}), "
+    lines.append(f"residual rms {res.rms_deg:.4f} deg (initial {res.initial_rms_deg:.4f}; "
+                 f"free run {res.free_run_rms_deg:.4f}), "
                  f"{res.n_samples} samples in {res.n_segments} segments, {res.iterations} "
                  f"Gauss-Newton steps, {res.rounds} rounds, {res.time_s:.1f} s")
     lines += [f"warning: {w}" for w in res.warnings]
