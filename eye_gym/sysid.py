@@ -292,7 +292,10 @@ def load_recording(path: str | Path, dt: float = 1e-3) -> Recording:
         T = len(U) // m
         U = U[:T * m].reshape(T, m, 6).mean(axis=1)
         Q = Q[:T * m:m]
-    return Recording(U, Q, dt=dt, t0=float(t[0]), source=str(path))
+    try:
+        return Recording(U, Q, dt=dt, t0=float(t[0]), source=str(path))
+    except ValueError as e:  # the file's rows: name it (row numbers are the grid's)
+        raise ValueError(f"{where}: {e}") from None
 
 
 def save_recording(path: str | Path, rec: Recording) -> Path:
@@ -818,6 +821,29 @@ def _normal_equations(plant: EyePlant, smooth: _Smooth, segs: list[_Segment]):
     return H, g, cost, blocks
 
 
+def _solve_arrow(A: np.ndarray, g: np.ndarray, ng: int) -> tuple[np.ndarray, np.ndarray]:
+    """Solve A x = g for the normal equations' arrow structure (the ``ng`` shared parameters
+    first, then one 6 x 6 block per segment, coupled only to the shared ones) by the Schur
+    complement: 6 x 6 solves per segment and one ng x ng solve, where a dense solve of the
+    whole (ng + 6 n_seg) system costs n_seg^3 (and BLAS threads on a loaded machine spend far
+    more). Returns (x, the Schur complement: the inverse of the shared parameters' block of
+    A^-1)."""
+    n_seg = (len(g) - ng) // 6
+    idx = ng + 6 * np.arange(n_seg)[:, None] + np.arange(6)
+    C = A[idx[:, :, None], idx[:, None, :]]  # (n_seg, 6, 6)
+    B = A[:ng][:, idx].transpose(1, 0, 2)  # (n_seg, ng, 6)
+    rhs = np.concatenate([B.transpose(0, 2, 1), g[idx][:, :, None]], axis=2)
+    sol = np.linalg.solve(C, rhs)  # C^-1 [B^T, g_i]
+    CB, Cg = sol[:, :, :ng], sol[:, :, ng]
+    S = A[:ng, :ng] - np.einsum("kia,kaj->ij", B, CB)
+    if ng:
+        xg = np.linalg.solve(S, g[:ng] - np.einsum("kia,ka->i", B, Cg))
+    else:
+        xg = np.zeros(0)
+    xl = Cg - np.einsum("kaj,j->ka", CB, xg)
+    return np.concatenate([xg, xl.ravel()]), S
+
+
 def _gauss_newton(params: PlantParams, smooth: _Smooth, segs: list[_Segment], substeps: int,
                   max_iter: int, tol: float, log) -> tuple[PlantParams, int, tuple, float]:
     """Levenberg-Marquardt over the smooth parameters and the segments' initial states (which
@@ -836,7 +862,7 @@ def _gauss_newton(params: PlantParams, smooth: _Smooth, segs: list[_Segment], su
         step = None
         for _ in range(12):
             try:
-                step = -np.linalg.solve(H + lam * np.diag(d), g)
+                step = -_solve_arrow(H + lam * np.diag(d), g, ng)[0]
             except np.linalg.LinAlgError:
                 lam *= 10.0
                 continue
@@ -1007,7 +1033,7 @@ def fit_plant(recordings, initial: PlantParams | None = None, fit: Sequence[str]
         max_iter: Gauss-Newton iterations per round.
         tol: relative cost decrease below which Gauss-Newton stops (with steps below 1e-5).
         rounds: alternations of the smooth fit and the threshold searches (stops early when
-            the thresholds move by less than 0.3 %; the round with the lowest cost is kept);
+            the thresholds move by less than 0.3 %; the last round is kept);
             1 where the dead zone is not fitted.
         log: a callable taking progress lines (e.g. ``print``), or None.
 
@@ -1063,7 +1089,6 @@ def fit_plant(recordings, initial: PlantParams | None = None, fit: Sequence[str]
     n_rounds = rounds if dz else 1
     dz_evals: dict[str, list] = {}
     done = 0
-    best: tuple | None = None
     for rnd in range(n_rounds):
         done = rnd + 1
         _run_all(EyePlant(params, substeps=substeps), segs, adopt=True, candidates=True)
@@ -1088,15 +1113,11 @@ def fit_plant(recordings, initial: PlantParams | None = None, fit: Sequence[str]
                                                  f"{k_}={v}" for k_, v in entry.items()))
         if not dz:
             break
-        if best is None or fr < best[0]:
-            best = (fr, params, [(s_.q_ref.copy(), s_.omega0.copy()) for s_ in segs],
-                    dict(dz_evals))
         if rnd and all(abs(getattr(params, n) / before[n] - 1.0) < 3e-3 for n in dz):
             break
-    if dz:  # the best round's thresholds; the smooth parameters again at them
-        _, params, starts, dz_evals = best
-        for s_, (q_, w_) in zip(segs, starts, strict=True):
-            s_.q_ref, s_.omega0 = q_, w_
+    if dz:  # the smooth parameters again at the last thresholds
+        # (the last round's, not the one of lowest free-run cost: that cost jumps by more than
+        # its noise where one sticking event moves, and picked an unconverged first round)
         _run_all(EyePlant(params, substeps=substeps), segs, adopt=True, candidates=True)
         params, k, lin, cost = _gauss_newton(params, smooth, segs, substeps, max_iter, tol, log)
         iters += k
@@ -1110,7 +1131,8 @@ def fit_plant(recordings, initial: PlantParams | None = None, fit: Sequence[str]
     warnings: list[str] = []
     if smooth.labels:
         try:
-            cov = np.linalg.inv(H) * sigma2
+            cov = np.linalg.inv(_solve_arrow(H, np.zeros(len(H)), len(smooth.labels))[1]) \
+                * sigma2
             sd = np.sqrt(np.maximum(np.diag(cov)[:len(smooth.labels)], 0.0))
         except np.linalg.LinAlgError:
             sd = np.full(len(smooth.labels), np.inf)
