@@ -335,8 +335,8 @@ def save_commands(path: str | Path, commands, dt: float = 1e-3) -> Path:
 # --- excitation and synthetic recordings -------------------------------------------------------
 
 def excitation_commands(duration_ms: int = 20_000, seed: int = 0,
-                        params: PlantParams | None = None, max_angle_deg: float = 35.0,
-                        events_per_probe: int = 2) -> np.ndarray:
+                        params: PlantParams | None = None, max_angle_deg: float = 25.0,
+                        events_per_probe: int = 2, margin: float = 0.25) -> np.ndarray:
     """Motor commands (T, 6) rad at 1 ms for identification: random pulse-steps and
     dead-zone probes.
 
@@ -349,8 +349,12 @@ def excitation_commands(duration_ms: int = 20_000, seed: int = 0,
       0.02-0.06 rad over 200-400 ms on a random pair (the torque rises through the torque
       threshold and the eye breaks away), held 300-600 ms.
 
-    Each event is simulated on ``params`` (default: the nominal plant) and redrawn with a
-    smaller pulse if it would carry the eye beyond ``max_angle_deg`` from primary.
+    Each event is simulated on ``params`` (default: the nominal plant) and on the same plant
+    with its spindle radius times 1 - ``margin`` and 1 + ``margin`` (each from its own state),
+    and redrawn with a smaller pulse if it would carry any of them beyond ``max_angle_deg``
+    from primary: the robot's plant is known only roughly, and on a plant with larger spindles
+    the same co-contraction can make the straight-cable eye unstable (with the nominal check
+    alone, 20 s of excitation carried 4 of 6 plants perturbed by up to 25 % past 150 deg).
     """
     from eye_gym.models.narx_data import DIFFERENTIALS_RAD, _draw_event  # NARX's pulse-steps
 
@@ -358,43 +362,55 @@ def excitation_commands(duration_ms: int = 20_000, seed: int = 0,
     if n_ms < 100:
         raise ValueError(f"duration_ms must be >= 100, got {duration_ms}")
     plant = EyePlant(params)
+    margin = real_arg("margin", margin, "in [0, 0.9]", lambda v: 0 <= v <= 0.9)
+    r = plant.params.spindle_radius
+    checks = [plant] + ([EyePlant(plant.params.replace(spindle_radius=r * f))
+                         for f in (1 - margin, 1 + margin)] if margin > 0 else [])
     differential = DIFFERENTIALS_RAD[plant.params.cable_path]
     u0 = plant.pretension()
     rng = np.random.default_rng(seed)
-    max_r = math.tan(math.radians(max_angle_deg) / 2.0)
-    s = K.initial_state()
+    cos_max = math.cos(math.radians(max_angle_deg) / 2.0)
+    states = [K.initial_state() for _ in checks]
     out: list[np.ndarray] = []
     total = 0
     step_prev = u0.copy()
     n_ev = 0
+
+    def play(U: np.ndarray) -> tuple[list[np.ndarray], bool]:
+        """Each check plant's state after ``U``, and whether all stay within the angle."""
+        new, ok = [], True
+        for pl, s0 in zip(checks, states, strict=True):
+            s_try = s0.copy()
+            q = np.empty((len(U), 4))
+            K.rollout_kernel(pl.P, pl.integ_id, pl.substeps, s_try, U, q,
+                             np.empty((len(U), 3)), np.empty((len(U), 6)))
+            ok = ok and bool(np.all(np.abs(q[:, 0]) >= cos_max))  # the angle 2 acos |q_w|
+            new.append(s_try)
+        return new, ok
+
     while total < n_ms:
         probe = events_per_probe > 0 and n_ev % (events_per_probe + 1) == events_per_probe
         shrink = 1.0
         for _ in range(6):
             if probe:
-                U = _probe(plant, s, step_prev, rng, shrink)
+                U = _probe(plant, states[0], step_prev, rng, shrink)
                 new_step = U[-1]
             else:
                 pulse, new_step, n_p, n_h = _draw_event(rng, u0, step_prev, U_MAX, shrink,
                                                             differential)
                 U = np.repeat(np.vstack([np.tile(pulse, (n_p, 1)), np.tile(new_step, (n_h, 1))]),
                               3, axis=0)
-            s_try = s.copy()
-            q = np.empty((len(U), 4))
-            K.rollout_kernel(plant.P, plant.integ_id, plant.substeps, s_try, U, q,
-                             np.empty((len(U), 3)), np.empty((len(U), 6)))
-            if np.max(np.linalg.norm(q[:, 1:], axis=1) / q[:, 0]) <= max_r:
+            new_states, ok = play(U)
+            if ok:
                 break
             shrink *= 0.5
         else:  # hold the pretension for 300 ms: the eye relaxes towards primary
             U = np.tile(u0, (300, 1))
             new_step = u0.copy()
-            s_try = s.copy()
-            K.rollout_kernel(plant.P, plant.integ_id, plant.substeps, s_try, U,
-                             np.empty((300, 4)), np.empty((300, 3)), np.empty((300, 6)))
+            new_states, _ = play(U)
         out.append(U)
         total += len(U)
-        s = s_try
+        states = new_states
         step_prev = np.asarray(new_step, float).copy()
         n_ev += 1
     return np.concatenate(out)[:n_ms]
@@ -514,7 +530,6 @@ class _Segment:
     omega0: np.ndarray  # (3,) current estimate of the initial angular velocity (rad/s)
     rec: int  # the recording it comes from
     i0: int  # its first row there
-    chained: bool = False  # starts with the velocity the model ends its predecessor with
 
 
 @dataclass
@@ -646,7 +661,7 @@ def _segments(recs: list[Recording], dt: float, seg_len: int, delay: int) -> lis
             j0 = int(np.flatnonzero(o)[0])
             q_ref = qm[j0]
             # angular velocity (eye frame): a line through the first 20 ms of observations
-            # (refined by the fit; see _run_all for the candidates and the chained starts)
+            # (refined by the fit; see _run_all for the candidate starts)
             idx = np.flatnonzero(o)[:20]
             phi = _rel(np.tile(q_ref, (len(idx), 1)), qm[idx])
             tt = (idx - j0) * dt
@@ -683,42 +698,41 @@ def _follows(prev: _Segment | None, seg: _Segment) -> bool:
     return prev is not None and seg.rec == prev.rec and seg.i0 == prev.i0 + len(prev.U)
 
 
-def _run_all(plant: EyePlant, segs: list[_Segment], adopt: bool, candidates: bool = False
-             ) -> float:
-    """The cost of every segment, run in order.
-
-    Each segment starts from its own orientation ``q_ref`` and, as a rule, its own angular
-    velocity ``omega0``: velocities are not measured, and away from the dead zone the fast
-    modes (I/D ~ 10 ms) forget a start velocity at once. A segment the model enters coasting in
-    the dead zone (every |omega_i| of the predecessor's end below omega_dz: the torque is zero
-    and the eye drifts at that velocity) is *chained*: it keeps that velocity. Fitted freely to
-    noisy orientations, a coasting velocity would be a nuisance that hides the threshold which
-    set it.
+def _run_all(plant: EyePlant, segs: list[_Segment], adopt: bool, candidates: bool = False,
+             free: dict[int, np.ndarray] | None = None) -> float:
+    """The cost of every segment, run in order, each from its own start (``q_ref``,
+    ``omega0``): velocities are not measured, and each segment's start is a nuisance unknown
+    of the smooth fit. (Chaining a segment that the model enters coasting in the dead zone to
+    its predecessor's end velocity, so that a start could not hide a threshold, left the fit
+    above the noise on both test plants: a chain carries one segment's misfit into the next.
+    The thresholds are searched on free runs instead, :func:`_search_threshold`.)
 
     Args:
-        adopt: keep the starts used (``omega0`` of chained segments, the ``chained`` flags and,
-            with ``candidates``, the best candidate).
-        candidates: for each segment that is not chained, also try the state in which the
-            model ends the predecessor and its own start with the velocity scaled into the dead
-            zone (every |omega_i| at 0.9 omega_dz), and take the cheapest: a start fitted in
-            the wrong branch of the dead zone (stuck, or not) is a local minimum for the
-            Gauss-Newton steps.
+        adopt: keep the starts used (with ``candidates``, the best candidate).
+        candidates: for each segment, also try the state in which the model ends the
+            predecessor and its own start with the velocity scaled into the dead zone (every
+            |omega_i| at 0.9 omega_dz), and take the cheapest: a start fitted in the wrong
+            branch of the dead zone (stuck, or not) is a local minimum for the Gauss-Newton
+            steps.
+        free: with ``candidates``, segment index -> a further candidate start: the state of
+            the recording's free run there (:func:`_free_run_cost`), in the dead-zone branch
+            that the whole history, not the segment's own start, selects.
     """
     total = 0.0
     end = None
     prev = None
     dzw = plant.params.deadzone_omega if plant.params.deadzone else 0.0
-    for seg in segs:
-        chained = bool(dzw > 0 and end is not None and _follows(prev, seg)
-                       and np.all(np.isfinite(end)) and np.abs(end[4:7]).max() < dzw)
+    for i_seg, seg in enumerate(segs):
         own = (seg.q_ref, seg.omega0)
-        cands = [(seg.q_ref, end[4:7].copy() if chained else seg.omega0)]
-        if candidates and not chained:
+        cands = [own]
+        if candidates:
             if end is not None and _follows(prev, seg) and np.all(np.isfinite(end)):
                 cands.append((rot.quat_canonical(end[:4]), end[4:7].copy()))
             w_max = np.abs(seg.omega0).max()
             if dzw > 0 and w_max >= 0.9 * dzw:
                 cands.append((seg.q_ref, seg.omega0 * (0.9 * dzw / w_max)))
+            if free is not None and i_seg in free:
+                cands.append((rot.quat_canonical(free[i_seg][:4]), free[i_seg][4:7].copy()))
         best = None
         for q, w in cands:
             seg.q_ref, seg.omega0 = q, w
@@ -727,10 +741,7 @@ def _run_all(plant: EyePlant, segs: list[_Segment], adopt: bool, candidates: boo
             if best is None or c < best[0]:
                 best = (c, q, w, e)
         total += best[0]
-        if adopt:
-            seg.q_ref, seg.omega0, seg.chained = best[1], best[2], chained
-        else:
-            seg.q_ref, seg.omega0 = own
+        seg.q_ref, seg.omega0 = (best[1], best[2]) if adopt else own
         end = best[3]
         prev = seg
     return total
@@ -805,8 +816,6 @@ def _normal_equations(plant: EyePlant, smooth: _Smooth, segs: list[_Segment]):
         Jg = (Jq[:, :, :N_PARAM_SLOTS] @ Tg).reshape(3 * len(q), ng)
         Jl = np.concatenate([Jq[:, :, N_PARAM_SLOTS:N_PARAM_SLOTS + 4] @ _dq_ddelta(seg.q_ref),
                              Jq[:, :, N_PARAM_SLOTS + 4:]], axis=2).reshape(-1, 6)
-        if seg.chained:  # its velocity is the predecessor's, not an unknown of its own
-            Jl[:, 3:] = 0.0
         a = ng + 6 * i
         H[:ng, :ng] += Jg.T @ Jg
         H[:ng, a:a + 6] += Jg.T @ Jl
@@ -816,8 +825,6 @@ def _normal_equations(plant: EyePlant, smooth: _Smooth, segs: list[_Segment]):
         g[a:a + 6] = Jl.T @ r
         cost += float(r @ r)
         blocks.append((Jg, Jl))
-        if seg.chained:
-            H[a + 3:a + 6, a + 3:a + 6] = np.eye(3)
     return H, g, cost, blocks
 
 
@@ -876,7 +883,7 @@ def _gauss_newton(params: PlantParams, smooth: _Smooth, segs: list[_Segment], su
             except ValueError:
                 lam *= 10.0
                 continue
-            saved = [(s.q_ref.copy(), s.omega0.copy(), s.chained) for s in segs]
+            saved = [(s.q_ref.copy(), s.omega0.copy()) for s in segs]
             for i, s in enumerate(segs):
                 a = ng + 6 * i
                 s.q_ref = _exp_right(s.q_ref, step[a:a + 3])
@@ -884,8 +891,8 @@ def _gauss_newton(params: PlantParams, smooth: _Smooth, segs: list[_Segment], su
             c_new = _run_all(plant_new, segs, adopt=True)
             if c_new < cost:
                 break
-            for s, (qr, w0, ch) in zip(segs, saved, strict=True):
-                s.q_ref, s.omega0, s.chained = qr, w0, ch
+            for s, (qr, w0) in zip(segs, saved, strict=True):
+                s.q_ref, s.omega0 = qr, w0
             lam *= 4.0
         else:
             break
@@ -922,6 +929,9 @@ class _Track:
 
 
 def _tracks(recs: list[Recording], segs: list[_Segment], delay: int) -> list[_Track]:
+    """Each recording as one free run from its first segment's estimated start. (Free runs
+    of 3 s, each from its own fitted start, did no better on six test plants; nor did a joint
+    9 x 9 grid over both thresholds after the 1-D searches.)"""
     out = []
     for r_i, rec in enumerate(recs):
         first = [i for i, s_ in enumerate(segs) if s_.rec == r_i]
@@ -936,20 +946,30 @@ def _tracks(recs: list[Recording], segs: list[_Segment], delay: int) -> list[_Tr
     return out
 
 
-def _free_run_cost(plant: EyePlant, tracks: list[_Track], segs: list[_Segment]) -> float:
+def _free_run_cost(plant: EyePlant, tracks: list[_Track], segs: list[_Segment],
+                   starts: dict[int, np.ndarray] | None = None) -> float:
     """Sum of squared orientation errors (rad^2) of each recording played as one free run
-    from its first segment's estimated start (no further states fitted)."""
+    from its first segment's estimated start (no further states fitted). ``starts``, if
+    given, is filled with segment index -> the free run's state (10,) at that segment's
+    first row."""
     total = 0.0
     for tr in tracks:
         s = _start_state(segs[tr.seg])
         L = len(tr.U)
         q = np.empty((L + 1, 4))
+        w = np.empty((L, 3))
         q[0] = s[:4]
-        K.rollout_kernel(plant.P, plant.integ_id, plant.substeps, s, tr.U, q[1:],
-                         np.empty((L, 3)), np.empty((L, 6)))
+        K.rollout_kernel(plant.P, plant.integ_id, plant.substeps, s, tr.U, q[1:], w,
+                         np.empty((L, 6)))
         if not np.all(np.isfinite(q)):
             return math.inf
         total += float(np.sum(_rel(tr.qm[tr.obs], q[tr.obs]) ** 2))
+        if starts is not None:
+            i0 = segs[tr.seg].i0
+            for i, sg in enumerate(segs):
+                if sg.rec == segs[tr.seg].rec and 0 <= sg.i0 - i0 < L:
+                    j = sg.i0 - i0
+                    starts[i] = K.initial_state(q[j], w[j - 1] if j else segs[tr.seg].omega0)
     return total
 
 
@@ -1012,7 +1032,7 @@ def _profile_rel_std(evals: list[tuple[float, float]], best: float, sigma2: floa
 
 
 def fit_plant(recordings, initial: PlantParams | None = None, fit: Sequence[str] = DEFAULT_FIT,
-              *, anchor: str = "cable_k", segment_ms: float = 1000.0, delay_ms: int = 0,
+              *, anchor: str = "cable_k", segment_ms: float = 300.0, delay_ms: int = 0,
               substeps: int = 1, max_iter: int = 40, tol: float = 1e-8, rounds: int = 6,
               log=None) -> FitResult:
     """Fit plant parameters to recordings (see the module docstring and ``docs/sysid.md``).
@@ -1089,9 +1109,11 @@ def fit_plant(recordings, initial: PlantParams | None = None, fit: Sequence[str]
     n_rounds = rounds if dz else 1
     dz_evals: dict[str, list] = {}
     done = 0
+    free: dict[int, np.ndarray] | None = None
     for rnd in range(n_rounds):
         done = rnd + 1
-        _run_all(EyePlant(params, substeps=substeps), segs, adopt=True, candidates=True)
+        _run_all(EyePlant(params, substeps=substeps), segs, adopt=True, candidates=True,
+                 free=free)
         # far from the thresholds the smooth fit is biased: a few steps only before the first
         # threshold search
         n_it = max_iter if rnd or not dz else min(max_iter, 8)
@@ -1104,6 +1126,7 @@ def fit_plant(recordings, initial: PlantParams | None = None, fit: Sequence[str]
             params, fr, dz_evals[n] = _search_threshold(
                 params, n, tracks, segs, substeps, span=1.6 if rnd == 0 else 1.15,
                 n_grid=13 if rnd == 0 else 7)
+        for n in dz:
             entry[n] = getattr(params, n)
         if dz:
             entry["rms_deg_free_run"] = _rms_deg(fr, n_free)
@@ -1113,12 +1136,15 @@ def fit_plant(recordings, initial: PlantParams | None = None, fit: Sequence[str]
                                                  f"{k_}={v}" for k_, v in entry.items()))
         if not dz:
             break
+        free = {}
+        _free_run_cost(EyePlant(params, substeps=substeps), tracks, segs, free)
         if rnd and all(abs(getattr(params, n) / before[n] - 1.0) < 3e-3 for n in dz):
             break
     if dz:  # the smooth parameters again at the last thresholds
         # (the last round's, not the one of lowest free-run cost: that cost jumps by more than
         # its noise where one sticking event moves, and picked an unconverged first round)
-        _run_all(EyePlant(params, substeps=substeps), segs, adopt=True, candidates=True)
+        _run_all(EyePlant(params, substeps=substeps), segs, adopt=True, candidates=True,
+                 free=free)
         params, k, lin, cost = _gauss_newton(params, smooth, segs, substeps, max_iter, tol, log)
         iters += k
     free_rms = _rms_deg(_free_run_cost(EyePlant(params, substeps=substeps), tracks, segs),

@@ -122,11 +122,11 @@ def test_fit_recovers_the_identifiable_combinations(fitted):
     want, got = sysid.identifiable(true), res.identifiable
     for k in want:
         rel = np.abs(np.asarray(got[k]) / np.asarray(want[k]) - 1.0)
-        # the 2 %; measured (A, B): I/k 0.28 %, 0.38 %; D/k 0.07 %, 0.03 %; r 0.01 %;
-        # tau_dz/k 0.002 %, 0.59 %; omega_dz 0.30 %, 0.71 %
+        # the 2 %; measured (A, B): I/k 0.19 %, 0.54 %; D/k 0.06 %, 0.06 %;
+        # r 0.002 %, 0.04 %; tau_dz/k 0.12 %, 0.03 %; omega_dz 0.36 %, 0.39 %
         assert rel.max() <= 0.02, (k, got[k], want[k])
     # the fitted model explains the data to the noise: sqrt(3) x 0.03 deg = 0.052 deg;
-    # measured 0.0518, 0.0521
+    # measured 0.0518, 0.0518
     assert res.rms_deg <= 1.05 * math.sqrt(3) * NOISE_DEG
     # rescaled to the true scale, the fit is the hidden plant's fields themselves
     c = true.cable_k / res.params.cable_k
@@ -141,9 +141,9 @@ def test_fitted_plant_free_runs_on_fresh_commands(fitted):
     true, res = fitted
     U = sysid.excitation_commands(3000, seed=99)
     err = sysid.free_run_error_deg(true, res.params, U)
-    assert err.max() <= 0.1  # measured 0.0031 (A), 0.0057 (B) deg
+    assert err.max() <= 0.1  # measured 0.0052 (A), 0.021 (B) deg
     # and the nominal plant is far off: the test can fail
-    assert sysid.free_run_error_deg(true, DEFAULT_PARAMS, U).max() > 1.0  # measured 5.4, 12.8
+    assert sysid.free_run_error_deg(true, DEFAULT_PARAMS, U).max() > 1.0  # measured 2.3, 5.5
 
 
 def test_fit_of_a_plant_without_dead_zone_is_fast_and_exact():
