@@ -87,7 +87,7 @@ def test_param_vjp_is_the_contracted_jacobian():
     ref = np.einsum("ni,nic->c", C, S)
     got = np.concatenate([gP, g0])
     # the same products summed in another order: a few ulps of the largest term times the
-    # 121 x 7 terms; measured 2.1e-15 relative
+    # 121 x 7 terms; measured 4.1e-16 relative
     scale = np.abs(np.einsum("ni,nic->nc", np.abs(C), np.abs(S))).sum(axis=0)
     assert np.all(np.abs(got - ref) <= 1e-12 * scale)
 
@@ -99,7 +99,7 @@ def test_rescaled_plant_moves_identically():
     a = EyePlant(p).rollout(U)
     b = EyePlant(sysid.rescale(p, 1.37)).rollout(U)
     # the same steps with every torque and inertia x 1.37: rounding of 3000 steps
-    # (8 eps x 3000 ~ 5e-12 rad); measured 3.0e-14 deg
+    # (8 eps x 3000 ~ 5e-12 rad); measured 4.4e-15 deg
     assert rot.quat_angle_deg(a.quat, b.quat).max() <= math.degrees(8 * 2.2e-16 * 3000)
     ia, ib = sysid.identifiable(p), sysid.identifiable(sysid.rescale(p, 1.37))
     for k in ia:
@@ -154,7 +154,8 @@ def test_fit_of_a_plant_without_dead_zone_is_fast_and_exact():
                           ("inertia", "damping", "cable_k", "spindle_radius"), segment_ms=300)
     want, got = sysid.identifiable(true), res.identifiable
     for k in ("inertia/cable_k", "damping/cable_k", "spindle_radius"):
-        # Gauss-Newton to its tolerance on exact data; measured 2e-9
+        # Gauss-Newton stops at a relative cost drop of 1e-8 (steps < 1e-4 in log):
+        # on exact data it lands on the plant; measured 2.2e-15
         np.testing.assert_allclose(got[k], want[k], rtol=1e-6)
 
 
@@ -322,7 +323,7 @@ def test_arrow_solve_is_the_dense_solve():
     A = J.T @ J + np.eye(n)
     g = rng.normal(size=n)
     x, S = sysid._solve_arrow(A, g, ng)
-    # both solve a well-conditioned system (cond ~1e2): rounding ~1e2 eps; measured 3e-16
+    # both solve a well-conditioned system (cond 41): rounding ~1e2 eps; measured 4.2e-17
     np.testing.assert_allclose(x, np.linalg.solve(A, g), rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.linalg.inv(S), np.linalg.inv(A)[:ng, :ng], rtol=0,
                                atol=1e-12)
