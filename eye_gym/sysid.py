@@ -16,7 +16,9 @@ estimated with the parameters: velocities are not measured, and a short segment 
 problem close to linear where one long rollout would not be. The dead-zone thresholds make the
 dynamics non-smooth (the torque jumps to 0 where every |omega_i| and |tau_i| is below them; the
 derivative with respect to a threshold is 0 wherever it exists), so they are fitted apart by a
-1-D search each (a grid, then golden-section), alternating with the smooth fit.
+1-D search each (a grid, then golden-section) on each recording's *free run* (one rollout from
+its first estimated state: a segment's own start could absorb where the eye stuck), alternating
+with the smooth fit.
 
 Identifiability (``docs/sysid.md``): scaling inertia, damping, cable constant and the dead
 zone's torque threshold by one factor c leaves every trajectory unchanged (the torque is linear
@@ -1226,7 +1228,8 @@ def _table(res: FitResult) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m eye_gym.sysid {fit, excite, simulate}``; bad input: one error line, exit 2."""
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog=PROG, description="Fit PlantParams to recorded (command, "
+                                 "orientation) trajectories (docs/sysid.md).")
     sub = ap.add_subparsers(dest="cmd", required=True)
     f = sub.add_parser("fit", help="fit plant parameters to recordings")
     f.add_argument("logs", nargs="+", help="recordings (.csv or .npz; docs/sysid.md)")
