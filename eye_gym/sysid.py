@@ -345,11 +345,11 @@ def excitation_commands(duration_ms: int = 20_000, seed: int = 0,
     * Pulse-steps: the NARX data generator's events (:func:`eye_gym.models.narx_data`'s
       ``_draw_event``: antagonist differentials, co-contraction, pulses with overshoot to the
       command bounds [0, 3] rad and slack cables; holds of 30-750 ms), at its 3-ms periods.
-    * A probe after every ``events_per_probe`` events, for the dead zone: the last step level
-      plus a small differential on one antagonist pair, held 1.5-2.5 s (the eye creeps to rest
-      and sticks once every |omega_i| is below the threshold), then a slow differential ramp of
-      0.02-0.06 rad over 200-400 ms on a random pair (the torque rises through the torque
-      threshold and the eye breaks away), held 300-600 ms.
+    * A probe after every ``events_per_probe`` events, for the dead zone (:func:`_probe`): the
+      last step level held 1.5-2.5 s (the eye creeps to rest and sticks once every |omega_i| is
+      below the threshold), then 5-6 slow ramps on the SR-IR or SO-IO differential, each
+      raising the elastic torque by 3 torque thresholds over 300-500 ms (the torque rises
+      through the threshold and the eye breaks away) and held 300-500 ms.
 
     Each event is simulated on ``params`` (default: the nominal plant) and on the same plant
     with its spindle radius times 1 - ``margin`` and 1 + ``margin`` (each from its own state),
@@ -421,10 +421,10 @@ def excitation_commands(duration_ms: int = 20_000, seed: int = 0,
 def _probe(plant: EyePlant, s: np.ndarray, u: np.ndarray, rng: np.random.Generator,
            shrink: float) -> np.ndarray:
     """A dead-zone probe from state ``s`` holding command ``u`` (see
-    :func:`excitation_commands`): a hold of 1.5-2.5 s, then 3-4 ramps, each of 400-600 ms on the
+    :func:`excitation_commands`): a hold of 1.5-2.5 s, then 5-6 ramps, each of 300-500 ms on the
     SR-IR or SO-IO differential (stiff axes: the eye settles and sticks again within a few
     hundred ms) with the amplitude that raises the elastic torque of ``plant`` at the state it
-    has reached by 3 torque thresholds, followed by a hold of 400-600 ms."""
+    has reached by 3 torque thresholds (at most 0.15 rad), followed by a hold of 300-500 ms."""
     parts: list[np.ndarray] = []
     u = np.asarray(u, float).copy()
     s = s.copy()

@@ -106,6 +106,23 @@ def test_rescaled_plant_moves_identically():
         np.testing.assert_allclose(ib[k], ia[k], rtol=1e-14)
 
 
+def test_excitation_stays_in_range_on_a_perturbed_plant():
+    """The excitation is checked on the nominal plant and on spindles +-25 %: on a plant with
+    larger spindles (and a stiffer cable), the nominal check alone let the co-contraction
+    make the straight-cable eye unstable."""
+    P = DEFAULT_PARAMS
+    p = P.replace(inertia=P.inertia * [0.764, 0.812, 1.085], cable_k=P.cable_k * 1.249,
+                  damping=P.damping * [1.074, 1.058, 0.942],
+                  spindle_radius=P.spindle_radius * 1.24)
+    U = sysid.excitation_commands(8000, seed=1)
+    primary = np.array([1.0, 0.0, 0.0, 0.0])
+    # within the 25 deg it was checked to on nearby plants; measured 24.0 (the nominal plant
+    # 15.4); with the nominal check alone (margin=0) 164 deg
+    assert rot.quat_angle_deg(EyePlant(p).rollout(U).quat, primary).max() <= 25.0
+    U0 = sysid.excitation_commands(8000, seed=1, margin=0.0)
+    assert rot.quat_angle_deg(EyePlant(P).rollout(U0).quat, primary).max() <= 25.0
+
+
 @pytest.fixture(scope="module", params=sorted(HIDDEN))
 def fitted(request):
     """A fit from the nominal plant to 8 s of excitation played on a hidden plant."""
