@@ -35,10 +35,10 @@ def hidden_plant(name: str):
                                      for k, v in f.items()})
 
 
-def _moving_case(n_steps: int = 120):
+def _moving_case(n_steps: int = 120, cable_path: str = "straight"):
     """A perturbed plant (dead zone on) on a moving trajectory with changing commands, away
     from the dead zone and from slack-cable kinks (where the derivatives are one-sided)."""
-    p = hidden_plant("A")
+    p = hidden_plant("A").replace(cable_path=cable_path)
     plant = EyePlant(p)
     u0 = plant.pretension()
     rng = np.random.default_rng(3)
@@ -47,8 +47,9 @@ def _moving_case(n_steps: int = 120):
     return plant, s0, np.ascontiguousarray(np.clip(U, 0.0, 3.0))
 
 
-def test_rollout_jacobian_matches_central_differences():
-    plant, s0, U = _moving_case()
+@pytest.mark.parametrize("cable_path", ["straight", "wrapped"])
+def test_rollout_jacobian_matches_central_differences(cable_path):
+    plant, s0, U = _moving_case(cable_path=cable_path)
     Y, S = rollout_jacobian(plant.P, plant.substeps, s0, U)
     # the forward pass is the plant's own rollout
     q, w = np.empty((len(U), 4)), np.empty((len(U), 3))
@@ -75,7 +76,7 @@ def test_rollout_jacobian_matches_central_differences():
     # a central difference at a relative step of 1e-6 has truncation ~1e-12 and rounding of
     # ~(the states' rounding, rollout_rounding(120) ~ 2e-13) / 2e-6 ~ 1e-7 relative to a
     # column's largest entry (the inertia's columns, whose step is 5e-10 absolute, are the
-    # worst); measured 1.1e-7
+    # worst); measured 1.1e-7 (straight), 9.4e-8 (wrapped)
     assert worst <= 1e-6
 
 
