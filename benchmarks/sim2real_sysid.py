@@ -159,6 +159,12 @@ def main() -> None:
         ratio = np.array(Js) / oracle
         print(f"| {label} | {', '.join(f'{j:.4f}' for j in Js)} | "
               f"{', '.join(f'{x:.3f}' for x in ratio)} | {', '.join(f'{e:.2f}' for e in errs)} |")
+    print("\n| controller | J / oracle, mean (range) | final gaze error (deg), mean (range) |")
+    print("|---|---|---|")
+    for label, Js, errs, _ in rows:
+        ratio, e = np.array(Js) / oracle, np.array(errs)
+        print(f"| {label} | {ratio.mean():.3f} ({ratio.min():.3f}-{ratio.max():.3f}) | "
+              f"{e.mean():.2f} ({e.min():.2f}-{e.max():.2f}) |")
 
 
 if __name__ == "__main__":
