@@ -199,6 +199,7 @@ def test_evaluate_reuses_saved_records(tmp_path, capsys):
     assert [r["J"] for r in a] == [r["J"] for r in b]
 
 
+@pytest.mark.no_float
 def test_evaluate_explicit_unavailable_policy_is_an_error(tmp_path, monkeypatch, capsys):
     ev = _load_evaluate()
     spec = registry.PolicySpec("ghost", "eye_gym.agents.no_such_module", "X", "optimal-control", "")
@@ -365,6 +366,7 @@ def test_reuse_refuses_records_of_another_cost(tmp_path, capsys):
     assert _saccade_J(c) == _saccade_J(b) != _saccade_J(a)
 
 
+@pytest.mark.no_float
 def test_reuse_errors(tmp_path, capsys):
     from eye_gym.evaluation import RecordFileError, load_records, save_records
 
@@ -400,6 +402,7 @@ def test_reuse_errors(tmp_path, capsys):
     assert "carry no fingerprint" in capsys.readouterr().out
 
 
+@pytest.mark.no_float
 def test_atomic_writes_keep_the_old_file(tmp_path, monkeypatch):
     import os
 
@@ -423,6 +426,7 @@ def test_atomic_writes_keep_the_old_file(tmp_path, monkeypatch):
     assert [q.name for q in png.parent.iterdir()] == ["a.png"]  # no temporary file left
 
 
+@pytest.mark.no_float
 def test_output_folder_holds_one_run(tmp_path, capsys, monkeypatch):
     ev = _load_evaluate()
     out = tmp_path / "res"
@@ -464,6 +468,7 @@ def _one_error_line(capsys) -> str:
     return err[0]
 
 
+@pytest.mark.no_float
 def test_output_folder_through_a_symlink(tmp_path, capsys):
     """-f LINK: the run lands in the link's target and the link stays a link (it was replaced
     by a folder, the target left empty); a link to nowhere is refused up front, and not
@@ -498,6 +503,7 @@ def test_output_folder_through_a_symlink(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("form", [".", "./", "..", "CWD", "CWD/", "/", "HOME", "HOME/"])
+@pytest.mark.no_float
 def test_output_folder_cannot_be_the_current_folder(tmp_path, monkeypatch, capsys, form):
     """-f ., .., /, the current folder's absolute path, the home folder: refused before anything
     runs (the run was finished, then failed, leaving it in a hidden ..new-* folder inside)."""
@@ -522,6 +528,7 @@ def test_output_folder_cannot_be_the_current_folder(tmp_path, monkeypatch, capsy
     assert sorted(p.name for p in cwd.parent.iterdir()) == ["e"]
 
 
+@pytest.mark.no_float
 def test_results_are_never_left_hidden(tmp_path, capsys, monkeypatch):
     """A run that cannot be swapped in (a file appeared in the output folder meanwhile) is kept
     whole in a visible <name>.new with a one-line error, the intruder untouched; a failed run
@@ -565,6 +572,7 @@ def test_results_are_never_left_hidden(tmp_path, capsys, monkeypatch):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
+@pytest.mark.no_float
 def test_stop_signals_are_held_back_in_deferred_steps():
     """eye_gym.cli: a stop signal inside signals_deferred() is raised as Stopped when the step
     is done, not in its middle; later signals are ignored until StopSignals exits, which puts
@@ -637,6 +645,7 @@ if __name__ == "__main__":
 
 @pytest.mark.parametrize("sig, group", [("SIGINT", True), ("SIGTERM", False)],
                          ids=["ctrl-c-to-the-job", "sigterm-to-the-process"])
+@pytest.mark.no_float
 def test_stop_signal_keeps_the_finished_groups(tmp_path, capsys, sig, group):
     """Ctrl-C (SIGINT to every process of the job, as a terminal sends it) or SIGTERM (to the
     main process) while a slow group runs and another has finished: exit 130 / 143 at once with
@@ -711,6 +720,7 @@ def load_records_J(path: Path) -> float:
 ], ids=["no-colon", "unknown-key", "bare-word", "bad-cost", "missing-run", "jobs-0",
         "seed-negative", "seed-float", "exp-id-negative", "checkpoint-negative", "best-without-run",
         "checkpoint-without-run", "best-and-checkpoint", "unknown-condition"])
+@pytest.mark.no_float
 def test_cli_errors_are_one_line(tmp_path, capsys, argv, names):
     ev = _load_evaluate()
     with pytest.raises(SystemExit) as e:
@@ -723,6 +733,7 @@ def test_cli_errors_are_one_line(tmp_path, capsys, argv, names):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.no_float
 def test_unwritable_output_folder(tmp_path, capsys):
     ev = _load_evaluate()
     (tmp_path / "file").write_text("")
@@ -826,6 +837,7 @@ def test_seeds_pools_runs_and_saccades(tmp_path, capsys):
     assert "NAME=DIR" in capsys.readouterr().err
 
 
+@pytest.mark.no_float
 def test_seeds_output_folder_is_checked_before_the_runs(tmp_path, capsys, monkeypatch):
     """evaluate.py seeds writes only at the end: a -f through a symlink to nowhere, or one that
     cannot be written, is an error before any run (it was a traceback after all of them)."""
@@ -849,6 +861,7 @@ def test_seeds_output_folder_is_checked_before_the_runs(tmp_path, capsys, monkey
     assert not (tmp_path / "nowhere").exists()
 
 
+@pytest.mark.no_float
 def test_evaluate_runs_one_thread_per_process_unless_told():
     """evaluate.py sets OMP / OpenBLAS / MKL to one thread before numpy is imported (its
     --jobs workers inherit it; measured: the main job 246 s with the default thread pools, 60 s
@@ -923,6 +936,7 @@ def test_default_rl_agents_outside_their_conditions_are_skipped(capsys):
     assert all(f.keywords["rl"]["allow_mismatch"] == ("u_max",) for _, f in pols)
 
 
+@pytest.mark.no_float
 def test_load_best_without_a_best_model(tmp_path, capsys):
     """``--load-best`` on a run that saved no best model used to evaluate the final model
     with no note; as the zoo's enjoy.py it is an error naming what the run has."""
@@ -998,6 +1012,7 @@ def test_seeds_loads_the_algorithm_its_metadata_records(tmp_path, capsys):
         "conditions)")
 
 
+@pytest.mark.no_float
 def test_cold_start_schedule_compiles_each_kernel_set_once():
     """With 2 workers and plant-sqp, the adjoint's and the env's kernels are warmed up side by
     side first and the planners' groups go last (by weight among themselves); a run without an

@@ -9,6 +9,8 @@ import pytest
 
 from eye_gym import _jit
 
+pytestmark = pytest.mark.no_float  # files, processes, the packaging: CI's second run skips
+
 KERNEL_MODULES = ("eye_gym.cost", "eye_gym.noise", "eye_gym.plant.kernels",
                   "eye_gym.plant.adjoint", "eye_gym.envs.episode", "eye_gym.envs.step_kernel",
                   "eye_gym.agents.minvar_sqp", "eye_gym.agents.narx_sqp")

@@ -9,6 +9,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.no_float  # files, processes, the packaging: CI's second run skips
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

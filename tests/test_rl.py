@@ -438,6 +438,7 @@ def _run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess
     (["--env", "BioEyePlan-v0", "-i", str(SHIPPED_DIR / "ppo" / "model.zip")],
      "it is a model of BioEye-v0 (--env)"),
 ])
+@pytest.mark.no_float
 def test_train_cli_errors_are_one_line(tmp_path: Path, capsys, extra: list[str],
                                        message: str):
     with pytest.raises(SystemExit) as e:
@@ -448,6 +449,7 @@ def test_train_cli_errors_are_one_line(tmp_path: Path, capsys, extra: list[str],
     assert not list((tmp_path / "ppo").glob("BioEye-v0_*"))  # no stub run folder
 
 
+@pytest.mark.no_float
 def test_train_cli_error_in_a_fresh_process(tmp_path: Path):
     r = _run_cli(str(ROOT / "train.py"), "--algo", "ppo", "-f", str(tmp_path),
                  "--env-kwargs", "cost:nope")
@@ -484,6 +486,7 @@ def test_train_log_folder_through_a_symlink(tmp_path: Path, capsys):
 
 @pytest.mark.parametrize("sig, group", [("SIGINT", True), ("SIGTERM", False)],
                          ids=["ctrl-c-to-the-job", "sigterm-to-the-process"])
+@pytest.mark.no_float
 def test_train_stop_signal_saves_the_model(tmp_path: Path, sig: str, group: bool):
     """Ctrl-C or SIGTERM during training: the model so far is saved, as the zoo does on Ctrl-C,
     one line says where, exit 130 / 143, no traceback, no process left (before: SIGTERM killed
@@ -513,6 +516,7 @@ def test_train_stop_signal_saves_the_model(tmp_path: Path, sig: str, group: bool
     assert run.left_behind() == []
 
 
+@pytest.mark.no_float
 def test_train_cli_errors_in_process(tmp_path: Path):
     ro = tmp_path / "ro"
     ro.mkdir()
