@@ -150,11 +150,11 @@ def _load_evaluate():
 def test_evaluate_quick_writes_outputs(tmp_path, capsys):
     ev = _load_evaluate()
     out = tmp_path / "res"
-    assert ev.main(["--quick", "--policies", "zero", "--no-progress", "-f", str(out),
-                    "--jobs", "1"]) == 0
+    assert ev.main(["--quick", "--policies", "linear-qp", "zero", "--no-progress", "-f",
+                    str(out), "--jobs", "1"]) == 0
     text = capsys.readouterr().out
     assert "Table III" in text and "paper linear" in text and "overview" in text
-    rows = list(csv.DictReader(open(out / "saccades.csv")))
+    rows = [r for r in csv.DictReader(open(out / "saccades.csv")) if r["policy"] == "zero"]
     assert len(rows) == 12  # 6 saccades x 2 sequences
     assert {r["sequence"] for r in rows} == {"zero", "continuous"}
     an = json.loads((out / "analysis.json").read_text())
@@ -163,11 +163,12 @@ def test_evaluate_quick_writes_outputs(tmp_path, capsys):
         assert (out / "tables" / f"{t}.csv").is_file()
     recs = json.loads((out / "records" / "zero_paper_zero.json").read_text())
     assert len(recs) == 6 and len(recs[0]["commands"]) == recs[0]["cost"]["T"] + 5
-    pngs = sorted(p.name for p in (out / "figures").rglob("*.png"))
+    pngs = sorted(p.name for p in (out / "figures" / "linear-qp").rglob("*.png"))
+    assert not (out / "figures" / "zero").exists()  # a floor: rows of the tables, no figures
     for name in ("fig10_listing_paper.png", "fig11_errors_paper.png",
-                 "fig13_main_sequence_paper.png", "fig14_15_commands_paper_zero.png",
-                 "fig16_pulling_directions.png"):
+                 "fig13_main_sequence_paper.png", "fig14_15_commands_paper_zero.png"):
         assert name in pngs
+    assert (out / "figures" / "fig16_pulling_directions.png").is_file()
     assert (out / "report.txt").read_text().count("==") > 4
     # the atomic writes (temp file, temp folder) leave the modes a plain open()/mkdir would give
     from eye_gym.files import current_umask

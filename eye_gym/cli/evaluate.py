@@ -686,7 +686,10 @@ def _run(args, argv, env_kwargs: dict, env, sets: list[SaccadeSet], policies: li
                 continue
             all_records[name] = recs
             analyses[name] = analyse_records(recs)
-            if not args.no_figures:
+            spec = registry.POLICIES.get(name)
+            if not args.no_figures and (spec is None or spec.kind != "baseline"):
+                # the floors (zero, random) are rows of the tables; drawing their (absent)
+                # saccades cost a quarter of the main job's figure time
                 fig_futures.append(pool.submit(timed_call, F.policy_figures, tmp, name, recs,
                                                analyses[name]))
             say("")
